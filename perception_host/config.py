@@ -1,0 +1,181 @@
+"""Perception configuration: depth filtering, the 0.1 m voxel map and the 0.5 m 2.5D grid.
+
+Defaults follow the paper (§VI-A/B) and SPEC §6:
+
+| field | default | meaning |
+|---|---|---|
+| `voxel_size_m` | 0.1 | voxel edge of the 3D map (paper: 0.1 m OctoMap) |
+| `cell_size_m` | 0.5 | cell edge of the 2.5D grid (paper: 0.5 m); a whole number of voxels |
+| `extent_m` | 20.0 | side of the square map (paper: about 20 m); a whole number of cells |
+| `z_min_m`, `z_max_m` | -1.0, 3.0 | world-z band the voxel map stores (absolute heights) |
+| `min_depth_m`, `max_depth_m` | 0.3, 6.0 | valid camera depth (optical z), RealSense D435-like |
+| `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
+| `outlier_method` | "statistical" | Open3D outlier removal: "statistical", "radius" or "none" |
+| `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
+| `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
+| `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
+| `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
+| `explored_fraction` | 0.5 | share of a cell's robot-height volume that must be observed |
+| `terrain_profile` | ((0, 0),) | piecewise-linear ground height along world x, flat beyond the ends |
+
+Log-odds occupancy (OctoMap-style): each frame adds `l_hit` to every voxel it hits and `l_miss` to
+every voxel its rays cross before their hit; values are clamped to [`l_min`, `l_max`]; a voxel is
+occupied while its log-odds is at least `l_occupied`. An occupied voxel seen free often enough drops
+below `l_occupied` and disappears from the grid (moving objects, noise).
+
+Map recentring: with `recentre_margin_m` > 0 the map follows the camera: when the camera comes
+closer than the margin to an edge, the map is re-centred on it (snapped to whole cells) and the part
+that leaves the extent is forgotten. `centre_xy_m` fixes the initial centre (default: the first
+frame's camera position).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+OUTLIER_METHODS = ("statistical", "radius", "none")
+
+
+def _whole_multiple(value: float, unit: float) -> bool:
+    ratio = value / unit
+    return abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1
+
+
+@dataclasses.dataclass(frozen=True)
+class PerceptionConfig:
+    voxel_size_m: float = 0.1
+    cell_size_m: float = 0.5
+    extent_m: float = 20.0
+    z_min_m: float = -1.0
+    z_max_m: float = 3.0
+    centre_xy_m: tuple[float, float] | None = None
+    recentre_margin_m: float = 4.0
+
+    min_depth_m: float = 0.3
+    max_depth_m: float = 6.0
+    carve_no_return: bool = True
+    downsample_voxel_m: float = 0.05
+    outlier_method: str = "statistical"
+    outlier_neighbors: int = 12
+    outlier_std_ratio: float = 2.5
+    outlier_radius_m: float = 0.15
+    outlier_min_points: int = 4
+
+    max_free_rays: int = 4000
+    free_stop_before_hit_m: float = 0.1
+    hit_push_m: float = 0.005
+    l_hit: float = 0.85
+    l_miss: float = -0.4
+    l_min: float = -2.0
+    l_max: float = 3.5
+    l_occupied: float = 1.0
+
+    ground_threshold_m: float = 0.15
+    sensor_stack_m: float = 0.25
+    obstacle_below_m: float = 0.7
+    free_from_m: float = 1.0
+    explored_fraction: float = 0.5
+    terrain_profile: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+    def __post_init__(self) -> None:
+        for name in ("voxel_size_m", "cell_size_m", "extent_m", "min_depth_m", "max_depth_m",
+                     "outlier_std_ratio", "outlier_radius_m", "l_hit", "sensor_stack_m",
+                     "free_from_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
+                     "hit_push_m", "ground_threshold_m", "obstacle_below_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
+        if not _whole_multiple(self.cell_size_m, self.voxel_size_m):
+            raise ValueError(f"cell_size_m {self.cell_size_m} is not a whole number of voxels "
+                             f"of {self.voxel_size_m} m")
+        if not _whole_multiple(self.extent_m, self.cell_size_m):
+            raise ValueError(f"extent_m {self.extent_m} is not a whole number of cells "
+                             f"of {self.cell_size_m} m")
+        if not _whole_multiple(self.z_max_m - self.z_min_m, self.voxel_size_m):
+            raise ValueError(f"z band [{self.z_min_m}, {self.z_max_m}] is not a whole number of "
+                             f"voxels of {self.voxel_size_m} m")
+        if self.recentre_margin_m >= self.extent_m / 2:
+            raise ValueError(f"recentre_margin_m {self.recentre_margin_m} must be below half the "
+                             f"extent ({self.extent_m / 2} m)")
+        if self.min_depth_m >= self.max_depth_m:
+            raise ValueError(f"min_depth_m {self.min_depth_m} must be below max_depth_m "
+                             f"{self.max_depth_m}")
+        if self.outlier_method not in OUTLIER_METHODS:
+            raise ValueError(f"outlier_method must be one of {OUTLIER_METHODS}, "
+                             f"got {self.outlier_method!r}")
+        for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not self.l_miss < 0:
+            raise ValueError(f"l_miss must be negative, got {self.l_miss}")
+        if not self.l_min < 0 < self.l_max:
+            raise ValueError(f"need l_min < 0 < l_max, got [{self.l_min}, {self.l_max}]")
+        if not 0 < self.l_occupied <= self.l_max:
+            raise ValueError(f"l_occupied {self.l_occupied} must be in (0, l_max={self.l_max}]")
+        if self.obstacle_below_m > self.free_from_m:
+            raise ValueError(f"obstacle_below_m {self.obstacle_below_m} exceeds free_from_m "
+                             f"{self.free_from_m}")
+        if not 0 < self.explored_fraction <= 1:
+            raise ValueError(f"explored_fraction must be in (0, 1], got {self.explored_fraction}")
+        if self.ground_threshold_m >= self.free_from_m + self.sensor_stack_m:
+            raise ValueError(f"ground_threshold_m {self.ground_threshold_m} is above the robot")
+        if self.centre_xy_m is not None:
+            centre = tuple(float(c) for c in self.centre_xy_m)
+            if len(centre) != 2 or not all(math.isfinite(c) for c in centre):
+                raise ValueError(f"centre_xy_m must be two finite numbers, got {self.centre_xy_m!r}")
+            object.__setattr__(self, "centre_xy_m", centre)
+        object.__setattr__(self, "terrain_profile", _validated_profile(self.terrain_profile))
+
+    @property
+    def voxels_per_cell(self) -> int:
+        return int(round(self.cell_size_m / self.voxel_size_m))
+
+    @property
+    def cells_per_side(self) -> int:
+        return int(round(self.extent_m / self.cell_size_m))
+
+    @property
+    def voxel_levels(self) -> int:
+        return int(round((self.z_max_m - self.z_min_m) / self.voxel_size_m))
+
+    @property
+    def robot_height_m(self) -> float:
+        """Top of the volume a cell must have observed: largest walking height + sensor stack."""
+        return self.free_from_m + self.sensor_stack_m
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> PerceptionConfig:
+        """Build from a plain mapping (TOML/JSON5 table); unknown keys raise ValueError."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown perception config keys: {unknown}")
+        kwargs = dict(values)
+        if "terrain_profile" in kwargs:
+            kwargs["terrain_profile"] = tuple(tuple(p) for p in kwargs["terrain_profile"])
+        if kwargs.get("centre_xy_m") is not None:
+            kwargs["centre_xy_m"] = tuple(kwargs["centre_xy_m"])
+        return cls(**kwargs)
+
+
+def _validated_profile(profile: Any) -> tuple[tuple[float, float], ...]:
+    try:
+        points = tuple((float(x), float(z)) for x, z in profile)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"terrain_profile must be [[x, z], ...], got {profile!r}") from exc
+    if not points:
+        raise ValueError("terrain_profile must have at least one [x, z] point")
+    if not all(math.isfinite(x) and math.isfinite(z) for x, z in points):
+        raise ValueError(f"terrain_profile has non-finite values: {points!r}")
+    xs = [x for x, _ in points]
+    if any(b <= a for a, b in zip(xs, xs[1:])):
+        raise ValueError(f"terrain_profile x values must increase strictly, got {xs}")
+    return points

@@ -1,0 +1,113 @@
+"""Depth image -> filtered point cloud in the world frame (Open3D), plus the rays with no return.
+
+Pinhole back-projection of pixel (u, v) with depth d (optical z, metres), optical frame
+x right, y down, z forward (docs/ARCHITECTURE.md):
+
+    p_camera = [(u - c_x) d / f_x, (v - c_y) d / f_y, d],    p_world = T_world_camera [p_camera; 1]
+
+| symbol | meaning | unit |
+|---|---|---|
+| d | depth along the optical axis; 0 means no return | m |
+| f_x, f_y | focal lengths | px |
+| c_x, c_y | principal point | px |
+| T_world_camera | camera (optical frame) pose in the world | 4x4 |
+
+Steps: back-projection (Open3D `PointCloud.create_from_depth_image`, depth truncated at
+`max_depth_m`), depths below `min_depth_m` dropped, voxel down-sampling (Open3D), statistical or
+radius outlier removal (Open3D), transform to the world. Pixels with no return (d = 0) or beyond
+`max_depth_m` become unit ray directions in the world: the space along them up to `max_depth_m` was
+seen empty. Pixels closer than `min_depth_m` carry no information and are ignored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import open3d as o3d
+from numpy.typing import NDArray
+
+from perception_host.config import PerceptionConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthCloud:
+    """One frame's evidence in the world frame."""
+
+    origin_world_m: NDArray[np.float64]  # (3,) camera centre
+    points_world_m: NDArray[np.float64]  # (N, 3) filtered surface points
+    no_return_dirs_world: NDArray[np.float64]  # (M, 3) unit directions of rays with no return
+
+
+def validate_frame(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
+                   T_world_camera: NDArray) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Check a frame's arrays and intrinsics; return float32 depth and float64 pose copies."""
+    depth = np.asarray(depth_m)
+    if depth.ndim != 2 or depth.shape[0] < 1 or depth.shape[1] < 1:
+        raise ValueError(f"depth image must be H x W, got shape {depth.shape}")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"depth image must be floating point metres, got dtype {depth.dtype}")
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    if not np.all(np.isfinite(depth)) or np.any(depth < 0):
+        raise ValueError("depth image must be finite and non-negative (0 = no return)")
+    for name, value in (("fx", fx), ("fy", fy)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be positive, got {value!r}")
+    for name, value in (("cx", cx), ("cy", cy)):
+        if not np.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+    pose = np.array(T_world_camera, dtype=np.float64)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"T_world_camera must be a finite 4x4 matrix, got shape {pose.shape}")
+    if not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"T_world_camera last row must be [0, 0, 0, 1], got {pose[3]}")
+    rotation = pose[:3, :3]
+    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-5):
+        raise ValueError("T_world_camera rotation is not orthonormal")
+    return depth, pose
+
+
+def depth_to_cloud(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
+                   T_world_camera: NDArray, config: PerceptionConfig) -> DepthCloud:
+    """Back-project, filter and register one depth frame (inputs are not modified)."""
+    depth, pose = validate_frame(depth_m, fx, fy, cx, cy, T_world_camera)
+    height, width = depth.shape
+    intrinsic = o3d.camera.PinholeCameraIntrinsic(width, height, float(fx), float(fy),
+                                                  float(cx), float(cy))
+    cloud = o3d.geometry.PointCloud.create_from_depth_image(
+        o3d.geometry.Image(depth), intrinsic, np.eye(4), depth_scale=1.0,
+        depth_trunc=config.max_depth_m, stride=1, project_valid_depth_only=True)
+    points_camera = np.asarray(cloud.points)
+    keep = points_camera[:, 2] >= config.min_depth_m
+    if not np.all(keep):
+        cloud = cloud.select_by_index(np.flatnonzero(keep))
+    if config.downsample_voxel_m > 0 and len(cloud.points) > 0:
+        cloud = cloud.voxel_down_sample(config.downsample_voxel_m)
+    cloud = _remove_outliers(cloud, config)
+    cloud.transform(pose)
+    points_world = np.array(cloud.points, dtype=np.float64).reshape(-1, 3)
+
+    if config.carve_no_return:
+        v, u = np.nonzero((depth == 0) | (depth > config.max_depth_m))
+        dirs_camera = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones(u.shape)], axis=1)
+        dirs_camera /= np.linalg.norm(dirs_camera, axis=1, keepdims=True)
+        no_return = dirs_camera @ pose[:3, :3].T
+    else:
+        no_return = np.zeros((0, 3))
+    return DepthCloud(origin_world_m=pose[:3, 3].copy(), points_world_m=points_world,
+                      no_return_dirs_world=no_return)
+
+
+def _remove_outliers(cloud: o3d.geometry.PointCloud,
+                     config: PerceptionConfig) -> o3d.geometry.PointCloud:
+    count = len(cloud.points)
+    if config.outlier_method == "none" or count == 0:
+        return cloud
+    if config.outlier_method == "statistical":
+        if count <= config.outlier_neighbors:
+            return cloud
+        filtered, _ = cloud.remove_statistical_outlier(config.outlier_neighbors,
+                                                       config.outlier_std_ratio)
+        return filtered
+    filtered, _ = cloud.remove_radius_outlier(config.outlier_min_points, config.outlier_radius_m)
+    return filtered

@@ -1,0 +1,135 @@
+"""The 0.5 m 2.5D admissible-height grid built from the voxel map (paper §VI-B, SPEC §6).
+
+Grid convention: `cell_class[row, col]` with row = y index, col = x index; `origin_xy_m` is the
+world xy of cell (0, 0)'s corner (its minimum x and y), so cell (r, c) covers
+x in [x_0 + c r_g, x_0 + (c + 1) r_g), y in [y_0 + r r_g, y_0 + (r + 1) r_g), r_g = `resolution_m`.
+
+Per voxel column at world x with terrain height z_g(x) (the known profile, paper §IX (iii)), an
+occupied voxel is ground when its surface height (mean z of its returns) satisfies
+z - z_g(x) < `ground_threshold_m`. For a cell C,
+
+    h_over(C) = min over occupied non-ground voxels v in C's columns of (z_v - z_g(x_v))
+    h_adm(C)  = h_over(C) - 0.25                       (+inf when nothing is overhead)
+
+| symbol | meaning | unit |
+|---|---|---|
+| h_over | lowest overhanging surface above the local ground | m |
+| h_adm | admissible height = largest walking height q_z under that surface | m |
+| 0.25 | sensor stack on top of the pelvis (`sensor_stack_m`, §VI-B remark) | m |
+
+Classes (`messages.CellClass`), in this order of precedence:
+obstacle if h_adm < 0.7; unexplored if less than `explored_fraction` of the cell's robot-height
+volume (voxels with centre between the ground threshold and min(1.25 m, h_over) above the local
+ground) has been observed; height-constrained if 0.7 <= h_adm < 1.0; free otherwise (h_adm >= 1.0
+or nothing overhead). An unexplored cell still reports the h_adm measured so far.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import NDArray
+
+from messages import CellClass
+from perception_host.config import PerceptionConfig
+from perception_host.terrain import terrain_height_m
+from perception_host.voxel_map import VoxelMap
+
+
+@dataclasses.dataclass(frozen=True)
+class GridMapData:
+    """The 2.5D grid (see module docstring for the row/column convention)."""
+
+    origin_xy_m: tuple[float, float]
+    resolution_m: float
+    admissible_height_m: NDArray[np.float32]  # (H, W), +inf where nothing is overhead
+    cell_class: NDArray[np.uint8]  # (H, W), messages.CellClass values
+    stamp_s: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.resolution_m) and self.resolution_m > 0):
+            raise ValueError(f"resolution_m must be positive, got {self.resolution_m!r}")
+        if len(self.origin_xy_m) != 2 or not np.all(np.isfinite(self.origin_xy_m)):
+            raise ValueError(f"origin_xy_m must be two finite numbers, got {self.origin_xy_m!r}")
+        heights, classes = self.admissible_height_m, self.cell_class
+        if heights.ndim != 2 or heights.dtype != np.float32:
+            raise ValueError(f"admissible_height_m must be 2-D float32, got {heights.dtype} "
+                             f"{heights.shape}")
+        if classes.shape != heights.shape or classes.dtype != np.uint8:
+            raise ValueError(f"cell_class must be uint8 of shape {heights.shape}, got "
+                             f"{classes.dtype} {classes.shape}")
+        if np.any(np.isnan(heights)) or np.any(heights == -np.inf):
+            raise ValueError("admissible_height_m must be finite or +inf")
+        if classes.size and int(classes.max()) > max(CellClass):
+            raise ValueError(f"cell_class holds unknown class {int(classes.max())}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.cell_class.shape
+
+    def cell_of(self, x_m: float, y_m: float) -> tuple[int, int] | None:
+        """(row, col) of the cell holding world (x, y), or None outside the grid."""
+        col = int(np.floor((x_m - self.origin_xy_m[0]) / self.resolution_m))
+        row = int(np.floor((y_m - self.origin_xy_m[1]) / self.resolution_m))
+        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
+            return row, col
+        return None
+
+    def cell_centre_xy_m(self, row: int, col: int) -> tuple[float, float]:
+        return (self.origin_xy_m[0] + (col + 0.5) * self.resolution_m,
+                self.origin_xy_m[1] + (row + 0.5) * self.resolution_m)
+
+
+def classify(admissible_height_m: NDArray, explored: NDArray[np.bool_],
+             config: PerceptionConfig) -> NDArray[np.uint8]:
+    """Cell classes from admissible heights and the explored mask (precedence as documented)."""
+    classes = np.full(admissible_height_m.shape, CellClass.FREE, dtype=np.uint8)
+    classes[admissible_height_m < config.free_from_m] = CellClass.HEIGHT_CONSTRAINED
+    classes[~explored] = CellClass.UNEXPLORED
+    classes[admissible_height_m < config.obstacle_below_m] = CellClass.OBSTACLE
+    return classes
+
+
+def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
+    """Project the voxel map onto the 2.5D grid (reads the map, changes nothing)."""
+    cfg = voxel_map.config
+    n_cells = cfg.cells_per_side
+    v = cfg.voxels_per_cell
+    ny, nx, nz = voxel_map.shape
+    if voxel_map.origin_xy_m is None:
+        empty = np.full((n_cells, n_cells), np.inf, dtype=np.float32)
+        origin = (0.0, 0.0) if cfg.centre_xy_m is None else voxel_map._origin_for_centre(
+            cfg.centre_xy_m)
+        return GridMapData(origin, cfg.cell_size_m, empty,
+                           np.zeros((n_cells, n_cells), dtype=np.uint8), float(stamp_s))
+    x0, y0 = voxel_map.origin_xy_m
+    column_x_m = x0 + (np.arange(nx) + 0.5) * cfg.voxel_size_m
+    ground_z_m = terrain_height_m(cfg.terrain_profile, column_x_m)  # (nx,)
+
+    occupied_idx = np.flatnonzero(voxel_map.occupied())
+    iy, ix, _ = np.unravel_index(occupied_idx, voxel_map.shape)
+    surface_z = voxel_map.surface_z_m().reshape(-1)[occupied_idx]
+    height_rel = surface_z - ground_z_m[ix]
+    overhead = height_rel >= cfg.ground_threshold_m
+    h_over = np.full(n_cells * n_cells, np.inf)
+    np.minimum.at(h_over, (iy[overhead] // v) * n_cells + ix[overhead] // v,
+                  height_rel[overhead])
+    h_over = h_over.reshape(n_cells, n_cells)
+
+    centre_rel = voxel_map.voxel_centres_z_m()[None, :] - ground_z_m[:, None]  # (nx, nz)
+    top = np.minimum(h_over, cfg.robot_height_m)
+    top_columns = np.repeat(np.repeat(top, v, axis=0), v, axis=1)  # (ny, nx)
+    in_volume = ((centre_rel[None, :, :] >= cfg.ground_threshold_m)
+                 & (centre_rel[None, :, :] < top_columns[:, :, None]))
+    volume = in_volume.reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
+    seen = (in_volume & voxel_map.observed()).reshape(n_cells, v, n_cells, v, nz).sum(
+        axis=(1, 3, 4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = np.where(volume > 0, seen / np.maximum(volume, 1), 1.0)
+    explored = fraction >= cfg.explored_fraction
+
+    admissible = (h_over - cfg.sensor_stack_m).astype(np.float32)
+    return GridMapData(origin_xy_m=(float(x0), float(y0)), resolution_m=cfg.cell_size_m,
+                       admissible_height_m=admissible, cell_class=classify(admissible, explored, cfg),
+                       stamp_s=float(stamp_s))

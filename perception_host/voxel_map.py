@@ -1,0 +1,212 @@
+"""The 0.1 m voxel map: log-odds occupancy plus the space observed free (paper §VI-A).
+
+A dense array over the map's square extent and the z band [z_min, z_max), indexed
+`[iy, ix, iz]` with
+
+    ix = floor((x - x_0) / s),   iy = floor((y - y_0) / s),   iz = floor((z - z_min) / s)
+
+where (x_0, y_0) = `origin_xy_m` is the world xy of voxel (0, 0)'s corner and s = `voxel_size_m`.
+
+Occupancy per voxel follows OctoMap's clamped log-odds update, once per frame per voxel:
+
+    L <- clamp(L + l_hit,  l_min, l_max)   for voxels holding a return of the frame
+    L <- clamp(L + l_miss, l_min, l_max)   for voxels a ray of the frame crossed (and no return hit)
+    occupied  <=>  L >= l_occupied
+
+A ray crosses the voxels from the camera up to `free_stop_before_hit_m` short of its return (or up
+to `max_depth_m` along the ray when the pixel had no return). Returns are assigned to the voxel
+`hit_push_m` further along their ray, so a point on a face lies in the voxel behind the face (the
+obstacle's side of a boundary). Each voxel also keeps its surface height: the mean over the frames
+that hit it of the lowest return z in the voxel in that frame (sub-voxel accuracy for the bottom
+edge of an overhang, averaged over frames against noise). A voxel is `observed` once any
+ray crossed it or ended in it.
+
+Rays are sampled at one voxel per step with a deterministic per-ray offset that changes from frame to
+frame (a vectorised stand-in for exact voxel traversal); at most `max_free_rays` rays per frame carve
+free space (evenly chosen among returns and no-returns). Recentring (`recentre_margin_m` > 0) shifts
+the array by whole cells so the camera stays inside the extent; what leaves is forgotten.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from perception_host.config import PerceptionConfig
+from perception_host.depth_cloud import DepthCloud
+
+_GOLDEN = 0.6180339887498949
+
+
+class VoxelMap:
+    """Dense rolling voxel map over the configured extent (see module docstring)."""
+
+    def __init__(self, config: PerceptionConfig) -> None:
+        self.config = config
+        side = config.cells_per_side * config.voxels_per_cell
+        self.shape = (side, side, config.voxel_levels)
+        self._log_odds = np.zeros(self.shape, dtype=np.float32)
+        self._z_sum_m = np.zeros(self.shape, dtype=np.float32)
+        self._hits = np.zeros(self.shape, dtype=np.uint32)
+        self._observed = np.zeros(self.shape, dtype=bool)
+        self._scratch = np.zeros(self.shape[0] * self.shape[1] * self.shape[2], dtype=bool)
+        self._origin_xy_m: tuple[float, float] | None = None
+        self.frames = 0
+        self.recentres = 0
+        if config.centre_xy_m is not None:
+            self._origin_xy_m = self._origin_for_centre(config.centre_xy_m)
+
+    @property
+    def origin_xy_m(self) -> tuple[float, float] | None:
+        """World xy of voxel (0, 0)'s corner; None until the first frame fixes it."""
+        return self._origin_xy_m
+
+    def occupied(self) -> NDArray[np.bool_]:
+        return self._log_odds >= self.config.l_occupied
+
+    def observed(self) -> NDArray[np.bool_]:
+        return self._observed.copy()
+
+    def log_odds(self) -> NDArray[np.float32]:
+        return self._log_odds.copy()
+
+    def surface_z_m(self) -> NDArray[np.float32]:
+        """Surface height per voxel (mean over frames of the frame's lowest return z); NaN if none."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self._hits > 0, self._z_sum_m / self._hits, np.nan).astype(np.float32)
+
+    def voxel_centres_z_m(self) -> NDArray[np.float64]:
+        s = self.config.voxel_size_m
+        return self.config.z_min_m + (np.arange(self.shape[2]) + 0.5) * s
+
+    # ------------------------------------------------------------------ update
+
+    def integrate(self, cloud: DepthCloud) -> None:
+        """Fold one frame's returns and free rays into the map."""
+        cfg = self.config
+        origin = cloud.origin_world_m
+        if self._origin_xy_m is None:
+            self._origin_xy_m = self._origin_for_centre((origin[0], origin[1]))
+        elif cfg.recentre_margin_m > 0:
+            self._recentre_if_needed(origin)
+
+        points = cloud.points_world_m
+        offsets = points - origin
+        ranges_m = np.linalg.norm(offsets, axis=1)
+        valid = ranges_m > 1e-6
+        points, offsets, ranges_m = points[valid], offsets[valid], ranges_m[valid]
+        dirs = offsets / ranges_m[:, None]
+
+        hit_lin = self._linear_index(points + cfg.hit_push_m * dirs)
+        inside = hit_lin >= 0
+        hit_lin_in = hit_lin[inside]
+        hit_z = points[inside, 2]
+
+        free_lin = self._free_samples(origin, dirs, ranges_m, cloud.no_return_dirs_world)
+
+        flat_lo = self._log_odds.reshape(-1)
+        scratch = self._scratch
+        scratch[free_lin] = True
+        scratch[hit_lin_in] = False
+        missed = free_lin[scratch[free_lin]]
+        scratch[free_lin] = False
+        flat_lo[missed] = np.maximum(flat_lo[missed] + cfg.l_miss, cfg.l_min)
+
+        if hit_lin_in.size:
+            unique_hits, inverse = np.unique(hit_lin_in, return_inverse=True)
+            flat_lo[unique_hits] = np.minimum(flat_lo[unique_hits] + cfg.l_hit, cfg.l_max)
+            flat_z = self._z_sum_m.reshape(-1)
+            flat_n = self._hits.reshape(-1)
+            frame_min_z = np.full(unique_hits.size, np.inf)
+            np.minimum.at(frame_min_z, inverse, hit_z)
+            flat_z[unique_hits] += frame_min_z.astype(np.float32)
+            flat_n[unique_hits] += 1
+        flat_obs = self._observed.reshape(-1)
+        flat_obs[free_lin] = True
+        flat_obs[hit_lin_in] = True
+        self.frames += 1
+
+    def _free_samples(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
+                      no_return_dirs: NDArray) -> NDArray[np.int64]:
+        cfg = self.config
+        lengths = np.concatenate([hit_ranges_m - cfg.free_stop_before_hit_m,
+                                  np.full(len(no_return_dirs), cfg.max_depth_m)])
+        dirs = np.concatenate([hit_dirs, no_return_dirs.reshape(-1, 3)], axis=0)
+        if len(dirs) > cfg.max_free_rays:
+            pick = np.linspace(0, len(dirs) - 1, cfg.max_free_rays).round().astype(np.int64)
+            pick = np.unique((pick + self.frames * 7) % len(dirs))
+            dirs, lengths = dirs[pick], lengths[pick]
+        keep = lengths > 0
+        dirs, lengths = dirs[keep], lengths[keep]
+        if len(dirs) == 0:
+            return np.zeros(0, dtype=np.int64)
+        # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the camera.
+        s = cfg.voxel_size_m
+        x0, y0 = self._origin_xy_m
+        origin_vox = ((origin - np.array([x0, y0, cfg.z_min_m])) / s).astype(np.float32)
+        steps = np.ceil(lengths / s).astype(np.int64)
+        ray = np.repeat(np.arange(len(dirs)), steps)
+        first = np.cumsum(steps) - steps
+        jitter = ((np.arange(len(dirs)) * _GOLDEN + self.frames * 0.381966) % 1.0)
+        t_vox = (np.arange(ray.size) - first[ray]).astype(np.float32) + jitter[ray].astype(
+            np.float32)
+        inside_ray = t_vox * s < lengths[ray]
+        ray, t_vox = ray[inside_ray], t_vox[inside_ray]
+        dirs32 = dirs.astype(np.float32)
+        ny, nx, nz = self.shape
+        ix = np.floor(origin_vox[0] + t_vox * dirs32[ray, 0]).astype(np.int64)
+        iy = np.floor(origin_vox[1] + t_vox * dirs32[ray, 1]).astype(np.int64)
+        iz = np.floor(origin_vox[2] + t_vox * dirs32[ray, 2]).astype(np.int64)
+        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
+        return ((iy[inside] * nx + ix[inside]) * nz + iz[inside])
+
+    # ------------------------------------------------------------------ indexing
+
+    def _linear_index(self, points: NDArray) -> NDArray[np.int64]:
+        """Row-major index of each point's voxel in the flat array, -1 outside the map."""
+        cfg = self.config
+        s = cfg.voxel_size_m
+        x0, y0 = self._origin_xy_m
+        ix = np.floor((points[..., 0] - x0) / s).astype(np.int64)
+        iy = np.floor((points[..., 1] - y0) / s).astype(np.int64)
+        iz = np.floor((points[..., 2] - cfg.z_min_m) / s).astype(np.int64)
+        ny, nx, nz = self.shape
+        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
+        return np.where(inside, (iy * nx + ix) * nz + iz, -1).reshape(-1)
+
+    def _origin_for_centre(self, centre_xy_m) -> tuple[float, float]:
+        cell = self.config.cell_size_m
+        half = self.config.extent_m / 2
+        return (math.floor((centre_xy_m[0] - half) / cell + 0.5) * cell,
+                math.floor((centre_xy_m[1] - half) / cell + 0.5) * cell)
+
+    def _recentre_if_needed(self, camera_world_m: NDArray) -> None:
+        cfg = self.config
+        x0, y0 = self._origin_xy_m
+        lo, hi = cfg.recentre_margin_m, cfg.extent_m - cfg.recentre_margin_m
+        dx, dy = camera_world_m[0] - x0, camera_world_m[1] - y0
+        if lo <= dx <= hi and lo <= dy <= hi:
+            return
+        new_origin = self._origin_for_centre((camera_world_m[0], camera_world_m[1]))
+        shift_x = int(round((new_origin[0] - x0) / cfg.voxel_size_m))
+        shift_y = int(round((new_origin[1] - y0) / cfg.voxel_size_m))
+        for name in ("_log_odds", "_z_sum_m", "_hits", "_observed"):
+            setattr(self, name, _shifted(getattr(self, name), shift_y, shift_x))
+        self._origin_xy_m = new_origin
+        self.recentres += 1
+
+
+def _shifted(array: NDArray, shift_y: int, shift_x: int) -> NDArray:
+    """New array whose [iy, ix] holds the old [iy + shift_y, ix + shift_x]; zeros elsewhere."""
+    out = np.zeros_like(array)
+    ny, nx = array.shape[:2]
+    if abs(shift_y) >= ny or abs(shift_x) >= nx:
+        return out
+    src_y = slice(max(shift_y, 0), min(ny + shift_y, ny))
+    dst_y = slice(max(-shift_y, 0), min(ny - shift_y, ny))
+    src_x = slice(max(shift_x, 0), min(nx + shift_x, nx))
+    dst_x = slice(max(-shift_x, 0), min(nx - shift_x, nx))
+    out[dst_y, dst_x] = array[src_y, src_x]
+    return out
