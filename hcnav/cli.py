@@ -1,0 +1,87 @@
+"""``hcnav``: the operator's command.
+
+    hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback
+    hcnav topics [--duration S] [--json]         live topics: rate, size, latency p50/p99, hosts
+    hcnav echo TOPIC [--count N]                 print decoded messages of a topic
+    hcnav goal X Y [--yaw RAD]                   send a navigation goal
+    hcnav walk ...                               run the biped closed loop at a fixed command
+    hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
+
+Topic names are those of the topic table (``hcnav topics`` lists keys; names are e.g.
+``control/cmd``, ``state/odom``, ``map/grid``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+import messages as m
+
+
+def _bus_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot-id", default="cassie", help="robot id in the key expressions (default cassie)")
+    p.add_argument("--port-base", type=int, default=None,
+                   help="loopback layout starting at this port (default: deploy/loopback/operator.json5)")
+    p.add_argument("--config", default=None, help="operator Zenoh config (JSON5)")
+
+
+def _delegate(module: str, argv: list[str]) -> int:
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        print(f"hcnav: this verb is not available in this build ({exc})", file=sys.stderr)
+        return 2
+    return mod.main(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "walk":
+        return _delegate("robot_host.walk", argv[1:])
+    if argv and argv[0] == "map":
+        return _delegate("hcnav.map_tool", argv[1:])
+    parser = argparse.ArgumentParser(prog="hcnav", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="verb", required=True)
+    p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
+    p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
+    p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p = sub.add_parser("topics", help="list live topics with rate, size and latency")
+    _bus_args(p)
+    p.add_argument("--duration", type=float, default=3.0, help="listening time in seconds (default 3)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p = sub.add_parser("echo", help="print decoded messages of a topic")
+    _bus_args(p)
+    p.add_argument("topic", help=f"topic name, one of: {', '.join(sorted(m.TOPICS))}")
+    p.add_argument("--count", type=int, default=None, help="stop after N messages")
+    p.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    p.add_argument("--host", default="*", help="for per-host topics (health): which host")
+    p = sub.add_parser("goal", help="send a navigation goal (world frame, metres)")
+    _bus_args(p)
+    p.add_argument("x", type=float)
+    p.add_argument("y", type=float)
+    p.add_argument("--yaw", type=float, default=None, help="goal heading in radians (optional)")
+    sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
+    sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
+    args = parser.parse_args(argv)
+
+    if args.verb == "up":
+        from hcnav.up import up_main
+        return up_main(args.port_base, args.robot, args.duration)
+    from hcnav import operator_tools as ops
+    if args.verb == "topics":
+        return ops.topics_main(args.robot_id, args.duration, args.port_base, args.config, args.json)
+    if args.verb == "echo":
+        return ops.echo_main(args.robot_id, args.topic, args.count, args.host, args.port_base,
+                             args.config, args.timeout)
+    if args.verb == "goal":
+        return ops.goal_main(args.robot_id, args.x, args.y, args.yaw, args.port_base, args.config)
+    parser.error(f"unknown verb {args.verb}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""Host configuration files (JSON5 under ``deploy/``).
+
+A host config holds three sections::
+
+    {
+      hcnav: { host: "planning_host", robot: "cassie", clock: "wall" },   // who and which clock
+      zenoh: { mode: "peer", listen: {...}, connect: {...}, ... },       // a Zenoh 1.x config
+      params: { ... },                                                   // the host's own settings
+    }
+
+Unknown keys are an error. ``--listen``/``--connect`` on a daemon's command line override the
+endpoints of the file (tests and ``hcnav up --port-base`` use that to pick their own ports).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import json5
+
+from messages.topics import HOSTS
+
+CLOCKS = ("wall", "sim")
+DEPLOY_DIR = Path(__file__).resolve().parent.parent / "deploy"
+LOOPBACK_PORTS = {"robot_host": 7447, "perception_host": 7448, "planning_host": 7449}
+
+
+class ConfigError(ValueError):
+    """A configuration file is unreadable or invalid; the message names the file and field."""
+
+
+@dataclass(frozen=True)
+class HostConfig:
+    host: str
+    robot: str = "cassie"
+    clock: str = "wall"
+    zenoh: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        if self.host not in HOSTS:
+            raise ConfigError(f"{self.source}: hcnav.host {self.host!r} is not one of {HOSTS}")
+        if not self.robot.isidentifier():
+            raise ConfigError(f"{self.source}: hcnav.robot {self.robot!r} must be an identifier")
+        if self.clock not in CLOCKS:
+            raise ConfigError(f"{self.source}: hcnav.clock {self.clock!r} is not one of {CLOCKS}")
+
+    def with_endpoints(self, listen: list[str] | None, connect: list[str] | None) -> "HostConfig":
+        zenoh = copy.deepcopy(self.zenoh)
+        if listen is not None:
+            zenoh.setdefault("listen", {})["endpoints"] = listen
+        if connect is not None:
+            zenoh.setdefault("connect", {})["endpoints"] = connect
+        return HostConfig(self.host, self.robot, self.clock, zenoh, self.params, self.source)
+
+
+def load_host_config(path: str | Path) -> HostConfig:
+    path = Path(path)
+    try:
+        raw = json5.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except ValueError as exc:
+        raise ConfigError(f"{path}: not valid JSON5 ({exc})") from None
+    return parse_host_config(raw, source=str(path))
+
+
+def parse_host_config(raw: Any, source: str = "<memory>") -> HostConfig:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: top level must be an object")
+    unknown = set(raw) - {"hcnav", "zenoh", "params"}
+    if unknown:
+        raise ConfigError(f"{source}: unknown key {sorted(unknown)[0]!r} (allowed: hcnav, zenoh, params)")
+    head = raw.get("hcnav")
+    if not isinstance(head, dict):
+        raise ConfigError(f"{source}: missing object 'hcnav'")
+    unknown = set(head) - {"host", "robot", "clock"}
+    if unknown:
+        raise ConfigError(f"{source}: unknown key hcnav.{sorted(unknown)[0]}")
+    if "host" not in head:
+        raise ConfigError(f"{source}: missing hcnav.host")
+    for key in ("zenoh", "params"):
+        if not isinstance(raw.get(key, {}), dict):
+            raise ConfigError(f"{source}: '{key}' must be an object")
+    return HostConfig(host=head["host"], robot=head.get("robot", "cassie"),
+                      clock=head.get("clock", "wall"), zenoh=raw.get("zenoh", {}),
+                      params=raw.get("params", {}), source=source)
+
+
+def loopback_endpoints(host: str, port_base: int = 7447) -> tuple[list[str], list[str]]:
+    """(listen, connect) endpoints of ``host`` in the loopback layout starting at ``port_base``."""
+    offsets = {name: port - 7447 for name, port in LOOPBACK_PORTS.items()}
+    connect = [f"tcp/127.0.0.1:{port_base + off}" for name, off in offsets.items() if name != host]
+    if host not in offsets:  # operator tools listen nowhere and reach every host
+        return [], connect
+    return [f"tcp/127.0.0.1:{port_base + offsets[host]}"], connect
+
+
+def default_config_path(host: str) -> Path:
+    return DEPLOY_DIR / "loopback" / f"{host}.json5"

@@ -1,0 +1,61 @@
+"""The shell every host daemon shares: arguments, config, signals, one node on one session.
+
+``python -m <host> --config FILE [--listen EP,...] [--connect EP,...]``. SIGINT and SIGTERM stop the
+node loop; everything is undeclared, the session closed, and the process exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Callable
+
+from hcnav.config import ConfigError, HostConfig, default_config_path, load_host_config
+from hcnav.node import Node
+from hcnav.zenoh_runtime import run_node
+
+
+def _endpoints(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    return [ep.strip() for ep in text.split(",") if ep.strip()]
+
+
+def daemon_main(host: str, make_node: Callable[[HostConfig], Node], argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=f"python -m {host}", description=f"hcnav {host} daemon")
+    parser.add_argument("--config", default=str(default_config_path(host)),
+                        help="host config (JSON5); default: deploy/loopback/%(default)s")
+    parser.add_argument("--listen", help="comma-separated Zenoh endpoints to listen on (overrides file)")
+    parser.add_argument("--connect", help="comma-separated Zenoh endpoints to connect to (overrides file)")
+    parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level, format=f"%(asctime)s {host} %(levelname)s %(message)s")
+    log = logging.getLogger(f"hcnav.{host}")
+    try:
+        config = load_host_config(args.config).with_endpoints(_endpoints(args.listen), _endpoints(args.connect))
+        if config.host != host:
+            raise ConfigError(f"{config.source}: hcnav.host is {config.host!r}, this daemon is {host!r}")
+        node = make_node(config)
+    except (ConfigError, ValueError) as exc:
+        print(f"{host}: configuration error: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("signal %d: shutting down", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log.info("starting (config %s, listen %s, connect %s)", config.source,
+             config.zenoh.get("listen", {}).get("endpoints"), config.zenoh.get("connect", {}).get("endpoints"))
+    try:
+        run_node(node, config, stop)
+    except Exception as exc:
+        log.exception("stopped by an error: %s", exc)
+        return 1
+    log.info("stopped")
+    return 0

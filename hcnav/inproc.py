@@ -1,0 +1,136 @@
+"""The in-process runtime: several nodes in one process, in lockstep on a simulated clock.
+
+Time jumps from one periodic deadline to the next, as fast as the CPU allows. Messages go through
+the real codec and are delivered in publish order before time advances, so a run is deterministic:
+the same nodes with the same seeds give the same message log. This is what tests and offline
+sweeps drive; the Zenoh runtime runs the same nodes one process per host.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+from hcnav.clock import ManualClock
+from hcnav.node import Context, Node, Publisher, _Subscription
+from hcnav.rate import Periodic
+
+
+@dataclass(frozen=True)
+class LogEntry:
+    t_s: float
+    topic: str
+    source: str
+    seq: int
+    size: int
+    digest: str  # sha1 of the wire bytes
+
+
+class InProcContext(Context):
+    def __init__(self, runtime: "InProcessRuntime", host: str) -> None:
+        self._runtime = runtime
+        super().__init__(host, runtime.robot, runtime.clock, runtime.health_rate_hz)
+
+    def _declare_publisher(self, pub: Publisher) -> None:
+        pass
+
+    def _declare_subscriber(self, sub: _Subscription) -> None:
+        self._runtime._subscribers.setdefault(sub.topic.name, []).append(self)
+
+    def _send(self, pub: Publisher, data: bytes) -> None:
+        self._runtime._publish(pub, data)
+
+    def periodic(self, name: str, rate_hz: float, callback: Callable[[float], None]) -> Periodic:
+        task = super().periodic(name, rate_hz, callback)
+        self._runtime._schedule(self, task)
+        return task
+
+
+class InProcessRuntime:
+    def __init__(self, nodes: Iterable[Node], robot: str = "cassie", start_s: float = 0.0,
+                 health_rate_hz: float | None = 1.0, keep_log: bool = True) -> None:
+        self.robot = robot
+        self.clock = ManualClock(start_s)
+        self.health_rate_hz = health_rate_hz
+        self.keep_log = keep_log
+        self.log: list[LogEntry] = []
+        self.taps: list[Callable[[str, bytes], None]] = []  # observers of every message
+        self._subscribers: dict[str, list[InProcContext]] = {}
+        self._timers: list[tuple[float, int, InProcContext, Periodic]] = []
+        self._order = 0
+        self._pending: deque[tuple[str, bytes]] = deque()
+        self.nodes = list(nodes)
+        self.contexts: dict[str, InProcContext] = {}
+        for node in self.nodes:
+            if node.host in self.contexts:
+                raise ValueError(f"two nodes share the host name {node.host!r}")
+            ctx = InProcContext(self, node.host)
+            self.contexts[node.host] = ctx
+            node.setup(ctx)
+        for ctx in self.contexts.values():
+            for host in self.contexts:
+                ctx._host_change(host, True)
+        self._drain()
+
+    def _schedule(self, ctx: InProcContext, task: Periodic) -> None:
+        self._order += 1
+        heapq.heappush(self._timers, (task.next_s, self._order, ctx, task))
+
+    def _publish(self, pub: Publisher, data: bytes) -> None:
+        name = pub.topic.name
+        if self.keep_log:
+            self.log.append(LogEntry(self.clock.now(), name, pub._ctx.host, pub.seq - 1, len(data),
+                                     hashlib.sha1(data).hexdigest()))
+        for tap in self.taps:
+            tap(name, data)
+        self._pending.append((name, data))
+
+    def _drain(self) -> None:
+        while self._pending:
+            name, data = self._pending.popleft()
+            for ctx in self._subscribers.get(name, ()):
+                ctx._deliver(name, data)
+
+    def inject(self, topic_name: str, data: bytes) -> None:
+        """Deliver raw bytes on a topic now, as if a peer had published them (tests, replay)."""
+        self._pending.append((topic_name, data))
+        self._drain()
+
+    def kill(self, host: str) -> None:
+        """Remove a host mid-run (fault tests): its tasks stop, its peers see it go."""
+        ctx = self.contexts.pop(host)
+        self._timers = [t for t in self._timers if t[2] is not ctx]
+        heapq.heapify(self._timers)
+        for subs in self._subscribers.values():
+            if ctx in subs:
+                subs.remove(ctx)
+        for other in self.contexts.values():
+            other._host_change(host, False)
+        self._drain()
+
+    def run(self, until_s: float, stop_when: Callable[[], bool] | None = None,
+            wall_timeout_s: float | None = None) -> float:
+        """Advance to ``until_s`` (or until ``stop_when()``); returns the simulated time reached."""
+        started = time.monotonic()
+        while self._timers and self._timers[0][0] <= until_s:
+            when, _, ctx, task = heapq.heappop(self._timers)
+            if ctx.host not in self.contexts:
+                continue
+            self.clock.set(max(when, self.clock.now()))
+            ctx._run_periodic(task)
+            self._drain()
+            self._schedule(ctx, task)
+            if stop_when is not None and stop_when():
+                return self.clock.now()
+            if wall_timeout_s is not None and time.monotonic() - started > wall_timeout_s:
+                raise TimeoutError(f"in-process run exceeded {wall_timeout_s} s of wall time")
+        self.clock.set(max(until_s, self.clock.now()))
+        return self.clock.now()
+
+    def close(self) -> None:
+        for node in self.nodes:
+            node.close()

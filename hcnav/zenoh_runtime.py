@@ -1,0 +1,198 @@
+"""The Zenoh runtime: one process per host, one Zenoh session per process.
+
+Zenoh callbacks never run node code: they copy the payload into the node's inbox (for latest-only
+topics only the newest pending sample is kept) and return. The node's own thread takes inputs from
+the inbox between periodic ticks, so node code is single-threaded and the network never blocks it.
+Every sample carries the publisher's wall-clock send time as an 8-byte attachment, from which
+receivers measure publish-to-receive latency whatever clock the stamps use.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import struct
+import threading
+import time
+from collections import deque
+from typing import Any
+
+import zenoh
+
+import messages as m
+from hcnav.clock import Clock, SimClock, WallClock
+from hcnav.config import HostConfig
+from hcnav.node import Context, Node, Publisher, _Subscription
+
+_RELIABILITY = {"reliable": zenoh.Reliability.RELIABLE, "best_effort": zenoh.Reliability.BEST_EFFORT}
+_PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
+             "interactive_low": zenoh.Priority.INTERACTIVE_LOW, "data_high": zenoh.Priority.DATA_HIGH,
+             "data": zenoh.Priority.DATA, "data_low": zenoh.Priority.DATA_LOW,
+             "background": zenoh.Priority.BACKGROUND}
+_CONGESTION = {"drop": zenoh.CongestionControl.DROP, "block": zenoh.CongestionControl.BLOCK}
+_SENT = struct.Struct("<d")
+
+
+def open_session(zenoh_config: dict) -> zenoh.Session:
+    """Open a session from a config dict; loopback-safe defaults fill what the dict leaves out."""
+    conf = zenoh.Config.from_json5(json.dumps(zenoh_config))
+    return zenoh.open(conf)
+
+
+def declare_publisher(session: zenoh.Session, topic: m.Topic, key: str) -> zenoh.Publisher:
+    return session.declare_publisher(
+        key, congestion_control=_CONGESTION[topic.congestion], priority=_PRIORITY[topic.priority],
+        express=topic.express, reliability=_RELIABILITY[topic.reliability])
+
+
+def sent_time(sample: zenoh.Sample) -> float | None:
+    """The publisher's wall-clock send time carried in the attachment, if any."""
+    att = sample.attachment
+    if att is None:
+        return None
+    raw = att.to_bytes()
+    return _SENT.unpack(raw)[0] if len(raw) == _SENT.size else None
+
+
+def put(publisher: zenoh.Publisher, data: bytes) -> None:
+    publisher.put(data, attachment=_SENT.pack(time.time()))
+
+
+class LatencyLog:
+    """Publish-to-receive latencies per topic (seconds), bounded."""
+
+    def __init__(self, size: int = 2000) -> None:
+        self.samples: dict[str, deque[float]] = {}
+        self._size = size
+
+    def add(self, topic: str, latency_s: float) -> None:
+        self.samples.setdefault(topic, deque(maxlen=self._size)).append(latency_s)
+
+
+class ZenohContext(Context):
+    def __init__(self, session: zenoh.Session, host: str, robot: str, clock: Clock,
+                 health_rate_hz: float | None = 1.0) -> None:
+        self._session = session
+        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._pending_latest: dict[str, bytes] = {}
+        self._lock = threading.Lock()
+        self._zpubs: dict[str, zenoh.Publisher] = {}
+        self._zsubs: list[Any] = []
+        self.latency = LatencyLog()
+        super().__init__(host, robot, clock, health_rate_hz)
+
+    # transport hooks
+    def _declare_publisher(self, pub: Publisher) -> None:
+        self._zpubs[pub.topic.name] = declare_publisher(self._session, pub.topic, pub.key)
+
+    def _declare_subscriber(self, sub: _Subscription) -> None:
+        name, latest_only = sub.topic.name, sub.topic.latest_only
+
+        def on_sample(sample: zenoh.Sample) -> None:  # zenoh thread: copy and return
+            data = sample.payload.to_bytes()
+            sent = sent_time(sample)
+            if sent is not None:
+                self.latency.add(name, time.time() - sent)
+            if latest_only:
+                with self._lock:
+                    fresh = name not in self._pending_latest
+                    self._pending_latest[name] = data
+                if fresh:
+                    self._inbox.put(("latest", name))
+            else:
+                self._inbox.put(("sample", (name, data)))
+
+        self._zsubs.append(self._session.declare_subscriber(sub.key, on_sample))
+
+    def _send(self, pub: Publisher, data: bytes) -> None:
+        put(self._zpubs[pub.topic.name], data)
+
+    def declare_liveliness(self) -> None:
+        self._zsubs.append(self._session.liveliness().declare_token(m.alive_key(self.robot, self.host)))
+
+        def on_token(sample: zenoh.Sample) -> None:
+            host = str(sample.key_expr).rsplit("/", 1)[-1]
+            self._inbox.put(("host", (host, sample.kind == zenoh.SampleKind.PUT)))
+
+        self._zsubs.append(self._session.liveliness().declare_subscriber(
+            m.alive_key(self.robot, "*"), on_token, history=True))
+
+    def follow_sim_clock(self, clock: SimClock) -> None:
+        """Advance ``clock`` from the ``clock`` topic (cheap, done in the zenoh thread)."""
+        key = m.topic("clock").key(self.robot)
+
+        def on_clock(sample: zenoh.Sample) -> None:
+            try:
+                env = m.decode(sample.payload.to_bytes(), m.Clock)
+            except m.DecodeError:
+                self.stats.count("dropped_malformed/clock")
+                return
+            clock.advance(env.body.sim_time_s, env.body.real_time_factor)
+
+        self._zsubs.append(self._session.declare_subscriber(key, on_clock))
+
+    # the node thread
+    def process_inbox(self, timeout_s: float) -> None:
+        try:
+            kind, item = self._inbox.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return
+        for _ in range(1000):  # bounded so periodic tasks are never starved
+            if kind == "latest":
+                with self._lock:
+                    data = self._pending_latest.pop(item, None)
+                if data is not None:
+                    self._deliver(item, data)
+            elif kind == "sample":
+                self._deliver(*item)
+            elif kind == "host":
+                self._host_change(*item)
+            try:
+                kind, item = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+
+    def undeclare_all(self) -> None:
+        for entity in self._zsubs + list(self._zpubs.values()):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+        self._zsubs.clear()
+        self._zpubs.clear()
+
+
+def make_clock(config: HostConfig) -> Clock:
+    return SimClock() if config.clock == "sim" else WallClock()
+
+
+def run_node(node: Node, config: HostConfig, stop: threading.Event,
+             ready: threading.Event | None = None) -> ZenohContext:
+    """Run ``node`` on a fresh session until ``stop`` is set; undeclare and close on the way out."""
+    session = open_session(config.zenoh)
+    clock = make_clock(config)
+    ctx = ZenohContext(session, config.host, config.robot, clock)
+    try:
+        if isinstance(clock, SimClock):
+            ctx.follow_sim_clock(clock)
+        node.setup(ctx)
+        ctx.declare_liveliness()
+        if ready is not None:
+            ready.set()
+        while not stop.is_set():
+            now = clock.now()
+            for task in sorted(ctx.periodics, key=lambda p: p.next_s):
+                if task.due(clock.now()):
+                    ctx._run_periodic(task)
+            next_s = min((p.next_s for p in ctx.periodics), default=now + 0.05)
+            wait = next_s - clock.now()
+            if clock.is_simulated:
+                wait = min(wait, 0.005)  # sim time moves under us; poll the clock
+            ctx.process_inbox(min(wait, 0.05))
+    finally:
+        try:
+            node.close()
+        finally:
+            ctx.undeclare_all()
+            session.close()
+    return ctx
