@@ -1,0 +1,120 @@
+"""Local map: the planners' view of the grid around the robot (paper §VI-B-2, SPEC §6).
+
+A box ``width_m`` (1.2 m) wide and ``length_m`` (2.75 m) long, oriented from the robot toward the
+local goal. Its rear edge passes ``rear_m`` behind the robot (0 by default: the robot sits at the
+middle of the rear edge). From the grid cells that overlap the box it extracts
+
+- the local obstacles: centres of the obstacle cells (class 3), sorted by distance to the segment
+  robot -> local goal (nearest first), each a square of half side ``r_obs_m = resolution / 2``
+  (the l4 norm in the planners' constraint models the square);
+- the minimum admissible height ``h_min_m`` over the height-constrained cells (class 2), capped
+  at ``h_cap_m`` (1.0 m, the full walking height) when the box holds none.
+
+A cell counts as inside when its square overlaps the box (separating-axis test), not only when
+its centre does: an obstacle whose corner reaches into the box is kept.
+
+| symbol   | meaning                                         | unit |
+|----------|-------------------------------------------------|------|
+| h_min    | minimum admissible height in the box (paper h)  | m    |
+| r_obs    | half side of an obstacle cell                    | m    |
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from planning_host.grid import CellClass, GridMapData
+
+__all__ = ["LocalMap", "LocalMapConfig", "extract_local_map"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalMapConfig:
+    width_m: float = 1.2
+    length_m: float = 2.75
+    rear_m: float = 0.0
+    h_cap_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("width_m", "length_m", "h_cap_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be positive, got {v!r}")
+        if not (math.isfinite(self.rear_m) and 0.0 <= self.rear_m < self.length_m):
+            raise ValueError(f"rear_m must be in [0, length_m), got {self.rear_m!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalMap:
+    """Obstacles (M x 2 world xy, nearest first), their half side, h_min, the box corners (4 x 2)."""
+
+    obstacles_xy_m: np.ndarray
+    r_obs_m: float
+    h_min_m: float
+    height_constrained: bool  # True when some height-constrained cell lies in the box
+    box_corners_xy_m: np.ndarray
+    stamp_s: float
+
+
+def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) -> np.ndarray:
+    d = goal_xy - robot_xy
+    n = float(np.hypot(d[0], d[1]))
+    if n < 1e-6:  # goal on the robot: orient along the heading
+        return np.array([math.cos(robot_yaw_rad), math.sin(robot_yaw_rad)])
+    return d / n
+
+
+def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m: np.ndarray,
+                      robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig()) -> LocalMap:
+    """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``."""
+    robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
+    goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
+    if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
+        raise ValueError(f"robot {robot.tolist()}, goal {goal.tolist()}, yaw {robot_yaw_rad!r} must be finite")
+    u = _box_frame(robot, goal, robot_yaw_rad)
+    nrm = np.array([-u[1], u[0]])
+    a_lo, a_hi = -config.rear_m, config.length_m - config.rear_m
+    half_w = 0.5 * config.width_m
+    corners = np.array([robot + a * u + b * nrm
+                        for a, b in ((a_lo, -half_w), (a_hi, -half_w), (a_hi, half_w), (a_lo, half_w))])
+
+    res = grid.resolution_m
+    half = 0.5 * res
+    lo_rc = grid.world_to_cell(corners.min(axis=0) - half)
+    hi_rc = grid.world_to_cell(corners.max(axis=0) + half)
+    h, w = grid.shape
+    r0, r1 = max(int(lo_rc[0]), 0), min(int(hi_rc[0]), h - 1)
+    c0, c1 = max(int(lo_rc[1]), 0), min(int(hi_rc[1]), w - 1)
+    empty = np.zeros((0, 2))
+    if r0 > r1 or c0 > c1:
+        return LocalMap(empty, half, config.h_cap_m, False, corners, grid.stamp_s)
+
+    rows, cols = np.meshgrid(np.arange(r0, r1 + 1), np.arange(c0, c1 + 1), indexing="ij")
+    rc = np.stack([rows.ravel(), cols.ravel()], axis=1)
+    centers = grid.cell_center(rc)
+    rel = centers - robot
+    a_c = rel @ u
+    b_c = rel @ nrm
+    extent = half * (abs(u[0]) + abs(u[1]))  # the cell square projected on either box axis
+    on_box_axes = ((a_c >= a_lo - extent) & (a_c <= a_hi + extent)
+                   & (b_c >= -half_w - extent) & (b_c <= half_w + extent))
+    box_lo, box_hi = corners.min(axis=0), corners.max(axis=0)
+    on_world_axes = np.all((centers + half >= box_lo) & (centers - half <= box_hi), axis=1)
+    inside = on_box_axes & on_world_axes
+
+    cls = grid.cell_class[rc[:, 0], rc[:, 1]]
+    obstacle = inside & (cls == CellClass.OBSTACLE)
+    obs_xy = centers[obstacle]
+    if obs_xy.shape[0]:
+        seg_len = float(np.hypot(*(goal - robot)))
+        along = np.clip((obs_xy - robot) @ u, 0.0, seg_len)
+        dist = np.linalg.norm(obs_xy - (robot + along[:, None] * u), axis=1)
+        obs_xy = obs_xy[np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist))]
+
+    constrained = inside & (cls == CellClass.HEIGHT_CONSTRAINED)
+    heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
+    h_min = min(config.h_cap_m, float(heights.min())) if heights.size else config.h_cap_m
+    return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)

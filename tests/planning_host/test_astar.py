@@ -1,0 +1,153 @@
+"""A* global planner on crafted maps (paper §VI-C-1)."""
+
+import time
+
+import numpy as np
+import pytest
+
+from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, height_cost, path_blocked,
+                                 plan_path)
+from planning_host.grid import CellClass, OutsideMap, grid_from_classes
+
+FREE, HC, OBS, UNX = CellClass.FREE, CellClass.HEIGHT_CONSTRAINED, CellClass.OBSTACLE, CellClass.UNEXPLORED
+
+
+def _classes_on_path(grid, path):
+    return grid.cell_class[path.cells_rc[:, 0], path.cells_rc[:, 1]]
+
+
+def _assert_connected(path):
+    steps = np.abs(np.diff(path.cells_rc, axis=0))
+    assert np.all(steps.max(axis=1) == 1), "consecutive path cells must be 8-neighbours"
+
+
+def test_detours_around_an_obstacle_row():
+    cls = np.full((20, 20), FREE, dtype=np.uint8)
+    cls[10, 3:17] = OBS  # a row of obstacles between start and goal, open at both ends
+    grid = grid_from_classes(cls)
+    start, goal = np.array([5.0, 2.5]), np.array([5.0, 8.0])
+    path = plan_path(grid, start, goal)
+    _assert_connected(path)
+    assert not np.any(_classes_on_path(grid, path) == OBS)
+    np.testing.assert_allclose(path.waypoints_xy_m[0], start)
+    np.testing.assert_allclose(path.waypoints_xy_m[-1], goal)
+    # the only ways around pass x < 1.5 or x > 8.5
+    xs_at_row = path.waypoints_xy_m[path.cells_rc[:, 0] == 10, 0]
+    assert xs_at_row.size and np.all((xs_at_row < 1.5) | (xs_at_row > 8.5))
+    assert path.length_m > np.linalg.norm(goal - start) + 3.0
+
+
+def test_goes_under_a_height_constrained_region_when_it_is_the_only_way():
+    cls = np.full((20, 20), FREE, dtype=np.uint8)
+    heights = np.full((20, 20), np.inf, dtype=np.float32)
+    cls[10, :] = OBS
+    cls[9:12, 9:11] = HC  # an arch through the wall
+    heights[9:12, 9:11] = 0.75
+    heights[cls == OBS] = 0.2
+    grid = grid_from_classes(cls, admissible_height_m=heights)
+    path = plan_path(grid, np.array([2.0, 2.0]), np.array([8.0, 8.0]))
+    on = _classes_on_path(grid, path)
+    assert np.any(on == HC) and not np.any(on == OBS)
+
+
+def test_walks_around_a_height_constrained_region_when_a_short_detour_exists():
+    cls = np.full((20, 20), FREE, dtype=np.uint8)
+    heights = np.full((20, 20), np.inf, dtype=np.float32)
+    cls[10, :] = OBS
+    heights[10, :] = 0.2
+    cls[10, 9:11] = HC  # arch straight ahead (0.72 m admissible)
+    heights[10, 9:11] = 0.72
+    cls[10, 13] = FREE  # a free gap 1.5 m to the side
+    heights[10, 13] = np.inf
+    grid = grid_from_classes(cls, admissible_height_m=heights)
+    path = plan_path(grid, np.array([5.0, 2.0]), np.array([5.0, 8.0]))
+    on = _classes_on_path(grid, path)
+    assert not np.any(on == HC)
+    assert np.any((path.cells_rc[:, 0] == 10) & (path.cells_rc[:, 1] == 13))
+    # with the height weight switched off the direct arch wins
+    direct = plan_path(grid, np.array([5.0, 2.0]), np.array([5.0, 8.0]), AStarConfig(w_explored=(1.0, 0.0)))
+    assert np.any(_classes_on_path(grid, direct) == HC)
+
+
+def test_prefers_explored_over_unexplored_cells():
+    cls = np.full((20, 20), FREE, dtype=np.uint8)
+    cls[4:16, 9:11] = UNX  # an unexplored strip on the straight line
+    grid = grid_from_classes(cls)
+    start, goal = np.array([5.0, 0.5]), np.array([5.0, 9.5])
+    path = plan_path(grid, start, goal)
+    assert not np.any(_classes_on_path(grid, path) == UNX)
+    # the same block explored and free: the straight line is taken
+    straight = plan_path(grid_from_classes(np.full((20, 20), FREE, dtype=np.uint8)), start, goal)
+    assert straight.length_m < path.length_m
+
+
+def test_crosses_unexplored_space_when_nothing_else_is_known():
+    grid = grid_from_classes(np.full((20, 20), UNX, dtype=np.uint8))
+    path = plan_path(grid, np.array([1.0, 1.0]), np.array([9.0, 9.0]))
+    assert path.length_m == pytest.approx(np.hypot(8.0, 8.0), abs=0.6)
+
+
+def test_replans_when_a_new_obstacle_appears():
+    cls = np.full((20, 20), FREE, dtype=np.uint8)
+    grid = grid_from_classes(cls)
+    start, goal = np.array([5.0, 1.0]), np.array([5.0, 9.0])
+    first = plan_path(grid, start, goal)
+    assert not path_blocked(first, grid)
+    cls2 = cls.copy()
+    cls2[10, 6:14] = OBS  # a new wall segment across the old path
+    grid2 = grid_from_classes(cls2, stamp_s=1.0)
+    assert path_blocked(first, grid2)
+    second = plan_path(grid2, start, goal)
+    assert not np.any(_classes_on_path(grid2, second) == OBS)
+    assert second.length_m > first.length_m
+    assert np.all(cls == FREE), "planning must not mutate the input map"
+
+
+def test_no_corner_cutting_between_diagonal_obstacles():
+    cls = np.full((6, 6), FREE, dtype=np.uint8)
+    cls[:, 3] = OBS
+    cls[2, 3] = FREE  # one gap, reachable only straight through
+    cls[2, 2] = OBS   # ... now blocked from the left except diagonally past two obstacle corners
+    grid = grid_from_classes(cls)
+    with pytest.raises(NoPath):
+        # from (row 3, col 1) the gap (2, 3) needs the diagonal (3,2)->(2,3) between (2,2) and (3,3)
+        plan_path(grid, grid.cell_center(np.array([0, 0])), grid.cell_center(np.array([0, 5])))
+
+
+def test_typed_errors_for_occupied_start_goal_and_no_path():
+    cls = np.full((10, 10), FREE, dtype=np.uint8)
+    cls[0, 0] = OBS
+    cls[9, 9] = OBS
+    grid = grid_from_classes(cls)
+    with pytest.raises(StartOccupied):
+        plan_path(grid, np.array([0.2, 0.2]), np.array([2.0, 2.0]))
+    with pytest.raises(GoalOccupied):
+        plan_path(grid, np.array([2.0, 2.0]), np.array([4.8, 4.8]))
+    walled = cls.copy()
+    walled[5, :] = OBS
+    with pytest.raises(NoPath):
+        plan_path(grid_from_classes(walled), np.array([2.0, 1.0]), np.array([2.0, 4.0]))
+    with pytest.raises(OutsideMap):
+        plan_path(grid, np.array([-1.0, 2.0]), np.array([2.0, 2.0]))
+
+
+def test_height_cost_grows_as_the_ceiling_drops():
+    cls = np.array([[HC, HC, HC, FREE]], dtype=np.uint8)
+    heights = np.array([[0.7, 0.85, 0.99, np.inf]], dtype=np.float32)
+    eta_h = height_cost(grid_from_classes(cls, admissible_height_m=heights))[0]
+    assert eta_h[0] == pytest.approx(1.0)
+    assert eta_h[0] > eta_h[1] > eta_h[2] > 0.0
+    assert eta_h[3] == 0.0
+
+
+def test_a_100_m_map_plans_well_under_a_second():
+    rng = np.random.default_rng(7)
+    cls = np.where(rng.random((200, 200)) < 0.2, OBS, FREE).astype(np.uint8)
+    cls[:3, :3] = FREE
+    cls[-3:, -3:] = FREE
+    grid = grid_from_classes(cls)
+    t0 = time.perf_counter()
+    path = plan_path(grid, np.array([0.5, 0.5]), np.array([99.5, 99.5]))
+    elapsed = time.perf_counter() - t0
+    assert not np.any(_classes_on_path(grid, path) == OBS)
+    assert elapsed < 1.0, f"A* took {elapsed:.3f} s on a 100 m map"
