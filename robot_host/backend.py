@@ -1,0 +1,104 @@
+"""The seam between the robot's controller and whatever produces sensor data and takes torques.
+
+The controller sees only a ``SensorReading`` (what Cassie's onboard computer gets from its IMU,
+joint encoders and motor drivers) and answers with motor torques.  ``MujocoBackend`` produces the
+readings from the simulator; the UDP bridge to a real robot (issue 4) implements the same
+``Backend`` protocol.
+
+SensorReading fields (pelvis frame = IMU frame: x forward, y left, z up):
+
+| field | shape | unit | meaning |
+|---|---|---|---|
+| stamp_s | - | s | time of the reading |
+| imu_quat_wxyz | (4,) | - | pelvis orientation in the world (unit quaternion w, x, y, z) |
+| gyro_radps | (3,) | rad/s | pelvis angular velocity, pelvis frame |
+| accel_mps2 | (3,) | m/s^2 | specific force, pelvis frame (reads +9.81 z at rest) |
+| joint_pos_rad | (8,) | rad | left then right leg, (roll, yaw, pitch, knee) |
+| joint_vel_radps | (8,) | rad/s | same order |
+| motor_torque_nm | (8,) | N m | torque the motors applied in the last step |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from robot_host import biped_constants as bc
+
+
+@dataclass(frozen=True, slots=True)
+class SensorReading:
+    """One sample of the robot's proprioceptive sensors (see module docstring for units)."""
+
+    stamp_s: float
+    imu_quat_wxyz: np.ndarray
+    gyro_radps: np.ndarray
+    accel_mps2: np.ndarray
+    joint_pos_rad: np.ndarray
+    joint_vel_radps: np.ndarray
+    motor_torque_nm: np.ndarray
+
+
+class Backend(Protocol):
+    """What the controller loop needs from a robot, simulated or real."""
+
+    def read_sensors(self) -> SensorReading: ...
+
+    def write_torques(self, tau_nm: np.ndarray) -> None: ...
+
+    def step(self) -> None: ...
+
+
+def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
+    sensor = model.sensor(name)
+    start = int(sensor.adr[0])
+    return slice(start, start + int(sensor.dim[0]))
+
+
+class MujocoBackend:
+    """Backend on a MuJoCo model/data pair containing the biped (and any world)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.model = model
+        self.data = data
+        self._quat = _sensor_slice(model, bc.SENSOR_IMU_QUAT)
+        self._gyro = _sensor_slice(model, bc.SENSOR_IMU_GYRO)
+        self._accel = _sensor_slice(model, bc.SENSOR_IMU_ACCEL)
+        pos_adr = [_sensor_slice(model, n).start for n in bc.SENSOR_JOINT_POS]
+        vel_adr = [_sensor_slice(model, n).start for n in bc.SENSOR_JOINT_VEL]
+        self._pos_idx = np.array(pos_adr)
+        self._vel_idx = np.array(vel_adr)
+        self._act_ids = np.array([model.actuator(n).id for n in bc.ACTUATOR_NAMES])
+        ranges = model.actuator_ctrlrange[self._act_ids]
+        self.torque_low_nm = ranges[:, 0].copy()
+        self.torque_high_nm = ranges[:, 1].copy()
+        self._ctrl = np.zeros(bc.N_JOINTS)
+        # mj_step evaluates the sensors before integrating, so after a step the sensor data
+        # describe the state at the step's start time; the stamp says so.
+        self._sensor_stamp_s = float(data.time)
+
+    def read_sensors(self) -> SensorReading:
+        sd = self.data.sensordata
+        return SensorReading(
+            stamp_s=self._sensor_stamp_s,
+            imu_quat_wxyz=sd[self._quat].copy(),
+            gyro_radps=sd[self._gyro].copy(),
+            accel_mps2=sd[self._accel].copy(),
+            joint_pos_rad=sd[self._pos_idx],
+            joint_vel_radps=sd[self._vel_idx],
+            motor_torque_nm=self.data.actuator_force[self._act_ids],
+        )
+
+    def write_torques(self, tau_nm: np.ndarray) -> None:
+        tau = np.asarray(tau_nm, dtype=float)
+        if tau.shape != (bc.N_JOINTS,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau!r}")
+        np.clip(tau, self.torque_low_nm, self.torque_high_nm, out=self._ctrl)
+        self.data.ctrl[self._act_ids] = self._ctrl
+
+    def step(self) -> None:
+        self._sensor_stamp_s = float(self.data.time)
+        mujoco.mj_step(self.model, self.data)

@@ -1,0 +1,290 @@
+"""The 2 kHz walking controller: H-LIP stepping on virtual legs (SPEC §3, paper §III-C).
+
+It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, rad/s) with fixed
+0.4 s steps and instant support transfer, from ``EstimatedState`` only:
+
+1. Internal targets follow the command through rate limits (acceleration, height rate, yaw
+   acceleration), so command changes give smooth gait changes.
+2. Stance leg: a ground force through the CoM, F = F_z [x / z, y / z, 1] with
+   F_z = m g + K_z (q_z* - q_z) + D_z (dq_z* - dq_z), is produced by tau = -J' F (J: foot
+   Jacobian of the virtual leg); this sets the virtual leg length.  The stance hip roll and
+   pitch add PD torques that hold the torso upright, the stance hip yaw servos the heading.
+3. Swing leg: the H-LIP step u (``hlip.py``, sagittal period-1, lateral period-2) is the landing
+   point relative to the stance foot; the foot follows a smooth curve from its lift-off point
+   (quintic blend, bell-shaped lift of ``swing_height_m``) and the joints track the analytic IK
+   of that curve with PD.  The swing hip yaw pre-turns by yaw_rate T / 2.
+4. At every touchdown a ``TouchdownRecord`` stores the new stance leg's virtual leg length,
+   angle and abduction and the gait parameter p = [vx, vy, q_z] of the step just ended
+   (foot-placement heuristics, paper §IV-C eq. 5-6).
+
+Height limits on speed come from the robot, not from a table here: crouched, the knee carries
+the load near its torque limit (tau ~ F a sin(kappa / 2)) and lambda is larger, so long steps
+saturate the knee and the robot falls.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_host import biped_constants as bc
+from robot_host.backend import SensorReading
+from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.controller_config import ControllerConfig, WalkCommand
+from robot_host.estimator import EstimatedState, StateEstimator, rot_apply_t
+from robot_host.hlip import hlip_step, lip_lambda, lip_predict, nominal_steps
+from robot_host.leg_kinematics import inverse_kinematics
+
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class TouchdownRecord:
+    """New stance leg at touchdown and the gait parameter of the step that just ended.
+
+    Leg coordinates are in the heading frame, hip centre to foot centre:
+    leg_angle_rad = atan2(dx, -dz) (positive: foot ahead of the hip),
+    abduction_rad = atan2(dy, -dz) (positive: foot left of the hip).
+    """
+
+    stamp_s: float
+    stance_leg: int
+    leg_length_m: float
+    leg_angle_rad: float
+    abduction_rad: float
+    foot_rel_pelvis_m: tuple[float, float, float]
+    vx_mps: float
+    vy_mps: float
+    q_z_m: float
+    command: tuple[float, float, float, float]
+
+
+def _rate_limit(value: float, target: float, max_delta: float) -> float:
+    return value + min(max(target - value, -max_delta), max_delta)
+
+
+def _smooth(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+class WalkingController:
+    """Call ``tick(reading)`` every physics step; it returns the 8 motor torques (N m)."""
+
+    def __init__(self, geometry: BipedGeometry = DEFAULT_GEOMETRY,
+                 config: ControllerConfig = ControllerConfig()) -> None:
+        self.geometry = geometry
+        self.config = config
+        self.estimator = StateEstimator(geometry)
+        self.touchdowns: list[TouchdownRecord] = []
+        self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
+        self.last_state: EstimatedState | None = None
+        self._a = geometry.segment_length_m
+        self._rho = geometry.foot_radius_m
+        self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
+        leg_mass = (2 * geometry.hip_link_mass_kg + geometry.thigh_mass_kg
+                    + geometry.shin_mass_kg)
+        self._supported_mass_kg = geometry.total_mass_kg - leg_mass
+        self._limits = geometry.torque_limits_nm * 2
+        self._tau = np.zeros(bc.N_JOINTS)
+        self.reset()
+
+    # -- public API ------------------------------------------------------------------------------
+    def reset(self) -> None:
+        cfg = self.config
+        self.estimator.reset()
+        self.touchdowns.clear()
+        self.stance_leg = bc.LEFT
+        self.steps_taken = 0
+        self._step_start_s: float | None = None
+        self._last_stamp_s: float | None = None
+        self._vx = self._vy = self._yaw_rate = 0.0
+        self._z_target = cfg.initial_height_m
+        self._z_rate = 0.0
+        self._yaw_target: float | None = None
+        self._swing_start: tuple[float, float] | None = None
+        self._step_u = (0.0, 0.0)
+        self._q_swing_prev: tuple[float, ...] | None = None
+        self._vel_sum = [0.0, 0.0]
+        self._vel_count = 0
+
+    def set_command(self, command: WalkCommand) -> None:
+        if not isinstance(command, WalkCommand):
+            raise ValueError(f"command must be a WalkCommand, got {command!r}")
+        self.command = command
+
+    @property
+    def targets(self) -> tuple[float, float, float, float]:
+        """Rate-limited internal targets (vx, vy, q_z, yaw_rate)."""
+        return self._vx, self._vy, self._z_target, self._yaw_rate
+
+    @property
+    def phase(self) -> float:
+        """Fraction of the current step elapsed, in [0, 1)."""
+        if self._step_start_s is None or self._last_stamp_s is None:
+            return 0.0
+        return (self._last_stamp_s - self._step_start_s) / self.config.step_time_s
+
+    def tick(self, reading: SensorReading) -> np.ndarray:
+        cfg = self.config
+        t = reading.stamp_s
+        period = cfg.step_time_s
+        if self._step_start_s is None:
+            self._step_start_s = t - cfg.initial_phase * period
+            self._last_stamp_s = t
+        dt = max(t - self._last_stamp_s, 0.0)
+        self._last_stamp_s = t
+        switched = t - self._step_start_s >= period
+        if switched:
+            self.stance_leg = 1 - self.stance_leg
+            self._step_start_s += period
+            self.steps_taken += 1
+        est = self.estimator.update(reading, self.stance_leg)
+        self.last_state = est
+        stance, swing = self.stance_leg, 1 - self.stance_leg
+        if switched:
+            self._record_touchdown(est)
+        if self._swing_start is None or switched:
+            fs, fw = est.foot_rel_pelvis_m[stance], est.foot_rel_pelvis_m[swing]
+            self._swing_start = (fw[0] - fs[0], fw[1] - fs[1])
+            self._q_swing_prev = None
+        if self._yaw_target is None:
+            self._yaw_target = est.yaw_rad
+        self._vel_sum[0] += est.vel_mps[0]
+        self._vel_sum[1] += est.vel_mps[1]
+        self._vel_count += 1
+
+        self._update_targets(dt, est)
+        tau = self._tau
+        tau[:] = 0.0
+        t_in_step = t - self._step_start_s
+        self._stance_torques(est, stance, tau)
+        self._swing_torques(est, swing, t_in_step, tau)
+        lim = self._limits
+        for i in range(bc.N_JOINTS):
+            tau[i] = min(max(tau[i], -lim[i]), lim[i])
+        return tau.copy()
+
+    # -- internals -------------------------------------------------------------------------------
+    def _update_targets(self, dt: float, est: EstimatedState) -> None:
+        cfg, cmd = self.config, self.command
+        self._vx = _rate_limit(self._vx, cmd.vx_mps, cfg.accel_limit_mps2 * dt)
+        self._vy = _rate_limit(self._vy, cmd.vy_mps, cfg.accel_limit_mps2 * dt)
+        self._yaw_rate = _rate_limit(self._yaw_rate, cmd.yaw_rate_radps,
+                                     cfg.yaw_accel_limit_radps2 * dt)
+        z_prev = self._z_target
+        self._z_target = _rate_limit(z_prev, cmd.q_z_m, cfg.height_rate_limit_mps * dt)
+        self._z_rate = (self._z_target - z_prev) / dt if dt > 0 else 0.0
+        self._yaw_target += self._yaw_rate * dt
+        err = math.remainder(self._yaw_target - est.yaw_rad, 2 * math.pi)
+        err = min(max(err, -cfg.yaw_error_limit_rad), cfg.yaw_error_limit_rad)
+        self._yaw_target = est.yaw_rad + err
+
+    def _to_leg_frame(self, est: EstimatedState, v_heading: tuple[float, float, float]):
+        cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+        vw = (cy * v_heading[0] - sy * v_heading[1], sy * v_heading[0] + cy * v_heading[1],
+              v_heading[2])
+        return rot_apply_t(est.rot, vw)
+
+    def _stance_torques(self, est: EstimatedState, leg: int, tau: np.ndarray) -> None:
+        cfg = self.config
+        x, y, z = est.pelvis_rel_stance_m
+        fz = (self._supported_mass_kg * GRAVITY_MPS2
+              + cfg.height_kp * (self._z_target - est.q_z_m)
+              + cfg.height_kd * (self._z_rate - est.vel_mps[2]))
+        fz = max(fz, 0.0)
+        zc = max(z - cfg.com_below_pelvis_m, 0.2)
+        force = self._to_leg_frame(est, (fz * x / zc, fz * y / zc, fz))
+        cols = est.leg_jac[leg]
+        o = leg * bc.N_LEG_JOINTS
+        for j in range(4):
+            c = cols[j]
+            tau[o + j] = -(c[0] * force[0] + c[1] * force[1] + c[2] * force[2])
+        wx, wy, _ = est.gyro_radps
+        tau[o + bc.HIP_ROLL] += cfg.torso_kp * est.roll_rad + cfg.torso_kd * wx
+        tau[o + bc.HIP_PITCH] += (cfg.torso_kp * (est.pitch_rad - cfg.torso_pitch_rad)
+                                  + cfg.torso_kd * wy)
+        yaw_err = math.remainder(est.yaw_rad - self._yaw_target, 2 * math.pi)
+        tau[o + bc.HIP_YAW] += (cfg.yaw_kp * yaw_err
+                                + cfg.yaw_kd * (est.yaw_rate_radps - self._yaw_rate))
+
+    def _plan_step(self, est: EstimatedState, swing: int, t_left_s: float) -> tuple[float, float]:
+        cfg = self.config
+        lam = lip_lambda(max(self._z_target - cfg.com_below_pelvis_m, 0.3))
+        x, y, _ = est.pelvis_rel_stance_m
+        vx, vy, _ = est.vel_mps
+        xp, vxp = lip_predict(x, vx, lam, t_left_s)
+        yp, vyp = lip_predict(y, vy, lam, t_left_s)
+        period = cfg.step_time_s
+        ua, ub = nominal_steps(self._vx, period, 0.0, 1.0)
+        ux = hlip_step(xp, vxp, ua, ub, lam, period)
+        sign = 1.0 if swing == bc.LEFT else -1.0
+        ua, ub = nominal_steps(self._vy, period, cfg.step_width_m, sign)
+        uy = hlip_step(yp, vyp, ua, ub, lam, period)
+        ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
+        # the swing foot must not cross under the stance foot
+        if sign > 0:
+            uy = min(max(uy, cfg.min_step_width_m), cfg.max_step_m)
+        else:
+            uy = max(min(uy, -cfg.min_step_width_m), -cfg.max_step_m)
+        return ux, uy
+
+    def _swing_torques(self, est: EstimatedState, leg: int, t_in_step: float,
+                       tau: np.ndarray) -> None:
+        cfg = self.config
+        period = cfg.step_time_s
+        s = t_in_step / period
+        if s < cfg.plan_freeze_phase:
+            self._step_u = self._plan_step(est, leg, period - t_in_step)
+        blend = _smooth(s / cfg.swing_land_phase)
+        x0, y0 = self._swing_start
+        fx = x0 + (self._step_u[0] - x0) * blend
+        fy = y0 + (self._step_u[1] - y0) * blend
+        s_c = min(s, 1.0)
+        lift = cfg.swing_height_m * 16.0 * s_c * s_c * (1 - s_c) * (1 - s_c)
+        lift -= cfg.landing_depth_m * s_c * s_c * s_c
+        x, y, _ = est.pelvis_rel_stance_m
+        target = (fx - x, fy - y, -est.q_z_m + self._rho + lift)
+        p = self._to_leg_frame(est, target)
+        hip = self._hips[leg]
+        yaw_joint = 0.5 * self._yaw_rate * period * _smooth(s)
+        q_des = inverse_kinematics((p[0] - hip[0], p[1] - hip[1], p[2] - hip[2]), yaw_joint,
+                                   self._a)
+        prev = self._q_swing_prev
+        self._q_swing_prev = q_des
+        q, dq = est.leg_q[leg], est.leg_dq[leg]
+        o = leg * bc.N_LEG_JOINTS
+        dt = self.config.control_period_s
+        for j in range(4):
+            dq_des = 0.0 if prev is None else (q_des[j] - prev[j]) / dt
+            tau[o + j] = (cfg.swing_kp[j] * (q_des[j] - q[j])
+                          + cfg.swing_kd[j] * (dq_des - dq[j]))
+
+    def _record_touchdown(self, est: EstimatedState) -> None:
+        leg = self.stance_leg
+        foot = est.foot_rel_pelvis_m[leg]
+        hip_world = self._to_world(est, self._hips[leg])
+        dx, dy, dz = foot[0] - hip_world[0], foot[1] - hip_world[1], foot[2] - hip_world[2]
+        n = max(self._vel_count, 1)
+        cmd = self.command
+        self.touchdowns.append(TouchdownRecord(
+            stamp_s=est.stamp_s, stance_leg=leg,
+            leg_length_m=math.sqrt(dx * dx + dy * dy + dz * dz),
+            leg_angle_rad=math.atan2(dx, -dz), abduction_rad=math.atan2(dy, -dz),
+            foot_rel_pelvis_m=foot,
+            vx_mps=self._vel_sum[0] / n, vy_mps=self._vel_sum[1] / n, q_z_m=est.q_z_m,
+            command=(cmd.vx_mps, cmd.vy_mps, cmd.q_z_m, cmd.yaw_rate_radps)))
+        self._vel_sum = [0.0, 0.0]
+        self._vel_count = 0
+
+    @staticmethod
+    def _to_world(est: EstimatedState, v_pelvis: tuple[float, float, float]):
+        """Pelvis-frame vector to heading-frame axes."""
+        r = est.rot
+        w = (r[0] * v_pelvis[0] + r[1] * v_pelvis[1] + r[2] * v_pelvis[2],
+             r[3] * v_pelvis[0] + r[4] * v_pelvis[1] + r[5] * v_pelvis[2],
+             r[6] * v_pelvis[0] + r[7] * v_pelvis[1] + r[8] * v_pelvis[2])
+        cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+        return (cy * w[0] + sy * w[1], -sy * w[0] + cy * w[1], w[2])

@@ -1,0 +1,171 @@
+"""State estimation for the walking controller from a ``SensorReading`` only (SPEC §3).
+
+- Orientation R (world <- pelvis) and angular rate come from the IMU (its orientation output and
+  gyro), roll/pitch/yaw are Z-Y-X angles of R; the heading frame is the world rotated by yaw.
+- Leg kinematics with the stance foot fixed on the ground: with p_s the stance foot centre
+  relative to the pelvis origin (pelvis frame, ``leg_kinematics``), the pelvis relative to the
+  stance foot is r = -R p_s and its velocity is v_kin = -R (omega x p_s + J_s dq_s).
+- Walking height q_z = -(R p_s)_z + rho (foot radius): pelvis height above the ground under the
+  stance foot.
+- Velocity: complementary filter, v <- v + (R a - g) dt, then v <- v + (dt / tau_v)(v_kin - v):
+  the accelerometer carries the fast part, kinematics the slow part (impacts are smoothed).
+- Stance: the controller's phase clock decides the stance leg (fixed 0.4 s steps); the estimator
+  reports each leg's axial load F = -tau_knee / (a sin(kappa/2)) (N, positive when pushing),
+  from which touchdown and lift-off can be seen.
+
+| symbol | meaning | unit |
+|---|---|---|
+| R | pelvis orientation, world <- pelvis | - |
+| omega | gyro, pelvis frame | rad/s |
+| p_s | stance foot centre relative to pelvis origin, pelvis frame | m |
+| v | pelvis velocity relative to the ground, world axes | m/s |
+| q_z | walking height | m |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from robot_host import biped_constants as bc
+from robot_host.backend import SensorReading
+from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.leg_kinematics import Vec3, foot_jacobian
+
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Filter constants of the estimator."""
+
+    velocity_time_constant_s: float = 0.03
+
+    def __post_init__(self) -> None:
+        if not (self.velocity_time_constant_s > 0 and math.isfinite(self.velocity_time_constant_s)):
+            raise ValueError(f"velocity_time_constant_s must be > 0, got "
+                             f"{self.velocity_time_constant_s!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatedState:
+    """What the controller knows about the robot at one tick (heading frame unless noted)."""
+
+    stamp_s: float
+    rot: tuple[float, ...]          # world <- pelvis, row-major 3x3
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    gyro_radps: Vec3                # pelvis frame
+    yaw_rate_radps: float           # world z
+    stance_leg: int                 # biped_constants.LEFT or RIGHT
+    pelvis_rel_stance_m: Vec3       # heading frame
+    vel_mps: Vec3                   # heading frame
+    q_z_m: float
+    foot_rel_pelvis_m: tuple[Vec3, Vec3]   # per leg, heading frame
+    leg_q: tuple[tuple[float, ...], tuple[float, ...]]
+    leg_dq: tuple[tuple[float, ...], tuple[float, ...]]
+    leg_jac: tuple[tuple[Vec3, ...], tuple[Vec3, ...]]  # per leg, columns, pelvis frame
+    leg_load_n: tuple[float, float]
+
+
+def quat_to_rot(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
+    """Row-major rotation matrix of a unit quaternion (w, x, y, z)."""
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
+def rot_apply(rot: tuple[float, ...], v: Vec3) -> Vec3:
+    return (rot[0] * v[0] + rot[1] * v[1] + rot[2] * v[2],
+            rot[3] * v[0] + rot[4] * v[1] + rot[5] * v[2],
+            rot[6] * v[0] + rot[7] * v[1] + rot[8] * v[2])
+
+
+def rot_apply_t(rot: tuple[float, ...], v: Vec3) -> Vec3:
+    """R^T v."""
+    return (rot[0] * v[0] + rot[3] * v[1] + rot[6] * v[2],
+            rot[1] * v[0] + rot[4] * v[1] + rot[7] * v[2],
+            rot[2] * v[0] + rot[5] * v[1] + rot[8] * v[2])
+
+
+class StateEstimator:
+    """Stateful estimator; call ``update`` once per controller tick."""
+
+    def __init__(self, geometry: BipedGeometry = DEFAULT_GEOMETRY,
+                 config: EstimatorConfig = EstimatorConfig()) -> None:
+        self.geometry = geometry
+        self.config = config
+        self._a = geometry.segment_length_m
+        self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
+        self._vel_world: list[float] | None = None
+        self._last_stamp_s: float | None = None
+
+    def reset(self) -> None:
+        self._vel_world = None
+        self._last_stamp_s = None
+
+    def update(self, reading: SensorReading, stance_leg: int) -> EstimatedState:
+        if stance_leg not in (bc.LEFT, bc.RIGHT):
+            raise ValueError(f"stance_leg must be 0 (left) or 1 (right), got {stance_leg!r}")
+        qw, qx, qy, qz = (float(v) for v in reading.imu_quat_wxyz)
+        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        rot = quat_to_rot(qw / norm, qx / norm, qy / norm, qz / norm)
+        roll = math.atan2(rot[7], rot[8])
+        pitch = -math.asin(max(-1.0, min(1.0, rot[6])))
+        yaw = math.atan2(rot[3], rot[0])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        wx, wy, wz = (float(v) for v in reading.gyro_radps)
+        jpos = reading.joint_pos_rad.tolist()
+        jvel = reading.joint_vel_radps.tolist()
+        jtau = reading.motor_torque_nm.tolist()
+
+        feet_heading = []
+        legs_q, legs_dq, jacs, loads = [], [], [], []
+        stance_rel_world = stance_vel_world = None
+        for leg in (bc.LEFT, bc.RIGHT):
+            sl = bc.LEG_SLICES[leg]
+            q = tuple(jpos[sl])
+            dq = tuple(jvel[sl])
+            p_leg, cols = foot_jacobian(q, self._a)
+            hip = self._hips[leg]
+            p = (p_leg[0] + hip[0], p_leg[1] + hip[1], p_leg[2] + hip[2])
+            pw = rot_apply(rot, p)
+            feet_heading.append((cy * pw[0] + sy * pw[1], -sy * pw[0] + cy * pw[1], pw[2]))
+            legs_q.append(q)
+            legs_dq.append(dq)
+            jacs.append(cols)
+            half_knee_sin = math.sin(0.5 * q[3])
+            loads.append(-jtau[sl][3] / (self._a * max(half_knee_sin, 0.05)))
+            if leg == stance_leg:
+                jd = [sum(cols[j][i] * dq[j] for j in range(4)) for i in range(3)]
+                rel_vel = (wy * p[2] - wz * p[1] + jd[0], wz * p[0] - wx * p[2] + jd[1],
+                           wx * p[1] - wy * p[0] + jd[2])
+                vw = rot_apply(rot, rel_vel)
+                stance_rel_world = pw
+                stance_vel_world = (-vw[0], -vw[1], -vw[2])
+
+        dt = 0.0 if self._last_stamp_s is None else reading.stamp_s - self._last_stamp_s
+        self._last_stamp_s = reading.stamp_s
+        if self._vel_world is None or dt <= 0.0:
+            self._vel_world = list(stance_vel_world)
+        else:
+            acc = rot_apply(rot, tuple(float(v) for v in reading.accel_mps2))
+            k = min(1.0, dt / self.config.velocity_time_constant_s)
+            v = self._vel_world
+            pred = (v[0] + acc[0] * dt, v[1] + acc[1] * dt, v[2] + (acc[2] - GRAVITY_MPS2) * dt)
+            self._vel_world = [pred[i] + k * (stance_vel_world[i] - pred[i]) for i in range(3)]
+        v = self._vel_world
+        r = stance_rel_world
+        return EstimatedState(
+            stamp_s=reading.stamp_s, rot=rot, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
+            gyro_radps=(wx, wy, wz),
+            yaw_rate_radps=rot[6] * wx + rot[7] * wy + rot[8] * wz,
+            stance_leg=stance_leg,
+            pelvis_rel_stance_m=(-(cy * r[0] + sy * r[1]), -(-sy * r[0] + cy * r[1]), -r[2]),
+            vel_mps=(cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]),
+            q_z_m=-r[2] + self.geometry.foot_radius_m,
+            foot_rel_pelvis_m=(feet_heading[0], feet_heading[1]),
+            leg_q=(legs_q[0], legs_q[1]), leg_dq=(legs_dq[0], legs_dq[1]),
+            leg_jac=(jacs[0], jacs[1]), leg_load_n=(loads[0], loads[1]),
+        )
