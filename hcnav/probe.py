@@ -8,18 +8,19 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from hcnav.node import Context, Node
 from messages.samples import sample_messages
 
 
-@dataclass
 class ProbePublisher(Node):
-    host: str
-    topics_hz: dict  # topic name -> rate
-    depth_shape: tuple = (120, 212)
+    """Publishes the sample message of each topic at its rate (topic name -> Hz)."""
+
+    def __init__(self, host: str, topics_hz: dict[str, float], depth_shape: tuple = (120, 212)) -> None:
+        self.host = host
+        self.topics_hz = topics_hz
+        self.depth_shape = depth_shape
 
     def setup(self, ctx: Context) -> None:
         samples = sample_messages(depth_shape=tuple(self.depth_shape))
@@ -29,11 +30,13 @@ class ProbePublisher(Node):
             ctx.periodic(f"probe/{name}", rate, lambda now, pub=pub, msg=msg: pub.put(msg))
 
 
-@dataclass
 class ProbeRecorder(Node):
-    host: str
-    topics: list
-    out_path: str
+    """Records wall-clock arrival times per topic and host liveliness; writes JSON on close."""
+
+    def __init__(self, host: str, topics: list[str], out_path: str) -> None:
+        self.host = host
+        self.topics = topics
+        self.out_path = out_path
 
     def setup(self, ctx: Context) -> None:
         self._ctx = ctx

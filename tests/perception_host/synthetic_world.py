@@ -37,7 +37,10 @@ def camera_pose(position_m, yaw_rad: float, tilt_down_rad: float) -> np.ndarray:
 def render_depth(T_world_camera: np.ndarray, boxes, profile=((0.0, 0.0),), width: int = 106,
                  height: int = 60, max_depth_m: float = 6.0, noise_std_m: float = 0.0,
                  rng: np.random.Generator | None = None) -> np.ndarray:
-    """Depth image of `boxes` ([(min_xyz, max_xyz), ...]) and the ground profile."""
+    """Depth image of `boxes` ([(min_xyz, max_xyz), ...]) and the ground profile.
+
+    Noise: Gaussian depth error with standard deviation `noise_std_m` at 2 m, growing with the
+    square of the depth (stereo-like)."""
     fx, fy, cx, cy = intrinsics(width, height)
     v, u = np.mgrid[0:height, 0:width]
     dirs_cam = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u, dtype=float)], axis=-1)
@@ -52,42 +55,29 @@ def render_depth(T_world_camera: np.ndarray, boxes, profile=((0.0, 0.0),), width
         t_far = np.nanmin(np.maximum(t1, t2), axis=1)
         hit = (t_near <= t_far) & (t_far > 0) & (t_near > 0)
         t_best = np.where(hit & (t_near < t_best), t_near, t_best)
-    t_best = np.minimum(t_best, _ground_hit(origin, dirs, profile, 3 * max_depth_m))
+    t_best = np.minimum(t_best, _ground_hit(origin, dirs, profile))
     if noise_std_m > 0:
         rng = np.random.default_rng(0) if rng is None else rng
-        t_best = t_best + rng.normal(0.0, noise_std_m, t_best.shape) * t_best ** 2 / 4.0
+        finite = np.isfinite(t_best)
+        noise = rng.normal(0.0, noise_std_m, t_best.shape)
+        t_best[finite] += noise[finite] * t_best[finite] ** 2 / 4.0
     depth = np.where(t_best <= max_depth_m, t_best, 0.0)
     return depth.reshape(height, width).astype(np.float32)
 
 
-def _ground_hit(origin, dirs, profile, t_max: float) -> np.ndarray:
-    """First crossing of each ray below the ground profile, by marching then bisection."""
-    xs = np.array([p[0] for p in profile], dtype=float)
-    zs = np.array([p[1] for p in profile], dtype=float)
-
-    def below(t):
-        pts = origin + t[:, None] * dirs
-        ground = np.interp(pts[:, 0], xs, zs) if len(xs) > 1 else np.full(len(t), zs[0])
-        return pts[:, 2] <= ground
-
+def _ground_hit(origin, dirs, profile) -> np.ndarray:
+    """Ray parameter of the first hit with the piecewise-linear ground (exact, per segment)."""
+    pts = [(float(x), float(z)) for x, z in profile]
+    pieces = [(-np.inf, pts[0][0], 0.0, pts[0][1])]  # (x_lo, x_hi, slope, intercept)
+    for (xa, za), (xb, zb) in zip(pts, pts[1:]):
+        slope = (zb - za) / (xb - xa)
+        pieces.append((xa, xb, slope, za - slope * xa))
+    pieces.append((pts[-1][0], np.inf, 0.0, pts[-1][1]))
     t_hit = np.full(len(dirs), np.inf)
-    step = 0.05
-    t_prev = np.zeros(len(dirs))
-    for t in np.arange(step, t_max, step):
-        t_now = np.full(len(dirs), t)
-        crossed = below(t_now) & ~np.isfinite(t_hit)
-        if np.any(crossed):
-            lo, hi = t_prev[crossed].copy(), t_now[crossed].copy()
-            sub = dirs[crossed]
-            for _ in range(20):
-                mid = (lo + hi) / 2
-                pts = origin + mid[:, None] * sub
-                ground = np.interp(pts[:, 0], xs, zs) if len(xs) > 1 else np.full(len(mid), zs[0])
-                under = pts[:, 2] <= ground
-                hi = np.where(under, mid, hi)
-                lo = np.where(under, lo, mid)
-            t_hit[crossed] = hi
-        t_prev = t_now
-        if np.all(np.isfinite(t_hit)):
-            break
+    for x_lo, x_hi, slope, intercept in pieces:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (intercept + slope * origin[0] - origin[2]) / (dirs[:, 2] - slope * dirs[:, 0])
+        x = origin[0] + t * dirs[:, 0]
+        ok = (t > 0) & (x >= x_lo) & (x <= x_hi)
+        t_hit = np.where(ok & (t < t_hit), t, t_hit)
     return t_hit
