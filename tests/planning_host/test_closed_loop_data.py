@@ -1,0 +1,130 @@
+"""Closed-loop data loader: accepts the labelled test fixture, rejects malformed or mismatched files."""
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planning_host.closed_loop_data import (ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
+                                            parse_closed_loop_data, save_closed_loop_data)
+
+FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
+
+
+@pytest.fixture(scope="module")
+def doc():
+    return json.loads(FIXTURE.read_text())
+
+
+def test_fixture_loads_and_is_labelled_as_a_fixture():
+    data = load_closed_loop_data(FIXTURE, expected_slope_deg=0.0)
+    assert data.p_cfeas.shape == (12, 3)
+    assert "TEST FIXTURE" in data.provenance.note
+    assert data.contains(np.array([[0.0, 0.0, 0.85], [0.9, 0.0, 0.85]])).tolist() == [True, True]
+    assert data.contains(np.array([[0.9, 0.0, 0.7], [0.0, 0.0, 1.05]])).tolist() == [False, False]
+    assert np.all(data.stiffness(np.linspace(0.6, 1.0, 5)) > 0.0)
+
+
+def test_round_trip_through_save(tmp_path):
+    data = load_closed_loop_data(FIXTURE)
+    out = tmp_path / "closed_loop_+00.json"
+    save_closed_loop_data(data, out)
+    again = load_closed_loop_data(out)
+    np.testing.assert_array_equal(again.p_cfeas, data.p_cfeas)
+    np.testing.assert_array_equal(again.A, data.A)
+    assert again.provenance == data.provenance
+
+
+def _set(d, path, value):
+    keys = path.split(".")
+    for k in keys[:-1]:
+        d = d[k]
+    d[keys[-1]] = value
+
+
+def _drop(d, path):
+    keys = path.split(".")
+    for k in keys[:-1]:
+        d = d[k]
+    del d[keys[-1]]
+
+
+BAD = [
+    ("schema", "schema", "hcnav.something_else"),
+    ("version", "version", 2),
+    ("nonfinite", "X_cfeas.p_cfeas", [[float("nan"), 0, 0.8]] + [[0.5, 0, 0.7]] * 3),
+    ("shape", "X_cfeas.p_cfeas", [[0.5, 0.7], [0.1, 0.8], [0.2, 0.9], [0.3, 1.0]]),
+    ("too_few", "X_cfeas.p_cfeas", [[0.5, 0, 0.7], [-0.3, 0, 0.7], [0, 0.2, 0.8]]),
+    ("degenerate", "X_cfeas.p_cfeas", [[0.5, 0, 0.8], [-0.3, 0, 0.8], [0, 0.2, 0.8], [0, -0.2, 0.8], [0.1, 0.1, 0.8]]),
+    ("yaw", "yaw_rate_range_radps", [0.1, 0.3]),
+    ("A_shape", "foot_placement.A", [[1.0, 0.0], [0.0, 1.0]]),
+    ("b_shape", "foot_placement.b", [0.0, 1.0]),
+    ("mass", "vslip.m_kg", -31.0),
+    ("l0", "vslip.l0_m", 0.9),
+    ("stiffness", "vslip.K_coeffs", [-1000.0, 0.0, 0.0, 0.0]),
+    ("K_shape", "vslip.K_coeffs", [1.0, 2.0, 3.0]),
+    ("seed", "provenance.seed", "zero"),
+    ("trials", "provenance.trials", {"commands_tested": 3, "commands_feasible": 5}),
+]
+
+
+@pytest.mark.parametrize("name,field,value", BAD, ids=[b[0] for b in BAD])
+def test_rejects_malformed_fields_naming_the_field(doc, name, field, value):
+    bad = copy.deepcopy(doc)
+    _set(bad, field, value)
+    with pytest.raises(ClosedLoopDataError) as info:
+        parse_closed_loop_data(bad)
+    assert info.value.field.startswith(field.split(".")[0])
+
+
+def test_rejects_a_violated_sparsity_pattern(doc):
+    bad = copy.deepcopy(doc)
+    bad["foot_placement"]["A"][2][0] = 0.1  # q_1 must not depend on vx
+    with pytest.raises(ClosedLoopDataError, match=r"foot_placement.A.*\(3,1\)"):
+        parse_closed_loop_data(bad)
+
+
+def test_rejects_a_vertex_set_not_in_convex_position(doc):
+    bad = copy.deepcopy(doc)
+    bad["X_cfeas"]["p_cfeas"].append([0.0, 0.0, 0.85])  # interior point
+    with pytest.raises(ClosedLoopDataError, match="convex position"):
+        parse_closed_loop_data(bad)
+
+
+def test_rejects_a_set_without_standing_in_place(doc):
+    bad = copy.deepcopy(doc)
+    bad["X_cfeas"]["p_cfeas"] = [[v[0] + 2.0, v[1], v[2]] for v in doc["X_cfeas"]["p_cfeas"]]
+    with pytest.raises(ClosedLoopDataError, match="standing"):
+        parse_closed_loop_data(bad)
+
+
+def test_rejects_unknown_and_missing_keys(doc):
+    extra = copy.deepcopy(doc)
+    extra["vslip"]["damping"] = 1.0
+    with pytest.raises(ClosedLoopDataError, match="vslip.*unknown"):
+        parse_closed_loop_data(extra)
+    missing = copy.deepcopy(doc)
+    _drop(missing, "foot_placement")
+    with pytest.raises(ClosedLoopDataError) as info:
+        parse_closed_loop_data(missing)
+    assert info.value.field == "foot_placement"
+
+
+def test_rejects_slope_mismatch_and_unreadable_files(tmp_path):
+    with pytest.raises(ClosedLoopDataError) as info:
+        load_closed_loop_data(FIXTURE, expected_slope_deg=10.0)
+    assert info.value.field == "slope_deg"
+    broken = tmp_path / "broken.json"
+    broken.write_text("{ not json")
+    with pytest.raises(ClosedLoopDataError, match="JSON"):
+        load_closed_loop_data(broken)
+    with pytest.raises(ClosedLoopDataError):
+        load_closed_loop_data(tmp_path / "absent.json")
+
+
+def test_conventional_file_names():
+    assert closed_loop_data_path(0.0).name == "closed_loop_+00.json"
+    assert closed_loop_data_path(10.0).name == "closed_loop_+10.json"
+    assert closed_loop_data_path(-10.0).name == "closed_loop_-10.json"
