@@ -109,6 +109,7 @@ class WalkingController:
         self._q_swing_prev: tuple[float, ...] | None = None
         self._vel_sum = [0.0, 0.0]
         self._vel_count = 0
+        self._vel_bias = [0.0, 0.0]
 
     def set_command(self, command: WalkCommand) -> None:
         if not isinstance(command, WalkCommand):
@@ -218,10 +219,10 @@ class WalkingController:
         xp, vxp = lip_predict(x, vx, lam, t_left_s)
         yp, vyp = lip_predict(y, vy, lam, t_left_s)
         period = cfg.step_time_s
-        ua, ub = nominal_steps(self._vx, period, 0.0, 1.0)
+        ua, ub = nominal_steps(self._vx + self._vel_bias[0], period, 0.0, 1.0)
         ux = hlip_step(xp, vxp, ua, ub, lam, period)
         sign = 1.0 if swing == bc.LEFT else -1.0
-        ua, ub = nominal_steps(self._vy, period, cfg.step_width_m, sign)
+        ua, ub = nominal_steps(self._vy + self._vel_bias[1], period, cfg.step_width_m, sign)
         uy = hlip_step(yp, vyp, ua, ub, lam, period)
         ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
         # the swing foot must not cross under the stance foot
@@ -269,6 +270,12 @@ class WalkingController:
         dx, dy, dz = foot[0] - hip_world[0], foot[1] - hip_world[1], foot[2] - hip_world[2]
         n = max(self._vel_count, 1)
         cmd = self.command
+        cfg = self.config
+        for i, target in enumerate((self._vx, self._vy)):
+            err = target - self._vel_sum[i] / n
+            bias = self._vel_bias[i] + cfg.velocity_ki * err
+            self._vel_bias[i] = min(max(bias, -cfg.velocity_bias_limit_mps),
+                                    cfg.velocity_bias_limit_mps)
         self.touchdowns.append(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg,
             leg_length_m=math.sqrt(dx * dx + dy * dy + dz * dz),

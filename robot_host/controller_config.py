@@ -58,6 +58,8 @@ class ControllerConfig:
     landing_depth_m: float = 0.01
     swing_land_phase: float = 0.85
     plan_freeze_phase: float = 0.85
+    velocity_ki: float = 0.3
+    velocity_bias_limit_mps: float = 0.4
     accel_limit_mps2: float = 0.5
     yaw_accel_limit_radps2: float = 0.5
     height_rate_limit_mps: float = 0.12
