@@ -1,5 +1,6 @@
 """``hcnav``: the operator's command.
 
+    hcnav demo [--port-base N] [--out DIR]       the main job: the three hosts over Zenoh on loopback
     hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback
     hcnav topics [--duration S] [--json]         live topics: rate, size, latency p50/p99, hosts
     hcnav echo TOPIC [--count N]                 print decoded messages of a topic
@@ -45,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hcnav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="verb", required=True)
+    p = sub.add_parser("demo", help="run the demo: the three hosts over Zenoh on loopback")
+    p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
+    p.add_argument("--out", default=None, help="folder for the hosts' logs (default: a temporary folder)")
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
@@ -68,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
     args = parser.parse_args(argv)
 
+    if args.verb == "demo":
+        from hcnav.demo import demo_main
+        return demo_main(args.port_base, args.out)
     if args.verb == "up":
         from hcnav.up import up_main
         return up_main(args.port_base, args.robot, args.duration)

@@ -102,3 +102,9 @@ def loopback_endpoints(host: str, port_base: int = 7447) -> tuple[list[str], lis
 
 def default_config_path(host: str) -> Path:
     return DEPLOY_DIR / "loopback" / f"{host}.json5"
+
+
+def loopback_config(host: str, port_base: int = 7447) -> HostConfig:
+    """The shipped loopback config of ``host`` with its endpoints moved to ``port_base``."""
+    listen, connect = loopback_endpoints(host, port_base)
+    return load_host_config(default_config_path(host)).with_endpoints(listen, connect)
