@@ -197,13 +197,17 @@ def _check_array(path: str, spec: FieldSpec, value: Any, error: type[ValueError]
         want_txt = tuple("*" if d == ANY else d for d in spec.shape)
         raise error(path, f"expected shape {want_txt}, got {value.shape}")
     if value.size and value.dtype.kind == "f":
-        if np.isnan(value).any():
-            raise error(path, "contains NaN")
-        if not spec.allow_inf and np.isinf(value).any():
-            raise error(path, "contains inf")
-        finite = value[np.isfinite(value)]
-        if finite.size:
-            _check_array_range(path, spec, float(finite.min()), float(finite.max()), error)
+        lo, hi = float(value.min()), float(value.max())
+        if not (math.isfinite(lo) and math.isfinite(hi)):  # slow path only for non-finite arrays
+            if np.isnan(value).any():
+                raise error(path, "contains NaN")
+            if not spec.allow_inf:
+                raise error(path, "contains inf")
+            finite = value[np.isfinite(value)]
+            if not finite.size:
+                return value
+            lo, hi = float(finite.min()), float(finite.max())
+        _check_array_range(path, spec, lo, hi, error)
     elif value.size and value.dtype.kind in "iu":
         _check_array_range(path, spec, float(value.min()), float(value.max()), error)
     return value
