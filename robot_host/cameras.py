@@ -11,7 +11,9 @@ field of view (hfov, vfov):
     so a hit point back-projects as  p = z [(u - c_x) / f_x, (v - c_y) / f_y, 1].
 
 Rays are cast with ``mujoco.mj_multiRay`` against geom group 0 only (ground and world, never the
-robot). A pixel is 0 (no return) when nothing is hit or z is outside [min_range, max_range].
+robot). ``backend = "open3d"`` casts the same rays against a triangle copy of those (static) geoms
+with Open3D's Embree scene instead: identical depths to float32 precision, several times faster
+on the box worlds of ``worlds.py``. A pixel is 0 (no return) when nothing is hit or z is outside [min_range, max_range].
 Noise (off by default): z_meas = z + N(0, (k z^2)^2), the stereo error model of the D435
 (sigma = z^2 * subpixel / (f * baseline); about 0.0025 m^-1 * z^2 for 0.08 px, 50 mm, 674 px).
 
@@ -76,8 +78,11 @@ class DepthCameraConfig:
     dropout_prob: float = 0.0
     rate_hz: float = 30.0
     seed: int = 0
+    backend: str = "mujoco"
 
     def __post_init__(self):
+        if self.backend not in ("mujoco", "open3d"):
+            raise ValueError(f"backend must be 'mujoco' or 'open3d', got {self.backend!r}")
         for name in ("width_px", "height_px"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 4000:
@@ -120,6 +125,25 @@ class DepthCamera:
         self._geomid = np.empty(n, dtype=np.int32)
         self._dist = np.empty(n, dtype=np.float64)
         self._rng = np.random.default_rng(config.seed)
+        self._embree = None  # open3d scene of the static world, built on first render
+
+    def _cast(self, data: mujoco.MjData, origin: np.ndarray, dirs_world: np.ndarray) -> tuple:
+        """(hit mask, distance along the unit rays) for rays from ``origin``."""
+        if self.config.backend == "mujoco":
+            mujoco.mj_multiRay(self.model, data, origin, dirs_world.reshape(-1),
+                               _GEOMGROUP_WORLD, 1, -1, self._geomid, self._dist, None,
+                               dirs_world.shape[0], self._cutoff_m)
+            return self._geomid >= 0, self._dist
+        if self._embree is None:
+            self._embree = _static_world_scene(self.model, data)
+        import open3d as o3d
+
+        rays = np.empty((dirs_world.shape[0], 6), dtype=np.float32)
+        rays[:, :3] = origin
+        rays[:, 3:] = dirs_world
+        t_hit = self._embree.cast_rays(o3d.core.Tensor(rays), nthreads=1)["t_hit"].numpy()
+        hit = np.isfinite(t_hit) & (t_hit <= self._cutoff_m)
+        return hit, np.where(hit, t_hit, 0.0).astype(np.float64)
 
     def render(self, data: mujoco.MjData, T_world_camera: np.ndarray) -> DepthFrame:
         """Depth image seen from ``T_world_camera`` (4x4, optical frame to world).
@@ -130,11 +154,8 @@ class DepthCamera:
             raise ValueError(f"T_world_camera must be a finite 4x4 matrix, got shape {T.shape}")
         cfg = self.config
         dirs_world = self._dirs_optical @ T[:3, :3].T
-        mujoco.mj_multiRay(self.model, data, T[:3, 3].copy(), dirs_world.reshape(-1),
-                           _GEOMGROUP_WORLD, 1, -1, self._geomid, self._dist, None,
-                           self._dirs_optical.shape[0], self._cutoff_m)
-        hit = self._geomid >= 0
-        z = np.where(hit, self._dist * self._z_per_dist, 0.0)
+        hit, dist = self._cast(data, T[:3, 3].copy(), dirs_world)
+        z = np.where(hit, dist * self._z_per_dist, 0.0)
         if cfg.noise:
             z = z + self._rng.standard_normal(z.shape) * cfg.noise_k_per_m * z * z
         valid = hit & (z >= cfg.min_range_m) & (z <= cfg.max_range_m)
@@ -145,6 +166,38 @@ class DepthCamera:
         return DepthFrame(depth_m=depth, fx_px=fx, fy_px=fy, cx_px=cx, cy_px=cy,
                           T_world_camera=T.copy(), min_range_m=cfg.min_range_m,
                           max_range_m=cfg.max_range_m)
+
+
+_BOX_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+_BOX_TRIANGLES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                           [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]],
+                          dtype=np.uint32)
+
+
+def _static_world_scene(model: mujoco.MjModel, data: mujoco.MjData):
+    """Open3D (Embree) triangle scene of the group-0 geoms: the same boxes and planes MuJoCo
+    ray casts, for the faster ``backend = "open3d"``. The world must be static and made of boxes
+    and planes (true of every ``worlds.add_world`` world)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for g in range(model.ngeom):
+        if model.geom_group[g] != 0:
+            continue
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        if model.body_weldid[model.geom_bodyid[g]] != 0:
+            raise ValueError(f"open3d depth backend needs a static world; geom {name!r} moves")
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            half = model.geom_size[g].copy()
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            half = np.array([model.geom_size[g][0] or 1e3, model.geom_size[g][1] or 1e3, 0.0])
+        else:
+            raise ValueError(f"open3d depth backend handles boxes and planes; geom {name!r} is "
+                             f"type {int(model.geom_type[g])}")
+        verts = (_BOX_CORNERS * half) @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)),
+                            o3d.core.Tensor(_BOX_TRIANGLES))
+    return scene
 
 
 def pose_from_site(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -> np.ndarray:

@@ -268,3 +268,38 @@ def test_to_odom_frame_applies_the_drift():
     assert np.allclose(T_odom[:3, 3], samples[-1].position_m)  # noise-free: same as measured
     with pytest.raises(ValueError, match="backwards"):
         cam.measure(data, 1.0)
+
+
+def test_open3d_backend_matches_mujoco_backend():
+    from pathlib import Path
+
+    from robot_host.worlds import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios/slopes.toml")
+    spec = mujoco.MjSpec()
+    add_world(spec, scenario)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    ref = DepthCamera(model)
+    fast = DepthCamera(model, DepthCameraConfig(backend="open3d"))
+    poses = kinematic_sweep_poses(scenario.route_m, 0.9, math.radians(35.0), 1.0,
+                                  terrain_profile=[list(p) for p in scenario.ground.profile_m])
+    for T in poses[::2]:
+        a, b = ref.render(data, T).depth_m, fast.render(data, T).depth_m
+        assert ((a > 0) == (b > 0)).mean() > 0.999  # only grazing rays at edges may differ
+        both = (a > 0) & (b > 0)
+        assert np.abs(a[both] - b[both]).max() < 1e-4
+
+
+def test_open3d_backend_refuses_moving_world_geoms():
+    spec = mujoco.MjSpec()
+    add_world(spec, flat_scenario())
+    body = spec.worldbody.add_body(name="crate", pos=[2.0, 0.0, 0.5])
+    body.add_freejoint()
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.2, 0.2, 0.2], group=0)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with pytest.raises(ValueError, match="static world"):
+        DepthCamera(model, DepthCameraConfig(backend="open3d")).render(data, level_pose())
