@@ -58,10 +58,10 @@ def render_depth(T_world_camera: np.ndarray, boxes, profile=((0.0, 0.0),), width
     t_best = np.minimum(t_best, _ground_hit(origin, dirs, profile))
     if noise_std_m > 0:
         rng = np.random.default_rng(0) if rng is None else rng
-        finite = np.isfinite(t_best)
+        finite = t_best <= max_depth_m
         noise = rng.normal(0.0, noise_std_m, t_best.shape)
         t_best[finite] += noise[finite] * t_best[finite] ** 2 / 4.0
-    depth = np.where(t_best <= max_depth_m, t_best, 0.0)
+    depth = np.where((t_best <= max_depth_m) & (t_best > 0), t_best, 0.0)
     return depth.reshape(height, width).astype(np.float32)
 
 

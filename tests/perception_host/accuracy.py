@@ -1,0 +1,41 @@
+"""Compare a mapped grid with the scenario's ground truth (robot_host.world_truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from messages import CellClass
+from perception_host.grid_map import GridMapData
+from robot_host.world_truth import ground_truth
+
+
+def compare(grid: GridMapData, scenario) -> dict:
+    truth = ground_truth(scenario, grid.origin_xy_m, grid.resolution_m, grid.shape)
+    mapped, true = grid.cell_class, truth.cell_class
+    observed = mapped != CellClass.UNEXPLORED
+    interior = observed & ~truth.boundary
+    boundary = observed & truth.boundary
+    correct = mapped == true
+    true_obstacle = true == CellClass.OBSTACLE
+    missed_obstacle = observed & true_obstacle & (
+        (mapped == CellClass.FREE) | (mapped == CellClass.HEIGHT_CONSTRAINED))
+    both_hc = (mapped == CellClass.HEIGHT_CONSTRAINED) & (true == CellClass.HEIGHT_CONSTRAINED)
+    height_error = np.abs(grid.admissible_height_m[both_hc] - truth.admissible_height_m[both_hc])
+    true_free_seen = observed & (true == CellClass.FREE) & ~truth.boundary
+    spurious = true_free_seen & (mapped == CellClass.OBSTACLE)
+    return {
+        "observed": int(observed.sum()),
+        "interior": int(interior.sum()),
+        "interior_correct": float(correct[interior].mean()) if interior.any() else float("nan"),
+        "boundary": int(boundary.sum()),
+        "boundary_correct": float(correct[boundary].mean()) if boundary.any() else float("nan"),
+        "missed_obstacle": int(missed_obstacle.sum()),
+        "missed_obstacle_cells": [tuple(map(int, rc)) for rc in np.argwhere(missed_obstacle)],
+        "true_hc": int((true == CellClass.HEIGHT_CONSTRAINED).sum()),
+        "hc_matched": int(both_hc.sum()),
+        "hc_max_error_m": float(height_error.max()) if height_error.size else float("nan"),
+        "spurious_obstacle": int(spurious.sum()),
+        "true_free_seen": int(true_free_seen.sum()),
+        "wrong_interior": [(tuple(map(int, rc)), int(true[tuple(rc)]), int(mapped[tuple(rc)]))
+                           for rc in np.argwhere(interior & ~correct)],
+    }

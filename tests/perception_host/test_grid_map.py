@@ -1,0 +1,138 @@
+"""2.5D grid from synthetic depth sweeps: obstacles, overhangs, unexplored space, slopes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from messages import CellClass
+from perception_host.config import PerceptionConfig
+from perception_host.grid_map import GridMapData, classify
+from perception_host.mapper import Mapper
+from synthetic_world import camera_pose, intrinsics, render_depth
+
+TILT_RAD = math.radians(15.0)
+SLOPE_PROFILE = ((1.0, 0.0), (5.0, 4.0 * math.tan(math.radians(10.0))))
+
+
+def sweep(boxes, xs, profile=((0.0, 0.0),), y_m=0.0, camera_height_m=1.2, noise_std_m=0.0,
+          **config):
+    cfg = PerceptionConfig(**{"extent_m": 10.0, "centre_xy_m": (3.0, 0.0),
+                              "recentre_margin_m": 0.0, **config})
+    mapper = Mapper(cfg)
+    fx, fy, cx, cy = intrinsics()
+    rng = np.random.default_rng(7)
+    ground = np.interp(xs, [p[0] for p in profile], [p[1] for p in profile])
+    for i, (x, z_g) in enumerate(zip(xs, ground)):
+        pose = camera_pose((x, y_m, z_g + camera_height_m), 0.0, TILT_RAD)
+        depth = render_depth(pose, boxes, profile, noise_std_m=noise_std_m, rng=rng)
+        mapper.integrate(depth, fx, fy, cx, cy, pose, stamp_s=i / 30.0)
+    return mapper.grid()
+
+
+def cells_inside(grid: GridMapData, x_lo, x_hi, y_lo, y_hi):
+    """(rows, cols) of the cells lying entirely inside the rectangle."""
+    r = grid.resolution_m
+    x0, y0 = grid.origin_xy_m
+    cols = np.arange(int(math.ceil((x_lo - x0) / r - 1e-9)), int(math.floor((x_hi - x0) / r + 1e-9)))
+    rows = np.arange(int(math.ceil((y_lo - y0) / r - 1e-9)), int(math.floor((y_hi - y0) / r + 1e-9)))
+    return np.ix_(rows, cols)
+
+
+def test_classify_thresholds_and_precedence():
+    cfg = PerceptionConfig()
+    heights = np.array([[0.69, 0.7, 0.99, 1.0, np.inf, 0.3, 0.8]], dtype=np.float32)
+    explored = np.array([[True, True, True, True, True, False, False]])
+    assert classify(heights, explored, cfg).tolist() == [[3, 2, 2, 1, 1, 3, 0]]
+
+
+def test_box_yields_obstacle_cells_and_the_floor_is_free():
+    grid = sweep([((3.0, -1.0, 0.0), (3.5, 0.0, 0.8))], np.arange(-0.5, 1.5, 0.1))
+    box = grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)]
+    assert box.size == 2 and np.all(box == CellClass.OBSTACLE)
+    floor = grid.cell_class[cells_inside(grid, 1.0, 2.5, -1.0, 1.0)]
+    assert np.all(floor == CellClass.FREE)
+
+
+def test_slab_at_one_metre_is_height_constrained_at_0_75():
+    # camera of a crouched robot (pelvis 0.65 m + 0.25 m sensor stack), below the slab
+    grid = sweep([((3.5, -0.5, 1.0), (4.5, 0.5, 1.1))], np.arange(-0.5, 3.0, 0.1),
+                 camera_height_m=0.9)
+    under = cells_inside(grid, 3.5, 4.5, -0.5, 0.5)
+    assert np.all(grid.cell_class[under] == CellClass.HEIGHT_CONSTRAINED)
+    assert np.all(np.abs(grid.admissible_height_m[under] - 0.75) <= 0.03), \
+        grid.admissible_height_m[under]
+    beside = grid.cell_class[cells_inside(grid, 2.0, 3.5, -1.0, 1.0)]
+    assert np.all(beside == CellClass.FREE)
+
+
+def test_high_ceiling_cells_are_free_with_finite_height():
+    grid = sweep([((3.5, -0.5, 1.4), (4.5, 0.5, 1.5))], np.arange(-0.5, 1.5, 0.1))
+    under = cells_inside(grid, 3.5, 4.5, -0.5, 0.5)
+    assert np.all(grid.cell_class[under] == CellClass.FREE)
+    assert np.all(np.abs(grid.admissible_height_m[under] - 1.15) <= 0.06)
+
+
+def test_unseen_cells_are_unexplored():
+    wall = ((3.0, -3.0, 0.0), (3.2, 3.0, 2.0))
+    grid = sweep([wall], np.arange(-0.5, 1.0, 0.1))
+    behind = grid.cell_class[cells_inside(grid, 3.5, 8.0, -2.0, 2.0)]
+    assert np.all(behind == CellClass.UNEXPLORED)
+    behind_camera = grid.cell_class[cells_inside(grid, -2.0, -1.0, -1.0, 1.0)]
+    assert np.all(behind_camera == CellClass.UNEXPLORED)
+    assert np.all(np.isinf(grid.admissible_height_m[cells_inside(grid, 3.5, 8.0, -2.0, 2.0)]))
+
+
+def test_slope_is_ground_with_the_terrain_profile():
+    xs = np.arange(-0.5, 3.0, 0.1)
+    grid = sweep([], xs, profile=SLOPE_PROFILE, terrain_profile=SLOPE_PROFILE)
+    seen = grid.cell_class != CellClass.UNEXPLORED
+    slope_cells = cells_inside(grid, 1.0, 5.0, -1.0, 1.0)
+    assert np.all(grid.cell_class[slope_cells] == CellClass.FREE)
+    assert seen.sum() > 60 and not np.any(grid.cell_class == CellClass.OBSTACLE)
+
+
+def test_slope_without_the_profile_looks_like_an_obstacle():
+    xs = np.arange(-0.5, 3.0, 0.1)
+    grid = sweep([], xs, profile=SLOPE_PROFILE)
+    assert np.any(grid.cell_class[cells_inside(grid, 2.5, 5.0, -1.0, 1.0)] == CellClass.OBSTACLE)
+
+
+def test_arch_on_a_slope_keeps_its_height_above_the_local_ground():
+    x_lo, x_hi = 3.0, 4.0
+    z_lo = float(np.interp(x_lo, *zip(*SLOPE_PROFILE)))
+    slab = ((x_lo, -0.5, z_lo + 1.0 + (x_hi - x_lo) * math.tan(math.radians(10.0))),
+            (x_hi, 0.5, z_lo + 1.3 + (x_hi - x_lo) * math.tan(math.radians(10.0))))
+    grid = sweep([slab], np.arange(-0.5, 1.5, 0.1), profile=SLOPE_PROFILE,
+                 terrain_profile=SLOPE_PROFILE)
+    under = cells_inside(grid, x_lo, x_hi, -0.5, 0.5)
+    assert np.all(grid.cell_class[under] != CellClass.OBSTACLE)
+    assert not np.any(grid.cell_class == CellClass.OBSTACLE)
+
+
+def test_noise_adds_no_spurious_obstacles_on_open_floor():
+    # box edges off the cell boundaries: it touches exactly the cells x 3.0-3.5, y -1.0-0.0
+    box = ((3.1, -0.9, 0.0), (3.4, -0.1, 0.8))
+    grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.02)
+    touched = np.zeros(grid.shape, dtype=bool)
+    touched[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] = True
+    free = grid.cell_class == CellClass.FREE
+    obstacle = grid.cell_class == CellClass.OBSTACLE
+    assert free.sum() > 60
+    assert np.all(obstacle[touched])
+    assert np.sum(obstacle & ~touched) <= 0.01 * free.sum()
+
+
+def test_grid_data_validates_shapes_and_values():
+    good = dict(origin_xy_m=(0.0, 0.0), resolution_m=0.5,
+                admissible_height_m=np.full((2, 3), np.inf, dtype=np.float32),
+                cell_class=np.zeros((2, 3), dtype=np.uint8), stamp_s=0.0)
+    grid = GridMapData(**good)
+    assert grid.cell_of(1.2, 0.7) == (1, 2) and grid.cell_of(-0.1, 0.0) is None
+    assert grid.cell_centre_xy_m(1, 2) == (1.25, 0.75)
+    with pytest.raises(ValueError, match="cell_class"):
+        GridMapData(**{**good, "cell_class": np.zeros((3, 2), dtype=np.uint8)})
+    with pytest.raises(ValueError, match="finite or"):
+        GridMapData(**{**good, "admissible_height_m": np.full((2, 3), np.nan, dtype=np.float32)})
+    with pytest.raises(ValueError, match="resolution_m"):
+        GridMapData(**{**good, "resolution_m": 0.0})

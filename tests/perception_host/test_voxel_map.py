@@ -1,0 +1,82 @@
+"""Voxel map: hits, observed-free space, clearing by free evidence, recentring."""
+
+import numpy as np
+
+from perception_host.config import PerceptionConfig
+from perception_host.depth_cloud import DepthCloud
+from perception_host.voxel_map import VoxelMap
+
+CFG = PerceptionConfig(extent_m=10.0, centre_xy_m=(0.0, 0.0), recentre_margin_m=2.0)
+
+
+def cloud(points, origin=(0.0, 0.0, 1.0), no_return=()):
+    return DepthCloud(origin_world_m=np.array(origin, dtype=float),
+                      points_world_m=np.array(points, dtype=float).reshape(-1, 3),
+                      no_return_dirs_world=np.array(no_return, dtype=float).reshape(-1, 3))
+
+
+def voxel(vmap, x, y, z):
+    x0, y0 = vmap.origin_xy_m
+    s = vmap.config.voxel_size_m
+    return (int(np.floor((y - y0) / s)), int(np.floor((x - x0) / s)),
+            int(np.floor((z - vmap.config.z_min_m) / s)))
+
+
+def test_hits_occupy_and_rays_observe_free_space():
+    vmap = VoxelMap(CFG)
+    target = (3.05, 0.05, 1.05)
+    for _ in range(2):
+        vmap.integrate(cloud([target], origin=(0.05, 0.05, 1.05)))
+    occupied, observed = vmap.occupied(), vmap.observed()
+    assert occupied[voxel(vmap, *target)]
+    assert occupied.sum() == 1
+    for x in (0.55, 1.55, 2.55):  # on the ray, before the stop margin
+        assert observed[voxel(vmap, x, 0.05, 1.05)] and not occupied[voxel(vmap, x, 0.05, 1.05)]
+    assert not observed[voxel(vmap, 3.55, 0.05, 1.05)]  # behind the return
+    assert np.isclose(vmap.surface_z_m()[voxel(vmap, *target)], 1.05)
+
+
+def test_no_return_rays_carve_to_max_range():
+    vmap = VoxelMap(CFG)
+    vmap.integrate(cloud([], origin=(0.05, 0.05, 1.05), no_return=[(1.0, 0.0, 0.0)]))
+    observed = vmap.observed()
+    assert observed[voxel(vmap, 4.95, 0.05, 1.05)]
+    assert observed.sum() == 50  # the ray stays inside the map (x < 5 m) for its 6 m
+
+
+def test_voxel_seen_free_often_enough_is_cleared():
+    vmap = VoxelMap(CFG)
+    spot = (2.05, 0.05, 1.05)
+    for _ in range(4):
+        vmap.integrate(cloud([spot], origin=(0.05, 0.05, 1.05)))
+    assert vmap.occupied()[voxel(vmap, *spot)]
+    behind = (4.05, 0.05, 1.05)  # the object moved away: rays now pass through the spot
+    cleared_after = None
+    for frame in range(30):
+        vmap.integrate(cloud([behind], origin=(0.05, 0.05, 1.05)))
+        if not vmap.occupied()[voxel(vmap, *spot)]:
+            cleared_after = frame + 1
+            break
+    assert cleared_after is not None and 3 <= cleared_after <= 10
+    assert vmap.occupied()[voxel(vmap, *behind)]
+
+
+def test_map_follows_the_camera_and_keeps_what_stays_inside():
+    vmap = VoxelMap(CFG)
+    spot = (2.05, 0.05, 0.55)
+    for _ in range(2):
+        vmap.integrate(cloud([spot], origin=(0.05, 0.05, 1.05)))
+    assert vmap.origin_xy_m == (-5.0, -5.0)
+    vmap.integrate(cloud([], origin=(3.6, 0.0, 1.0)))  # within 2 m of the +x edge
+    assert vmap.recentres == 1 and vmap.origin_xy_m == (-1.5, -5.0)
+    assert vmap.occupied()[voxel(vmap, *spot)]
+    assert vmap.occupied().sum() == 1
+    vmap.integrate(cloud([], origin=(40.0, 0.0, 1.0)))
+    assert vmap.recentres == 2 and not vmap.occupied().any()
+
+
+def test_points_outside_the_z_band_are_ignored():
+    vmap = VoxelMap(CFG)
+    vmap.integrate(cloud([(1.0, 0.0, 3.5), (1.0, 0.0, -1.5)], origin=(0.0, 0.0, 1.0)))
+    vmap.integrate(cloud([(1.0, 0.0, 3.5), (1.0, 0.0, -1.5)], origin=(0.0, 0.0, 1.0)))
+    assert not vmap.occupied().any()
