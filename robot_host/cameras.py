@@ -145,13 +145,15 @@ class DepthCamera:
         hit = np.isfinite(t_hit) & (t_hit <= self._cutoff_m)
         return hit, np.where(hit, t_hit, 0.0).astype(np.float64)
 
-    def render(self, data: mujoco.MjData, T_world_camera: np.ndarray) -> DepthFrame:
-        """Depth image seen from ``T_world_camera`` (4x4, optical frame to world).
-
-        ``data`` must hold current geom poses (after ``mj_forward``/``mj_step``)."""
-        T = np.asarray(T_world_camera, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError(f"T_world_camera must be a finite 4x4 matrix, got shape {T.shape}")
+    def render(self, data: mujoco.MjData, T_world_camera: np.ndarray,
+               T_world_camera_reported: np.ndarray | None = None) -> DepthFrame:
+        """Depth image seen from the true camera pose ``T_world_camera`` (4x4, optical frame to
+        world). The frame carries ``T_world_camera_reported`` if given (e.g. the pose in the
+        drifting odometry frame, ``TrackingCamera.to_odom_frame(T_world_camera)``), else the true
+        pose. ``data`` must hold current geom poses (after ``mj_forward``/``mj_step``)."""
+        T = _pose(T_world_camera, "T_world_camera")
+        T_out = T if T_world_camera_reported is None else _pose(T_world_camera_reported,
+                                                                "T_world_camera_reported")
         cfg = self.config
         dirs_world = self._dirs_optical @ T[:3, :3].T
         hit, dist = self._cast(data, T[:3, 3].copy(), dirs_world)
@@ -164,8 +166,15 @@ class DepthCamera:
         depth = np.where(valid, z, 0.0).astype(np.float32).reshape(cfg.height_px, cfg.width_px)
         fx, fy, cx, cy = cfg.intrinsics
         return DepthFrame(depth_m=depth, fx_px=fx, fy_px=fy, cx_px=cx, cy_px=cy,
-                          T_world_camera=T.copy(), min_range_m=cfg.min_range_m,
+                          T_world_camera=T_out.copy(), min_range_m=cfg.min_range_m,
                           max_range_m=cfg.max_range_m)
+
+
+def _pose(T, name: str) -> np.ndarray:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"{name} must be a finite 4x4 matrix, got {T!r}")
+    return T
 
 
 _BOX_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)

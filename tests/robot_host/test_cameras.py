@@ -303,3 +303,13 @@ def test_open3d_backend_refuses_moving_world_geoms():
     mujoco.mj_forward(model, data)
     with pytest.raises(ValueError, match="static world"):
         DepthCamera(model, DepthCameraConfig(backend="open3d")).render(data, level_pose())
+
+
+def test_reported_pose_does_not_move_the_rays():
+    model, data = wall_world(2.5)
+    cam = DepthCamera(model)
+    shifted = level_pose()
+    shifted[:3, 3] += [0.7, -0.3, 0.2]
+    frame = cam.render(data, level_pose(), T_world_camera_reported=shifted)
+    assert np.array_equal(frame.depth_m, cam.render(data, level_pose()).depth_m)
+    assert np.array_equal(frame.T_world_camera, shifted)
