@@ -7,6 +7,7 @@ node loop; everything is undeclared, the session closed, and the process exits 0
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import signal
 import sys
@@ -24,13 +25,20 @@ def _endpoints(text: str | None) -> list[str] | None:
     return [ep.strip() for ep in text.split(",") if ep.strip()]
 
 
-def daemon_main(host: str, make_node: Callable[[HostConfig], Node], argv: list[str] | None = None) -> int:
+def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace], Node],
+                argv: list[str] | None = None,
+                add_arguments: Callable[[argparse.ArgumentParser], None] | None = None) -> int:
+    """Parse the common options (plus ``add_arguments``), build the node, run it until a signal."""
     parser = argparse.ArgumentParser(prog=f"python -m {host}", description=f"hcnav {host} daemon")
     parser.add_argument("--config", default=str(default_config_path(host)),
                         help="host config (JSON5); default: deploy/loopback/%(default)s")
     parser.add_argument("--listen", help="comma-separated Zenoh endpoints to listen on (overrides file)")
     parser.add_argument("--connect", help="comma-separated Zenoh endpoints to connect to (overrides file)")
+    parser.add_argument("--clock", choices=["wall", "sim"], default=None,
+                        help="override the config's clock: wall (real time) or sim (follow the clock topic)")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    if add_arguments is not None:
+        add_arguments(parser)
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format=f"%(asctime)s {host} %(levelname)s %(message)s")
     log = logging.getLogger(f"hcnav.{host}")
@@ -38,7 +46,9 @@ def daemon_main(host: str, make_node: Callable[[HostConfig], Node], argv: list[s
         config = load_host_config(args.config).with_endpoints(_endpoints(args.listen), _endpoints(args.connect))
         if config.host != host:
             raise ConfigError(f"{config.source}: hcnav.host is {config.host!r}, this daemon is {host!r}")
-        node = make_node(config)
+        if args.clock is not None:
+            config = dataclasses.replace(config, clock=args.clock)
+        node = make_node(config, args)
     except (ConfigError, ValueError) as exc:
         print(f"{host}: configuration error: {exc}", file=sys.stderr)
         return 2

@@ -173,7 +173,7 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
     clock = make_clock(config)
     ctx = ZenohContext(session, config.host, config.robot, clock)
     try:
-        if isinstance(clock, SimClock):
+        if isinstance(clock, SimClock) and not getattr(node, "clock_source", False):
             ctx.follow_sim_clock(clock)
         node.setup(ctx)
         ctx.declare_liveliness()

@@ -10,7 +10,7 @@ from hcnav.node import Context, Node
 class PerceptionHostNode(Node):
     host = "perception_host"
 
-    def __init__(self, config: HostConfig) -> None:
+    def __init__(self, config: HostConfig, args: object = None) -> None:
         self.config = config
 
     def setup(self, ctx: Context) -> None:

@@ -10,7 +10,7 @@ from hcnav.node import Context, Node
 class PlanningHostNode(Node):
     host = "planning_host"
 
-    def __init__(self, config: HostConfig) -> None:
+    def __init__(self, config: HostConfig, args: object = None) -> None:
         self.config = config
 
     def setup(self, ctx: Context) -> None:

@@ -1,25 +1,38 @@
-"""The robot_host daemon shell.
+"""The robot_host daemon: the simulated biped (or, later, a real-robot bridge) on the bus.
 
-For now the robot host joins the bus with its liveliness token and health report; the 2 kHz
-controller loop and the simulator/bridge backends attach here (issue: robot_host daemon).
+    python -m robot_host [--config FILE] [--scenario NAME|FILE] [--clock sim --rtf R]
+
+On the wall clock the 2 kHz loop runs in real time. With ``--clock sim`` this host owns the
+simulation clock, publishes it on ``clock`` and runs at ``--rtf`` times real time (0 = as fast as
+possible); the other hosts follow it.
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+
 from hcnav.config import HostConfig
 from hcnav.daemon import daemon_main
-from hcnav.node import Context, Node
+from robot_host.robot_node import RobotHostParams, RobotSimNode
 
 
-class RobotHostNode(Node):
-    host = "robot_host"
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default=None, help="world: a scenario file or shipped name (default: params or flat)")
+    parser.add_argument("--rtf", type=float, default=None, help="real-time factor on the sim clock (0 = as fast as possible)")
+    parser.add_argument("--robot", default="sim", help="backend: sim (MuJoCo in this process)")
 
-    def __init__(self, config: HostConfig) -> None:
-        self.config = config
 
-    def setup(self, ctx: Context) -> None:
-        ctx.log.info("robot_host up: liveliness and health only (no backend attached)")
+def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode:
+    if args.robot != "sim":
+        raise ValueError(f"robot backend {args.robot!r} is not available (only 'sim')")
+    params = RobotHostParams.from_dict(dict(config.params))
+    if args.scenario is not None:
+        params = dataclasses.replace(params, scenario=args.scenario)
+    if args.rtf is not None:
+        params = dataclasses.replace(params, real_time_factor=args.rtf)
+    return RobotSimNode(params, threaded=True)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return daemon_main("robot_host", RobotHostNode, argv)
+    return daemon_main("robot_host", make_node, argv, _arguments)
