@@ -20,6 +20,7 @@ SensorReading fields (pelvis frame = IMU frame: x forward, y left, z up):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -72,6 +73,7 @@ class MujocoBackend:
         self._pos_idx = np.array(pos_adr)
         self._vel_idx = np.array(vel_adr)
         self._act_ids = np.array([model.actuator(n).id for n in bc.ACTUATOR_NAMES])
+        self._act_identity = bool(np.array_equal(self._act_ids, np.arange(model.nu)))
         ranges = model.actuator_ctrlrange[self._act_ids]
         self.torque_low_nm = ranges[:, 0].copy()
         self.torque_high_nm = ranges[:, 1].copy()
@@ -94,10 +96,13 @@ class MujocoBackend:
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
         tau = np.asarray(tau_nm, dtype=float)
-        if tau.shape != (bc.N_JOINTS,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (bc.N_JOINTS,) or not math.isfinite(tau.sum()):
             raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau!r}")
         np.clip(tau, self.torque_low_nm, self.torque_high_nm, out=self._ctrl)
-        self.data.ctrl[self._act_ids] = self._ctrl
+        if self._act_identity:
+            self.data.ctrl[:] = self._ctrl
+        else:
+            self.data.ctrl[self._act_ids] = self._ctrl
 
     def step(self) -> None:
         self._sensor_stamp_s = float(self.data.time)

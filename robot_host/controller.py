@@ -87,7 +87,8 @@ class WalkingController:
         leg_mass = (2 * geometry.hip_link_mass_kg + geometry.thigh_mass_kg
                     + geometry.shin_mass_kg)
         self._supported_mass_kg = geometry.total_mass_kg - leg_mass
-        self._limits = geometry.torque_limits_nm * 2
+        self._limits = np.array(geometry.torque_limits_nm * 2)
+        self._neg_limits = -self._limits
         self._tau = np.zeros(bc.N_JOINTS)
         self.reset()
 
@@ -163,10 +164,7 @@ class WalkingController:
         t_in_step = t - self._step_start_s
         self._stance_torques(est, stance, tau)
         self._swing_torques(est, swing, t_in_step, tau)
-        lim = self._limits
-        for i in range(bc.N_JOINTS):
-            tau[i] = min(max(tau[i], -lim[i]), lim[i])
-        return tau.copy()
+        return np.clip(tau, self._neg_limits, self._limits)
 
     # -- internals -------------------------------------------------------------------------------
     def _update_targets(self, dt: float, est: EstimatedState) -> None:

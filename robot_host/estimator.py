@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
-from robot_host.leg_kinematics import Vec3, foot_jacobian
+from robot_host.leg_kinematics import Vec3, foot_jacobian, foot_position
 
 GRAVITY_MPS2 = 9.81
 
@@ -65,7 +65,7 @@ class EstimatedState:
     foot_rel_pelvis_m: tuple[Vec3, Vec3]   # per leg, heading frame
     leg_q: tuple[tuple[float, ...], tuple[float, ...]]
     leg_dq: tuple[tuple[float, ...], tuple[float, ...]]
-    leg_jac: tuple[tuple[Vec3, ...], tuple[Vec3, ...]]  # per leg, columns, pelvis frame
+    leg_jac: tuple  # per leg: Jacobian columns (pelvis frame) for the stance leg, None for swing
     leg_load_n: tuple[float, float]
 
 
@@ -108,39 +108,45 @@ class StateEstimator:
     def update(self, reading: SensorReading, stance_leg: int) -> EstimatedState:
         if stance_leg not in (bc.LEFT, bc.RIGHT):
             raise ValueError(f"stance_leg must be 0 (left) or 1 (right), got {stance_leg!r}")
-        qw, qx, qy, qz = (float(v) for v in reading.imu_quat_wxyz)
+        qw, qx, qy, qz = reading.imu_quat_wxyz.tolist()
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         rot = quat_to_rot(qw / norm, qx / norm, qy / norm, qz / norm)
         roll = math.atan2(rot[7], rot[8])
         pitch = -math.asin(max(-1.0, min(1.0, rot[6])))
         yaw = math.atan2(rot[3], rot[0])
         cy, sy = math.cos(yaw), math.sin(yaw)
-        wx, wy, wz = (float(v) for v in reading.gyro_radps)
+        wx, wy, wz = reading.gyro_radps.tolist()
         jpos = reading.joint_pos_rad.tolist()
         jvel = reading.joint_vel_radps.tolist()
         jtau = reading.motor_torque_nm.tolist()
+        a = self._a
 
-        feet_heading = []
-        legs_q, legs_dq, jacs, loads = [], [], [], []
+        feet_heading = [None, None]
+        jacs = [None, None]
+        loads = [0.0, 0.0]
+        legs_q = (tuple(jpos[0:4]), tuple(jpos[4:8]))
+        legs_dq = (tuple(jvel[0:4]), tuple(jvel[4:8]))
         stance_rel_world = stance_vel_world = None
         for leg in (bc.LEFT, bc.RIGHT):
-            sl = bc.LEG_SLICES[leg]
-            q = tuple(jpos[sl])
-            dq = tuple(jvel[sl])
-            p_leg, cols = foot_jacobian(q, self._a)
+            q = legs_q[leg]
             hip = self._hips[leg]
+            if leg == stance_leg:
+                p_leg, cols = foot_jacobian(q, a)
+                jacs[leg] = cols
+            else:
+                p_leg = foot_position(q, a)
             p = (p_leg[0] + hip[0], p_leg[1] + hip[1], p_leg[2] + hip[2])
             pw = rot_apply(rot, p)
-            feet_heading.append((cy * pw[0] + sy * pw[1], -sy * pw[0] + cy * pw[1], pw[2]))
-            legs_q.append(q)
-            legs_dq.append(dq)
-            jacs.append(cols)
-            half_knee_sin = math.sin(0.5 * q[3])
-            loads.append(-jtau[sl][3] / (self._a * max(half_knee_sin, 0.05)))
+            feet_heading[leg] = (cy * pw[0] + sy * pw[1], -sy * pw[0] + cy * pw[1], pw[2])
+            loads[leg] = -jtau[4 * leg + 3] / (a * max(math.sin(0.5 * q[3]), 0.05))
             if leg == stance_leg:
-                jd = [sum(cols[j][i] * dq[j] for j in range(4)) for i in range(3)]
-                rel_vel = (wy * p[2] - wz * p[1] + jd[0], wz * p[0] - wx * p[2] + jd[1],
-                           wx * p[1] - wy * p[0] + jd[2])
+                dq = legs_dq[leg]
+                c0, c1, c2, c3 = cols
+                jd0 = c0[0] * dq[0] + c1[0] * dq[1] + c2[0] * dq[2] + c3[0] * dq[3]
+                jd1 = c0[1] * dq[0] + c1[1] * dq[1] + c2[1] * dq[2] + c3[1] * dq[3]
+                jd2 = c0[2] * dq[0] + c1[2] * dq[1] + c2[2] * dq[2] + c3[2] * dq[3]
+                rel_vel = (wy * p[2] - wz * p[1] + jd0, wz * p[0] - wx * p[2] + jd1,
+                           wx * p[1] - wy * p[0] + jd2)
                 vw = rot_apply(rot, rel_vel)
                 stance_rel_world = pw
                 stance_vel_world = (-vw[0], -vw[1], -vw[2])
@@ -150,11 +156,13 @@ class StateEstimator:
         if self._vel_world is None or dt <= 0.0:
             self._vel_world = list(stance_vel_world)
         else:
-            acc = rot_apply(rot, tuple(float(v) for v in reading.accel_mps2))
+            acc = rot_apply(rot, reading.accel_mps2.tolist())
             k = min(1.0, dt / self.config.velocity_time_constant_s)
             v = self._vel_world
             pred = (v[0] + acc[0] * dt, v[1] + acc[1] * dt, v[2] + (acc[2] - GRAVITY_MPS2) * dt)
-            self._vel_world = [pred[i] + k * (stance_vel_world[i] - pred[i]) for i in range(3)]
+            sv = stance_vel_world
+            self._vel_world = [pred[0] + k * (sv[0] - pred[0]), pred[1] + k * (sv[1] - pred[1]),
+                               pred[2] + k * (sv[2] - pred[2])]
         v = self._vel_world
         r = stance_rel_world
         return EstimatedState(
@@ -166,6 +174,6 @@ class StateEstimator:
             vel_mps=(cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]),
             q_z_m=-r[2] + self.geometry.foot_radius_m,
             foot_rel_pelvis_m=(feet_heading[0], feet_heading[1]),
-            leg_q=(legs_q[0], legs_q[1]), leg_dq=(legs_dq[0], legs_dq[1]),
+            leg_q=legs_q, leg_dq=legs_dq,
             leg_jac=(jacs[0], jacs[1]), leg_load_n=(loads[0], loads[1]),
         )

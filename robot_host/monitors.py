@@ -103,6 +103,8 @@ class SafetyMonitor:
                 else:
                     continue
                 pair = (g1, g2)
+                if pair in pairs:
+                    continue
                 pairs.add(pair)
                 if pair in self._active_pairs:
                     continue

@@ -126,6 +126,8 @@ class ClosedLoopSim:
         self.steps_run = 0
 
     def _ground_height(self, x: float, y: float) -> float:
+        if self.scenario.ground.kind == "flat":
+            return 0.0
         return float(worlds.terrain_height(self.scenario, x, y))
 
     def _place_robot(self, cfg: ControllerConfig) -> None:
@@ -190,6 +192,7 @@ class ClosedLoopSim:
         t_end = self.data.time + duration_s
         avg_from = max(0.0, t_end - 20.0) if average_from_s is None else average_from_s
         chunk = 200
+        self._averaging = False
         while self.data.time < t_end - 1e-9:
             if self.data.time >= avg_from - 1e-9 and not self._averaging:
                 self._acc[:] = 0.0

@@ -1,0 +1,56 @@
+"""H-LIP step-to-step map: orbits are fixed points and the deadbeat gain converges in two steps."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robot_host.controller_config import ControllerConfig, WalkCommand
+from robot_host.hlip import (deadbeat_gain, hlip_step, lip_lambda, lip_predict, nominal_steps,
+                             orbit_pre_impact)
+
+T = 0.4
+LAM = lip_lambda(0.9)
+
+
+def _flow_one_step(x, v, u):
+    return lip_predict(x - u, v, LAM, T)
+
+
+def test_period_one_orbit_is_a_fixed_point_with_mean_speed():
+    v_d = 0.6
+    u = v_d * T
+    x, v = orbit_pre_impact(u, u, LAM, T)
+    assert x == pytest.approx(u / 2)            # symmetric about the foot
+    assert _flow_one_step(x, v, u) == pytest.approx((x, v))
+
+
+def test_period_two_orbit_alternates():
+    ua, ub = nominal_steps(0.2, T, 0.2, 1.0)
+    assert ua + ub == pytest.approx(2 * 0.2 * T)
+    xa, va = orbit_pre_impact(ua, ub, LAM, T)
+    xb, vb = orbit_pre_impact(ub, ua, LAM, T)
+    assert _flow_one_step(xa, va, ua) == pytest.approx((xb, vb))
+    assert _flow_one_step(xb, vb, ub) == pytest.approx((xa, va))
+
+
+def test_deadbeat_controller_reaches_the_orbit_in_two_steps():
+    v_d = 0.5
+    x, v = 0.05, -0.3                      # far from the orbit
+    for _ in range(2):
+        u = hlip_step(x, v, v_d * T, v_d * T, LAM, T)
+        x, v = _flow_one_step(x, v, u)
+    assert (x, v) == pytest.approx(orbit_pre_impact(v_d * T, v_d * T, LAM, T), abs=1e-9)
+    assert deadbeat_gain(LAM, T)[1] == pytest.approx(1 / (math.tanh(LAM * T) * LAM))
+
+
+def test_bad_inputs_are_rejected():
+    with pytest.raises(ValueError, match="-1"):
+        lip_lambda(-1.0)
+    with pytest.raises(ValueError, match="q_z_m"):
+        WalkCommand(0.0, 0.0, 2.0)
+    with pytest.raises(ValueError, match="vx_mps"):
+        WalkCommand(float("nan"), 0.0, 1.0)
+    with pytest.raises(ValueError, match="whole number"):
+        ControllerConfig(step_time_s=0.40025)

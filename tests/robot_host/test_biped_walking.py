@@ -1,0 +1,64 @@
+"""Closed-loop walking on flat ground: 30 s at each command of issue 3 without falling, tracking
+the mean velocity within 0.1 m/s and the height within 0.03 m over the last 20 s."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robot_host.controller_config import WalkCommand
+from robot_host.sim import ClosedLoopSim, CommandSchedule
+
+COMMANDS = [
+    (0.0, 0.0, 1.0, 0.0),      # stepping in place
+    (0.5, 0.0, 1.0, 0.0),
+    (1.0, 0.0, 0.95, 0.0),
+    (-0.4, 0.0, 0.85, 0.0),
+    (0.0, 0.3, 0.85, 0.0),
+    (0.3, 0.0, 0.7, 0.0),
+    (0.0, 0.0, 1.0, 20.0),     # turning, deg/s
+]
+
+
+@pytest.mark.parametrize("vx, vy, q_z, yaw_rate_degps", COMMANDS)
+def test_walks_30_s_and_tracks_the_command(walk_at, vx, vy, q_z, yaw_rate_degps):
+    s = walk_at(vx, vy, q_z, yaw_rate_degps, duration_s=30.0)
+    assert not s.fell, s.events
+    assert s.duration_s == pytest.approx(30.0)
+    assert s.steps == 75                      # fixed 0.4 s steps
+    assert abs(s.mean_vx_mps - vx) <= 0.1
+    assert abs(s.mean_vy_mps - vy) <= 0.1
+    assert abs(s.mean_height_m - q_z) <= 0.03
+    assert abs(math.degrees(s.mean_yaw_rate_radps) - yaw_rate_degps) <= 3.0
+    assert not s.events
+
+
+def test_crouches_from_1_0_to_0_7_while_walking():
+    sim = ClosedLoopSim()
+    sim.set_schedule(CommandSchedule((
+        (0.0, WalkCommand(0.3, 0.0, 1.0)),
+        (5.0, WalkCommand(0.3, 0.0, 0.7)),
+    )))
+    early = sim.run(5.0, average_from_s=3.0)
+    assert not early.fell and abs(early.mean_height_m - 1.0) <= 0.03
+    late = sim.run(15.0, average_from_s=12.0)
+    assert not late.fell, late.events
+    assert abs(late.mean_height_m - 0.7) <= 0.03
+    assert abs(late.mean_vx_mps - 0.3) <= 0.1
+
+
+def test_touchdown_records_for_foot_placement_fits():
+    sim = ClosedLoopSim()
+    sim.set_command(WalkCommand(0.6, 0.0, 0.9))
+    sim.run(8.0)
+    records = sim.controller.touchdowns
+    assert len(records) == sim.controller.steps_taken == 20
+    late = records[-6:]
+    assert {r.stance_leg for r in late} == {0, 1}
+    for r in late:
+        assert 0.6 < r.leg_length_m < 1.0
+        assert r.leg_angle_rad > 0.05                   # walking forward: foot lands ahead
+        assert abs(r.vx_mps - 0.6) < 0.15
+        assert abs(r.q_z_m - 0.9) < 0.04
+        assert math.copysign(1.0, r.abduction_rad) == (1.0 if r.stance_leg == 0 else -1.0)
