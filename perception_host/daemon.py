@@ -1,21 +1,33 @@
-"""The perception_host daemon shell: joins the bus; the mapping pipeline attaches here."""
+"""The perception_host daemon: depth frames -> voxel map -> 2.5D grid, over Zenoh.
+
+    python -m perception_host [--config FILE] [--terrain X,Z X,Z ...]
+"""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+
 from hcnav.config import HostConfig
 from hcnav.daemon import daemon_main
-from hcnav.node import Context, Node
+from perception_host.perception_node import PerceptionHostParams, PerceptionNode
 
 
-class PerceptionHostNode(Node):
-    host = "perception_host"
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--terrain", nargs="*", default=None, metavar="X,Z",
+                        help="known terrain profile along world x (for ground removal on slopes)")
 
-    def __init__(self, config: HostConfig, args: object = None) -> None:
-        self.config = config
 
-    def setup(self, ctx: Context) -> None:
-        ctx.log.info("perception_host up: liveliness and health only (mapper not attached)")
+def make_node(config: HostConfig, args: argparse.Namespace) -> PerceptionNode:
+    params = PerceptionHostParams.from_dict(dict(config.params))
+    if args.terrain:
+        try:
+            profile = [[float(v) for v in item.split(",")] for item in args.terrain]
+        except ValueError:
+            raise ValueError(f"--terrain wants X,Z pairs, got {args.terrain!r}") from None
+        params = dataclasses.replace(params, mapper={**params.mapper, "terrain_profile": profile})
+    return PerceptionNode(params)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return daemon_main("perception_host", PerceptionHostNode, argv)
+    return daemon_main("perception_host", make_node, argv, _arguments)
