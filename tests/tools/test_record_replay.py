@@ -1,0 +1,250 @@
+"""MCAP recording and replay: in-process record, read back, JSON Schema validation, exact replay."""
+
+import hashlib
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+import messages as m
+from hcnav.inproc import InProcessRuntime
+from hcnav.mcap_schema import json_schema, message_json
+from hcnav.node import Context, Node
+from hcnav.record import McapRecorder
+from hcnav.replay import RecordingError, read_recording, recording_info, replay_into
+from messages.samples import sample_messages
+
+INPUTS = ["state/odom", "state/robot", "sensors/depth", "map/grid"]
+
+
+class MovingRobot(Node):
+    """robot_host stand-in: odometry along +x at 0.5 m/s (30 Hz), robot state (50 Hz), depth (10 Hz)."""
+
+    host = "robot_host"
+
+    def setup(self, ctx: Context) -> None:
+        samples = sample_messages(depth_shape=(24, 32))
+        odom, state, depth = ctx.publisher("state/odom"), ctx.publisher("state/robot"), ctx.publisher("sensors/depth")
+
+        def put_odom(now_s: float) -> None:
+            odom.put(m.Odometry(position_m=np.array([0.5 * now_s, 0.0, 1.0]),
+                                orientation_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+                                lin_vel_world_mps=np.array([0.5, 0.0, 0.0]),
+                                ang_vel_body_radps=np.zeros(3)))
+
+        def put_state(now_s: float) -> None:
+            msg = samples["hcnav.RobotState"]
+            state.put(m.RobotState(**{**m.codec.fields_of(msg), "walking_height_m": 0.9 + 0.05 * np.sin(now_s)}))
+
+        def put_depth(now_s: float) -> None:
+            frame = samples["hcnav.DepthFrame"]
+            depth_m = (frame.depth_m + np.float32(0.01 * now_s)).astype(np.float32)
+            depth.put(m.DepthFrame(**{**m.codec.fields_of(frame), "depth_m": depth_m}))
+
+        ctx.periodic("odom", 30.0, put_odom)
+        ctx.periodic("state", 50.0, put_state)
+        ctx.periodic("depth", 10.0, put_depth)
+
+
+class Mapper(Node):
+    """perception_host stand-in: a 2 Hz grid with +inf (nothing overhead) and a ceiling that lowers."""
+
+    host = "perception_host"
+
+    def setup(self, ctx: Context) -> None:
+        grid = ctx.publisher("map/grid")
+        self.sent = 0
+
+        def put_grid(now_s: float) -> None:
+            heights = np.full((6, 8), np.inf, dtype=np.float32)
+            heights[2:4, 3:6] = np.float32(1.2 - 0.1 * now_s)
+            classes = np.ones((6, 8), dtype=np.uint8)
+            classes[2:4, 3:6] = m.CellClass.HEIGHT_CONSTRAINED
+            classes[0, :] = m.CellClass.OBSTACLE
+            grid.put(m.MapGrid(origin_xy_m=np.array([-1.0, -1.5]), resolution_m=0.5,
+                               admissible_height_m=heights, cell_class=classes, depth_stamp_s=now_s))
+            if self.sent == 1:
+                ctx.event(m.EventKind.INFO, m.Severity.INFO, "second grid")
+            self.sent += 1
+
+        ctx.periodic("grid", 2.0, put_grid)
+
+
+class Follower(Node):
+    """planning_host stand-in: every input message becomes a command from it and the latest state."""
+
+    host = "planning_host"
+
+    def setup(self, ctx: Context) -> None:
+        cmd = ctx.publisher("control/cmd")
+        self.x_m, self.ceiling_m, self.depth_stamp_s = 0.0, 1.3, None
+
+        def on_odom(msg, head):
+            self.x_m = float(msg.position_m[0])
+            publish()
+
+        def on_grid(msg, head):
+            finite = msg.admissible_height_m[np.isfinite(msg.admissible_height_m)]
+            self.ceiling_m = float(np.clip(finite.min() - 0.1, 0.3, 1.3)) if finite.size else 1.3
+            publish()
+
+        def on_depth(msg, head):
+            self.depth_stamp_s = head.stamp_s
+            publish()
+
+        def on_state(msg, head):
+            publish(yaw_rate=float(np.clip(msg.walking_height_m - 0.9, -1.0, 1.0)))
+
+        def publish(yaw_rate=0.0):
+            cmd.put(m.WalkCommand(vx_mps=float(np.clip(1.0 - 0.2 * self.x_m, -1.0, 1.0)), vy_mps=0.0,
+                                  qz_m=self.ceiling_m, yaw_rate_radps=yaw_rate,
+                                  depth_stamp_s=self.depth_stamp_s))
+
+        ctx.subscribe("state/odom", on_odom)
+        ctx.subscribe("map/grid", on_grid)
+        ctx.subscribe("sensors/depth", on_depth)
+        ctx.subscribe("state/robot", on_state)
+
+
+def _commands(runtime):
+    return [(e.t_s, e.seq, e.digest) for e in runtime.log if e.topic == "control/cmd"]
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    runtime = InProcessRuntime([MovingRobot(), Mapper(), Follower()])
+    with McapRecorder(path, json_max_hz={}) as recorder:
+        runtime.taps.append(recorder.on_message)
+        runtime.run(3.0)
+    runtime.close()
+    return path, runtime, recorder
+
+
+def test_every_topic_is_recorded_with_decodable_msgpack_and_schema_valid_json(live_run):
+    path, runtime, _ = live_run
+    raw: dict[str, list[bytes]] = {}
+    shown: dict[str, list[dict]] = {}
+    validators: dict[int, jsonschema.Draft202012Validator] = {}
+    with open(path, "rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            name = channel.metadata["hcnav_topic"]
+            if channel.message_encoding == "msgpack":
+                assert channel.topic == "msgpack/" + channel.metadata["key"]
+                m.decode(message.data, m.topic(name).message)  # raises if not decodable
+                raw.setdefault(name, []).append(message.data)
+            else:
+                assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+                doc = json.loads(message.data)
+                if schema.id not in validators:
+                    validators[schema.id] = jsonschema.Draft202012Validator(json.loads(schema.data))
+                validators[schema.id].validate(doc)
+                shown.setdefault(name, []).append(doc)
+    published = {e.topic for e in runtime.log}
+    assert published >= {*INPUTS, "control/cmd", "events", "health"}
+    assert set(raw) == published and set(shown) == published
+    for name in published:  # every message, byte for byte, in publish order
+        digests = [e.digest for e in runtime.log if e.topic == name]
+        assert [hashlib.sha1(d).hexdigest() for d in raw[name]] == digests, name
+        assert len(shown[name]) == len(digests)
+    grid = shown["map/grid"][0]
+    assert grid["admissible_height_m"][0][0] is None  # +inf: nothing overhead
+    assert grid["admissible_height_m"][2][3] == pytest.approx(1.2)
+    assert grid["header"]["source"] == "perception_host"
+    health_keys = {d["header"]["source"] for d in shown["health"]}
+    assert health_keys == {"robot_host", "perception_host", "planning_host"}
+
+
+def test_read_recording_yields_wire_bytes_in_time_order_with_their_keys(live_run):
+    path, runtime, recorder = live_run
+    rows = list(read_recording(path))
+    assert len(rows) == len(runtime.log)
+    times = [t for t, *_ in rows]
+    assert times == sorted(times)
+    assert {key for _, _, key, _ in rows} == set(recorder.counts)
+    assert "hcnav/cassie/health/perception_host" in recorder.counts
+    odom = list(read_recording(path, ["state/odom"]))
+    assert {name for _, name, _, _ in odom} == {"state/odom"}
+    assert len(odom) == sum(e.topic == "state/odom" for e in runtime.log)
+    assert recording_info(path) == {"robot": "cassie", "log_time": "stamp", "json_max_hz": "{}"}
+
+
+def test_replaying_the_inputs_into_the_planner_reproduces_its_commands(live_run):
+    path, live, _ = live_run
+    replay = InProcessRuntime([Follower()])
+    injected = replay_into(replay, path, topics=INPUTS)
+    replay.close()
+    assert injected == sum(e.topic in INPUTS for e in live.log)
+    assert len(_commands(live)) == injected > 100
+    assert _commands(replay) == _commands(live)
+
+
+def test_replay_into_a_later_start_shifts_times_but_keeps_spacing(live_run):
+    path, live, _ = live_run
+    replay = InProcessRuntime([Follower()], start_s=100.0)
+    replay_into(replay, path, topics=["state/odom"], start_s=100.0)
+    live_t = [e.t_s for e in live.log if e.topic == "state/odom"]
+    replay_t = [e.t_s for e in replay.log if e.topic == "control/cmd"]
+    assert len(replay_t) == len(live_t)
+    assert np.allclose(np.array(replay_t) - 100.0, np.array(live_t) - live_t[0], atol=1e-6)
+
+
+def test_depth_json_copies_are_rate_limited_but_every_frame_is_kept(tmp_path):
+    path = tmp_path / "depth.mcap"
+    runtime = InProcessRuntime([MovingRobot()], health_rate_hz=None)
+    with McapRecorder(path, topics=["sensors/depth"], json_max_hz={"sensors/depth": 2.0}) as rec:
+        runtime.taps.append(rec.on_message)
+        runtime.run(2.0)
+    stamps = {"json": [], "msgpack": []}
+    with open(path, "rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages():
+            stamps[channel.message_encoding].append(message.log_time * 1e-9)
+    assert len(stamps["msgpack"]) == sum(e.topic == "sensors/depth" for e in runtime.log) >= 20
+    assert len(stamps["json"]) == 4  # 10 Hz frames, JSON at most every 0.5 s over [0, 2) s
+    assert np.diff(stamps["json"]) == pytest.approx([0.5] * 3, abs=1e-6)
+
+
+def test_malformed_bytes_are_kept_raw_and_counted_without_a_json_copy(tmp_path):
+    path = tmp_path / "bad.mcap"
+    good = m.encode(m.WalkCommand(0.1, 0.0, 0.9, 0.0), stamp_s=1.0, seq=0, source="operator")
+    with McapRecorder(path) as rec:
+        rec.on_message("control/cmd", good)
+        rec.on_message("control/cmd", b"\xff\x00junk")
+    assert rec.malformed == 1
+    assert [d for *_, d in read_recording(path)] == [good, b"\xff\x00junk"]
+    with open(path, "rb") as stream:
+        encodings = [c.message_encoding for _, c, _ in make_reader(stream).iter_messages()]
+    assert encodings.count("json") == 1
+
+
+def test_every_sample_message_validates_and_schemas_reject_bad_values():
+    for cls in m.TOPICS.values():
+        schema = json_schema(cls.message)
+        jsonschema.Draft202012Validator.check_schema(schema)
+    samples = sample_messages()
+    for name, msg in samples.items():
+        env = m.decode(m.encode(msg, stamp_s=2.0, seq=1, source="robot_host"))
+        jsonschema.validate(json.loads(json.dumps(message_json(env), allow_nan=False)),
+                            json_schema(type(msg)))
+    env = m.decode(m.encode(samples["hcnav.MapGrid"], stamp_s=2.0, seq=1, source="x"))
+    doc = message_json(env)
+    schema = json_schema(m.MapGrid)
+    for bad in ({"cell_class": [[1, 2], [3, 7]]}, {"origin_xy_m": [1.0]}, {"extra": 1},
+                {"resolution_m": None}, {"header": {**doc["header"], "schema": "hcnav.Goal"}}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate({**doc, **bad}, schema)
+
+
+def test_bad_arguments_and_files_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="log_time"):
+        McapRecorder(tmp_path / "a.mcap", log_time="whenever")
+    with pytest.raises(KeyError, match="nav/nowhere"):
+        McapRecorder(tmp_path / "b.mcap", topics=["nav/nowhere"])
+    with pytest.raises(ValueError, match="json_max_hz"):
+        McapRecorder(tmp_path / "c.mcap", json_max_hz={"sensors/depth": 0.0})
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(RecordingError, match="junk.mcap"):
+        list(read_recording(junk))
