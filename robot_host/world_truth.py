@@ -18,8 +18,11 @@ Rules (SPEC §6, paper §VI-B), per grid cell of side ``resolution_m`` (0.5 m in
 
 "Touches" means the obstacle's horizontal footprint overlaps the cell with positive area (sharing
 only an edge does not count); overlap is computed exactly by clipping the footprint polygon to the
-cell. A cell that some footprint covers only partly is a *boundary* cell: the mapper sees only part
-of it, so accuracy tests report boundary cells separately. Cell classes are ``messages.CellClass``;
+cell. A *boundary* cell is one that a footprint outline passes through or comes within
+``boundary_margin_m`` of (default one 0.1 m voxel): it is touched by the footprint grown by the
+margin but not covered entirely by the footprint shrunk by it. Whether a mapper puts such a cell
+on one side or the other of a face depends on voxel quantisation (a face exactly on a cell edge
+falls either way), so accuracy tests report boundary cells separately. Cell classes are ``messages.CellClass``;
 ground truth never returns UNEXPLORED.
 
 Grid layout follows ``messages.MapGrid``: arrays are indexed ``[row = y, column = x]``, and
@@ -90,10 +93,32 @@ def _area(poly) -> float:
     return 0.5 * abs(float(np.dot(xs, np.roll(ys, -1)) - np.dot(ys, np.roll(xs, -1))))
 
 
-def _coverage(solid: Solid, origin, res: float, shape) -> dict[tuple[int, int], float]:
-    """Fraction of each cell (iy, ix) covered by the solid's footprint, for touched cells."""
+def _offset(poly, margin_m: float) -> list[tuple[float, float]]:
+    """Convex counter-clockwise polygon with every edge moved outward by ``margin_m`` (inward if
+    negative); [] if shrinking makes it vanish."""
+    pts = np.asarray(poly, dtype=float)
+    edges = np.roll(pts, -1, axis=0) - pts
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1) / np.linalg.norm(edges, axis=1)[:, None]
+    offsets = np.einsum("ij,ij->i", normals, pts) + margin_m
+    out = []
+    n = len(pts)
+    for i in range(n):  # vertex i joins edge i-1 and edge i
+        a = np.array([normals[i - 1], normals[i]])
+        out.append(tuple(np.linalg.solve(a, [offsets[i - 1], offsets[i]])))
+    area2 = sum(out[i][0] * out[(i + 1) % n][1] - out[(i + 1) % n][0] * out[i][1]
+                for i in range(n))
+    if margin_m < 0 and (area2 <= 0 or any(
+            np.dot(np.subtract(out[(i + 1) % n], out[i]), edges[i]) <= 0 for i in range(n))):
+        return []
+    return out
+
+
+def _coverage(footprint, origin, res: float, shape) -> dict[tuple[int, int], float]:
+    """Fraction of each cell (iy, ix) covered by a convex footprint, for touched cells."""
     ny, nx = shape
-    fp = [tuple(map(float, p)) for p in solid.footprint_xy_m]
+    fp = [tuple(map(float, p)) for p in footprint]
+    if not fp:
+        return {}
     xs = [p[0] for p in fp]
     ys = [p[1] for p in fp]
     ix0 = max(int(np.floor((min(xs) - origin[0]) / res)), 0)
@@ -115,7 +140,8 @@ def _coverage(solid: Solid, origin, res: float, shape) -> dict[tuple[int, int], 
     return out
 
 
-def ground_truth(scenario: Scenario, origin_xy_m, resolution_m: float, shape) -> GroundTruthGrid:
+def ground_truth(scenario: Scenario, origin_xy_m, resolution_m: float, shape,
+                 boundary_margin_m: float = 0.1) -> GroundTruthGrid:
     """True admissible heights, classes and boundary cells for a grid of ``shape = (ny, nx)``."""
     origin = (float(origin_xy_m[0]), float(origin_xy_m[1]))
     if not np.all(np.isfinite(origin)):
@@ -125,13 +151,20 @@ def ground_truth(scenario: Scenario, origin_xy_m, resolution_m: float, shape) ->
     ny, nx = (int(v) for v in shape)
     if ny <= 0 or nx <= 0 or (ny, nx) != tuple(shape):
         raise ValueError(f"shape must be two positive integers (ny, nx), got {shape!r}")
+    if not (np.isfinite(boundary_margin_m) and boundary_margin_m >= 0):
+        raise ValueError(f"boundary_margin_m must be >= 0, got {boundary_margin_m!r}")
     height = np.full((ny, nx), np.inf)
     ground_obstacle = np.zeros((ny, nx), dtype=bool)
     boundary = np.zeros((ny, nx), dtype=bool)
     for solid in scenario_solids(scenario):
-        for (iy, ix), frac in _coverage(solid, origin, resolution_m, (ny, nx)).items():
-            if frac < 1.0 - _TOUCH_FRACTION:
-                boundary[iy, ix] = True
+        grown = _coverage(_offset(solid.footprint_xy_m, boundary_margin_m), origin, resolution_m,
+                          (ny, nx))
+        inner = _coverage(_offset(solid.footprint_xy_m, -boundary_margin_m), origin,
+                          resolution_m, (ny, nx))
+        for cell in grown:
+            if inner.get(cell, 0.0) < 1.0 - _TOUCH_FRACTION:
+                boundary[cell] = True
+        for iy, ix in _coverage(solid.footprint_xy_m, origin, resolution_m, (ny, nx)):
             if solid.role == "ground_obstacle":
                 ground_obstacle[iy, ix] = True
             else:

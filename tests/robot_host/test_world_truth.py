@@ -30,7 +30,7 @@ def cell_of(x, y, origin=(0.0, 0.0)):
 
 def test_aligned_box_fills_exactly_its_cell():
     sc = scenario_with(boxes=[{"name": "b", "center_m": [2.25, 1.25], "size_m": [0.5, 0.5, 1.0]}])
-    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8))
+    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8), boundary_margin_m=0.0)
     expected = np.full((6, 8), FREE)
     expected[cell_of(2.25, 1.25)] = OBS
     assert np.array_equal(truth.cell_class, expected)  # sharing an edge does not touch
@@ -41,16 +41,36 @@ def test_aligned_box_fills_exactly_its_cell():
 
 def test_offset_box_marks_every_touched_cell_and_boundary():
     sc = scenario_with(boxes=[{"name": "b", "center_m": [2.1, 1.1], "size_m": [0.5, 0.5, 1.0]}])
-    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8))
+    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8), boundary_margin_m=0.0)
     touched = {cell_of(x, y) for x in (1.9, 2.3) for y in (0.9, 1.3)}
     assert {tuple(c) for c in np.argwhere(truth.cell_class == OBS)} == touched
     assert {tuple(c) for c in np.argwhere(truth.boundary)} == touched
 
 
+def test_boundary_margin_flags_cells_near_a_face():
+    # faces on cell edges: the box's cell and its four edge neighbours are within 0.1 m of the
+    # outline; diagonal neighbours only touch the grown footprint at a corner square -> also near
+    sc = scenario_with(boxes=[{"name": "b", "center_m": [2.25, 1.25], "size_m": [0.5, 0.5, 1.0]}])
+    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8))
+    r, c = cell_of(2.25, 1.25)
+    assert {tuple(x) for x in np.argwhere(truth.boundary)} == {
+        (r + dr, c + dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
+    assert (truth.cell_class == OBS).sum() == 1  # classes do not depend on the margin
+    # a big box: its inner cells are more than 0.1 m from the outline and not boundary
+    big = scenario_with(boxes=[{"name": "b", "center_m": [2.0, 1.5], "size_m": [1.5, 1.5, 1.0]}])
+    truth = ground_truth(big, (0.0, 0.0), RES, (6, 8))
+    assert not truth.boundary[cell_of(2.0, 1.5)]
+    assert truth.boundary[cell_of(1.4, 1.5)] and truth.boundary[cell_of(2.9, 1.5)]
+    near = scenario_with(boxes=[{"name": "b", "center_m": [2.25, 1.3], "size_m": [0.5, 0.5, 1.0]}])
+    truth = ground_truth(near, (0.0, 0.0), RES, (6, 8))
+    assert truth.boundary[cell_of(2.25, 1.75)] and truth.cell_class[cell_of(2.25, 1.75)] == OBS
+    assert truth.boundary[cell_of(2.25, 0.75)] and truth.cell_class[cell_of(2.25, 0.75)] == FREE
+
+
 def test_rotated_box_touches_edge_neighbours_not_diagonals():
     sc = scenario_with(boxes=[{"name": "b", "center_m": [2.25, 1.25], "size_m": [0.5, 0.5, 1.0],
                                "yaw_deg": 45.0}])
-    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8))
+    truth = ground_truth(sc, (0.0, 0.0), RES, (6, 8), boundary_margin_m=0.0)
     r, c = cell_of(2.25, 1.25)
     expected = {(r, c), (r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)}
     assert {tuple(x) for x in np.argwhere(truth.cell_class == OBS)} == expected
@@ -76,7 +96,7 @@ def test_overhang_heights_and_thresholds():
 def test_height_constrained_arch_ground_truth():
     sc = load_scenario(REPO / "scenarios/height_constrained.toml")
     origin = (-1.5, -2.5)
-    truth = ground_truth(sc, origin, RES, (10, 23))
+    truth = ground_truth(sc, origin, RES, (10, 23), boundary_margin_m=0.0)
     cls, h = truth.cell_class, truth.admissible_height_m
 
     def at(x, y):
@@ -128,9 +148,10 @@ def test_classify_thresholds_and_no_mutation():
 
 @pytest.mark.parametrize("kwargs", [
     {"resolution_m": 0.0}, {"resolution_m": float("nan")}, {"shape": (0, 4)},
-    {"shape": (2.5, 4)}, {"origin_xy": (float("inf"), 0.0)},
+    {"shape": (2.5, 4)}, {"origin_xy": (float("inf"), 0.0)}, {"margin": -0.1},
 ])
 def test_bad_grid_arguments_raise(kwargs):
-    args = {"origin_xy": (0.0, 0.0), "resolution_m": RES, "shape": (4, 4)} | kwargs
+    args = {"origin_xy": (0.0, 0.0), "resolution_m": RES, "shape": (4, 4), "margin": 0.1} | kwargs
     with pytest.raises(ValueError):
-        ground_truth_grid(scenario_with(), args["origin_xy"], args["resolution_m"], args["shape"])
+        ground_truth(scenario_with(), args["origin_xy"], args["resolution_m"], args["shape"],
+                     boundary_margin_m=args["margin"])
