@@ -248,3 +248,46 @@ def test_bad_arguments_and_files_are_refused(tmp_path):
     junk.write_bytes(b"not an mcap file at all")
     with pytest.raises(RecordingError, match="junk.mcap"):
         list(read_recording(junk))
+
+
+@pytest.mark.serial
+def test_zenoh_record_then_replay_round_trip_on_loopback(tmp_path, port_base):
+    import subprocess
+    import sys
+    import time
+
+    from hcnav.config import loopback_config
+    from hcnav.probe import ProbePublisher, ProbeRecorder
+    from hcnav.spawn import spawn_node, stop_process
+
+    path, arrivals_path = tmp_path / "bus.mcap", tmp_path / "arrivals.json"
+    rates = {"state/odom": 30.0, "map/grid": 2.0}
+    publisher = spawn_node(ProbePublisher("robot_host", rates), loopback_config("robot_host", port_base))
+    try:
+        rec = subprocess.run([sys.executable, "-m", "hcnav.record", "--port-base", str(port_base),
+                              "--duration", "3", "--out", str(path), "--topics", "state/odom,map/grid"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        assert stop_process(publisher) == 0
+    assert rec.returncode == 0, rec.stderr
+    recorded = list(read_recording(path))
+    odom_t = [t for t, name, _, _ in recorded if name == "state/odom"]
+    assert len(odom_t) >= 45, rec.stdout  # >= 1.5 s of 30 Hz odometry reached the recorder
+    assert {name for _, name, _, _ in recorded} == set(rates)
+    assert recording_info(path)["log_time"] == "receive"
+
+    listener = spawn_node(ProbeRecorder("perception_host", list(rates), str(arrivals_path)),
+                          loopback_config("perception_host", port_base))
+    try:
+        time.sleep(1.5)
+        rep = subprocess.run([sys.executable, "-m", "hcnav.replay", str(path), "--rate", "2",
+                              "--port-base", str(port_base)], capture_output=True, text=True, timeout=60)
+    finally:
+        assert stop_process(listener) == 0
+    assert rep.returncode == 0, rep.stderr
+    arrivals = json.loads(arrivals_path.read_text())["arrivals"]
+    got = arrivals["state/odom"]
+    assert 0.9 * len(odom_t) <= len(got) <= len(odom_t)
+    recorded_span_s = odom_t[-1] - odom_t[0]
+    assert (got[-1] - got[0]) == pytest.approx(recorded_span_s / 2.0, rel=0.15)
+    assert len(arrivals["map/grid"]) == sum(name == "map/grid" for _, name, _, _ in recorded)
