@@ -30,7 +30,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from robot_host.scenario_parse import ScenarioError, parse_scenario_dict
+from robot_host.scenario import (Box, Door, Ground, MapExtent, Overhang, Scenario, ScenarioError,
+                                 StartPose, Wall, parse_scenario_dict)
 
 __all__ = [
     "ScenarioError", "Ground", "StartPose", "Box", "Wall", "Overhang", "Door", "MapExtent",
@@ -49,100 +50,6 @@ _RGBA = {
     "ground": (0.55, 0.55, 0.5, 1.0), "box": (0.7, 0.5, 0.3, 1.0), "wall": (0.8, 0.8, 0.78, 1.0),
     "overhang": (0.3, 0.45, 0.7, 1.0), "door": (0.55, 0.35, 0.2, 1.0),
 }
-
-
-@dataclass(frozen=True)
-class Ground:
-    """``kind`` is ``"flat"`` (z = 0) or ``"profile"`` (piecewise linear ``profile_m`` along x)."""
-
-    kind: str = "flat"
-    profile_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
-
-
-@dataclass(frozen=True)
-class StartPose:
-    x_m: float = 0.0
-    y_m: float = 0.0
-    yaw_rad: float = 0.0
-
-
-@dataclass(frozen=True)
-class Box:
-    """Ground obstacle: footprint ``size_m[:2]`` centred at ``center_m``, ``size_m[2]`` tall."""
-
-    name: str
-    center_m: tuple[float, float]
-    size_m: tuple[float, float, float]
-    yaw_rad: float = 0.0
-
-
-@dataclass(frozen=True)
-class Wall:
-    """Straight wall from ``start_m`` to ``end_m`` (xy), ``height_m`` above the ground."""
-
-    name: str
-    start_m: tuple[float, float]
-    end_m: tuple[float, float]
-    thickness_m: float = 0.1
-    height_m: float = 2.0
-
-
-@dataclass(frozen=True)
-class Overhang:
-    """Slab whose underside is ``clearance_m`` above the ground over the ``size_m`` footprint
-    (length along local x, width along local y). With ``posts`` it is an arch: two posts of
-    ``post_thickness_m`` stand just outside the width, under the slab, which spans them."""
-
-    name: str
-    center_m: tuple[float, float]
-    size_m: tuple[float, float]
-    clearance_m: float
-    thickness_m: float = 0.1
-    yaw_rad: float = 0.0
-    posts: bool = False
-    post_thickness_m: float = 0.1
-
-
-@dataclass(frozen=True)
-class Door:
-    """Door frame centred at ``center_m`` in a wall running along local x (``yaw_rad``): a clear
-    opening ``width_m`` x ``height_m``, jambs ``frame_width_m`` wide and ``depth_m`` deep, a lintel
-    up to ``top_m``, and a leaf hinged on the ``hinge`` jamb (``"negative"``/``"positive"`` local x),
-    opened by ``open_rad`` (positive swings to local +y)."""
-
-    name: str
-    center_m: tuple[float, float]
-    yaw_rad: float
-    width_m: float = 0.9
-    height_m: float = 2.0
-    depth_m: float = 0.15
-    frame_width_m: float = 0.1
-    top_m: float = 2.3
-    hinge: str = "negative"
-    open_rad: float = math.pi / 2
-    leaf_thickness_m: float = 0.04
-
-
-@dataclass(frozen=True)
-class MapExtent:
-    x_range_m: tuple[float, float]
-    y_range_m: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class Scenario:
-    name: str
-    description: str = ""
-    ground: Ground = Ground()
-    boxes: tuple[Box, ...] = ()
-    walls: tuple[Wall, ...] = ()
-    overhangs: tuple[Overhang, ...] = ()
-    doors: tuple[Door, ...] = ()
-    start: StartPose = StartPose()
-    goal_xy_m: tuple[float, float] = (0.0, 0.0)
-    time_limit_s: float = 120.0
-    route_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
-    map_extent: MapExtent = MapExtent((-10.0, 10.0), (-10.0, 10.0))
 
 
 @dataclass(frozen=True)
@@ -165,7 +72,7 @@ class Solid:
 
 def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     """Validate a decoded TOML table and build the :class:`Scenario` (raises ScenarioError)."""
-    scenario = parse_scenario_dict(data, source, _CLASSES)
+    scenario = parse_scenario_dict(data, source)
     _check_placement(scenario, source)
     return scenario
 
@@ -189,10 +96,6 @@ def flat_scenario(name: str = "flat") -> Scenario:
     return Scenario(name=name, description="empty flat ground", goal_xy_m=(10.0, 0.0),
                     route_m=((0.0, 0.0), (10.0, 0.0)),
                     map_extent=MapExtent((-5.0, 15.0), (-10.0, 10.0)))
-
-
-_CLASSES = dict(Ground=Ground, StartPose=StartPose, Box=Box, Wall=Wall, Overhang=Overhang,
-                Door=Door, MapExtent=MapExtent, Scenario=Scenario)
 
 
 # ---------------------------------------------------------------------------------------- terrain

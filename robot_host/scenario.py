@@ -1,4 +1,6 @@
-"""Strict validation of a decoded scenario table (the TOML schema of ``docs/scenario_format.md``).
+"""The scenario data model (frozen dataclasses) and strict parsing of a decoded TOML table
+(the schema of ``docs/scenario_format.md``). ``worlds.py`` loads files and turns scenarios into
+MuJoCo geometry.
 
 Every error is a :class:`ScenarioError` whose message starts with the source and the field path,
 e.g. ``scenarios/maze_2d.toml: boxes[2].size_m[1]: must be > 0, got -0.5``. Unknown keys, wrong
@@ -9,13 +11,109 @@ types, non-finite numbers and non-positive sizes are errors. Placement checks th
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ScenarioError", "parse_scenario_dict"]
+__all__ = ["ScenarioError", "Ground", "StartPose", "Box", "Wall", "Overhang", "Door", "MapExtent",
+           "Scenario", "parse_scenario_dict"]
 
 
 class ScenarioError(ValueError):
     """An invalid scenario; the message names the offending field path."""
+
+
+@dataclass(frozen=True)
+class Ground:
+    """``kind`` is ``"flat"`` (z = 0) or ``"profile"`` (piecewise linear ``profile_m`` along x)."""
+
+    kind: str = "flat"
+    profile_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+
+@dataclass(frozen=True)
+class StartPose:
+    x_m: float = 0.0
+    y_m: float = 0.0
+    yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Box:
+    """Ground obstacle: footprint ``size_m[:2]`` centred at ``center_m``, ``size_m[2]`` tall."""
+
+    name: str
+    center_m: tuple[float, float]
+    size_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Wall:
+    """Straight wall from ``start_m`` to ``end_m`` (xy), ``height_m`` above the ground."""
+
+    name: str
+    start_m: tuple[float, float]
+    end_m: tuple[float, float]
+    thickness_m: float = 0.1
+    height_m: float = 2.0
+
+
+@dataclass(frozen=True)
+class Overhang:
+    """Slab whose underside is ``clearance_m`` above the ground over the ``size_m`` footprint
+    (length along local x, width along local y). With ``posts`` it is an arch: two posts of
+    ``post_thickness_m`` stand just outside the width, under the slab, which spans them."""
+
+    name: str
+    center_m: tuple[float, float]
+    size_m: tuple[float, float]
+    clearance_m: float
+    thickness_m: float = 0.1
+    yaw_rad: float = 0.0
+    posts: bool = False
+    post_thickness_m: float = 0.1
+
+
+@dataclass(frozen=True)
+class Door:
+    """Door frame centred at ``center_m`` in a wall running along local x (``yaw_rad``): a clear
+    opening ``width_m`` x ``height_m``, jambs ``frame_width_m`` wide and ``depth_m`` deep, a lintel
+    up to ``top_m``, and a leaf hinged on the ``hinge`` jamb (``"negative"``/``"positive"`` local x),
+    opened by ``open_rad`` (positive swings to local +y)."""
+
+    name: str
+    center_m: tuple[float, float]
+    yaw_rad: float
+    width_m: float = 0.9
+    height_m: float = 2.0
+    depth_m: float = 0.15
+    frame_width_m: float = 0.1
+    top_m: float = 2.3
+    hinge: str = "negative"
+    open_rad: float = math.pi / 2
+    leaf_thickness_m: float = 0.04
+
+
+@dataclass(frozen=True)
+class MapExtent:
+    x_range_m: tuple[float, float]
+    y_range_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str = ""
+    ground: Ground = Ground()
+    boxes: tuple[Box, ...] = ()
+    walls: tuple[Wall, ...] = ()
+    overhangs: tuple[Overhang, ...] = ()
+    doors: tuple[Door, ...] = ()
+    start: StartPose = StartPose()
+    goal_xy_m: tuple[float, float] = (0.0, 0.0)
+    time_limit_s: float = 120.0
+    route_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    map_extent: MapExtent = MapExtent((-10.0, 10.0), (-10.0, 10.0))
 
 
 class _Fields:
@@ -115,15 +213,15 @@ def _angle_rad(f: _Fields, key: str = "yaw_deg", default: float = 0.0) -> float:
     return math.radians(f.float(key, default))
 
 
-def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
-    """Build ``cls['Scenario']`` (and its parts) from a decoded TOML table."""
+def parse_scenario_dict(data: Any, source: str) -> Scenario:
+    """Build a :class:`Scenario` from a decoded TOML table (placement checks: ``worlds.py``)."""
     root = _Fields(data, "", source)
     root.check_keys({"name", "description", "time_limit_s", "ground", "start", "goal", "route_m",
                      "map", "boxes", "walls", "overhangs", "doors"})
     name = root.string("name")
     if not name:
         root.fail("name", "must not be empty")
-    ground = cls["Ground"]()
+    ground = Ground()
     g = root.table("ground")
     if g is not None:
         g.check_keys({"kind", "profile_m"})
@@ -134,12 +232,12 @@ def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
                 if profile[i][0] <= profile[i - 1][0]:
                     g.fail(f"{g.sub('profile_m')}[{i}][0]",
                            f"x must increase, got {profile[i][0]:g} after {profile[i - 1][0]:g}")
-            ground = cls["Ground"]("profile", profile)
+            ground = Ground("profile", profile)
         elif g.has("profile_m"):
             g.fail(g.sub("profile_m"), "only allowed with kind = \"profile\"")
     s = root.table("start") or _Fields({}, "start", source)
     s.check_keys({"x_m", "y_m", "yaw_deg"})
-    start = cls["StartPose"](s.float("x_m", 0.0), s.float("y_m", 0.0), _angle_rad(s))
+    start = StartPose(s.float("x_m", 0.0), s.float("y_m", 0.0), _angle_rad(s))
     gl = root.table("goal")
     if gl is None:
         root.fail("goal", "missing required table")
@@ -149,12 +247,12 @@ def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
     boxes = []
     for b in root.tables("boxes"):
         b.check_keys({"name", "center_m", "size_m", "yaw_deg"})
-        boxes.append(cls["Box"](b.string("name"), b.vec("center_m", 2),
+        boxes.append(Box(b.string("name"), b.vec("center_m", 2),
                                 b.vec("size_m", 3, positive=True), _angle_rad(b)))
     walls = []
     for w in root.tables("walls"):
         w.check_keys({"name", "start_m", "end_m", "thickness_m", "height_m"})
-        wall = cls["Wall"](w.string("name"), w.vec("start_m", 2), w.vec("end_m", 2),
+        wall = Wall(w.string("name"), w.vec("start_m", 2), w.vec("end_m", 2),
                            w.float("thickness_m", 0.1, positive=True),
                            w.float("height_m", 2.0, positive=True))
         if math.dist(wall.start_m, wall.end_m) <= 0.0:
@@ -164,7 +262,7 @@ def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
     for o in root.tables("overhangs"):
         o.check_keys({"name", "center_m", "size_m", "clearance_m", "thickness_m", "yaw_deg",
                       "posts", "post_thickness_m"})
-        overhangs.append(cls["Overhang"](
+        overhangs.append(Overhang(
             o.string("name"), o.vec("center_m", 2), o.vec("size_m", 2, positive=True),
             o.float("clearance_m", positive=True), o.float("thickness_m", 0.1, positive=True),
             _angle_rad(o), o.boolean("posts", False),
@@ -173,7 +271,7 @@ def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
     for d in root.tables("doors"):
         d.check_keys({"name", "center_m", "yaw_deg", "width_m", "height_m", "depth_m",
                       "frame_width_m", "top_m", "hinge", "open_deg", "leaf_thickness_m"})
-        door = cls["Door"](
+        door = Door(
             d.string("name"), d.vec("center_m", 2), _angle_rad(d), d.float("width_m", 0.9, positive=True),
             d.float("height_m", 2.0, positive=True), d.float("depth_m", 0.15, positive=True),
             d.float("frame_width_m", 0.1, positive=True), d.float("top_m", 2.3, positive=True),
@@ -190,11 +288,11 @@ def parse_scenario_dict(data: Any, source: str, cls: dict) -> Any:
     if m is None:
         root.fail("map", "missing required table")
     m.check_keys({"x_range_m", "y_range_m"})
-    extent = cls["MapExtent"](m.vec("x_range_m", 2), m.vec("y_range_m", 2))
+    extent = MapExtent(m.vec("x_range_m", 2), m.vec("y_range_m", 2))
     for key, rng in (("x_range_m", extent.x_range_m), ("y_range_m", extent.y_range_m)):
         if rng[1] <= rng[0]:
             m.fail(m.sub(key), f"must be [min, max] with max > min, got {list(rng)}")
-    return cls["Scenario"](
+    return Scenario(
         name=name, description=root.string("description", ""), ground=ground,
         boxes=tuple(boxes), walls=tuple(walls), overhangs=tuple(overhangs), doors=tuple(doors),
         start=start, goal_xy_m=goal,
