@@ -1,0 +1,429 @@
+"""The simulated biped served behind the low-level UDP packets, so it behaves like the hardware.
+
+    python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE] [--lockstep | --realtime]
+                                 [--duration S] [--motor-timeout-ms 20] [--stats-json FILE]
+                                 [--truth-log FILE.npz]
+
+The world is ``ClosedLoopSim``'s (biped spec + ``worlds.add_world``, robot at the scenario's
+start pose, mid-step of its first stance); its ``MujocoBackend`` produces the sensor packets.
+A controller connects by sending hello motor packets (``NO_SENSOR_SEQ``); the simulator answers
+the address they come from.
+
+- lockstep (deterministic, for tests): it publishes a sensor packet and advances one physics step
+  when the motor packet answering it arrives, so the in-process loop is reproduced bit for bit.
+  A motor packet answering an older sensor packet is counted ``late`` and makes it send the
+  newest sensor packet again (recovery from a lost packet).
+- realtime: one physics step per 0.5 ms of wall clock, with the newest motor command, then a
+  sensor packet; physics waits for the first hello.  Missed deadlines are counted
+  (``overruns``) and skipped; a motor packet answering an older sensor packet is ``late``.
+
+Motor safety (Cassie's damping mode): if no valid motor packet arrives for ``motor_timeout_s``
+(20 ms), the motors switch to joint damping tau = -K_d qdot by themselves
+(``STATUS_MOTOR_TIMEOUT``); a damping-mode motor packet commands the same.  The next valid motor
+packet ends the timeout.  Malformed, duplicated, out-of-order and foreign motor packets are
+rejected and counted (``SimCounters``); the total goes out as ``motor_rejects``.
+
+``--truth-log`` records what a motion-capture system would: after every physics step k the
+pelvis position and both foot centres in the world (arrays ``step``, ``pelvis_m`` (n, 3),
+``feet_m`` (n, 2, 3)); ``--stats-json`` writes the counters and the round-trip times at exit.
+
+| symbol | value | meaning |
+|---|---|---|
+| K_d | (20, 20, 30, 30) N m s/rad | damping gains per leg joint (roll, yaw, pitch, knee) |
+| motor_timeout_s | 0.020 s | silence after which the motors damp |
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import select
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from robot_host import biped_constants as bc
+from robot_host import worlds
+from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.controller_config import ControllerConfig
+from robot_host.sim import ClosedLoopSim
+from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, STATUS_FALLEN,
+                                    STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED, MotorMode,
+                                    PacketError, SensorPacket, pack_sensor, seq_delta,
+                                    unpack_motor)
+
+_RING = 256
+_MAX_RTT_SAMPLES = 1_000_000
+_POLL_S = 0.05
+
+
+@dataclass(frozen=True)
+class UdpSimConfig:
+    mode: str = "lockstep"                 # "lockstep" or "realtime"
+    motor_timeout_s: float = 0.020
+    damping_kd_nms: tuple[float, float, float, float] = (20.0, 20.0, 30.0, 30.0)
+    monitor_every_steps: int = 4
+    bind_host: str = "127.0.0.1"
+    port: int = 0                          # 0: any free port (see UdpRobotSim.address)
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"UdpSimConfig.mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        if not (math.isfinite(self.motor_timeout_s) and self.motor_timeout_s > 0):
+            raise ValueError(f"UdpSimConfig.motor_timeout_s must be > 0, got {self.motor_timeout_s!r}")
+        if len(self.damping_kd_nms) != bc.N_LEG_JOINTS or not all(
+                isinstance(k, (int, float)) and math.isfinite(k) and k >= 0
+                for k in self.damping_kd_nms):
+            raise ValueError(f"UdpSimConfig.damping_kd_nms must be 4 values >= 0, "
+                             f"got {self.damping_kd_nms!r}")
+        if not (isinstance(self.monitor_every_steps, int) and self.monitor_every_steps >= 1):
+            raise ValueError(f"UdpSimConfig.monitor_every_steps must be an int >= 1, "
+                             f"got {self.monitor_every_steps!r}")
+        if not (isinstance(self.port, int) and 0 <= self.port < 65536):
+            raise ValueError(f"UdpSimConfig.port must be in 0..65535, got {self.port!r}")
+
+
+@dataclass
+class SimCounters:
+    """The link from the robot's side."""
+
+    received: int = 0
+    accepted: int = 0
+    hellos: int = 0
+    lost: int = 0
+    late: int = 0
+    duplicate: int = 0
+    out_of_order: int = 0
+    malformed: int = 0
+    foreign: int = 0
+    malformed_by_reason: dict[str, int] = field(default_factory=dict)
+    damping_commanded: int = 0
+    motor_timeouts: int = 0
+    sensor_sent: int = 0
+    steps: int = 0
+    overruns: int = 0
+
+    @property
+    def rejected(self) -> int:
+        return self.malformed + self.duplicate + self.out_of_order + self.foreign
+
+
+class UdpRobotSim:
+    """One simulated robot behind a UDP socket; ``serve()`` runs it until ``stop()``."""
+
+    def __init__(self, config: UdpSimConfig = UdpSimConfig(),
+                 scenario: worlds.Scenario | None = None,
+                 geometry: BipedGeometry = DEFAULT_GEOMETRY,
+                 controller_config: ControllerConfig = ControllerConfig()) -> None:
+        self.config = config
+        world = ClosedLoopSim(scenario, geometry, controller_config,
+                              monitor_every_steps=config.monitor_every_steps)
+        self.scenario = world.scenario
+        self.model, self.data = world.model, world.data
+        self.backend, self.monitor = world.backend, world.monitor
+        self.period_s = float(self.model.opt.timestep)
+        self.counters = SimCounters()
+        self.on_step: Callable[[int, mujoco.MjData], None] | None = None
+        self.rtt_s: list[float] = []
+        self._kd = np.array(tuple(config.damping_kd_nms) * 2)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((config.bind_host, config.port))
+        self._sock.setblocking(False)
+        self._stop = threading.Event()
+        self.peer: tuple[str, int] | None = None
+        self._sensor_seq = 0
+        self._published: bytes | None = None
+        self._published_seq: int | None = None
+        self._sent_at = np.full(_RING, -1.0)
+        self._sent_seq = np.full(_RING, -1, dtype=np.int64)
+        self._motor_seq: int | None = None
+        self._mode = MotorMode.DAMPING
+        self._tau = np.zeros(bc.N_JOINTS)
+        self.timed_out = False
+        self.timeout_since_s: float | None = None
+        self.last_motor_rx_s: float | None = None
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self._sock.getsockname()[:2]
+
+    @property
+    def damping(self) -> bool:
+        return self.timed_out or self._mode == MotorMode.DAMPING
+
+    def stop(self) -> None:
+        """Ask ``serve()`` to return (thread-safe)."""
+        self._stop.set()
+
+    def close(self) -> None:
+        self._sock.close()
+
+    # -- serving --------------------------------------------------------------------------------
+    def serve(self, duration_s: float | None = None) -> SimCounters:
+        """Serve until ``stop()``, or until ``duration_s`` of simulated time has passed."""
+        if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s must be > 0, got {duration_s!r}")
+        max_steps = None if duration_s is None else self.counters.steps + round(duration_s / self.period_s)
+        if self.config.mode == "lockstep":
+            self._serve_lockstep(max_steps)
+        else:
+            self._serve_realtime(max_steps)
+        return self.counters
+
+    def _serve_lockstep(self, max_steps: int | None) -> None:
+        while not self._stop.is_set():
+            if max_steps is not None and self.counters.steps >= max_steps:
+                return
+            self._check_timeout(time.monotonic())
+            wait_s = _POLL_S
+            if self.last_motor_rx_s is not None and not self.timed_out:
+                wait_s = min(wait_s, max(0.0, self.last_motor_rx_s + self.config.motor_timeout_s
+                                         - time.monotonic()))
+            readable, _, _ = select.select([self._sock], [], [], wait_s)
+            if not readable:
+                continue
+            for packet in self._drain():
+                if packet is None:
+                    continue
+                if packet.sensor_seq == self._published_seq:
+                    self._physics_step()
+                    self._publish()
+                    if max_steps is not None and self.counters.steps >= max_steps:
+                        return
+                else:
+                    self.counters.late += 1
+                    self._resend()
+
+    def _serve_realtime(self, max_steps: int | None) -> None:
+        period = self.period_s
+        next_s = time.monotonic()
+        while not self._stop.is_set():
+            if max_steps is not None and self.counters.steps >= max_steps:
+                return
+            while True:
+                wait_s = next_s - time.monotonic()
+                if wait_s <= 0:
+                    break
+                readable, _, _ = select.select([self._sock], [], [], min(wait_s, _POLL_S))
+                if readable:
+                    for packet in self._drain():
+                        if packet is not None and packet.sensor_seq != self._published_seq:
+                            self.counters.late += 1
+            now = time.monotonic()
+            if self.peer is None:
+                next_s = now + period
+                continue
+            self._check_timeout(now)
+            self._physics_step()
+            self._publish()
+            next_s += period
+            behind_s = time.monotonic() - next_s
+            if behind_s > 0:
+                missed = int(behind_s / period) + 1
+                self.counters.overruns += missed
+                next_s += missed * period
+
+    # -- packets --------------------------------------------------------------------------------
+    def _drain(self):
+        """Yield each received datagram as an accepted MotorPacket or None (rejected/hello)."""
+        while True:
+            try:
+                buf, addr = self._sock.recvfrom(2048)
+            except BlockingIOError:
+                return
+            except ConnectionError:
+                continue
+            yield self._accept(buf, addr[:2], time.monotonic())
+
+    def _accept(self, buf: bytes, addr: tuple[str, int], now: float):
+        c = self.counters
+        c.received += 1
+        try:
+            packet = unpack_motor(buf)
+        except PacketError as exc:
+            c.malformed += 1
+            c.malformed_by_reason[exc.reason] = c.malformed_by_reason.get(exc.reason, 0) + 1
+            return None
+        if packet.sensor_seq == NO_SENSOR_SEQ:
+            c.hellos += 1
+            self.peer, self._motor_seq = addr, packet.seq
+            self._take(packet, now)
+            if self._published is None:
+                self._publish()
+            elif self.config.mode == "lockstep":
+                self._resend()
+            return None
+        if addr != self.peer:
+            c.foreign += 1
+            return None
+        if self._motor_seq is not None:
+            d = seq_delta(packet.seq, self._motor_seq)
+            if d == 0:
+                c.duplicate += 1
+                return None
+            if d < 0:
+                c.out_of_order += 1
+                return None
+            c.lost += d - 1
+        self._motor_seq = packet.seq
+        c.accepted += 1
+        slot = packet.sensor_seq % _RING
+        if self._sent_seq[slot] == packet.sensor_seq and len(self.rtt_s) < _MAX_RTT_SAMPLES:
+            self.rtt_s.append(now - self._sent_at[slot])
+        self._take(packet, now)
+        return packet
+
+    def _take(self, packet, now: float) -> None:
+        self.last_motor_rx_s = now
+        self.timed_out = False
+        self.timeout_since_s = None
+        self._mode = packet.mode
+        if packet.mode == MotorMode.DAMPING:
+            self.counters.damping_commanded += 1
+        else:
+            self._tau = packet.tau_nm
+
+    def _check_timeout(self, now: float) -> None:
+        if (self.last_motor_rx_s is not None and not self.timed_out
+                and now - self.last_motor_rx_s > self.config.motor_timeout_s):
+            self.timed_out = True
+            self.timeout_since_s = now
+            self.counters.motor_timeouts += 1
+
+    def _status(self) -> int:
+        status = STATUS_SIMULATED
+        if self.damping:
+            status |= STATUS_DAMPING
+        if self.timed_out:
+            status |= STATUS_MOTOR_TIMEOUT
+        if self.monitor.fallen:
+            status |= STATUS_FALLEN
+        return status
+
+    def _publish(self) -> None:
+        seq = self._sensor_seq
+        self._sensor_seq = (seq + 1) % SEQ_MODULUS
+        self._published = pack_sensor(SensorPacket(seq, self._status(), self.counters.rejected,
+                                                   self.backend.read_sensors()))
+        self._published_seq = seq
+        slot = seq % _RING
+        self._sent_seq[slot] = seq
+        self._sent_at[slot] = time.monotonic()
+        self._send(self._published)
+
+    def _resend(self) -> None:
+        if self._published is not None:
+            self._send(self._published)
+
+    def _send(self, buf: bytes) -> None:
+        try:
+            self._sock.sendto(buf, self.peer)
+        except OSError:
+            return
+        self.counters.sensor_sent += 1
+
+    # -- physics --------------------------------------------------------------------------------
+    def damping_torques_nm(self) -> np.ndarray:
+        """tau = -K_d qdot on the current joint velocities."""
+        return -self._kd * self.data.qvel[bc.QVEL_JOINTS]
+
+    def _physics_step(self) -> None:
+        tau = self.damping_torques_nm() if self.damping else self._tau
+        self.backend.write_torques(tau)
+        self.backend.step()
+        c = self.counters
+        c.steps += 1
+        if c.steps % self.config.monitor_every_steps == 0:
+            self.monitor.check(self.data)
+        if self.on_step is not None:
+            self.on_step(c.steps, self.data)
+
+    def rtt_percentiles_ms(self) -> dict[str, float]:
+        """Sensor-packet-out to answering-motor-packet-in round trip: p50, p99, max (ms)."""
+        if not self.rtt_s:
+            return {}
+        r = np.array(self.rtt_s) * 1e3
+        return {"p50_ms": float(np.percentile(r, 50)), "p99_ms": float(np.percentile(r, 99)),
+                "max_ms": float(r.max()), "samples": int(r.size)}
+
+
+class TruthLog:
+    """Ground truth after every physics step of ``sim`` (installs itself as ``sim.on_step``)."""
+
+    def __init__(self, sim: UdpRobotSim) -> None:
+        self._pelvis = sim.model.body(bc.PELVIS_BODY).id
+        self._feet = [sim.model.site(name).id for name in bc.FOOT_SITES]
+        self.steps: list[int] = []
+        self.rows: list[np.ndarray] = []
+        sim.on_step = self._record
+
+    def _record(self, step: int, data: mujoco.MjData) -> None:
+        self.steps.append(step)
+        self.rows.append(np.concatenate((data.xpos[self._pelvis], data.site_xpos[self._feet].ravel())))
+
+    def save(self, path: Path) -> None:
+        rows = np.array(self.rows).reshape(-1, 9)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, step=np.array(self.steps, dtype=np.int64), pelvis_m=rows[:, :3],
+                 feet_m=rows[:, 3:].reshape(-1, 2, 3))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m robot_host.udp_sim",
+                                description=__doc__.split("\n")[0])
+    p.add_argument("--port", type=int, required=True, help="UDP port (0: any free port)")
+    p.add_argument("--bind", default="127.0.0.1", help="address to listen on")
+    p.add_argument("--world", type=Path, default=None, help="scenario TOML (default: flat)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep")
+    mode.add_argument("--realtime", dest="mode", action="store_const", const="realtime")
+    p.set_defaults(mode="realtime")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
+    p.add_argument("--motor-timeout-ms", type=float, default=20.0)
+    p.add_argument("--stats-json", type=Path, default=None, help="write counters and RTT here")
+    p.add_argument("--truth-log", type=Path, default=None, help="write ground truth here (.npz)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        scenario = worlds.load_scenario(args.world) if args.world else None
+        config = UdpSimConfig(mode=args.mode, motor_timeout_s=args.motor_timeout_ms / 1e3,
+                              bind_host=args.bind, port=args.port)
+        sim = UdpRobotSim(config, scenario)
+    except (ValueError, OSError) as exc:
+        print(f"udp_sim: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *_: sim.stop())
+    truth = TruthLog(sim) if args.truth_log is not None else None
+    host, port = sim.address
+    print(f"udp_sim: serving {sim.scenario.name} on {host}:{port} ({config.mode})", flush=True)
+    try:
+        sim.serve(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sim.close()
+    stats = {"counters": asdict(sim.counters), "rtt": sim.rtt_percentiles_ms(),
+             "sim_time_s": float(sim.data.time), "fell": sim.monitor.fallen}
+    print(f"udp_sim: {json.dumps(stats)}", flush=True)
+    if truth is not None:
+        truth.save(args.truth_log)
+    if args.stats_json is not None:
+        args.stats_json.parent.mkdir(parents=True, exist_ok=True)
+        args.stats_json.write_text(json.dumps(stats, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
