@@ -66,7 +66,7 @@ class PerceptionConfig:
 
     max_free_rays: int = 4000
     free_stop_before_hit_m: float = 0.1
-    hit_push_m: float = 0.005
+    hit_push_m: float = 0.0005
     l_hit: float = 0.85
     l_miss: float = -0.4
     l_min: float = -2.0

@@ -20,7 +20,7 @@ z - z_g(x) < `ground_threshold_m`. For a cell C,
 Classes (`messages.CellClass`), in this order of precedence:
 obstacle if h_adm < 0.7; unexplored if less than `explored_fraction` of the cell's robot-height
 volume (voxels with centre between the ground threshold and min(1.25 m, h_over) above the local
-ground) has been observed; height-constrained if 0.7 <= h_adm < 1.0; free otherwise (h_adm >= 1.0
+ground) has been observed, checked separately below and above 1.0 m; height-constrained if 0.7 <= h_adm < 1.0; free otherwise (h_adm >= 1.0
 or nothing overhead). An unexplored cell still reports the h_adm measured so far.
 """
 
@@ -117,19 +117,33 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
                   height_rel[overhead])
     h_over = h_over.reshape(n_cells, n_cells)
 
-    centre_rel = voxel_map.voxel_centres_z_m()[None, :] - ground_z_m[:, None]  # (nx, nz)
-    top = np.minimum(h_over, cfg.robot_height_m)
-    top_columns = np.repeat(np.repeat(top, v, axis=0), v, axis=1)  # (ny, nx)
-    in_volume = ((centre_rel[None, :, :] >= cfg.ground_threshold_m)
-                 & (centre_rel[None, :, :] < top_columns[:, :, None]))
-    volume = in_volume.reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
-    seen = (in_volume & voxel_map.observed()).reshape(n_cells, v, n_cells, v, nz).sum(
-        axis=(1, 3, 4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        fraction = np.where(volume > 0, seen / np.maximum(volume, 1), 1.0)
-    explored = fraction >= cfg.explored_fraction
-
+    explored = _explored(voxel_map, ground_z_m, h_over)
     admissible = (h_over - cfg.sensor_stack_m).astype(np.float32)
     return GridMapData(origin_xy_m=(float(x0), float(y0)), resolution_m=cfg.cell_size_m,
                        admissible_height_m=admissible, cell_class=classify(admissible, explored, cfg),
                        stamp_s=float(stamp_s))
+
+
+def _explored(voxel_map: VoxelMap, ground_z_m: NDArray, h_over: NDArray) -> NDArray[np.bool_]:
+    """Cells whose robot-height volume below the lowest overhang was observed well enough.
+
+    Two bands are checked separately, each needing `explored_fraction` observed: the walking band
+    [ground threshold, min(free_from, top)) and the head band [free_from, top), top = min(robot
+    height, h_over). The head band is what tells free from height-constrained, so a cell whose
+    floor was seen but whose space at head height was not stays unexplored.
+    """
+    cfg = voxel_map.config
+    n_cells = cfg.cells_per_side
+    v = cfg.voxels_per_cell
+    nz = voxel_map.shape[2]
+    centre_rel = voxel_map.voxel_centres_z_m()[None, :] - ground_z_m[:, None]  # (nx, nz)
+    top = np.repeat(np.repeat(np.minimum(h_over, cfg.robot_height_m), v, axis=0), v, axis=1)
+    observed = voxel_map.observed()
+    explored = np.ones((n_cells, n_cells), dtype=bool)
+    for lo_m, hi_m in ((cfg.ground_threshold_m, cfg.free_from_m), (cfg.free_from_m, np.inf)):
+        band_top = np.minimum(top, hi_m)[:, :, None]  # (ny, nx, 1)
+        in_band = (centre_rel[None, :, :] >= lo_m) & (centre_rel[None, :, :] < band_top)
+        volume = in_band.reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
+        seen = (in_band & observed).reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
+        explored &= (volume == 0) | (seen >= cfg.explored_fraction * volume)
+    return explored
