@@ -11,6 +11,7 @@ types, non-finite numbers and non-positive sizes are errors. Placement checks th
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +23,25 @@ class ScenarioError(ValueError):
     """An invalid scenario; the message names the offending field path."""
 
 
+def _numbers(value: Any):
+    if isinstance(value, (tuple, list)):
+        for v in value:
+            yield from _numbers(v)
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield float(value)
+
+
+def _validate(obj: Any, positive: tuple[str, ...] = ()) -> None:
+    """Direct construction gets the same basic checks as parsing: finite numbers, positive sizes."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        for v in _numbers(value):
+            if not math.isfinite(v):
+                raise ScenarioError(f"{type(obj).__name__}.{f.name}: must be finite, got {value!r}")
+            if f.name in positive and v <= 0.0:
+                raise ScenarioError(f"{type(obj).__name__}.{f.name}: must be > 0, got {value!r}")
+
+
 @dataclass(frozen=True)
 class Ground:
     """``kind`` is ``"flat"`` (z = 0) or ``"profile"`` (piecewise linear ``profile_m`` along x)."""
@@ -29,12 +49,18 @@ class Ground:
     kind: str = "flat"
     profile_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
+    def __post_init__(self):
+        _validate(self)
+
 
 @dataclass(frozen=True)
 class StartPose:
     x_m: float = 0.0
     y_m: float = 0.0
     yaw_rad: float = 0.0
+
+    def __post_init__(self):
+        _validate(self)
 
 
 @dataclass(frozen=True)
@@ -46,6 +72,9 @@ class Box:
     size_m: tuple[float, float, float]
     yaw_rad: float = 0.0
 
+    def __post_init__(self):
+        _validate(self, ("size_m",))
+
 
 @dataclass(frozen=True)
 class Wall:
@@ -56,6 +85,9 @@ class Wall:
     end_m: tuple[float, float]
     thickness_m: float = 0.1
     height_m: float = 2.0
+
+    def __post_init__(self):
+        _validate(self, ("thickness_m", "height_m"))
 
 
 @dataclass(frozen=True)
@@ -72,6 +104,9 @@ class Overhang:
     yaw_rad: float = 0.0
     posts: bool = False
     post_thickness_m: float = 0.1
+
+    def __post_init__(self):
+        _validate(self, ("size_m", "clearance_m", "thickness_m", "post_thickness_m"))
 
 
 @dataclass(frozen=True)
@@ -93,11 +128,17 @@ class Door:
     open_rad: float = math.pi / 2
     leaf_thickness_m: float = 0.04
 
+    def __post_init__(self):
+        _validate(self, ("width_m", "height_m", "depth_m", "frame_width_m", "top_m", "leaf_thickness_m"))
+
 
 @dataclass(frozen=True)
 class MapExtent:
     x_range_m: tuple[float, float]
     y_range_m: tuple[float, float]
+
+    def __post_init__(self):
+        _validate(self)
 
 
 @dataclass(frozen=True)
@@ -114,6 +155,9 @@ class Scenario:
     time_limit_s: float = 120.0
     route_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
     map_extent: MapExtent = MapExtent((-10.0, 10.0), (-10.0, 10.0))
+
+    def __post_init__(self):
+        _validate(self, ("time_limit_s",))
 
 
 class _Fields:

@@ -227,3 +227,14 @@ def test_overhang_across_slope_breakpoint_is_rejected():
 def test_round_trip_of_a_shipped_file_through_tomllib_is_equal():
     path = REPO / "scenarios/obstructed_door.toml"
     assert parse_scenario(tomllib.loads(path.read_text()), source=str(path)) == load_scenario(path)
+
+
+def test_direct_construction_is_checked_too():
+    from robot_host.worlds import Box, Overhang, Scenario
+
+    with pytest.raises(ScenarioError, match=r"Box.size_m: must be > 0"):
+        Box("b", (1.0, 0.0), (0.5, -0.5, 1.0))
+    with pytest.raises(ScenarioError, match=r"Overhang.clearance_m: must be finite"):
+        Overhang("o", (1.0, 0.0), (1.0, 1.0), float("nan"))
+    with pytest.raises(ScenarioError, match=r"Scenario.time_limit_s"):
+        Scenario("s", time_limit_s=0.0)
