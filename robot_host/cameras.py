@@ -13,9 +13,9 @@ field of view (hfov, vfov):
 Rays are cast with ``mujoco.mj_multiRay`` against geom group 0 only (ground and world, never the
 robot). ``backend = "open3d"`` casts the same rays against a triangle copy of those (static) geoms
 with Open3D's Embree scene instead: identical depths to float32 precision, several times faster
-on the box worlds of ``worlds.py``. A pixel is 0 (no return) when nothing is hit or z is outside [min_range, max_range].
-Noise (off by default): z_meas = z + N(0, (k z^2)^2), the stereo error model of the D435
-(sigma = z^2 * subpixel / (f * baseline); about 0.0025 m^-1 * z^2 for 0.08 px, 50 mm, 674 px).
+on the box worlds of ``worlds.py``. A pixel is 0 (no return) when nothing is hit or z is outside
+[min_range, max_range]. Noise (off by default): z_meas = z + N(0, (k z^2)^2), the stereo error
+model of the D435 (sigma = z^2 * subpixel / (f * baseline); about 0.0025 m^-1 * z^2 for 0.08 px, 50 mm, 674 px).
 
 Tracking camera (VIO): ground-truth pose and twist of a body or site plus white noise and a
 random-walk drift in position and yaw (the drift VIO accumulates; roll and pitch stay observable

@@ -22,8 +22,8 @@ cell. A *boundary* cell is one that a footprint outline passes through or comes 
 ``boundary_margin_m`` of (default one 0.1 m voxel): it is touched by the footprint grown by the
 margin but not covered entirely by the footprint shrunk by it. Whether a mapper puts such a cell
 on one side or the other of a face depends on voxel quantisation (a face exactly on a cell edge
-falls either way), so accuracy tests report boundary cells separately. Cell classes are ``messages.CellClass``;
-ground truth never returns UNEXPLORED.
+falls either way), so accuracy tests report boundary cells separately. Cell classes are
+``messages.CellClass``; ground truth never returns UNEXPLORED.
 
 Grid layout follows ``messages.MapGrid``: arrays are indexed ``[row = y, column = x]``, and
 ``origin_xy_m`` is the world xy of the lower-left corner of cell (0, 0).
