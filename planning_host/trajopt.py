@@ -1,0 +1,339 @@
+"""Transcription of the planners' problem (:mod:`planning_host.ocp`) for IPOPT or fatrop.
+
+The problem is built once per planner as a parametric CasADi SX NLP (SX graphs: the same as
+``expand: True`` on an MX build) and re-solved with new parameters:
+``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]), ceiling (1)]``.
+Per node i >= 1 it carries lambda_i (S), delta_cfeas_i, delta_obs_i (n_obs_max); delta_final
+belongs to node N. Two layouts of the same problem:
+
+``compact`` (IPOPT's default): variables x_i, u_i and the node's multipliers/slacks; the foothold
+of step s is an expression, the heuristic foothold of the state at the step's first node.
+
+``stagewise`` (what fatrop's ``structure_detection: auto`` needs). Trapezoidal collocation is
+implicit in x_{i+1}, which fatrop's gap-closing form ``s_{k+1} = F(s_k, c_k)`` does not allow,
+so each stage k carries
+
+    states   s_k = [x_k (8), f_k (2), u_k (4)]            f_k: foothold of interval k
+    controls c_k = [z_k (8), w_k (4), lambda, delta_cfeas, delta_obs of node k+1 (, delta_final)]
+
+with z_k, w_k the candidates for x_{k+1}, u_{k+1}:
+
+    gap closing   x_{k+1} = z_k,  f_{k+1} = foothold(z_k) if node k+1 starts a step else f_k,
+                  u_{k+1} = w_k
+    path          z_k - x_k - dt/2 (f(x_k, u_k, f_k) + f(z_k, w_k, f_k)) = 0     (trapezoid)
+                  and node k+1's constraints written on z_k
+
+Every slack belongs to the stage of the node it relaxes, and each stage's variables and
+constraints are declared in order. fatrop accepts this structure; it converges on problems
+without X_cfeas, but on the full problem (X_cfeas + obstacles) it keeps regularizing its
+Riccati recursion and stalls (docs/planners.md), so IPOPT stays the default.
+""""""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import casadi as ca
+import numpy as np
+
+from planning_host.closed_loop_data import ClosedLoopData
+from planning_host.ocp import OcpConfig, OcpProblem
+from planning_host.vslip import NU, NX, VslipModel, casadi_functions
+
+__all__ = ["Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer"]
+
+_NO_CEILING_M = 10.0
+
+
+class SolverFailed(RuntimeError):
+    """The NLP solver did not converge (infeasible, iteration or time limit, numerical failure)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    solver: str = "ipopt"  # "ipopt" (default, as the paper) or "fatrop"
+    max_iter: int = 300
+    tol: float = 1e-6
+    max_wall_time_s: float | None = None
+    print_level: int = 0
+    layout: str = "auto"  # "compact", "stagewise" (fatrop needs it) or "auto" (by solver)
+
+    def __post_init__(self) -> None:
+        if self.layout not in ("auto", "compact", "stagewise"):
+            raise ValueError(f"layout must be 'auto', 'compact' or 'stagewise', got {self.layout!r}")
+        if self.solver == "fatrop" and self.layout == "compact":
+            raise ValueError("fatrop needs the stagewise layout")
+        if self.solver not in ("ipopt", "fatrop"):
+            raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+        if not (self.tol > 0.0):
+            raise ValueError(f"tol must be positive, got {self.tol!r}")
+        if self.max_wall_time_s is not None and not (self.max_wall_time_s > 0.0):
+            raise ValueError(f"max_wall_time_s must be positive, got {self.max_wall_time_s!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """A solved trajectory; times ``t_s`` are relative to node 0."""
+
+    t_s: np.ndarray
+    x: np.ndarray            # (N+1, 8)
+    u: np.ndarray            # (N+1, 4)
+    foothold_xy: np.ndarray  # (N+1, 2): foothold of the interval starting at each node
+    lam: np.ndarray          # (N+1, S) X_cfeas weights (row 0 unused: node 0 is fixed); (N+1, 0) if off
+    delta_cfeas: np.ndarray  # (N+1,)
+    delta_obs: np.ndarray    # (N+1, n_obs_max)
+    delta_final: np.ndarray  # (8,)
+    cost: float
+    iterations: int
+    solve_time_s: float
+    solver: str
+    flat: np.ndarray         # the NLP's primal vector, for warm starts
+
+
+class TrajectoryOptimizer:
+    """One planner's NLP, built once, solved many times."""
+
+    def __init__(self, config: OcpConfig, data: ClosedLoopData, options: SolverOptions = SolverOptions()) -> None:
+        self.config = config
+        self.options = options
+        self.model = VslipModel.from_data(data)
+        self.p_cfeas = np.array(data.p_cfeas)
+        self.yaw_rate_range_radps = np.array(data.yaw_rate_range_radps)
+        self.layout = options.layout if options.layout != "auto" else (
+            "stagewise" if options.solver == "fatrop" else "compact")
+        self._fn = casadi_functions(self.model)
+        self._build()
+
+    # ---- construction ---------------------------------------------------------------------
+    def _build(self) -> None:
+        cfg, w = self.config, self.config.weights
+        n, dt, n_obs = cfg.n_intervals, cfg.dt_s, cfg.n_obs_max
+        n_v = self.p_cfeas.shape[0] if cfg.use_cfeas else 0
+        rhs, foothold, gait, leg_sq = (self._fn[k] for k in ("rhs", "foothold", "gait", "leg_sq"))
+        l0_sq = self.model.l0_m ** 2
+        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 1)
+        x_init, f_init, x_final = par[0:8], par[8:10], par[10:18]
+        obs = ca.reshape(par[18:18 + 3 * n_obs], 3, n_obs).T if n_obs else None
+        ceiling = par[18 + 3 * n_obs]
+        xl, xu = np.array(cfg.x_lower), np.array(cfg.x_upper)
+        xl[7] = max(xl[7], self.yaw_rate_range_radps[0])
+        xu[7] = min(xu[7], self.yaw_rate_range_radps[1])
+        ul, uu = np.array(cfg.u_lower), np.array(cfg.u_upper)
+        stagewise = self.layout == "stagewise"
+
+        syms, lbx, ubx = [], [], []
+        g, lbg, ubg = [], [], []
+        self._idx: dict[str, list[np.ndarray]] = {k: [] for k in ("x", "u", "f", "z", "w", "lam", "dc", "do", "df")}
+        count = [0]
+
+        def var(kind: str, size: int, lo, hi) -> ca.SX:
+            sym = ca.SX.sym(f"{kind}{len(self._idx[kind])}", size)
+            syms.append(sym)
+            lbx.extend(np.broadcast_to(lo, (size,)).tolist())
+            ubx.extend(np.broadcast_to(hi, (size,)).tolist())
+            self._idx[kind].append(np.arange(count[0], count[0] + size))
+            count[0] += size
+            return sym
+
+        def con(expr: ca.SX, lo: float, hi: float) -> None:
+            g.append(expr)
+            lbg.extend([lo] * expr.numel())
+            ubg.extend([hi] * expr.numel())
+
+        def node_vars(k: int):
+            """Per-node variables of node k >= 1 (X_cfeas weights and slacks)."""
+            lam = var("lam", n_v, 0.0, np.inf) if cfg.use_cfeas else None
+            dc = var("dc", 1, 0.0, np.inf) if cfg.use_cfeas else None
+            d_o = var("do", n_obs, 0.0, np.inf) if n_obs else None
+            df = var("df", NX, -np.inf, np.inf) if k == n else None
+            return lam, dc, d_o, df
+
+        def node_constraints(k: int, x_n, foot, lam, dc, d_o, df):
+            """Constraints and slack cost of node k >= 1 with state x_n (foothold of its interval)."""
+            c = 0
+            con(leg_sq(x_n, foot) - l0_sq, -np.inf, 0.0)
+            if cfg.use_cfeas:
+                con(gait(x_n) - ca.mtimes(ca.DM(self.p_cfeas.T), lam), 0.0, 0.0)
+                con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
+                c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
+            for j in range(n_obs):
+                rx = (x_n[0] - obs[j, 0]) / obs[j, 2]
+                ry = (x_n[1] - obs[j, 1]) / obs[j, 2]
+                con(rx ** 4 + ry ** 4 - 1.0 + d_o[j], 0.0, np.inf)
+                c += w.D_obs * d_o[j] ** 2 + w.d_obs * d_o[j]
+            if cfg.height_constraint and k in cfg.ceiling_nodes():
+                con(x_n[2] - ceiling, -np.inf, 0.0)
+            if df is not None:
+                con(x_n - x_final - df, 0.0, 0.0)
+                c += ca.dot(ca.DM(w.D_final), df ** 2)
+            return c
+
+        def running_cost(k: int, x_k, u_k, x_n, u_n):
+            # i = 0 .. N-1 (see ocp.py: the first interval is smoothed too); R also weights u_N
+            dx = x_n - x_k
+            c = (ca.dot(ca.DM(w.Q_diag), x_k ** 2) + ca.dot(ca.DM(w.R_diag), u_k ** 2)
+                 + ca.dot(ca.DM(w.dQ_diag), dx ** 2))
+            return c + ca.dot(ca.DM(w.R_diag), u_n ** 2) if k == n - 1 else c
+
+        def trapezoid(x_k, u_k, x_n, u_n, foot):
+            return x_n - x_k - 0.5 * dt * (rhs(x_k, u_k, foot) + rhs(x_n, u_n, foot))
+
+        cost = 0
+        if stagewise:
+            # node 0's state bounds are left open: x_0 is pinned to x_init
+            x_k = var("x", NX, -np.inf, np.inf)
+            f_k = var("f", 2, -np.inf, np.inf)
+            u_k = var("u", NU, ul, uu)
+            con(ca.vertcat(x_k - x_init, f_k - f_init), 0.0, 0.0)
+            for k in range(n):
+                z = var("z", NX, xl, xu)
+                wu = var("w", NU, ul, uu)
+                extra = node_vars(k + 1)
+                x_n = var("x", NX, -np.inf, np.inf)
+                f_n = var("f", 2, -np.inf, np.inf)
+                u_n = var("u", NU, ul, uu)
+                con(x_n - z, 0.0, 0.0)  # gap closing, explicit in the next stage's states
+                con(f_n - (foothold(z) if cfg.step_start(k + 1) else f_k), 0.0, 0.0)
+                con(u_n - wu, 0.0, 0.0)
+                con(trapezoid(x_k, u_k, z, wu, f_k), 0.0, 0.0)
+                if k >= 1 and cfg.step_start(k):
+                    con(leg_sq(x_k, f_k) - l0_sq, -np.inf, 0.0)
+                cost += node_constraints(k + 1, z, f_k, *extra) + running_cost(k, x_k, u_k, z, wu)
+                x_k, u_k, f_k = x_n, u_n, f_n
+        else:
+            x_k = var("x", NX, -np.inf, np.inf)
+            u_k = var("u", NU, ul, uu)
+            con(x_k - x_init, 0.0, 0.0)
+            foot = f_init
+            for k in range(n):
+                if k >= 1 and cfg.step_start(k):
+                    foot = foothold(x_k)
+                    con(leg_sq(x_k, foot) - l0_sq, -np.inf, 0.0)
+                x_n = var("x", NX, xl, xu)
+                u_n = var("u", NU, ul, uu)
+                extra = node_vars(k + 1)
+                con(trapezoid(x_k, u_k, x_n, u_n, foot), 0.0, 0.0)
+                cost += node_constraints(k + 1, x_n, foot, *extra) + running_cost(k, x_k, u_k, x_n, u_n)
+                x_k, u_k = x_n, u_n
+
+        nlp = {"x": ca.vertcat(*syms), "p": par, "f": cost, "g": ca.vertcat(*g)}
+        self._nlp = nlp
+        self._lbx, self._ubx = np.array(lbx), np.array(ubx)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._n_v = n_v
+        opt = self.options
+        if opt.solver == "ipopt":
+            ipopt = {"print_level": opt.print_level, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
+                     "constr_viol_tol": opt.tol}
+            if opt.max_wall_time_s is not None:
+                ipopt["max_wall_time"] = opt.max_wall_time_s
+            opts = {"print_time": False, "ipopt": ipopt}
+        else:
+            opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
+                    "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter, "tol": opt.tol}}
+        self._solver = ca.nlpsol("trajopt", opt.solver, nlp, opts)
+
+    # ---- parameters and guesses -----------------------------------------------------------
+    def parameters(self, problem: OcpProblem) -> np.ndarray:
+        cfg = self.config
+        ceiling = _NO_CEILING_M if problem.ceiling_m is None else problem.ceiling_m
+        return np.concatenate([problem.x_init, problem.foothold_init_xy, problem.x_final,
+                               problem.obstacle_table(cfg).ravel(), [ceiling]])
+
+    def _pack(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray, dc: np.ndarray, d_o: np.ndarray,
+              x_final: np.ndarray, foot0: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        n = cfg.n_intervals
+        flat = np.zeros(self._lbx.shape[0])
+        feet = np.zeros((n + 1, 2))
+        feet[0] = foot0
+        for k in range(1, n + 1):
+            feet[k] = self.model.next_foothold(xs[k]) if cfg.step_start(k) else feet[k - 1]
+        idx = self._idx
+        for k in range(n + 1):
+            flat[idx["x"][k]] = xs[k]
+            flat[idx["u"][k]] = us[k]
+            if idx["f"]:
+                flat[idx["f"][k]] = feet[k]
+        for k in range(n):
+            if idx["z"]:
+                flat[idx["z"][k]] = xs[k + 1]
+                flat[idx["w"][k]] = us[k + 1]
+            if cfg.use_cfeas:
+                flat[idx["lam"][k]] = lam[k + 1]
+                flat[idx["dc"][k]] = dc[k + 1]
+            if cfg.n_obs_max:
+                flat[idx["do"][k]] = d_o[k + 1]
+        flat[idx["df"][0]] = xs[n] - x_final
+        return flat
+
+    def cold_guess(self, problem: OcpProblem) -> np.ndarray:
+        """The paper's initial guess: states linear from x_init to x_final, zero inputs."""
+        n = self.config.n_intervals
+        s = np.linspace(0.0, 1.0, n + 1)[:, None]
+        xs = (1.0 - s) * problem.x_init + s * problem.x_final
+        lam = np.full((n + 1, self._n_v), 1.0 / max(self._n_v, 1))
+        return self._pack(xs, np.zeros((n + 1, NU)), lam, np.zeros(n + 1),
+                          np.zeros((n + 1, self.config.n_obs_max)), problem.x_final, problem.foothold_init_xy)
+
+    def warm_guess(self, problem: OcpProblem, previous: Solution, shift_s: float) -> np.ndarray:
+        """The previous solution advanced by ``shift_s`` (held at its end), node 0 set to x_init."""
+        n = self.config.n_intervals
+        t = np.clip(previous.t_s[0] + shift_s + np.arange(n + 1) * self.config.dt_s, previous.t_s[0], previous.t_s[-1])
+
+        def interp(a: np.ndarray) -> np.ndarray:
+            return np.stack([np.interp(t, previous.t_s, a[:, j]) for j in range(a.shape[1])], axis=1) \
+                if a.shape[1] else np.zeros((n + 1, 0))
+
+        xs = interp(previous.x)
+        xs[0] = problem.x_init
+        near = np.clip(np.searchsorted(previous.t_s, t), 0, previous.t_s.shape[0] - 1)
+        return self._pack(xs, interp(previous.u), previous.lam[near], previous.delta_cfeas[near],
+                          previous.delta_obs[near], problem.x_final, problem.foothold_init_xy)
+
+    # ---- solving ---------------------------------------------------------------------------
+    def solve(self, problem: OcpProblem, guess: np.ndarray | None = None) -> Solution:
+        """Solve for ``problem`` from ``guess`` (default: the cold guess); raises :class:`SolverFailed`."""
+        x0 = self.cold_guess(problem) if guess is None else np.asarray(guess, dtype=np.float64)
+        t0 = time.perf_counter()
+        out = self._solver(x0=x0, p=self.parameters(problem), lbx=self._lbx, ubx=self._ubx,
+                           lbg=self._lbg, ubg=self._ubg)
+        elapsed = time.perf_counter() - t0
+        stats = self._solver.stats()
+        flat = np.array(out["x"]).ravel()
+        if not stats.get("success", False) or not np.all(np.isfinite(flat)):
+            raise SolverFailed(f"{self.options.solver}: {stats.get('return_status', 'unknown')} after "
+                               f"{stats.get('iter_count', '?')} iterations, {elapsed * 1e3:.1f} ms")
+        return self._unpack(flat, problem.foothold_init_xy, float(out["f"]), int(stats.get("iter_count", -1)), elapsed)
+
+    def _unpack(self, flat: np.ndarray, foot0: np.ndarray, cost: float, iterations: int,
+                elapsed: float) -> Solution:
+        cfg = self.config
+        n = cfg.n_intervals
+        idx = self._idx
+        lam = np.zeros((n + 1, self._n_v))
+        dc = np.zeros(n + 1)
+        d_o = np.zeros((n + 1, cfg.n_obs_max))
+        for k in range(n):
+            if cfg.use_cfeas:
+                lam[k + 1] = flat[idx["lam"][k]]
+                dc[k + 1] = flat[idx["dc"][k]][0]
+            if cfg.n_obs_max:
+                d_o[k + 1] = flat[idx["do"][k]]
+        xs = np.stack([flat[i] for i in idx["x"]])
+        if idx["f"]:
+            feet = np.stack([flat[i] for i in idx["f"]])
+        else:  # compact layout: footholds are functions of the states, recompute them
+            feet = np.zeros((n + 1, 2))
+            feet[0] = foot0
+            for k in range(1, n + 1):
+                feet[k] = self.model.next_foothold(xs[k]) if cfg.step_start(k) else feet[k - 1]
+        return Solution(
+            t_s=np.arange(n + 1) * cfg.dt_s,
+            x=xs, u=np.stack([flat[i] for i in idx["u"]]),
+            foothold_xy=feet, lam=lam, delta_cfeas=dc, delta_obs=d_o,
+            delta_final=flat[idx["df"][0]].copy(), cost=cost, iterations=iterations, solve_time_s=elapsed,
+            solver=self.options.solver, flat=flat)

@@ -1,0 +1,234 @@
+"""Local and reactive planners: the solutions satisfy every constraint of SPEC §5 (paper §V)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull
+
+from planning_host.closed_loop_data import load_closed_loop_data
+from planning_host.grid import CellClass, grid_from_classes
+from planning_host.local_map import extract_local_map
+from planning_host.ocp import OcpProblem, local_ocp_config
+from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,
+                                    fallback_plan, initial_condition, reactive_target)
+from planning_host.trajopt import SolverOptions, TrajectoryOptimizer
+from planning_host.vslip import VslipModel
+
+FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def data():
+    return load_closed_loop_data(FIXTURE)
+
+
+@pytest.fixture(scope="module")
+def model(data):
+    return VslipModel.from_data(data)
+
+
+@pytest.fixture(scope="module")
+def local_planner(data):
+    return LocalPlanner(data)
+
+
+@pytest.fixture(scope="module")
+def reactive_planner(data):
+    return ReactivePlanner(data)
+
+
+def _scene(rotation_rad=0.0):
+    """Robot at the origin heading +x, an obstacle cell across the straight line (its inflated
+    square reaches y = +0.2), a 0.82 m ceiling over the goal."""
+    cls = np.full((16, 16), CellClass.FREE, dtype=np.uint8)
+    h = np.full(cls.shape, np.inf, dtype=np.float32)
+    cls[7, 10] = CellClass.OBSTACLE  # centre (1.0, -0.6)
+    h[7, 10] = 0.0
+    cls[8:10, 11:14] = CellClass.HEIGHT_CONSTRAINED  # centres x 1.5..2.5, y -0.1..0.4
+    h[8:10, 11:14] = 0.82
+    grid = grid_from_classes(cls, admissible_height_m=h, origin_xy_m=(-4.25, -4.35))
+    goal = np.array([1.8, 0.0])
+    lm = extract_local_map(grid, [0.0, 0.0], goal)
+    if rotation_rad:
+        rot = np.array([[math.cos(rotation_rad), -math.sin(rotation_rad)],
+                        [math.sin(rotation_rad), math.cos(rotation_rad)]])
+        lm = type(lm)(lm.obstacles_xy_m @ rot.T, lm.r_obs_m, lm.h_min_m, lm.height_constrained,
+                      lm.box_corners_xy_m @ rot.T, lm.stamp_s)
+        goal = rot @ goal
+    x0 = np.array([0.0, 0.0, 0.95, rotation_rad, 0.25 * math.cos(rotation_rad), 0.25 * math.sin(rotation_rad),
+                   0.0, 0.0])
+    return x0, goal, lm
+
+
+@pytest.fixture(scope="module")
+def local_plan(local_planner):
+    x0, goal, lm = _scene()
+    return local_planner.plan(x0, goal, lm, stamp_s=10.0, warm=False), lm
+
+
+def _defects(model, plan, dt):
+    d = []
+    for i in range(plan.states.shape[0] - 1):
+        f = plan.footholds_xy_m[i]
+        xi, xn = plan.states[i], plan.states[i + 1]
+        d.append(xn - xi - 0.5 * dt * (model.rhs(xi, plan.inputs[i], f) + model.rhs(xn, plan.inputs[i + 1], f)))
+    return np.array(d)
+
+
+def _check_constraints(data, model, plan, lm, n_obs_max, nodes_per_step, ceiling=None):
+    dt = plan.t_s[1] - plan.t_s[0]
+    n = plan.states.shape[0] - 1
+    # trapezoidal collocation defects (independent numpy dynamics)
+    assert np.abs(_defects(model, plan, dt)).max() < 1e-6
+    # footholds follow the heuristics at every step start
+    for k in range(nodes_per_step, n, nodes_per_step):
+        np.testing.assert_allclose(plan.footholds_xy_m[k], model.next_foothold(plan.states[k]), atol=1e-6)
+    # leg length at both ends of every interval
+    for i in range(n):
+        for x in (plan.states[i], plan.states[i + 1]):
+            if i == 0 and x is plan.states[0]:
+                continue  # node 0 is the given initial state
+            assert model.leg_length(x, plan.footholds_xy_m[i]) <= data.l0_m + TOL
+    # obstacles (l4, inflated by r_robot + s_obs), nodes 1..N
+    cfg = local_ocp_config()
+    obs = lm.obstacles_xy_m[np.argsort(np.linalg.norm(lm.obstacles_xy_m - plan.states[0, :2], axis=1))][:n_obs_max]
+    r = lm.r_obs_m + cfg.r_robot_m + cfg.s_obs_m
+    for o in obs:
+        margin = ((plan.states[1:, 0] - o[0]) / r) ** 4 + ((plan.states[1:, 1] - o[1]) / r) ** 4
+        assert margin.min() >= 1.0 - TOL
+    # every planned gait parameter in X_cfeas: an LP finds convex weights
+    p = model.gait_parameter(plan.states[1:])
+    k = data.p_cfeas.shape[0]
+    for pi in p:
+        res = linprog(np.zeros(k), A_eq=np.vstack([data.p_cfeas.T, np.ones((1, k))]), b_eq=np.append(pi, 1.0),
+                      bounds=[(0, None)] * k, method="highs")
+        assert res.status == 0, f"p = {pi} outside X_cfeas"
+    assert np.all(data.contains(p, tol=1e-6))
+    yaw_lo, yaw_hi = data.yaw_rate_range_radps
+    assert np.all(plan.states[1:, 7] >= yaw_lo - TOL) and np.all(plan.states[1:, 7] <= yaw_hi + TOL)
+    if ceiling is not None:
+        assert np.all(plan.states[n // 2:, 2] <= ceiling + TOL)
+    # one RK4 interval from every node lands near the next node (transcription matches the model)
+    for i in range(n):
+        from planning_host.vslip import rk4_rollout
+        xs, _ = rk4_rollout(model, plan.states[i], plan.inputs[i:i + 2], dt, 10 ** 6, plan.footholds_xy_m[i])
+        assert np.abs(xs[1, :3] - plan.states[i + 1, :3]).max() < 5e-3
+
+
+def test_local_plan_satisfies_every_constraint(data, model, local_plan):
+    plan, lm = local_plan
+    assert lm.obstacles_xy_m.shape[0] == 1 and lm.height_constrained
+    ceiling = lm.h_min_m - local_ocp_config().s_h_m
+    _check_constraints(data, model, plan, lm, 8, 6, ceiling)
+    assert plan.max_slack_obs < 1e-6 and plan.max_slack_cfeas < 1e-6
+    assert plan.states.shape == (37, 8) and plan.t_s[0] == 10.0 and plan.t_s[-1] == pytest.approx(13.0)
+    # reaches the local goal, under the ceiling, at rest
+    np.testing.assert_allclose(plan.states[-1, :2], [1.8, 0.0], atol=0.02)
+    # the obstacle's inflated square is active: the path bends around it
+    assert plan.states[:, 1].max() > 0.15
+    assert plan.states[-1, 2] == pytest.approx(ceiling, abs=0.02)
+    assert np.abs(plan.states[-1, 4:]).max() < 0.05
+
+
+def test_reactive_plan_tracks_the_local_plan(data, model, local_plan, reactive_planner):
+    plan, lm = local_plan
+    x0 = initial_condition(plan.states[0, :2], plan.states[0, 3], None, 10.0, walking_height_m=0.95)
+    x0[4] = 0.25
+    reactive = reactive_planner.plan(x0, plan, lm, stamp_s=10.0, warm=False)
+    _check_constraints(data, model, reactive, lm, 6, 6)
+    target = reactive_target(plan, x0[:2], 0.3)
+    np.testing.assert_allclose(reactive.target, target)
+    assert np.hypot(*(target[:2] - x0[:2])) == pytest.approx(0.3, abs=0.02)
+    np.testing.assert_allclose(reactive.states[-1, :2], target[:2], atol=0.05)
+    cmd = command_from_plan(reactive)
+    assert data.contains(np.array([[cmd.vx_mps, cmd.vy_mps, cmd.qz_m]]), tol=1e-6)[0]
+
+
+def test_command_is_expressed_in_the_heading_frame():
+    states = np.zeros((7, 8))
+    states[1] = [0.0, 0.0, 0.9, math.pi / 2, -0.1, 0.5, 0.0, 0.2]  # walking along +y world, heading +y
+    plan = Plan(0.0, np.linspace(0, 0.5, 7), states, np.zeros((7, 4)), np.zeros((7, 2)), np.zeros(8), 1.0,
+                0.0, 0, "test")
+    cmd = command_from_plan(plan)
+    assert cmd.vx_mps == pytest.approx(0.5) and cmd.vy_mps == pytest.approx(0.1)
+    assert cmd.qz_m == pytest.approx(0.9) and cmd.yaw_rate_radps == pytest.approx(0.2)
+
+
+def test_plans_are_invariant_to_rotating_the_world(local_planner, local_plan):
+    # a quarter turn keeps the axis-aligned l4 obstacle squares the same shape
+    plan, _ = local_plan
+    x0, goal, lm = _scene(rotation_rad=math.pi / 2)
+    rotated = local_planner.plan(x0, goal, lm, stamp_s=10.0, warm=False)
+    assert abs(rotated.states[1, 4]) < abs(rotated.states[1, 5])  # walks along world +y ...
+    a, b = command_from_plan(plan).as_array(), command_from_plan(rotated).as_array()
+    np.testing.assert_allclose(a, b, atol=1e-4)  # ... yet commands the same heading-frame gait
+    assert rotated.states[-1, 3] == pytest.approx(plan.states[-1, 3] + math.pi / 2, abs=1e-4)
+
+
+def test_warm_start_converges_to_the_same_plan(local_planner, local_plan):
+    plan, _ = local_plan
+    x0, goal, lm = _scene()
+    local_planner.plan(x0, goal, lm, stamp_s=20.0, warm=False)
+    warm = local_planner.plan(x0, goal, lm, stamp_s=20.0, warm=True)
+    np.testing.assert_allclose(warm.states, plan.states, atol=1e-3)
+
+
+def test_initial_condition_mixes_measurement_and_feed_forward():
+    states = np.tile(np.array([5.0, 5.0, 0.8, 0.3, 0.4, 0.1, -0.05, 0.02]), (7, 1))
+    states[:, 4] = np.linspace(0.4, 0.1, 7)
+    last = Plan(1.0, np.linspace(1.0, 1.5, 7), states, np.zeros((7, 4)), np.zeros((7, 2)), np.zeros(8), 1.0,
+                0.0, 0, "test")
+    x = initial_condition([1.0, 2.0], 0.5, last, stamp_s=1.25)
+    np.testing.assert_allclose(x, [1.0, 2.0, 0.8, 0.5, 0.25, 0.1, -0.05, 0.02])
+    np.testing.assert_allclose(initial_condition([1.0, 2.0], 0.5, None, 0.0, 0.9), [1, 2, 0.9, 0.5, 0, 0, 0, 0])
+
+
+def test_fallback_decelerates_to_a_stop_inside_X_cfeas(data, model, local_plan):
+    plan, _ = local_plan
+    fb = fallback_plan(plan, stamp_s=10.4, stop_time_s=1.0)
+    assert fb.status == "fallback"
+    speed = np.hypot(fb.states[:, 4], fb.states[:, 5])
+    assert np.all(np.diff(speed) <= 1e-9)
+    assert np.all(fb.t_s[fb.t_s >= 11.4 - 1e-9] > 0) and np.all(speed[fb.t_s >= 11.4 - 1e-9] < 1e-9)
+    np.testing.assert_allclose(fb.states[0, :2], plan.state_at(10.4)[:2])
+    assert np.all(data.contains(model.gait_parameter(fb.states[1:]), tol=1e-6))
+    cmd = command_from_plan(fb)
+    assert abs(cmd.vx_mps) < abs(command_from_plan(plan).vx_mps) + 0.3
+
+
+def test_a_ceiling_below_the_lowest_walking_height_fails_fast(local_planner):
+    x0, goal, lm = _scene()
+    low = type(lm)(lm.obstacles_xy_m, lm.r_obs_m, 0.7, True, lm.box_corners_xy_m, lm.stamp_s)
+    with pytest.raises(SolverFailed, match="below the lowest"):
+        local_planner.plan(x0, goal, low, stamp_s=0.0)
+
+
+def _push_problem(model):
+    """Walk 2.4 m in 3 s under a 0.72 m ceiling: faster than X_cfeas allows when crouched."""
+    x0 = np.array([0.0, 0.0, 0.72, 0.0, 0.0, 0.0, 0.0, 0.0])
+    return OcpProblem(x0, model.next_foothold(x0), np.array([2.4, 0.0, 0.72, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                      ceiling_m=0.72)
+
+
+def test_the_ablation_switch_drops_X_cfeas(data, model):
+    problem = _push_problem(model)
+    with_set = TrajectoryOptimizer(local_ocp_config(n_obs_max=0), data).solve(problem)
+    without = TrajectoryOptimizer(local_ocp_config(n_obs_max=0, use_cfeas=False), data).solve(problem)
+    assert np.all(data.contains(model.gait_parameter(with_set.x[1:]), tol=1e-5))
+    p_free = model.gait_parameter(without.x[1:])
+    assert not np.all(data.contains(p_free, tol=1e-5))
+    hull = ConvexHull(data.p_cfeas)
+    assert (p_free @ hull.equations[:, :3].T + hull.equations[:, 3]).max() > 0.05  # clearly outside
+
+
+def test_fatrop_option_solves_the_ablation_problem_like_ipopt(data, model):
+    problem = _push_problem(model)
+    cfg = local_ocp_config(n_obs_max=0, use_cfeas=False)
+    ipopt = TrajectoryOptimizer(cfg, data).solve(problem)
+    fatrop = TrajectoryOptimizer(cfg, data, SolverOptions(solver="fatrop")).solve(problem)
+    assert fatrop.solver == "fatrop"
+    np.testing.assert_allclose(fatrop.x, ipopt.x, atol=1e-3)
