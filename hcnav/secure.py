@@ -96,7 +96,11 @@ def access_control(robot: str = ROBOT_WILDCARD) -> dict:
     rules = [{"id": "liveliness", "messages": ["declare_liveliness_subscriber", "liveliness_query"],
               "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": [alive_all]},
              {"id": "liveliness/tokens_out", "messages": ["liveliness_token"], "flows": ["egress"],
-              "permission": "allow", "key_exprs": [alive_all]}]
+              "permission": "allow", "key_exprs": [alive_all]},
+             # Telling a certified peer what we subscribe to is harmless; what it may then send us
+             # is decided by its put rights below.
+             {"id": "subscriptions_out", "messages": ["declare_subscriber"], "flows": ["egress"],
+              "permission": "allow", "key_exprs": [f"hcnav/{robot}/**"]}]
     subjects, policies = [], []
     for host in HOSTS:
         pubs, subs = publish_keys(host, robot), subscribe_keys(host, robot)
@@ -104,10 +108,9 @@ def access_control(robot: str = ROBOT_WILDCARD) -> dict:
             ("put_in", "put", "ingress", pubs),
             ("subscribe_in", "declare_subscriber", "ingress", subs),
             ("put_out", "put", "egress", subs),
-            ("subscribe_out", "declare_subscriber", "egress", pubs),
             ("token_in", "liveliness_token", "ingress", [alive_key(robot, host)]),
         ]
-        ids = ["liveliness", "liveliness/tokens_out"]
+        ids = ["liveliness", "liveliness/tokens_out", "subscriptions_out"]
         for suffix, message, flow, keys in own:
             if keys:
                 rules.append({"id": f"{host}/{suffix}", "messages": [message], "flows": [flow],
