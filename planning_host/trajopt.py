@@ -27,7 +27,7 @@ Every slack belongs to the stage of the node it relaxes, and each stage's variab
 constraints are declared in order. fatrop accepts this structure; it converges on problems
 without X_cfeas, but on the full problem (X_cfeas + obstacles) it keeps regularizing its
 Riccati recursion and stalls (docs/planners.md), so IPOPT stays the default.
-""""""
+"""
 
 from __future__ import annotations
 
