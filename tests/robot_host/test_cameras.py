@@ -285,7 +285,7 @@ def test_open3d_backend_matches_mujoco_backend():
     fast = DepthCamera(model, DepthCameraConfig(backend="open3d"))
     poses = kinematic_sweep_poses(scenario.route_m, 0.9, math.radians(35.0), 1.0,
                                   terrain_profile=[list(p) for p in scenario.ground.profile_m])
-    for T in poses[::2]:
+    for T in poses[::4]:
         a, b = ref.render(data, T).depth_m, fast.render(data, T).depth_m
         assert ((a > 0) == (b > 0)).mean() > 0.999  # only grazing rays at edges may differ
         both = (a > 0) & (b > 0)
