@@ -180,10 +180,11 @@ class UdpBridgeBackend:
             now = time.monotonic()
             if self._link_up or not self._damping:
                 deadline = self.last_rx_s + cfg.link_timeout_s
+                if self._wait_and_drain(max(0.0, deadline - now)):
+                    return
+                now = time.monotonic()
                 if now >= deadline:
                     self._lose_link(now)
-                    return
-                if self._wait_and_drain(deadline - now):
                     return
             else:
                 next_tx_s = self._last_damping_tx_s + cfg.control_period_s
