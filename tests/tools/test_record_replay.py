@@ -11,101 +11,12 @@ from mcap.reader import make_reader
 import messages as m
 from hcnav.inproc import InProcessRuntime
 from hcnav.mcap_schema import json_schema, message_json
-from hcnav.node import Context, Node
 from hcnav.record import McapRecorder
 from hcnav.replay import RecordingError, read_recording, recording_info, replay_into
 from messages.samples import sample_messages
+from scene_nodes import Follower, Mapper, MovingRobot
 
 INPUTS = ["state/odom", "state/robot", "sensors/depth", "map/grid"]
-
-
-class MovingRobot(Node):
-    """robot_host stand-in: odometry along +x at 0.5 m/s (30 Hz), robot state (50 Hz), depth (10 Hz)."""
-
-    host = "robot_host"
-
-    def setup(self, ctx: Context) -> None:
-        samples = sample_messages(depth_shape=(24, 32))
-        odom, state, depth = ctx.publisher("state/odom"), ctx.publisher("state/robot"), ctx.publisher("sensors/depth")
-
-        def put_odom(now_s: float) -> None:
-            odom.put(m.Odometry(position_m=np.array([0.5 * now_s, 0.0, 1.0]),
-                                orientation_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
-                                lin_vel_world_mps=np.array([0.5, 0.0, 0.0]),
-                                ang_vel_body_radps=np.zeros(3)))
-
-        def put_state(now_s: float) -> None:
-            msg = samples["hcnav.RobotState"]
-            state.put(m.RobotState(**{**m.codec.fields_of(msg), "walking_height_m": 0.9 + 0.05 * np.sin(now_s)}))
-
-        def put_depth(now_s: float) -> None:
-            frame = samples["hcnav.DepthFrame"]
-            depth_m = (frame.depth_m + np.float32(0.01 * now_s)).astype(np.float32)
-            depth.put(m.DepthFrame(**{**m.codec.fields_of(frame), "depth_m": depth_m}))
-
-        ctx.periodic("odom", 30.0, put_odom)
-        ctx.periodic("state", 50.0, put_state)
-        ctx.periodic("depth", 10.0, put_depth)
-
-
-class Mapper(Node):
-    """perception_host stand-in: a 2 Hz grid with +inf (nothing overhead) and a ceiling that lowers."""
-
-    host = "perception_host"
-
-    def setup(self, ctx: Context) -> None:
-        grid = ctx.publisher("map/grid")
-        self.sent = 0
-
-        def put_grid(now_s: float) -> None:
-            heights = np.full((6, 8), np.inf, dtype=np.float32)
-            heights[2:4, 3:6] = np.float32(1.2 - 0.1 * now_s)
-            classes = np.ones((6, 8), dtype=np.uint8)
-            classes[2:4, 3:6] = m.CellClass.HEIGHT_CONSTRAINED
-            classes[0, :] = m.CellClass.OBSTACLE
-            grid.put(m.MapGrid(origin_xy_m=np.array([-1.0, -1.5]), resolution_m=0.5,
-                               admissible_height_m=heights, cell_class=classes, depth_stamp_s=now_s))
-            if self.sent == 1:
-                ctx.event(m.EventKind.INFO, m.Severity.INFO, "second grid")
-            self.sent += 1
-
-        ctx.periodic("grid", 2.0, put_grid)
-
-
-class Follower(Node):
-    """planning_host stand-in: every input message becomes a command from it and the latest state."""
-
-    host = "planning_host"
-
-    def setup(self, ctx: Context) -> None:
-        cmd = ctx.publisher("control/cmd")
-        self.x_m, self.ceiling_m, self.depth_stamp_s = 0.0, 1.3, None
-
-        def on_odom(msg, head):
-            self.x_m = float(msg.position_m[0])
-            publish()
-
-        def on_grid(msg, head):
-            finite = msg.admissible_height_m[np.isfinite(msg.admissible_height_m)]
-            self.ceiling_m = float(np.clip(finite.min() - 0.1, 0.3, 1.3)) if finite.size else 1.3
-            publish()
-
-        def on_depth(msg, head):
-            self.depth_stamp_s = head.stamp_s
-            publish()
-
-        def on_state(msg, head):
-            publish(yaw_rate=float(np.clip(msg.walking_height_m - 0.9, -1.0, 1.0)))
-
-        def publish(yaw_rate=0.0):
-            cmd.put(m.WalkCommand(vx_mps=float(np.clip(1.0 - 0.2 * self.x_m, -1.0, 1.0)), vy_mps=0.0,
-                                  qz_m=self.ceiling_m, yaw_rate_radps=yaw_rate,
-                                  depth_stamp_s=self.depth_stamp_s))
-
-        ctx.subscribe("state/odom", on_odom)
-        ctx.subscribe("map/grid", on_grid)
-        ctx.subscribe("sensors/depth", on_depth)
-        ctx.subscribe("state/robot", on_state)
 
 
 def _commands(runtime):
