@@ -20,6 +20,12 @@ def run_make_certs(out_dir: Path, *args: str, env: dict | None = None) -> subpro
 
 
 @pytest.fixture(scope="session")
+def make_certs():
+    """The certificate script as a function: ``make_certs(out_dir, *args, env=None)``."""
+    return run_make_certs
+
+
+@pytest.fixture(scope="session")
 def cert_dirs(tmp_path_factory) -> dict[str, Path]:
     """``good``: the deployment's CA and host certificates; ``foreign``: the same names from another CA."""
     dirs = {}
