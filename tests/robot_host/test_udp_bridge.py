@@ -102,7 +102,7 @@ def test_malformed_duplicate_out_of_order_and_foreign_packets_are_rejected_and_c
     nan = bytes(nan[:-4]) + struct.pack("<I", zlib.crc32(bytes(nan[:-4])))
     robot.send(0, raw=good[:-3])                               # size
     robot.send(0, raw=b"ABCD" + good[4:])                     # magic (CRC no longer matches either)
-    robot.send(0, raw=good[:30] + b"\xff" + good[31:])        # crc
+    robot.send(0, raw=good[:30] + bytes([good[30] ^ 0x10]) + good[31:])  # crc
     robot.send(0, raw=nan)                                    # NaN gyro
     robot.send(0)                                             # duplicate of the connect packet
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
