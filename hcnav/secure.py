@@ -17,7 +17,8 @@ other end of each link, with everything not listed denied:
 Publishing rights come from the topic table (``messages.topics``, field ``publisher``); a topic added
 there without a :data:`SUBSCRIBERS` entry is an error here. Rules name key expressions with ``*`` for
 the robot id, so one policy serves every robot. A host checks messages from a peer on *ingress*
-(what the peer may publish or subscribe to) and to a peer on *egress* (what it may receive).
+(what the peer may publish or subscribe to) and to a peer on *egress* (what it may receive);
+announcing its own subscriptions and watching liveliness are allowed towards every certified peer.
 
 Certificate paths in the shipped files start with :data:`CERT_DIR_PLACEHOLDER`;
 :func:`expand_cert_paths` replaces it with the certificate directory, which :func:`resolve_cert_dir`
