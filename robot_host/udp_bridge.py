@@ -5,12 +5,12 @@ returns the newest one, ``write_torques()`` answers it with a motor packet (``ud
 Start with ``connect()``: it sends hello packets (damping mode, ``NO_SENSOR_SEQ``) until the
 first sensor packet arrives.
 
-Every datagram is checked in this order and counted in ``LinkCounters``:
+Every datagram is checked in this order and counted in ``LinkCounters`` (docs/udp_packets.md):
 
 | check | counted as | packet |
 |---|---|---|
-| not from the robot's address | ``foreign`` | rejected |
 | size, magic, version, CRC, flags, non-finite value | ``malformed`` (``malformed_by_reason``) | rejected |
+| not from the robot's address | ``foreign`` | rejected |
 | seq equal to the newest accepted | ``duplicate`` | rejected |
 | seq older than the newest accepted | ``out_of_order`` | rejected |
 | seq jumps by d > 1 | ``lost`` += d - 1 | accepted |
@@ -263,14 +263,14 @@ class UdpBridgeBackend:
     def _accept(self, buf: bytes, addr) -> bool:
         c = self.counters
         c.received += 1
-        if addr[:2] != self.robot_addr:
-            c.foreign += 1
-            return False
         try:
             packet = unpack_sensor(buf)
         except PacketError as exc:
             c.malformed += 1
             c.malformed_by_reason[exc.reason] = c.malformed_by_reason.get(exc.reason, 0) + 1
+            return False
+        if addr[:2] != self.robot_addr:
+            c.foreign += 1
             return False
         if self.last_seq is not None:
             d = seq_delta(packet.seq, self.last_seq)
