@@ -80,7 +80,7 @@ def _rgba_grid(rgba: np.ndarray, grid: m.MapGrid, t_s: float, z_m: float) -> fm.
 class FoxgloveScene:
     """Turns hcnav messages into Foxglove channels; log to a server or an MCAP via ``context``."""
 
-    def __init__(self, context: foxglove.Context | None = None) -> None:
+    def __init__(self, context: foxglove.Context | None = None, robot: str = "cassie") -> None:
         kw = {} if context is None else {"context": context}
         self.state = ViewState()
         self._ctx_kw = kw
@@ -94,6 +94,9 @@ class FoxgloveScene:
         self.plot = foxglove.Channel("/plot/speed_height", schema=PLOT_SCHEMA, **kw)
         self._raw: dict[str, foxglove.Channel] = {}
         self._last_scene_s: dict[str, float] = {}
+        for topic in m.TOPICS.values():  # up front, so clients see every topic from the start
+            if "{host}" not in topic.key_template:  # per-host keys (health) appear as hosts do
+                self._raw_channel(topic.key(robot), topic.message)
 
     def on_message(self, topic_name: str, key: str, env: m.Envelope, log_time_ns: int | None = None) -> None:
         msg, t_s = env.body, env.header.stamp_s

@@ -53,7 +53,7 @@ def serve_live(robot: str, port_base: int | None, config: str | None, ws_host: s
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     server = foxglove.start_server(name=f"hcnav {robot}", host=ws_host, port=ws_port)
-    scene = FoxgloveScene()
+    scene = FoxgloveScene(robot=robot)
     resolve = KeyResolver(robot)
     session = operator_session(port_base, config)
     shown = malformed = 0
@@ -91,11 +91,11 @@ def export_scene(recording: str | Path, out: str | Path) -> int:
     import foxglove
 
     from hcnav.foxglove_scene import FoxgloveScene
-    from hcnav.replay import read_recording
+    from hcnav.replay import read_recording, recording_info
 
     context = foxglove.Context()
     writer = foxglove.open_mcap(str(out), allow_overwrite=True, context=context)
-    scene = FoxgloveScene(context)
+    scene = FoxgloveScene(context, robot=recording_info(recording).get("robot", "cassie"))
     count = 0
     try:
         for t_s, name, key, data in read_recording(recording):

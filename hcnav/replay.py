@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import struct
 import sys
 import threading
 import time
@@ -28,6 +29,9 @@ from mcap.reader import make_reader
 import messages as m
 from hcnav.inproc import InProcessRuntime
 from hcnav.record import RAW_PREFIX, parse_topics
+
+
+_UNREADABLE = (McapError, EOFError, struct.error)  # what the mcap reader raises on a broken file
 
 
 class RecordingError(ValueError):
@@ -66,7 +70,7 @@ def read_recording(path: str | Path, topics: list[str] | None = None) -> Iterato
             for _, channel, message in reader.iter_messages(topics=channels, log_time_order=True):
                 meta = channel.metadata
                 yield message.log_time * 1e-9, meta["hcnav_topic"], meta["key"], message.data
-    except (McapError, EOFError) as exc:
+    except _UNREADABLE as exc:
         raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
 
 
@@ -77,7 +81,7 @@ def recording_info(path: str | Path) -> dict[str, str]:
             for record in make_reader(stream).iter_metadata():
                 if record.name == "hcnav":
                     return dict(record.metadata)
-    except (McapError, EOFError) as exc:
+    except _UNREADABLE as exc:
         raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
     return {}
 

@@ -22,6 +22,7 @@ class WsClient:
             head += self.sock.recv(1)
         self.status = head.split(b"\r\n")[0].decode()
         self._buf = b""
+        self.channels = {}  # advertised channel id -> channel description
 
     def _read(self, n):
         while len(self._buf) < n:
@@ -54,7 +55,7 @@ class WsClient:
 
     def watch(self, seconds):
         """Subscribe to every advertised channel and count messages per topic for ``seconds``."""
-        channels, counts = {}, {}
+        channels, counts = self.channels, {}
         deadline = time.monotonic() + seconds
         self.sock.settimeout(0.2)
         while time.monotonic() < deadline:

@@ -1,0 +1,187 @@
+"""The viewers: view state, Foxglove scene over WebSocket and to MCAP, PNG snapshot, hcnav view."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+import messages as m
+from hcnav.foxglove_scene import FoxgloveScene, _quat_wxyz
+from hcnav.inproc import InProcessRuntime
+from hcnav.live_view import export_scene, live_main
+from hcnav.record import McapRecorder
+from hcnav.view_snapshot import render_snapshot, state_at
+from hcnav.view_state import CLASS_RGBA, ViewState, class_rgba, height_rgba, yaw_of
+from messages.samples import sample_messages
+from scene_nodes import Follower, Mapper, MovingRobot, Planner
+from ws_client import WsClient
+
+SCENE_TOPICS = {"/map/class", "/map/admissible_height", "/scene/map", "/scene/robot", "/scene/plans", "/tf",
+                "/camera/depth", "/plot/speed_height"}
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("view") / "scene.mcap"
+    runtime = InProcessRuntime([MovingRobot(), Mapper(), Follower(), Planner()])
+    with McapRecorder(path) as recorder:
+        runtime.taps.append(recorder.on_message)
+        runtime.run(2.0)
+    runtime.close()
+    return path, runtime
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_map_colours_follow_class_and_admissible_height():
+    classes = np.array([[0, 1], [2, 3]], dtype=np.uint8)
+    assert np.array_equal(class_rgba(classes), CLASS_RGBA[classes])
+    rgba = height_rgba(np.array([[np.inf, 0.3], [1.5, 5.0]], dtype=np.float32))
+    assert rgba[0, 0, 3] == 0  # nothing overhead: transparent
+    assert rgba[0, 1, 0] > 200 and rgba[0, 1, 2] < 60  # at the low end: red
+    assert rgba[1, 0, 2] > 150 and rgba[1, 0, 0] < 100  # at the high end: blue
+    assert np.array_equal(rgba[1, 1], rgba[1, 0])  # clipped above the range
+    with pytest.raises(ValueError, match="empty"):
+        height_rgba(np.zeros((1, 1)), lo_m=1.0, hi_m=1.0)
+
+
+def test_rotation_helpers_match_known_rotations():
+    half = np.sqrt(0.5)
+    assert yaw_of(np.array([half, 0.0, 0.0, half])) == pytest.approx(np.pi / 2)
+    rz90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert np.allclose(_quat_wxyz(rz90), [half, 0.0, 0.0, half])
+    optical = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # camera z forward = world x
+    w, x, y, z = _quat_wxyz(optical)
+    rebuilt = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    assert np.allclose(rebuilt, optical)
+
+
+def test_view_state_keeps_trail_series_and_latest(recording):
+    path, runtime = recording
+    state, t_s = state_at(path)
+    assert t_s == pytest.approx(2.0)
+    trail = state.trail()
+    last_odom = state.latest["state/odom"]
+    assert trail[0, 0] == pytest.approx(0.0) and np.linalg.norm(trail[-1] - last_odom.position_m) < 0.02
+    assert last_odom.position_m[0] == pytest.approx(0.5 * state.stamps["state/odom"])
+    assert np.all(np.linalg.norm(np.diff(trail, axis=0), axis=1) >= 0.02 - 1e-12)
+    n_cmd = sum(e.topic == "control/cmd" for e in runtime.log)
+    assert len(state.series["planned_speed_mps"].t_s) == n_cmd
+    _, h_min = state.series["h_min_m"].arrays()
+    assert np.all(h_min == 1.05)
+    assert [e[3] for e in state.events] == ["second grid"]
+    assert len(state.grid_cells(m.CellClass.OBSTACLE)) == 8  # the first row of the 6 x 8 grid
+    early, t_early = state_at(path, at_s=0.6)
+    assert t_early <= 0.6 and len(early.trail()) < len(trail)
+
+
+def test_scene_reaches_a_foxglove_websocket_client():
+    import foxglove
+
+    server = foxglove.start_server(port=0)
+    scene = FoxgloveScene()
+    client = WsClient(server.port)
+    try:
+        assert client.status.startswith("HTTP/1.1 101")
+        samples = sample_messages()
+        advertised, counts = {}, {}
+        for i in range(20):
+            for name in ("state/odom", "map/grid", "nav/local_plan", "sensors/depth"):
+                env = m.decode(m.encode(samples[m.topic(name).message.SCHEMA], stamp_s=1.0 + 0.1 * i, seq=i,
+                                        source="robot_host"))
+                scene.on_message(name, m.topic(name).key(), env)
+            more_adv, more = client.watch(0.1)
+            advertised.update(more_adv)
+            for topic, n in more.items():
+                counts[topic] = counts.get(topic, 0) + n
+    finally:
+        client.close()
+        server.stop()
+    assert SCENE_TOPICS | {"hcnav/cassie/state/odom", "hcnav/cassie/map/grid"} <= set(advertised)
+    assert advertised["/map/class"]["schemaName"] == "foxglove.Grid"
+    assert advertised["hcnav/cassie/map/grid"]["schemaName"] == "hcnav.MapGrid"
+    for topic in ("/map/class", "/scene/map", "/scene/robot", "/scene/plans", "/camera/depth",
+                  "hcnav/cassie/state/odom"):
+        assert counts.get(topic, 0) >= 5, (topic, counts)
+
+
+def test_scene_export_writes_foxglove_schemas_for_every_recorded_message(recording, tmp_path):
+    path, runtime = recording
+    out = tmp_path / "scene.mcap"
+    assert export_scene(path, out) == len(runtime.log)
+    with open(out, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    counts = {ch.topic: summary.statistics.channel_message_counts.get(cid, 0)
+              for cid, ch in summary.channels.items()}
+    schemas = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+    n_grids = sum(e.topic == "map/grid" for e in runtime.log)
+    assert counts["/map/class"] == counts["/scene/map"] == counts["hcnav/cassie/map/grid"] == n_grids
+    assert schemas["/map/class"] == "foxglove.Grid" and schemas["/scene/robot"] == "foxglove.SceneUpdate"
+    assert schemas["/camera/depth"] == "foxglove.RawImage" and schemas["/tf"] == "foxglove.FrameTransform"
+    assert counts["/scene/plans"] == 3 * sum(e.topic == "nav/local_plan" for e in runtime.log)
+    assert 0 < counts["/scene/robot"] <= counts["hcnav/cassie/state/odom"]
+
+
+def test_snapshot_png_shows_the_grid_classes(recording, tmp_path):
+    import matplotlib.image
+
+    path, _ = recording
+    png = tmp_path / "view.png"
+    assert render_snapshot(path, png) == pytest.approx(2.0)
+    img = (matplotlib.image.imread(png)[..., :3] * 255).round()
+    assert img.shape[0] > 600 and img.shape[1] > 1000
+    for cls in (m.CellClass.FREE, m.CellClass.HEIGHT_CONSTRAINED, m.CellClass.OBSTACLE):
+        r, g, b, a = CLASS_RGBA[cls] / 255.0
+        blended = 255 * (a * np.array([r, g, b]) + (1 - a))  # drawn over white
+        near = np.all(np.abs(img - blended) <= 3, axis=-1)
+        assert near.sum() > 500, f"class {cls.name} colour missing from the snapshot"
+
+
+def test_view_arguments_are_checked(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        live_main(["--png", str(tmp_path / "x.png")])
+    with pytest.raises(SystemExit):
+        live_main(["--snapshot", str(tmp_path / "x.mcap")])
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"nope")
+    assert live_main(["--snapshot", str(junk), "--png", str(tmp_path / "y.png")]) == 2
+    assert "junk.mcap" in capsys.readouterr().err
+
+
+@pytest.mark.serial
+def test_hcnav_view_serves_a_running_robot_over_zenoh(port_base):
+    from hcnav.config import loopback_config
+    from hcnav.probe import ProbePublisher
+    from hcnav.spawn import spawn_node, stop_process
+
+    ws_port = _free_port()
+    robot = spawn_node(ProbePublisher("robot_host", {"state/odom": 30.0, "map/grid": 2.0}),
+                       loopback_config("robot_host", port_base))
+    view = subprocess.Popen([sys.executable, "-m", "hcnav.live_view", "--port-base", str(port_base),
+                             "--port", str(ws_port), "--duration", "8"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = view.stdout.readline()
+        assert f"ws://127.0.0.1:{ws_port}" in line, line + view.stderr.read()
+        client = WsClient(ws_port)
+        advertised, counts = client.watch(3.0)
+        client.close()
+    finally:
+        assert stop_process(robot) == 0
+        out, err = view.communicate(timeout=20)
+    assert view.returncode == 0, err
+    assert {"/map/class", "/scene/robot", "hcnav/cassie/state/odom"} <= set(advertised)
+    assert counts.get("hcnav/cassie/state/odom", 0) >= 30, (sorted(counts.items()), sorted(advertised))  # >= 1 s of 30 Hz odometry
+    assert counts.get("/map/class", 0) >= 2, counts
+    assert "showed" in out
