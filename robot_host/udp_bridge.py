@@ -13,13 +13,15 @@ Every datagram is checked in this order and counted in ``LinkCounters`` (docs/ud
 | not from the robot's address | ``foreign`` | rejected |
 | seq equal to the newest accepted | ``duplicate`` | rejected |
 | seq older than the newest accepted | ``out_of_order`` | rejected |
+| seq older, first packet after a link loss | ``robot_restarts`` | accepted |
 | seq jumps by d > 1 | ``lost`` += d - 1 | accepted |
 | arrives more than ``late_after_s`` after the previous valid one | ``late`` | accepted |
 
 Link loss: when no valid sensor packet has arrived for ``link_timeout_s`` (10 ms), the bridge
 enters damping mode: it sends a damping-mode motor packet at once, then one per control period
 while the link is down (from ``step()``, which then returns after one period without new data)
-and in answer to every sensor packet after the link is back.  It reports the transition through
+and in answer to every sensor packet after the link is back.  While the link is down these are
+hellos (``NO_SENSOR_SEQ``), so a robot that restarted learns the controller's address again.  It reports the transition through
 ``damping`` / ``link_up`` / ``damping_since_s`` and the ``on_event`` hook (``LinkEvent``).  Only
 ``resume()`` returns to torque mode; the bridge never does so by itself.  Sensor packets whose
 status says the robot itself is damping (``STATUS_DAMPING``) raise a ``robot_damping`` event on
@@ -90,6 +92,7 @@ class LinkCounters:
     motor_sent: int = 0
     damping_sent: int = 0
     link_losses: int = 0
+    robot_restarts: int = 0
 
 
 def _resolve(addr: tuple[str, int]) -> tuple[str, int]:
@@ -190,7 +193,7 @@ class UdpBridgeBackend:
                 next_tx_s = self._last_damping_tx_s + cfg.control_period_s
                 if self._wait_and_drain(max(0.0, next_tx_s - now)):
                     return
-                self._send(MotorMode.DAMPING, self._zero, self._answer_seq())
+                self._send(MotorMode.DAMPING, self._zero, NO_SENSOR_SEQ)
                 return
 
     def resume(self) -> None:
@@ -232,7 +235,7 @@ class UdpBridgeBackend:
         self.counters.link_losses += 1
         was_damping = self._damping
         self._damping = True
-        self._send(MotorMode.DAMPING, self._zero, self._answer_seq())
+        self._send(MotorMode.DAMPING, self._zero, NO_SENSOR_SEQ)
         if not was_damping:
             self.damping_since_s = self._last_damping_tx_s
         self._emit("link_lost", f"no valid sensor packet for {now - self.last_rx_s:.4f} s; "
@@ -277,21 +280,25 @@ class UdpBridgeBackend:
             if d == 0:
                 c.duplicate += 1
                 return False
-            if d < 0:
+            if d < 0 and self._link_up:
                 c.out_of_order += 1
                 return False
-            c.lost += d - 1
+            if d < 0:
+                c.robot_restarts += 1   # after an outage, a sequence that starts over
+            else:
+                c.lost += d - 1
         now = time.monotonic()
         if self._reading is not None and now - self.last_rx_s > self.config.late_after_s:
             c.late += 1
         c.accepted += 1
+        first = self._reading is None
         self.last_seq = packet.seq
         self._reading = packet.reading
         self.last_rx_s = now
         self.robot_motor_rejects = packet.motor_rejects
         was_robot_damping = self.robot_damping
         self.robot_status = packet.status
-        if self.robot_damping != was_robot_damping:
+        if self.robot_damping != was_robot_damping and not first:
             self._emit("robot_damping" if self.robot_damping else "robot_torque",
                        f"robot status {packet.status:#x} at sensor packet {packet.seq}")
         if not self._link_up:

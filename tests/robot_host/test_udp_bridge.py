@@ -147,7 +147,8 @@ def test_silent_robot_puts_the_bridge_in_damping_within_20_ms_until_resume(link)
     damping = [m for m in sent if m.mode == MotorMode.DAMPING]
     assert len(sent) - len(damping) == len(torque) == 1       # the last answer before the silence
     assert 20 <= len(damping) <= 110, len(damping)            # up to 2 kHz for ~50 ms
-    assert all(np.all(m.tau_nm == 0) and m.sensor_seq == 39 for m in damping)
+    # while the link is down the damping packets are hellos (a restarted robot learns our address)
+    assert all(np.all(m.tau_nm == 0) and m.sensor_seq == NO_SENSOR_SEQ for m in damping)
     robot.send(40)                        # the link comes back: still damping
     bridge.step()
     assert bridge.link_up and bridge.damping
@@ -173,6 +174,26 @@ def test_resume_is_refused_while_the_link_is_down_and_robot_damping_is_reported(
     with pytest.raises(LinkTimeout):
         bridge.resume()
     assert bridge.damping
+
+
+def test_a_robot_that_restarts_after_an_outage_is_accepted_again(link):
+    robot, bridge, events = link
+    _connect(robot, bridge)
+    for seq in range(1, 300):
+        robot.send(seq)
+        bridge.step()
+    while bridge.link_up:
+        bridge.step()
+    robot.send(2)                         # the robot rebooted: its sequence starts over
+    robot.send(2)
+    bridge.step()
+    c = bridge.counters
+    assert bridge.link_up and bridge.last_seq == 2 and bridge.damping
+    assert (c.robot_restarts, c.duplicate, c.out_of_order) == (1, 1, 0)
+    robot.send(1)                         # with the link up, older is out of order again
+    robot.send(3)
+    bridge.step()
+    assert (c.out_of_order, c.lost, bridge.last_seq) == (1, 0, 3)
 
 
 def test_bad_input_is_refused():
