@@ -123,7 +123,7 @@ def live_main(argv: list[str]) -> int:
     p.add_argument("--snapshot", default=None, metavar="FILE.mcap", help="draw a recording instead")
     p.add_argument("--png", default=None, help="with --snapshot: write a PNG of the scene")
     p.add_argument("--scene", default=None, help="with --snapshot: write Foxglove scene channels to MCAP")
-    p.add_argument("--at", type=float, default=None, help="with --png: log time in s to draw (default: end)")
+    p.add_argument("--at", type=float, default=None, help="with --png: seconds after the first message to draw (default: the end)")
     args = p.parse_args(argv)
     if args.snapshot is None:
         if args.png or args.scene or args.at is not None:
@@ -140,7 +140,7 @@ def live_main(argv: list[str]) -> int:
             from hcnav.view_snapshot import render_snapshot
 
             at = render_snapshot(args.snapshot, args.png, at_s=args.at)
-            print(f"wrote {args.png} (scene at log time {at:.2f} s)")
+            print(f"wrote {args.png} (scene {at:.2f} s after the first recorded message)")
         if args.scene:
             count = export_scene(args.snapshot, args.scene)
             print(f"wrote {args.scene} ({count} messages converted)")
