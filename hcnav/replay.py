@@ -6,6 +6,9 @@ times: over Zenoh, message i goes out at ``start + (t_i - t_0) / rate`` of the w
 the runtime is advanced to each message's time and the bytes are injected (``InProcessRuntime.inject``),
 so a node downstream of the recorded topics sees what it saw live.
 
+``hcnav replay`` leaves ``control/cmd`` out unless ``--topics`` names it: recorded walking commands
+would fight the planner under test, and must not reach a real robot by accident.
+
 Receivers drop a message whose (stamp, seq) is not newer than the newest seen from its source, so
 replay into fresh hosts (or hosts that have not seen those sources since the recorded stamps).
 """
@@ -31,6 +34,7 @@ from hcnav.inproc import InProcessRuntime
 from hcnav.record import RAW_PREFIX, parse_topics
 
 
+NOT_REPLAYED_BY_DEFAULT = ("control/cmd",)  # old walking commands must never reach a robot unasked
 _UNREADABLE = (McapError, EOFError, struct.error)  # what the mcap reader raises on a broken file
 
 
@@ -117,6 +121,14 @@ def replay_into(runtime: InProcessRuntime, path: str | Path, topics: list[str] |
     return count
 
 
+def replay_topics(text: str | None) -> list[str]:
+    """Topics ``hcnav replay --topics TEXT`` publishes: those named, else all but control/cmd."""
+    named = parse_topics(text)
+    if named is not None:
+        return named
+    return [name for name in m.TOPICS if name not in NOT_REPLAYED_BY_DEFAULT]
+
+
 def replay_main(argv: list[str]) -> int:
     """``hcnav replay FILE.mcap [--rate R] [--topics a,b] [--port-base N]``."""
     from hcnav.operator_tools import operator_session, wait_for_peers
@@ -125,12 +137,13 @@ def replay_main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="hcnav replay", description="publish an MCAP recording onto Zenoh")
     p.add_argument("file", help="recording written by hcnav record")
     p.add_argument("--rate", type=float, default=1.0, help="time scale: 2 = twice as fast (default 1)")
-    p.add_argument("--topics", default=None, help="comma-separated topic names (default: all)")
+    p.add_argument("--topics", default=None,
+                   help="comma-separated topic names (default: all but control/cmd; name it to replay it)")
     p.add_argument("--port-base", type=int, default=None, help="loopback layout starting at this port")
     p.add_argument("--config", default=None, help="operator Zenoh config (JSON5)")
     args = p.parse_args(argv)
     try:
-        topics = parse_topics(args.topics)
+        topics = replay_topics(args.topics)
         if not args.rate > 0:
             raise ValueError(f"--rate must be positive, got {args.rate}")
         records = [Recorded(*r) for r in read_recording(args.file, topics)]

@@ -12,7 +12,7 @@ import messages as m
 from hcnav.inproc import InProcessRuntime
 from hcnav.mcap_schema import json_schema, message_json
 from hcnav.record import McapRecorder
-from hcnav.replay import RecordingError, read_recording, recording_info, replay_into
+from hcnav.replay import RecordingError, read_recording, recording_info, replay_into, replay_topics
 from messages.samples import sample_messages
 from scene_nodes import Follower, Mapper, MovingRobot
 
@@ -146,6 +146,14 @@ def test_every_sample_message_validates_and_schemas_reject_bad_values():
                 {"resolution_m": None}, {"header": {**doc["header"], "schema": "hcnav.Goal"}}):
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate({**doc, **bad}, schema)
+
+
+def test_replay_leaves_walking_commands_out_unless_named():
+    assert "control/cmd" not in replay_topics(None)
+    assert set(replay_topics(None)) == set(m.TOPICS) - {"control/cmd"}
+    assert replay_topics("control/cmd, state/odom") == ["control/cmd", "state/odom"]
+    with pytest.raises(ValueError, match="nav/nowhere"):
+        replay_topics("nav/nowhere")
 
 
 def test_bad_arguments_and_files_are_refused(tmp_path):
