@@ -70,7 +70,7 @@ _POLL_S = 0.05
 class UdpSimConfig:
     mode: str = "lockstep"                 # "lockstep" or "realtime"
     motor_timeout_s: float = 0.020
-    damping_kd_nms: tuple[float, float, float, float] = (20.0, 20.0, 30.0, 30.0)
+    damping_kd_nm_s_per_rad: tuple[float, float, float, float] = (20.0, 20.0, 30.0, 30.0)
     monitor_every_steps: int = 4
     bind_host: str = "127.0.0.1"
     port: int = 0                          # 0: any free port (see UdpRobotSim.address)
@@ -80,11 +80,11 @@ class UdpSimConfig:
             raise ValueError(f"UdpSimConfig.mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         if not (math.isfinite(self.motor_timeout_s) and self.motor_timeout_s > 0):
             raise ValueError(f"UdpSimConfig.motor_timeout_s must be > 0, got {self.motor_timeout_s!r}")
-        if len(self.damping_kd_nms) != bc.N_LEG_JOINTS or not all(
+        if len(self.damping_kd_nm_s_per_rad) != bc.N_LEG_JOINTS or not all(
                 isinstance(k, (int, float)) and math.isfinite(k) and k >= 0
-                for k in self.damping_kd_nms):
-            raise ValueError(f"UdpSimConfig.damping_kd_nms must be 4 values >= 0, "
-                             f"got {self.damping_kd_nms!r}")
+                for k in self.damping_kd_nm_s_per_rad):
+            raise ValueError(f"UdpSimConfig.damping_kd_nm_s_per_rad must be 4 values >= 0, "
+                             f"got {self.damping_kd_nm_s_per_rad!r}")
         if not (isinstance(self.monitor_every_steps, int) and self.monitor_every_steps >= 1):
             raise ValueError(f"UdpSimConfig.monitor_every_steps must be an int >= 1, "
                              f"got {self.monitor_every_steps!r}")
@@ -134,7 +134,7 @@ class UdpRobotSim:
         self.counters = SimCounters()
         self.on_step: Callable[[int, mujoco.MjData], None] | None = None
         self.rtt_s: list[float] = []
-        self._kd = np.array(tuple(config.damping_kd_nms) * 2)
+        self._kd = np.array(tuple(config.damping_kd_nm_s_per_rad) * 2)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((config.bind_host, config.port))
         self._sock.setblocking(False)

@@ -141,7 +141,7 @@ def test_a_silent_controller_makes_the_lockstep_sim_damp_after_its_timeout(locks
 
 def test_bad_config_is_refused():
     for kwargs, match in (({"mode": "fast"}, "mode"), ({"motor_timeout_s": 0.0}, "motor_timeout"),
-                          ({"damping_kd_nms": (1.0, 2.0)}, "damping_kd"),
+                          ({"damping_kd_nm_s_per_rad": (1.0, 2.0)}, "damping_kd"),
                           ({"monitor_every_steps": 0}, "monitor_every"), ({"port": 70000}, "port")):
         with pytest.raises(ValueError, match=match):
             UdpSimConfig(**kwargs)
