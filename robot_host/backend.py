@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from robot_host import biped_constants as bc
+from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,11 +61,22 @@ def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
 
 
 class MujocoBackend:
-    """Backend on a MuJoCo model/data pair containing the biped (and any world)."""
+    """Backend on a MuJoCo model/data pair containing the biped (and any world).
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    The simulated motor drivers saturate each torque at the motor's peak and, while motoring
+    (torque and joint velocity of the same sign), on the DC-motor line
+    tau_max = stall (1 - |omega| / omega_0), with stall = ratio * peak (``BipedGeometry``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData,
+                 geometry: BipedGeometry = DEFAULT_GEOMETRY) -> None:
         self.model = model
         self.data = data
+        limits = np.array(geometry.torque_limits_nm * 2)
+        self._peak_nm = limits.tolist()
+        self._stall_nm = (limits * geometry.stall_to_peak_torque_ratio).tolist()
+        self._inv_no_load = (1.0 / np.array(geometry.no_load_speeds_radps * 2)).tolist()
+        self._qvel_idx = np.array([model.jnt_dofadr[model.joint(n).id] for n in bc.JOINT_NAMES])
         self._quat = _sensor_slice(model, bc.SENSOR_IMU_QUAT)
         self._gyro = _sensor_slice(model, bc.SENSOR_IMU_GYRO)
         self._accel = _sensor_slice(model, bc.SENSOR_IMU_ACCEL)
@@ -74,10 +86,7 @@ class MujocoBackend:
         self._vel_idx = np.array(vel_adr)
         self._act_ids = np.array([model.actuator(n).id for n in bc.ACTUATOR_NAMES])
         self._act_identity = bool(np.array_equal(self._act_ids, np.arange(model.nu)))
-        ranges = model.actuator_ctrlrange[self._act_ids]
-        self.torque_low_nm = ranges[:, 0].copy()
-        self.torque_high_nm = ranges[:, 1].copy()
-        self._ctrl = np.zeros(bc.N_JOINTS)
+        self._ctrl = [0.0] * bc.N_JOINTS
         # mj_step evaluates the sensors before integrating, so after a step the sensor data
         # describe the state at the step's start time; the stamp says so.
         self._sensor_stamp_s = float(data.time)
@@ -95,14 +104,21 @@ class MujocoBackend:
         )
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
-        tau = np.asarray(tau_nm, dtype=float)
-        if tau.shape != (bc.N_JOINTS,) or not math.isfinite(tau.sum()):
-            raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau!r}")
-        np.clip(tau, self.torque_low_nm, self.torque_high_nm, out=self._ctrl)
+        tau = np.asarray(tau_nm, dtype=float).tolist()
+        if len(tau) != bc.N_JOINTS or not math.isfinite(sum(tau)):
+            raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau_nm!r}")
+        omega = self.data.qvel[self._qvel_idx].tolist()
+        peak, stall, inv = self._peak_nm, self._stall_nm, self._inv_no_load
+        out = self._ctrl
+        for i in range(bc.N_JOINTS):
+            t, w, lim = tau[i], omega[i], peak[i]
+            if t * w > 0.0:   # motoring: the DC-motor line caps the torque
+                lim = min(lim, max(0.0, stall[i] * (1.0 - abs(w) * inv[i])))
+            out[i] = min(max(t, -lim), lim)
         if self._act_identity:
-            self.data.ctrl[:] = self._ctrl
+            self.data.ctrl[:] = out
         else:
-            self.data.ctrl[self._act_ids] = self._ctrl
+            self.data.ctrl[self._act_ids] = out
 
     def step(self) -> None:
         self._sensor_stamp_s = float(self.data.time)

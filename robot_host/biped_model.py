@@ -15,6 +15,9 @@ All three hip axes meet in one point, which makes the leg kinematics analytic
 | q_z nominal | 1.0 m | pelvis height above the ground, knees bent about 66 deg |
 | knee limit | 195 N m | Cassie knee peak (12.2 N m motor, 16:1 gear) |
 | hip limits | 112.5 / 112.5 / 195 N m | roll / yaw / pitch (Cassie 4.5 N m x 25, 12.2 N m x 16) |
+| omega_0 | 25 / 25 / 14 / 14 rad/s | joint speed at which motor torque reaches 0 (assumed, order of Cassie's) |
+| joint ranges | roll -15..22 deg, yaw +-22 deg, pitch -80..50 deg, knee 17..155 deg | Cassie-like; hip flexion limits the forward reach when crouched |
+| stall ratio | 2 | DC-motor line tau_max = min(peak, 2 peak (1 - |omega| / omega_0)) while motoring |
 | dt | 0.5 ms | physics timestep; the controller runs every step (2 kHz) |
 
 The spec contains no ground or obstacles: ``worlds.add_world(spec, scenario)`` adds them.
@@ -52,12 +55,26 @@ class BipedGeometry:
     hip_yaw_torque_nm: float = 112.5
     hip_pitch_torque_nm: float = 195.0
     knee_torque_nm: float = 195.0
+    hip_abduction_no_load_speed_radps: float = 12.1
+    pitch_knee_no_load_speed_radps: float = 8.5
+    stall_to_peak_torque_ratio: float = 2.0
+    # Cassie-like joint ranges (rad); roll is for the left leg (positive = abduction), mirrored
+    # on the right.  Hip pitch: negative = flexion (thigh forward), 80 deg; extension 50 deg.
+    hip_roll_range_rad: tuple[float, float] = (-0.26, 0.39)
+    hip_yaw_range_rad: tuple[float, float] = (-0.39, 0.39)
+    hip_pitch_range_rad: tuple[float, float] = (-1.40, 0.87)
+    knee_range_rad: tuple[float, float] = (0.30, 2.70)
     joint_armature_kgm2: float = 0.05
     joint_damping_nms: float = 0.5
     timestep_s: float = 0.0005
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
+            if name.endswith("_range_rad"):
+                if not (len(value) == 2 and all(math.isfinite(v) for v in value)
+                        and value[0] < value[1]):
+                    raise ValueError(f"BipedGeometry.{name} must be (low, high), got {value!r}")
+                continue
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"BipedGeometry.{name} must be a positive number, got {value!r}")
 
@@ -71,6 +88,12 @@ class BipedGeometry:
         """Per-leg motor torque limits in joint order (roll, yaw, pitch, knee)."""
         return (self.hip_roll_torque_nm, self.hip_yaw_torque_nm, self.hip_pitch_torque_nm,
                 self.knee_torque_nm)
+
+    @property
+    def no_load_speeds_radps(self) -> tuple[float, float, float, float]:
+        """Per-leg joint speeds (roll, yaw, pitch, knee) at which a motor's torque falls to 0."""
+        return (self.hip_abduction_no_load_speed_radps, self.hip_abduction_no_load_speed_radps,
+                self.pitch_knee_no_load_speed_radps, self.pitch_knee_no_load_speed_radps)
 
     def hip_offset_m(self, side_sign: float) -> tuple[float, float, float]:
         """Hip joint centre in the pelvis frame; side_sign is +1 (left) or -1 (right)."""
@@ -105,8 +128,9 @@ def _add_leg(spec: mujoco.MjSpec, pelvis: mujoco.MjsBody, side: str, geo: BipedG
     sign = 1.0 if side == "left" else -1.0
     a = geo.segment_length_m
     names = bc.LEG_JOINTS[side]
-    roll_range = (-0.30, 0.50) if sign > 0 else (-0.50, 0.30)
-    ranges = (roll_range, (-0.6, 0.6), (-2.2, 1.2), (0.15, 2.7))
+    roll = geo.hip_roll_range_rad
+    roll_range = roll if sign > 0 else (-roll[1], -roll[0])
+    ranges = (roll_range, geo.hip_yaw_range_rad, geo.hip_pitch_range_rad, geo.knee_range_rad)
     axes = ((1, 0, 0), (0, 0, 1), (0, 1, 0), (0, 1, 0))
     small_inertia = (0.002, 0.002, 0.002)
 

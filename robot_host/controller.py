@@ -34,7 +34,7 @@ from robot_host.backend import SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 from robot_host.controller_config import ControllerConfig, WalkCommand
 from robot_host.estimator import EstimatedState, StateEstimator, rot_apply_t
-from robot_host.hlip import hlip_step, lip_lambda, lip_predict, nominal_steps
+from robot_host.hlip import HlipStepper, nominal_steps
 from robot_host.leg_kinematics import inverse_kinematics
 
 GRAVITY_MPS2 = 9.81
@@ -61,10 +61,6 @@ class TouchdownRecord:
     command: tuple[float, float, float, float]
 
 
-def _rate_limit(value: float, target: float, max_delta: float) -> float:
-    return value + min(max(target - value, -max_delta), max_delta)
-
-
 def _smooth(s: float) -> float:
     s = min(max(s, 0.0), 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
@@ -87,9 +83,8 @@ class WalkingController:
         leg_mass = (2 * geometry.hip_link_mass_kg + geometry.thigh_mass_kg
                     + geometry.shin_mass_kg)
         self._supported_mass_kg = geometry.total_mass_kg - leg_mass
-        self._limits = np.array(geometry.torque_limits_nm * 2)
-        self._neg_limits = -self._limits
-        self._tau = np.zeros(bc.N_JOINTS)
+        self._limits = geometry.torque_limits_nm * 2
+        self._hlip = HlipStepper(config.step_time_s)
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -159,25 +154,26 @@ class WalkingController:
         self._vel_count += 1
 
         self._update_targets(dt, est)
-        tau = self._tau
-        tau[:] = 0.0
+        tau = [0.0] * bc.N_JOINTS
         t_in_step = t - self._step_start_s
         self._stance_torques(est, stance, tau)
         self._swing_torques(est, swing, t_in_step, tau)
-        return np.clip(tau, self._neg_limits, self._limits)
+        lim = self._limits
+        return np.array([min(max(tau[i], -lim[i]), lim[i]) for i in range(bc.N_JOINTS)])
 
     # -- internals -------------------------------------------------------------------------------
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
-        self._vx = _rate_limit(self._vx, cmd.vx_mps, cfg.accel_limit_mps2 * dt)
-        self._vy = _rate_limit(self._vy, cmd.vy_mps, cfg.accel_limit_mps2 * dt)
-        self._yaw_rate = _rate_limit(self._yaw_rate, cmd.yaw_rate_radps,
-                                     cfg.yaw_accel_limit_radps2 * dt)
-        z_prev = self._z_target
-        self._z_target = _rate_limit(z_prev, cmd.q_z_m, cfg.height_rate_limit_mps * dt)
-        self._z_rate = (self._z_target - z_prev) / dt if dt > 0 else 0.0
-        self._yaw_target += self._yaw_rate * dt
-        err = math.remainder(self._yaw_target - est.yaw_rad, 2 * math.pi)
+        dv = cfg.accel_limit_mps2 * dt
+        self._vx += min(max(cmd.vx_mps - self._vx, -dv), dv)
+        self._vy += min(max(cmd.vy_mps - self._vy, -dv), dv)
+        dw = cfg.yaw_accel_limit_radps2 * dt
+        self._yaw_rate += min(max(cmd.yaw_rate_radps - self._yaw_rate, -dw), dw)
+        dz = cfg.height_rate_limit_mps * dt
+        step_z = min(max(cmd.q_z_m - self._z_target, -dz), dz)
+        self._z_target += step_z
+        self._z_rate = step_z / dt if dt > 0 else 0.0
+        err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
         err = min(max(err, -cfg.yaw_error_limit_rad), cfg.yaw_error_limit_rad)
         self._yaw_target = est.yaw_rad + err
 
@@ -187,7 +183,7 @@ class WalkingController:
               v_heading[2])
         return rot_apply_t(est.rot, vw)
 
-    def _stance_torques(self, est: EstimatedState, leg: int, tau: np.ndarray) -> None:
+    def _stance_torques(self, est: EstimatedState, leg: int, tau: list[float]) -> None:
         cfg = self.config
         x, y, z = est.pelvis_rel_stance_m
         fz = (self._supported_mass_kg * GRAVITY_MPS2
@@ -211,17 +207,18 @@ class WalkingController:
 
     def _plan_step(self, est: EstimatedState, swing: int, t_left_s: float) -> tuple[float, float]:
         cfg = self.config
-        lam = lip_lambda(max(self._z_target - cfg.com_below_pelvis_m, 0.3))
+        hlip = self._hlip
+        hlip.set_height(max(self._z_target - cfg.com_below_pelvis_m, 0.3))
         x, y, _ = est.pelvis_rel_stance_m
         vx, vy, _ = est.vel_mps
-        xp, vxp = lip_predict(x, vx, lam, t_left_s)
-        yp, vyp = lip_predict(y, vy, lam, t_left_s)
         period = cfg.step_time_s
-        ua, ub = nominal_steps(self._vx + self._vel_bias[0], period, 0.0, 1.0)
-        ux = hlip_step(xp, vxp, ua, ub, lam, period)
+        u = (self._vx + self._vel_bias[0]) * period
+        ux = hlip.step(x, vx, t_left_s, u, u)
         sign = 1.0 if swing == bc.LEFT else -1.0
-        ua, ub = nominal_steps(self._vy + self._vel_bias[1], period, cfg.step_width_m, sign)
-        uy = hlip_step(yp, vyp, ua, ub, lam, period)
+        v_lat = self._vy + self._vel_bias[1]
+        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.min_step_width_m)
+        ua, ub = nominal_steps(v_lat, period, width, sign)
+        uy = hlip.step(y, vy, t_left_s, ua, ub)
         ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
         # the swing foot must not cross under the stance foot
         if sign > 0:
@@ -231,7 +228,7 @@ class WalkingController:
         return ux, uy
 
     def _swing_torques(self, est: EstimatedState, leg: int, t_in_step: float,
-                       tau: np.ndarray) -> None:
+                       tau: list[float]) -> None:
         cfg = self.config
         period = cfg.step_time_s
         s = t_in_step / period

@@ -84,3 +84,43 @@ def nominal_steps(v_des_mps: float, t_step_s: float, width_m: float,
     """
     u = v_des_mps * t_step_s
     return u + swing_sign * width_m, u - swing_sign * width_m
+
+
+class HlipStepper:
+    """Cached H-LIP step law for the 2 kHz loop.
+
+    X*_a is linear in (u_a, u_b): X*_a = [c1 u_a + c2 u_b, c3 u_a + c4 u_b]; the coefficients,
+    the deadbeat gain and cosh/sinh for the prediction are recomputed only when lambda changes.
+    """
+
+    def __init__(self, t_step_s: float) -> None:
+        if not t_step_s > 0:
+            raise ValueError(f"step time must be positive, got {t_step_s!r}")
+        self.t_step_s = t_step_s
+        self._lam = None
+        self._coef = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def set_height(self, z0_m: float) -> None:
+        lam = lip_lambda(z0_m)
+        if lam == self._lam:
+            return
+        self._lam = lam
+        c1, c3 = orbit_pre_impact(1.0, 0.0, lam, self.t_step_s)
+        c2, c4 = orbit_pre_impact(0.0, 1.0, lam, self.t_step_s)
+        self._coef = (c1, c2, c3, c4, deadbeat_gain(lam, self.t_step_s)[1])
+
+    @property
+    def lam(self) -> float:
+        if self._lam is None:
+            raise ValueError("HlipStepper.set_height must be called first")
+        return self._lam
+
+    def step(self, x_m: float, v_mps: float, t_left_s: float, u_a_m: float, u_b_m: float) -> float:
+        """Step u for the current state (x, v) with t_left_s until impact."""
+        lam = self.lam
+        ch, sh = math.cosh(lam * t_left_s), math.sinh(lam * t_left_s)
+        x_pre = x_m * ch + v_mps * sh / lam
+        v_pre = x_m * lam * sh + v_mps * ch
+        c1, c2, c3, c4, k2 = self._coef
+        return (u_a_m + (x_pre - c1 * u_a_m - c2 * u_b_m)
+                + k2 * (v_pre - c3 * u_a_m - c4 * u_b_m))

@@ -141,7 +141,7 @@ class ClosedLoopSim:
                                           (start.x_m, start.y_m), ground, lateral_shift_m=shift)
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self.backend = MujocoBackend(self.model, self.data)
+        self.backend = MujocoBackend(self.model, self.data, self.geometry)
 
     # -- commands --------------------------------------------------------------------------------
     def set_command(self, command: WalkCommand) -> None:

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from robot_host.controller_config import ControllerConfig, WalkCommand
-from robot_host.hlip import (deadbeat_gain, hlip_step, lip_lambda, lip_predict, nominal_steps,
+from robot_host.hlip import (HlipStepper, deadbeat_gain, hlip_step, lip_lambda, lip_predict, nominal_steps,
                              orbit_pre_impact)
 
 T = 0.4
@@ -54,3 +54,13 @@ def test_bad_inputs_are_rejected():
         WalkCommand(float("nan"), 0.0, 1.0)
     with pytest.raises(ValueError, match="whole number"):
         ControllerConfig(step_time_s=0.40025)
+
+
+def test_cached_stepper_matches_the_closed_form():
+    stepper = HlipStepper(T)
+    stepper.set_height(0.9)
+    for x, v, t_left, ua, ub in [(0.02, 0.4, 0.3, 0.2, 0.2), (-0.1, 0.2, 0.1, 0.28, -0.12)]:
+        xp, vp = lip_predict(x, v, LAM, t_left)
+        assert stepper.step(x, v, t_left, ua, ub) == pytest.approx(hlip_step(xp, vp, ua, ub, LAM, T))
+    with pytest.raises(ValueError, match="set_height"):
+        HlipStepper(T).step(0.0, 0.0, 0.1, 0.0, 0.0)
