@@ -7,6 +7,7 @@
     hcnav goal X Y [--yaw RAD]                   send a navigation goal
     hcnav walk ...                               run the biped closed loop at a fixed command
     hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
+    hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
 
 Topic names are those of the topic table (``hcnav topics`` lists keys; names are e.g.
 ``control/cmd``, ``state/odom``, ``map/grid``).
@@ -43,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate("robot_host.walk", argv[1:])
     if argv and argv[0] == "map":
         return _delegate("hcnav.map_tool", argv[1:])
+    if argv and argv[0] == "characterize":
+        return _delegate("hcnav.characterize.main", argv[1:])
     parser = argparse.ArgumentParser(prog="hcnav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="verb", required=True)
@@ -70,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--yaw", type=float, default=None, help="goal heading in radians (optional)")
     sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
+    sub.add_parser("characterize", help="measure feasible commands, X_cfeas, heuristics, vSLIP (see --help)")
     args = parser.parse_args(argv)
 
     if args.verb == "demo":

@@ -16,6 +16,7 @@ from typing import Callable
 
 from hcnav.config import ConfigError, HostConfig, default_config_path, load_host_config
 from hcnav.node import Node
+from hcnav.secure import with_certificates
 from hcnav.zenoh_runtime import run_node
 
 
@@ -48,6 +49,7 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
             raise ConfigError(f"{config.source}: hcnav.host is {config.host!r}, this daemon is {host!r}")
         if args.clock is not None:
             config = dataclasses.replace(config, clock=args.clock)
+        config = with_certificates(config)  # ${HCNAV_CERT_DIR} in TLS configs; plain configs unchanged
         node = make_node(config, args)
     except (ConfigError, ValueError) as exc:
         print(f"{host}: configuration error: {exc}", file=sys.stderr)

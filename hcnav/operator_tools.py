@@ -13,6 +13,7 @@ import zenoh
 
 import messages as m
 from hcnav.config import load_host_config, loopback_endpoints, default_config_path
+from hcnav.secure import with_certificates
 from hcnav.zenoh_runtime import declare_publisher, open_session, put, sent_time
 
 
@@ -21,7 +22,7 @@ def operator_session(port_base: int | None, config_path: str | None) -> zenoh.Se
     if port_base is not None:
         listen, connect = loopback_endpoints("operator", port_base)
         config = config.with_endpoints(listen, connect)
-    return open_session(config.zenoh)
+    return open_session(with_certificates(config).zenoh)
 
 
 def wait_for_peers(session: zenoh.Session, timeout_s: float = 3.0) -> int:

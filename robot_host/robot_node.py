@@ -226,8 +226,10 @@ class RobotSimNode(Node):
 
     def _publish_depth(self, now_s: float) -> None:
         data = self._snapshot()
-        pose = self.tracker.to_odom_frame(pose_from_site(self.model, data, bc.DEPTH_CAMERA_SITE))
-        self.pub_depth.put(self.depth_cam.render(data, pose))
+        true_pose = pose_from_site(self.model, data, bc.DEPTH_CAMERA_SITE)
+        # rays from where the camera is; the frame reports the pose in the (drifting) odometry frame
+        self.pub_depth.put(self.depth_cam.render(data, true_pose,
+                                                 T_world_camera_reported=self.tracker.to_odom_frame(true_pose)))
 
     def _publish_clock(self, now_s: float) -> None:
         clock = self.ctx.clock

@@ -1,0 +1,129 @@
+"""Characterization: border bisection, X_cfeas, fits, and the quick pipeline end to end."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from hcnav.characterize.feasible_set import (SweepPlan, bisect_ray, convex_subset, feasible_volume,
+                                             inside_hull, sample_inside)
+from hcnav.characterize.fit import fit_foot_placement, fit_vslip, leg_coordinates
+from planning_host.closed_loop_data import load_closed_loop_data
+
+
+def _ellipse(vx, vy, qz):
+    """A synthetic closed loop: feasible inside an ellipse that narrows with height."""
+    scale = 1.0 - 1.5 * (qz - 0.85) ** 2
+    return (vx / (1.0 * scale)) ** 2 + (vy / (0.4 * scale)) ** 2 <= 1.0
+
+
+def _sweep(plan):
+    tested, borders = [], {}
+
+    def feasible(vx, vy, qz):
+        ok = _ellipse(vx, vy, qz)
+        tested.append((vx, vy, qz, ok))
+        return ok
+
+    for h in plan.heights_m:
+        for k in range(plan.n_rays):
+            borders[(k, h)] = bisect_ray(feasible, plan, k, h)
+    return borders, tested
+
+
+def test_bisection_finds_the_border_within_tolerance():
+    plan = SweepPlan(heights_m=(0.85,), n_rays=8, tol=1 / 32)
+    borders, _ = _sweep(plan)
+    for k in range(plan.n_rays):
+        r = borders[(k, 0.85)]
+        dx, dy = plan.direction(k)
+        true_r = 1.0 / math.hypot(dx / 1.0, dy / 0.4)
+        assert r <= true_r + 1e-9
+        assert true_r - r <= plan.tol + 1e-9
+
+
+def test_convex_subset_holds_only_feasible_tested_commands_and_is_convex():
+    plan = SweepPlan(heights_m=(0.7, 0.775, 0.85, 0.925, 1.0), n_rays=12, tol=1 / 16)
+    borders, tested = _sweep(plan)
+    sub = convex_subset(plan, borders, tested, vertex_heights=(0.7, 0.85, 1.0))
+    pts = np.array([t[:3] for t in tested])
+    ok = np.array([t[3] for t in tested])
+    inside = inside_hull(sub.vertices, pts)
+    assert inside.any()
+    assert ok[inside].all(), "an infeasible tested command lies inside X_cfeas"
+    assert len(ConvexHull(sub.vertices).vertices) == len(sub.vertices)  # convex position
+    assert 0.3 < sub.volume_fraction <= 1.0 + 1e-9
+    assert sub.volume <= feasible_volume(plan, borders) * 1.05
+    samples = sample_inside(sub.vertices, 50, seed=3)
+    assert inside_hull(sub.vertices, samples).all()
+    assert all(_ellipse(*s) for s in samples)
+
+
+def test_foot_placement_fit_recovers_a_known_law():
+    rng = np.random.default_rng(0)
+    A = np.array([[0.05, 0.0, 1.0], [-0.3, 0.0, 0.2], [0.0, 0.8, -0.1]])
+    b = np.array([0.02, 1.2, 0.05])
+    rows = []
+    for i in range(200):
+        p = np.array([rng.uniform(-0.5, 1.0), rng.uniform(-0.3, 0.3), rng.uniform(0.7, 1.0)])
+        q_ll, q_la, q_1 = A @ p + b
+        leg = i % 2
+        reach = q_ll * math.cos(q_la)
+        dx, dy = reach * math.cos(q_1), reach * math.sin(q_1) + (0.1 if leg == 0 else -0.1)
+        rows.append([*p, dx, dy, -q_ll * math.sin(q_la), leg])
+    fit = fit_foot_placement(np.array(rows))
+    # the alternating half width is estimated from a lateral offset that is not exactly linear in p
+    assert fit.half_width_m == pytest.approx(0.1, abs=2e-3)
+    assert np.allclose(fit.A, A, atol=0.02) and np.allclose(fit.b, b, atol=0.02)
+    assert min(fit.r2) > 0.99
+    assert np.allclose(leg_coordinates(np.array(rows), 0.1)[:, 0], [A[0] @ r[:3] + b[0] for r in rows])
+
+
+def test_vslip_fit_recovers_a_known_spring():
+    m, l0, K = 31.6, 1.1, (1500.0, 300.0, 200.0, 50.0)  # equilibrium near q_z = 0.95
+
+    def k_of(length):
+        return K[0] + K[1] * length + K[2] * length ** 2 + K[3] * length ** 4
+
+    dt, rows = 0.005, []
+    foot = np.zeros(3)
+    for leg in range(4):  # four stances of an exact vSLIP bounce
+        q = foot + np.array([-0.03, 0.0, 0.95 + 0.01 * leg])
+        v = np.array([0.15, 0.0, 0.0])
+        for i in range(80):
+            length = np.linalg.norm(q - foot)
+            gamma = k_of(length) / m * (l0 / length - 1.0)
+            rows.append([i * dt + leg, *q, *foot, leg % 2])
+            acc = gamma * (q - foot) - np.array([0, 0, 9.81])
+            v = v + acc * dt
+            q = q + v * dt
+        foot = foot + np.array([0.4, 0.0, 0.0])
+    fit = fit_vslip(np.array(rows), m, l0_min_m=l0 - 0.05, l0_margin_m=0.05)
+    assert fit.l0_m == pytest.approx(l0)
+    ls = np.linspace(0.85, 1.0, 5)
+    assert np.allclose(fit.K(ls), k_of(ls), rtol=0.03)
+
+
+def test_quick_pipeline_end_to_end(tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    proc = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--workers", "2",
+                           "--out", str(out), "--cache", str(cache)], capture_output=True, text=True,
+                          timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    data = load_closed_loop_data(out / "closed_loop_+00.json", expected_slope_deg=0.0)
+    record = json.loads((out / "characterization_+00.json").read_text())
+    tested = np.array(record["tested"], dtype=float)
+    inside = data.contains(tested[:, :3], tol=-1e-9)
+    assert (tested[inside, 3] > 0.5).all(), "X_cfeas holds a tested command that fell"
+    assert record["verification_all_passed"]
+    assert (out / "feasible_set_+00.png").stat().st_size > 10_000
+    assert (out / "foot_placement_+00.png").stat().st_size > 10_000
+    again = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--workers", "1",
+                            "--out", str(out), "--cache", str(cache)], capture_output=True, text=True,
+                           timeout=900)
+    assert again.returncode == 0
+    assert json.loads((out / "characterization_+00.json").read_text())["tested"] == record["tested"]
