@@ -168,6 +168,8 @@ class UdpBridgeBackend:
         tau = np.asarray(tau_nm, dtype=float)
         if tau.shape != (bc.N_JOINTS,) or not all(map(math.isfinite, tau.tolist())):
             raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau!r}")
+        if self.last_seq is None:
+            raise LinkTimeout(f"no sensor packet from {self.robot_addr} to answer; call connect()")
         if not self._damping:
             self._send(MotorMode.TORQUE, tau, self._answer_seq())
         elif self._link_up:

@@ -45,7 +45,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -256,7 +256,7 @@ class UdpRobotSim:
         if packet.sensor_seq == NO_SENSOR_SEQ:
             c.hellos += 1
             self.peer, self._motor_seq = addr, packet.seq
-            self._take(packet, now)
+            self._take(replace(packet, mode=MotorMode.DAMPING), now)   # a hello never drives
             if self._published is None:
                 self._publish()
             elif self.config.mode == "lockstep":

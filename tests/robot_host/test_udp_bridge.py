@@ -211,6 +211,8 @@ def test_bad_input_is_refused():
             bridge.connect(timeout_s=0.05)
         with pytest.raises(ValueError, match="finite"):
             bridge.write_torques(np.array([0.0] * 7 + [np.nan]))
+        with pytest.raises(LinkTimeout, match="connect"):
+            bridge.write_torques(np.zeros(8))      # nothing to answer yet
         assert not issubclass(LinkTimeout, PacketError)
     hello = robot.hello()
     assert (hello.sensor_seq, hello.mode) == (NO_SENSOR_SEQ, MotorMode.DAMPING)

@@ -104,6 +104,15 @@ def test_each_answered_packet_advances_one_step_and_the_rest_are_rejected(lockst
     assert (two.seq, two.motor_rejects, c.steps) == (2, 5, 2)
 
 
+def test_a_hello_never_drives_the_motors(lockstep):
+    sim, ctl = lockstep
+    ctl.send(NO_SENSOR_SEQ, mode=MotorMode.TORQUE, tau=np.full(8, 50.0))
+    first = ctl.recv()
+    assert first.status & STATUS_DAMPING and sim.damping
+    ctl.send(NO_SENSOR_SEQ, mode=MotorMode.TORQUE, tau=np.full(8, 50.0))   # hello again
+    assert ctl.recv().seq == first.seq and sim.counters.steps == 0
+
+
 def test_damping_mode_applies_minus_kd_qdot(lockstep):
     sim, ctl = lockstep
     ctl.send(NO_SENSOR_SEQ, mode=MotorMode.DAMPING)
