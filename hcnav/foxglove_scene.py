@@ -29,7 +29,7 @@ from foxglove import messages as fm
 
 import messages as m
 from hcnav.mcap_schema import json_schema, message_json
-from hcnav.view_state import class_rgba, height_rgba, yaw_of, ViewState
+from hcnav.view_state import ViewState, class_rgba, height_rgba, rotation_wxyz, yaw_of
 
 WORLD = "world"
 OBSTACLE_DRAW_HEIGHT_M = 1.0  # display only: the 2.5D grid says a cell is blocked, not how tall
@@ -142,7 +142,7 @@ class FoxgloveScene:
                                    step=4 * w, data=np.ascontiguousarray(frame.depth_m).tobytes()), **lt)
         T = frame.T_world_camera
         self.tf.log(fm.FrameTransform(timestamp=_stamp(t_s), parent_frame_id=WORLD, child_frame_id="camera",
-                                      translation=_vec3(T[:3, 3]), rotation=_quat(_quat_wxyz(T[:3, :3]))),
+                                      translation=_vec3(T[:3, 3]), rotation=_quat(rotation_wxyz(T[:3, :3]))),
                       **lt)
 
     def _map_scene(self, grid: m.MapGrid, t_s: float) -> fm.SceneUpdate:
@@ -206,23 +206,3 @@ class FoxgloveScene:
             entities.append(fm.SceneEntity(timestamp=stamp, frame_id=WORLD, id="reactive_plan",
                                            lines=[_line(reactive.states[:, :3], (0.1, 0.8, 0.9, 1.0), 4.0)]))
         return fm.SceneUpdate(entities=entities)
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method, w >= 0)."""
-    tr = float(np.trace(R))
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.array(q, dtype=float)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q

@@ -1,22 +1,20 @@
 """The viewers: view state, Foxglove scene over WebSocket and to MCAP, PNG snapshot, hcnav view."""
 
-import json
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
 import messages as m
-from hcnav.foxglove_scene import FoxgloveScene, _quat_wxyz
+from hcnav.foxglove_scene import FoxgloveScene
 from hcnav.inproc import InProcessRuntime
 from hcnav.live_view import export_scene, live_main
 from hcnav.record import McapRecorder
 from hcnav.view_snapshot import render_snapshot, state_at
-from hcnav.view_state import CLASS_RGBA, ViewState, class_rgba, height_rgba, yaw_of
+from hcnav.view_state import CLASS_RGBA, class_rgba, height_rgba, rotation_wxyz, yaw_of
 from messages.samples import sample_messages
 from scene_nodes import Follower, Mapper, MovingRobot, Planner
 from ws_client import WsClient
@@ -58,13 +56,14 @@ def test_rotation_helpers_match_known_rotations():
     half = np.sqrt(0.5)
     assert yaw_of(np.array([half, 0.0, 0.0, half])) == pytest.approx(np.pi / 2)
     rz90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    assert np.allclose(_quat_wxyz(rz90), [half, 0.0, 0.0, half])
+    assert np.allclose(rotation_wxyz(rz90), [half, 0.0, 0.0, half])
     optical = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # camera z forward = world x
-    w, x, y, z = _quat_wxyz(optical)
+    w, x, y, z = rotation_wxyz(optical)
     rebuilt = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
     assert np.allclose(rebuilt, optical)
+    assert np.allclose(np.abs(rotation_wxyz(np.diag([1.0, -1.0, -1.0]))), [0.0, 1.0, 0.0, 0.0])  # 180 deg about x
 
 
 def test_view_state_keeps_trail_series_and_latest(recording):
