@@ -95,6 +95,17 @@ class LinkCounters:
     robot_restarts: int = 0
 
 
+def parse_udp_target(text: str) -> tuple[str, int]:
+    """``"udp:HOST:PORT"`` (as in ``hcnav up --robot udp:10.10.10.3:25000``) -> (HOST, PORT)."""
+    kind, sep, rest = text.partition(":")
+    host, sep2, port = rest.rpartition(":")
+    if kind != "udp" or not sep or not sep2 or not host or not port.isdigit():
+        raise ValueError(f"robot address must look like udp:HOST:PORT, got {text!r}")
+    if not 0 < int(port) < 65536:
+        raise ValueError(f"robot port must be in 1..65535, got {text!r}")
+    return host, int(port)
+
+
 def _resolve(addr: tuple[str, int]) -> tuple[str, int]:
     host, port = addr
     if not isinstance(port, int) or not 0 < port < 65536:

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from robot_host.backend import SensorReading
-from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig
+from robot_host.udp_bridge import (LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig,
+                                   parse_udp_target)
 from robot_host.udp_packets import (NO_SENSOR_SEQ, STATUS_DAMPING, MotorMode, PacketError,
                                     SensorPacket, pack_sensor, unpack_motor)
 
@@ -217,3 +218,11 @@ def test_bad_input_is_refused():
     hello = robot.hello()
     assert (hello.sensor_seq, hello.mode) == (NO_SENSOR_SEQ, MotorMode.DAMPING)
     robot.close()
+
+
+def test_robot_targets_parse_from_the_command_line_form():
+    assert parse_udp_target("udp:10.10.10.3:25000") == ("10.10.10.3", 25000)
+    assert parse_udp_target("udp:robot.local:7") == ("robot.local", 7)
+    for bad in ("sim", "udp:host", "udp::25000", "tcp:host:1", "udp:host:0", "udp:host:x"):
+        with pytest.raises(ValueError, match="udp:HOST:PORT|port"):
+            parse_udp_target(bad)
