@@ -41,7 +41,7 @@ from planning_host.closed_loop_data import ClosedLoopData
 from planning_host.ocp import OcpConfig, OcpProblem
 from planning_host.vslip import NU, NX, VslipModel, casadi_functions
 
-__all__ = ["Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer"]
+__all__ = ["Guess", "Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer"]
 
 _NO_CEILING_M = 10.0
 
@@ -58,6 +58,7 @@ class SolverOptions:
     max_wall_time_s: float | None = None
     print_level: int = 0
     layout: str = "auto"  # "compact", "stagewise" (fatrop needs it) or "auto" (by solver)
+    warm_multipliers: bool = True  # IPOPT warm starts also reuse the previous multipliers
 
     def __post_init__(self) -> None:
         if self.layout not in ("auto", "compact", "stagewise"):
@@ -91,6 +92,17 @@ class Solution:
     solve_time_s: float
     solver: str
     flat: np.ndarray         # the NLP's primal vector, for warm starts
+    lam_x: np.ndarray        # its bound multipliers
+    lam_g: np.ndarray        # its constraint multipliers
+
+
+@dataclasses.dataclass(frozen=True)
+class Guess:
+    """An initial point for the solver: primal vector and, for warm starts, multipliers."""
+
+    flat: np.ndarray
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
 
 
 class TrajectoryOptimizer:
@@ -235,6 +247,12 @@ class TrajectoryOptimizer:
             opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
                     "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter, "tol": opt.tol}}
         self._solver = ca.nlpsol("trajopt", opt.solver, nlp, opts)
+        self._solver_warm = None
+        if opt.solver == "ipopt" and opt.warm_multipliers:
+            # a warm start sits near the solution: start with a small barrier, keep the point
+            warm = dict(ipopt, warm_start_init_point="yes", mu_init=1e-3, warm_start_bound_push=1e-6,
+                        warm_start_mult_bound_push=1e-6, warm_start_slack_bound_push=1e-6)
+            self._solver_warm = ca.nlpsol("trajopt_warm", "ipopt", nlp, {"print_time": False, "ipopt": warm})
 
     # ---- parameters and guesses -----------------------------------------------------------
     def parameters(self, problem: OcpProblem) -> np.ndarray:
@@ -270,17 +288,18 @@ class TrajectoryOptimizer:
         flat[idx["df"][0]] = xs[n] - x_final
         return flat
 
-    def cold_guess(self, problem: OcpProblem) -> np.ndarray:
+    def cold_guess(self, problem: OcpProblem) -> Guess:
         """The paper's initial guess: states linear from x_init to x_final, zero inputs."""
         n = self.config.n_intervals
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         xs = (1.0 - s) * problem.x_init + s * problem.x_final
         lam = np.full((n + 1, self._n_v), 1.0 / max(self._n_v, 1))
-        return self._pack(xs, np.zeros((n + 1, NU)), lam, np.zeros(n + 1),
-                          np.zeros((n + 1, self.config.n_obs_max)), problem.x_final, problem.foothold_init_xy)
+        return Guess(self._pack(xs, np.zeros((n + 1, NU)), lam, np.zeros(n + 1),
+                                np.zeros((n + 1, self.config.n_obs_max)), problem.x_final, problem.foothold_init_xy))
 
-    def warm_guess(self, problem: OcpProblem, previous: Solution, shift_s: float) -> np.ndarray:
-        """The previous solution advanced by ``shift_s`` (held at its end), node 0 set to x_init."""
+    def warm_guess(self, problem: OcpProblem, previous: Solution, shift_s: float) -> Guess:
+        """The previous solution advanced by ``shift_s`` (held at its end), node 0 set to x_init;
+        the previous multipliers as they are (their stages do not shift by whole nodes)."""
         n = self.config.n_intervals
         t = np.clip(previous.t_s[0] + shift_s + np.arange(n + 1) * self.config.dt_s, previous.t_s[0], previous.t_s[-1])
 
@@ -291,23 +310,30 @@ class TrajectoryOptimizer:
         xs = interp(previous.x)
         xs[0] = problem.x_init
         near = np.clip(np.searchsorted(previous.t_s, t), 0, previous.t_s.shape[0] - 1)
-        return self._pack(xs, interp(previous.u), previous.lam[near], previous.delta_cfeas[near],
+        flat = self._pack(xs, interp(previous.u), previous.lam[near], previous.delta_cfeas[near],
                           previous.delta_obs[near], problem.x_final, problem.foothold_init_xy)
+        return Guess(flat, previous.lam_x, previous.lam_g)
 
     # ---- solving ---------------------------------------------------------------------------
-    def solve(self, problem: OcpProblem, guess: np.ndarray | None = None) -> Solution:
+    def solve(self, problem: OcpProblem, guess: Guess | None = None) -> Solution:
         """Solve for ``problem`` from ``guess`` (default: the cold guess); raises :class:`SolverFailed`."""
-        x0 = self.cold_guess(problem) if guess is None else np.asarray(guess, dtype=np.float64)
+        guess = self.cold_guess(problem) if guess is None else guess
+        args = {"x0": guess.flat, "p": self.parameters(problem), "lbx": self._lbx, "ubx": self._ubx,
+                "lbg": self._lbg, "ubg": self._ubg}
+        solver = self._solver
+        if guess.lam_g is not None and self._solver_warm is not None:
+            solver = self._solver_warm
+            args.update(lam_x0=guess.lam_x, lam_g0=guess.lam_g)
         t0 = time.perf_counter()
-        out = self._solver(x0=x0, p=self.parameters(problem), lbx=self._lbx, ubx=self._ubx,
-                           lbg=self._lbg, ubg=self._ubg)
+        out = solver(**args)
         elapsed = time.perf_counter() - t0
-        stats = self._solver.stats()
+        stats = solver.stats()
         flat = np.array(out["x"]).ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(flat)):
             raise SolverFailed(f"{self.options.solver}: {stats.get('return_status', 'unknown')} after "
                                f"{stats.get('iter_count', '?')} iterations, {elapsed * 1e3:.1f} ms")
-        return self._unpack(flat, problem.foothold_init_xy, float(out["f"]), int(stats.get("iter_count", -1)), elapsed)
+        sol = self._unpack(flat, problem.foothold_init_xy, float(out["f"]), int(stats.get("iter_count", -1)), elapsed)
+        return dataclasses.replace(sol, lam_x=np.array(out["lam_x"]).ravel(), lam_g=np.array(out["lam_g"]).ravel())
 
     def _unpack(self, flat: np.ndarray, foot0: np.ndarray, cost: float, iterations: int,
                 elapsed: float) -> Solution:
@@ -336,4 +362,4 @@ class TrajectoryOptimizer:
             x=xs, u=np.stack([flat[i] for i in idx["u"]]),
             foothold_xy=feet, lam=lam, delta_cfeas=dc, delta_obs=d_o,
             delta_final=flat[idx["df"][0]].copy(), cost=cost, iterations=iterations, solve_time_s=elapsed,
-            solver=self.options.solver, flat=flat)
+            solver=self.options.solver, flat=flat, lam_x=np.zeros(0), lam_g=np.zeros(0))
