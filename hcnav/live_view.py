@@ -13,6 +13,7 @@ bring a second data model and a native viewer binary onto every operator machine
     hcnav view --snapshot FILE.mcap --scene OUT.mcap
                                                     write the Foxglove scene channels of a
                                                     recording to MCAP, for Foxglove's 3D panel
+    hcnav view --layout OUT.json                    write a Foxglove layout for these channels
 
 What is shown is what the wire carries; the voxel map is not on the wire and is not shown.
 """
@@ -123,8 +124,15 @@ def live_main(argv: list[str]) -> int:
     p.add_argument("--snapshot", default=None, metavar="FILE.mcap", help="draw a recording instead")
     p.add_argument("--png", default=None, help="with --snapshot: write a PNG of the scene")
     p.add_argument("--scene", default=None, help="with --snapshot: write Foxglove scene channels to MCAP")
+    p.add_argument("--layout", default=None, help="write a Foxglove layout (JSON) for the view and exit")
     p.add_argument("--at", type=float, default=None, help="with --png: seconds after the first message to draw (default: the end)")
     args = p.parse_args(argv)
+    if args.layout is not None:
+        from hcnav.foxglove_layout import layout_json
+
+        Path(args.layout).write_text(layout_json())
+        print(f"wrote {args.layout}: in Foxglove, Layouts > Import from file")
+        return 0
     if args.snapshot is None:
         if args.png or args.scene or args.at is not None:
             p.error("--png, --scene and --at need --snapshot FILE.mcap")

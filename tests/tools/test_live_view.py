@@ -1,5 +1,6 @@
 """The viewers: view state, Foxglove scene over WebSocket and to MCAP, PNG snapshot, hcnav view."""
 
+import json
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from hcnav.inproc import InProcessRuntime
 from hcnav.live_view import export_scene, live_main
 from hcnav.record import McapRecorder
 from hcnav.view_snapshot import render_snapshot, state_at
-from hcnav.view_state import CLASS_RGBA, class_rgba, height_rgba, rotation_wxyz, yaw_of
+from hcnav.view_state import CLASS_RGBA, ViewState, class_rgba, height_rgba, rotation_wxyz, yaw_of
 from messages.samples import sample_messages
 from scene_nodes import Follower, Mapper, MovingRobot, Planner
 from ws_client import WsClient
@@ -145,6 +146,20 @@ def test_snapshot_png_shows_the_grid_classes(recording, tmp_path):
         blended = 255 * (a * np.array([r, g, b]) + (1 - a))  # drawn over white
         near = np.all(np.abs(img - blended) <= 3, axis=-1)
         assert near.sum() > 500, f"class {cls.name} colour missing from the snapshot"
+
+
+def test_layout_names_only_channels_the_scene_serves(tmp_path):
+    out = tmp_path / "layout.json"
+    assert live_main(["--layout", str(out)]) == 0
+    layout = json.loads(out.read_text())
+    three_d, right = (item["content"] for item in layout["content"]["items"])
+    named = set(three_d["config"]["topics"])
+    panels = [item["content"] for item in right["items"]]
+    named |= {path["value"].split(".")[0] for p in panels if p["panelType"] == "Plot" for path in p["config"]["paths"]}
+    named |= {p["config"]["imageMode"]["imageTopic"] for p in panels if p["panelType"] == "Image"}
+    assert named <= SCENE_TOPICS and {"/map/class", "/plot/speed_height", "/camera/depth"} <= named
+    fields = {path["value"].split(".")[1] for p in panels if p["panelType"] == "Plot" for path in p["config"]["paths"]}
+    assert fields == set(ViewState.SERIES)
 
 
 def test_view_arguments_are_checked(tmp_path, capsys):
