@@ -9,7 +9,7 @@ Every datagram is checked in this order and counted in ``LinkCounters`` (docs/ud
 
 | check | counted as | packet |
 |---|---|---|
-| size, magic, version, CRC, flags, non-finite value | ``malformed`` (``malformed_by_reason``) | rejected |
+| size, magic, version, CRC, flags, non-finite | ``malformed`` (by ``reason``) | rejected |
 | not from the robot's address | ``foreign`` | rejected |
 | seq equal to the newest accepted | ``duplicate`` | rejected |
 | seq older than the newest accepted | ``out_of_order`` | rejected |
@@ -21,7 +21,8 @@ Link loss: when no valid sensor packet has arrived for ``link_timeout_s`` (10 ms
 enters damping mode: it sends a damping-mode motor packet at once, then one per control period
 while the link is down (from ``step()``, which then returns after one period without new data)
 and in answer to every sensor packet after the link is back.  While the link is down these are
-hellos (``NO_SENSOR_SEQ``), so a robot that restarted learns the controller's address again.  It reports the transition through
+hellos (``NO_SENSOR_SEQ``), so a robot that restarted learns the controller's address again.
+It reports the transition through
 ``damping`` / ``link_up`` / ``damping_since_s`` and the ``on_event`` hook (``LinkEvent``).  Only
 ``resume()`` returns to torque mode; the bridge never does so by itself.  Sensor packets whose
 status says the robot itself is damping (``STATUS_DAMPING``) raise a ``robot_damping`` event on
@@ -114,7 +115,7 @@ def _resolve(addr: tuple[str, int]) -> tuple[str, int]:
 
 
 class UdpBridgeBackend:
-    """``Backend`` over UDP: ``UdpBridgeBackend(("10.10.10.3", 25000), 25001, UdpBridgeConfig())``."""
+    """``Backend`` over UDP, e.g. ``UdpBridgeBackend(("10.10.10.3", 25000), 25001)``."""
 
     def __init__(self, robot_addr: tuple[str, int], local_port: int = 0,
                  config: UdpBridgeConfig = UdpBridgeConfig(),
@@ -157,7 +158,7 @@ class UdpBridgeBackend:
 
     # -- Backend protocol -------------------------------------------------------------------------
     def connect(self, timeout_s: float = 2.0) -> SensorReading:
-        """Say hello until the first sensor packet arrives; raise ``LinkTimeout`` after timeout_s."""
+        """Say hello until the first sensor packet arrives; ``LinkTimeout`` after timeout_s."""
         deadline = time.monotonic() + timeout_s
         while self._reading is None:
             now = time.monotonic()

@@ -46,7 +46,7 @@ NO_SENSOR_SEQ = SEQ_MODULUS - 1     # motor packet that answers nothing yet: a h
 
 # status flags of the sensor packet
 STATUS_DAMPING = 1 << 0         # the motors are in damping mode (commanded or by the robot itself)
-STATUS_MOTOR_TIMEOUT = 1 << 1   # the robot went to damping on its own: no valid motor packet in time
+STATUS_MOTOR_TIMEOUT = 1 << 1   # the robot damps on its own: no valid motor packet in time
 STATUS_SIMULATED = 1 << 2       # the robot is a simulator
 STATUS_FALLEN = 1 << 3          # simulator only: its ground-truth monitor saw a fall
 STATUS_KNOWN_BITS = STATUS_DAMPING | STATUS_MOTOR_TIMEOUT | STATUS_SIMULATED | STATUS_FALLEN

@@ -77,9 +77,11 @@ class UdpSimConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"UdpSimConfig.mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+            raise ValueError(f"UdpSimConfig.mode must be 'lockstep' or 'realtime', "
+                             f"got {self.mode!r}")
         if not (math.isfinite(self.motor_timeout_s) and self.motor_timeout_s > 0):
-            raise ValueError(f"UdpSimConfig.motor_timeout_s must be > 0, got {self.motor_timeout_s!r}")
+            raise ValueError(f"UdpSimConfig.motor_timeout_s must be > 0, "
+                             f"got {self.motor_timeout_s!r}")
         if len(self.damping_kd_nm_s_per_rad) != bc.N_LEG_JOINTS or not all(
                 isinstance(k, (int, float)) and math.isfinite(k) and k >= 0
                 for k in self.damping_kd_nm_s_per_rad):
@@ -172,7 +174,8 @@ class UdpRobotSim:
         """Serve until ``stop()``, or until ``duration_s`` of simulated time has passed."""
         if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s must be > 0, got {duration_s!r}")
-        max_steps = None if duration_s is None else self.counters.steps + round(duration_s / self.period_s)
+        max_steps = (None if duration_s is None
+                     else self.counters.steps + round(duration_s / self.period_s))
         if self.config.mode == "lockstep":
             self._serve_lockstep(max_steps)
         else:
@@ -368,7 +371,8 @@ class TruthLog:
 
     def _record(self, step: int, data: mujoco.MjData) -> None:
         self.steps.append(step)
-        self.rows.append(np.concatenate((data.xpos[self._pelvis], data.site_xpos[self._feet].ravel())))
+        self.rows.append(np.concatenate((data.xpos[self._pelvis],
+                                         data.site_xpos[self._feet].ravel())))
 
     def save(self, path: Path) -> None:
         rows = np.array(self.rows).reshape(-1, 9)
