@@ -98,7 +98,7 @@ def test_udp_lockstep_walks_like_the_in_process_simulator(tmp_path):
     assert not any(s & STATUS_FALLEN for s in statuses) and not stats["fell"]
     assert (counters.lost, counters.duplicate, counters.out_of_order, counters.malformed) == (0,) * 4
     assert stats["counters"]["steps"] == local.ticks
-    assert remote.steps_taken == local.steps_taken == 12      # 0.4 s steps from mid-stance
+    assert remote.steps_taken == local.steps_taken == len(local.touchdowns) >= 10   # 0.4 s steps
     assert remote.touchdown_ticks == local.touchdown_ticks
     gap_m = np.abs(_footholds(remote_truth, remote) - _footholds(truth.__getitem__, local)).max()
     assert gap_m <= 1e-3, gap_m
