@@ -237,7 +237,8 @@ def record_main(argv: list[str]) -> int:
     try:
         sub = session.declare_subscriber(f"hcnav/{args.robot_id}/**", on_sample)
         peers = wait_for_peers(session)
-        print(f"recording hcnav/{args.robot_id}/** to {out} ({peers} peer(s))", flush=True)
+        hint = "" if peers else "; none yet: is a host running, is --port-base right?"
+        print(f"recording hcnav/{args.robot_id}/** to {out} ({peers} peer(s){hint})", flush=True)
         stop.wait(args.duration)
         sub.undeclare()
     finally:
