@@ -60,6 +60,13 @@ def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
     return slice(start, start + int(sensor.dim[0]))
 
 
+def _as_slice(indices: list[int]) -> slice | np.ndarray:
+    """A slice if the indices are consecutive (cheaper to read), else an index array."""
+    if indices == list(range(indices[0], indices[0] + len(indices))):
+        return slice(indices[0], indices[0] + len(indices))
+    return np.array(indices)
+
+
 class MujocoBackend:
     """Backend on a MuJoCo model/data pair containing the biped (and any world).
 
@@ -76,16 +83,16 @@ class MujocoBackend:
         self._peak_nm = limits.tolist()
         self._stall_nm = (limits * geometry.stall_to_peak_torque_ratio).tolist()
         self._inv_no_load = (1.0 / np.array(geometry.no_load_speeds_radps * 2)).tolist()
-        self._qvel_idx = np.array([model.jnt_dofadr[model.joint(n).id] for n in bc.JOINT_NAMES])
+        self._qvel_idx = _as_slice([int(model.jnt_dofadr[model.joint(n).id])
+                                    for n in bc.JOINT_NAMES])
         self._quat = _sensor_slice(model, bc.SENSOR_IMU_QUAT)
         self._gyro = _sensor_slice(model, bc.SENSOR_IMU_GYRO)
         self._accel = _sensor_slice(model, bc.SENSOR_IMU_ACCEL)
         pos_adr = [_sensor_slice(model, n).start for n in bc.SENSOR_JOINT_POS]
         vel_adr = [_sensor_slice(model, n).start for n in bc.SENSOR_JOINT_VEL]
-        self._pos_idx = np.array(pos_adr)
-        self._vel_idx = np.array(vel_adr)
-        self._act_ids = np.array([model.actuator(n).id for n in bc.ACTUATOR_NAMES])
-        self._act_identity = bool(np.array_equal(self._act_ids, np.arange(model.nu)))
+        self._pos_idx = _as_slice(pos_adr)
+        self._vel_idx = _as_slice(vel_adr)
+        self._act_slice = _as_slice([int(model.actuator(n).id) for n in bc.ACTUATOR_NAMES])
         self._ctrl = [0.0] * bc.N_JOINTS
         # mj_step evaluates the sensors before integrating, so after a step the sensor data
         # describe the state at the step's start time; the stamp says so.
@@ -98,9 +105,9 @@ class MujocoBackend:
             imu_quat_wxyz=sd[self._quat].copy(),
             gyro_radps=sd[self._gyro].copy(),
             accel_mps2=sd[self._accel].copy(),
-            joint_pos_rad=sd[self._pos_idx],
-            joint_vel_radps=sd[self._vel_idx],
-            motor_torque_nm=self.data.actuator_force[self._act_ids],
+            joint_pos_rad=sd[self._pos_idx].copy(),
+            joint_vel_radps=sd[self._vel_idx].copy(),
+            motor_torque_nm=self.data.actuator_force[self._act_slice].copy(),
         )
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
@@ -115,10 +122,7 @@ class MujocoBackend:
             if t * w > 0.0:   # motoring: the DC-motor line caps the torque
                 lim = min(lim, max(0.0, stall[i] * (1.0 - abs(w) * inv[i])))
             out[i] = min(max(t, -lim), lim)
-        if self._act_identity:
-            self.data.ctrl[:] = out
-        else:
-            self.data.ctrl[self._act_ids] = out
+        self.data.ctrl[self._act_slice] = out
 
     def step(self) -> None:
         self._sensor_stamp_s = float(self.data.time)

@@ -212,9 +212,10 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
     spec.add_sensor(name=bc.SENSOR_IMU_ACCEL, type=s.mjSENS_ACCELEROMETER, objtype=site,
                     objname=bc.IMU_SITE)
     joint = mujoco.mjtObj.mjOBJ_JOINT
-    for joint_name, pos_name, vel_name in zip(bc.JOINT_NAMES, bc.SENSOR_JOINT_POS,
-                                              bc.SENSOR_JOINT_VEL):
+    # all positions, then all velocities: each block is contiguous in sensordata
+    for joint_name, pos_name in zip(bc.JOINT_NAMES, bc.SENSOR_JOINT_POS):
         spec.add_sensor(name=pos_name, type=s.mjSENS_JOINTPOS, objtype=joint, objname=joint_name)
+    for joint_name, vel_name in zip(bc.JOINT_NAMES, bc.SENSOR_JOINT_VEL):
         spec.add_sensor(name=vel_name, type=s.mjSENS_JOINTVEL, objtype=joint, objname=joint_name)
 
 
