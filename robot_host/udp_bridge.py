@@ -95,6 +95,12 @@ class LinkCounters:
     link_losses: int = 0
     robot_restarts: int = 0
 
+    def as_dict(self) -> dict[str, int]:
+        """Flat counts (``malformed_<reason>`` for each reason seen), e.g. for a health report."""
+        out = {k: v for k, v in vars(self).items() if isinstance(v, int)}
+        out.update({f"malformed_{k}": v for k, v in self.malformed_by_reason.items()})
+        return out
+
 
 def parse_udp_target(text: str) -> tuple[str, int]:
     """``"udp:HOST:PORT"`` (as in ``hcnav up --robot udp:10.10.10.3:25000``) -> (HOST, PORT)."""
@@ -115,7 +121,11 @@ def _resolve(addr: tuple[str, int]) -> tuple[str, int]:
 
 
 class UdpBridgeBackend:
-    """``Backend`` over UDP, e.g. ``UdpBridgeBackend(("10.10.10.3", 25000), 25001)``."""
+    """``Backend`` over UDP, e.g. ``UdpBridgeBackend(("10.10.10.3", 25000), 25001)``.
+
+    Not thread-safe: call every method, ``resume()`` included, from the thread running the loop;
+    ``on_event`` runs in that thread too.
+    """
 
     def __init__(self, robot_addr: tuple[str, int], local_port: int = 0,
                  config: UdpBridgeConfig = UdpBridgeConfig(),

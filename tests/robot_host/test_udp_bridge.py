@@ -117,6 +117,8 @@ def test_malformed_duplicate_out_of_order_and_foreign_packets_are_rejected_and_c
     c = bridge.counters
     assert (c.malformed, c.duplicate, c.out_of_order, c.foreign, c.lost) == (4, 1, 1, 1, 3)
     assert c.malformed_by_reason == {"size": 1, "magic": 1, "crc": 1, "nonfinite": 1}
+    flat = c.as_dict()
+    assert flat["malformed_crc"] == 1 and flat["foreign"] == 1 and flat["lost"] == 3
     assert c.accepted == 3 and bridge.last_seq == 5           # 0, 4, 5
     assert bridge.read_sensors().stamp_s == pytest.approx(5 * 5e-4)
 
