@@ -107,6 +107,12 @@ def replay_into(runtime: InProcessRuntime, path: str | Path, topics: list[str] |
     in-process run) each message is injected at its exact header stamp, so nodes downstream stamp
     their outputs as they did live. Otherwise the first message is placed at ``start_s`` and the
     others follow at their log-time offsets.
+
+    Periodic tasks of the runtime due at or before a message's time run before it is injected. Live,
+    a tick and a message at exactly the same simulated time ran in the heap order of that run, which
+    replay cannot know; a node whose ticks coincide exactly with recorded stamps (all tasks start at
+    the same time, for instance) may therefore see one message a tick later than it did live.
+    Message-driven nodes reproduce exactly.
     """
     exact = start_s is None and recording_info(path).get("log_time") == "stamp"
     shift = None
