@@ -1,6 +1,6 @@
 """The simulated biped served behind the low-level UDP packets, so it behaves like the hardware.
 
-    python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE] [--lockstep | --realtime]
+    python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE] [--lockstep | --realtime (default)]
                                  [--duration S] [--motor-timeout-ms 20] [--stats-json FILE]
                                  [--truth-log FILE.npz]
 
