@@ -1,8 +1,8 @@
 """The simulated biped served behind the low-level UDP packets, so it behaves like the hardware.
 
-    python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE] [--lockstep | --realtime (default)]
-                                 [--duration S] [--motor-timeout-ms 20] [--stats-json FILE]
-                                 [--truth-log FILE.npz]
+    python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE]
+                                 [--lockstep | --realtime (default)] [--duration S]
+                                 [--motor-timeout-ms 20] [--stats-json FILE] [--truth-log FILE.npz]
 
 The world is ``ClosedLoopSim``'s (biped spec + ``worlds.add_world``, robot at the scenario's
 start pose, mid-step of its first stance); its ``MujocoBackend`` produces the sensor packets.
