@@ -8,6 +8,9 @@
     hcnav walk ...                               run the biped closed loop at a fixed command
     hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
     hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
+    hcnav record [--out FILE.mcap]               record every topic to MCAP (Foxglove-readable)
+    hcnav replay FILE.mcap [--rate R]            publish a recording back with its timing
+    hcnav view [--port 8765]                     live view server for Foxglove (or --snapshot ... --png)
 
 Topic names are those of the topic table (``hcnav topics`` lists keys; names are e.g.
 ``control/cmd``, ``state/odom``, ``map/grid``).
@@ -38,6 +41,15 @@ def _delegate(module: str, argv: list[str]) -> int:
     return mod.main(argv)
 
 
+def _delegate_fn(module: str, function: str, argv: list[str]) -> int:
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        print(f"hcnav: this verb is not available in this build ({exc})", file=sys.stderr)
+        return 2
+    return getattr(mod, function)(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "walk":
@@ -46,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate("hcnav.map_tool", argv[1:])
     if argv and argv[0] == "characterize":
         return _delegate("hcnav.characterize.main", argv[1:])
+    for verb, module in (("record", "hcnav.record"), ("replay", "hcnav.replay"), ("view", "hcnav.live_view")):
+        if argv and argv[0] == verb:
+            return _delegate_fn(module, {"record": "record_main", "replay": "replay_main", "view": "live_main"}[verb],
+                                argv[1:])
     parser = argparse.ArgumentParser(prog="hcnav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="verb", required=True)
@@ -73,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--yaw", type=float, default=None, help="goal heading in radians (optional)")
     sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
+    sub.add_parser("record", help="record topics to MCAP (see hcnav record --help)")
+    sub.add_parser("replay", help="publish an MCAP recording back onto Zenoh (see hcnav replay --help)")
+    sub.add_parser("view", help="live 3D view for Foxglove, or a PNG snapshot of a recording (see --help)")
     sub.add_parser("characterize", help="measure feasible commands, X_cfeas, heuristics, vSLIP (see --help)")
     args = parser.parse_args(argv)
 

@@ -1,21 +1,34 @@
-"""The planning_host daemon shell: joins the bus; the planners attach here."""
+"""The planning_host daemon: A*, local and reactive vSLIP planners, over Zenoh.
+
+    python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|fatrop]
+"""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+
 from hcnav.config import HostConfig
 from hcnav.daemon import daemon_main
-from hcnav.node import Context, Node
+from planning_host.planning_node import PlanningHostParams, PlanningNode
 
 
-class PlanningHostNode(Node):
-    host = "planning_host"
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-feasible-set", action="store_true", help="drop the X_cfeas constraint (ablation)")
+    parser.add_argument("--solver", choices=["ipopt", "fatrop"], default=None)
+    parser.add_argument("--slope-deg", type=float, default=None, help="which closed-loop data set to load")
 
-    def __init__(self, config: HostConfig, args: object = None) -> None:
-        self.config = config
 
-    def setup(self, ctx: Context) -> None:
-        ctx.log.info("planning_host up: liveliness and health only (planners not attached)")
+def make_node(config: HostConfig, args: argparse.Namespace) -> PlanningNode:
+    params = PlanningHostParams.from_dict(dict(config.params))
+    if args.no_feasible_set:
+        params = dataclasses.replace(params, use_feasible_set=False)
+    if args.solver is not None:
+        params = dataclasses.replace(params, solver=args.solver)
+    if args.slope_deg is not None:
+        params = dataclasses.replace(params, slope_deg=args.slope_deg)
+    return PlanningNode(params)
 
 
 def main(argv: list[str] | None = None) -> int:
-    return daemon_main("planning_host", PlanningHostNode, argv)
+    return daemon_main("planning_host", make_node, argv, _arguments)

@@ -1,0 +1,306 @@
+"""The planning host node: map, odometry and goal in; global path, plans and commands out.
+
+Inputs: ``map/grid``, ``state/odom``, ``state/robot`` (latest values), ``nav/goal``.
+Outputs: ``nav/global_path`` and ``nav/local_plan`` (1 Hz), ``nav/reactive_plan`` and
+``control/cmd`` (10 Hz), ``events``.
+
+Every cycle ends in one of the outcomes of ``Outcome``; the table ``_ON_OUTCOME`` turns each into
+what the robot is told and which event is raised, in one place:
+
+| outcome | robot | event |
+|---|---|---|
+| planning | the reactive plan's node-1 command | - |
+| goal reached (within ``goal_tolerance_m``) | stop in place | goal_reached |
+| goal in an obstacle / no path / start in an obstacle | stop in place | goal_rejected / no_path |
+| solver failure | the fallback plan (tail of the last valid plan, decelerating) | solver_failure |
+| stale odometry (> 0.2 s), stale map (> 3 s), perception host gone | stop in place | stale_input |
+
+"Stop in place" is the command [0, 0, current walking height, 0]: the robot never rises into a
+ceiling when it stops. Events are raised when the outcome changes, not every cycle.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import messages as m
+from hcnav.node import Context, Node
+from planning_host.astar import GoalOccupied, NoPath, StartOccupied, plan_path
+from planning_host.closed_loop_data import ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data
+from planning_host.grid import GridMapData, OutsideMap
+from planning_host.local_goal import local_goal
+from planning_host.local_map import extract_local_map
+from planning_host.ocp import local_ocp_config, reactive_ocp_config
+from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
+                                    SolverFailed, command_from_plan, fallback_plan, initial_condition)
+from planning_host.trajopt import SolverOptions
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+
+class Outcome(enum.Enum):
+    IDLE = "idle"
+    PLANNING = "planning"
+    GOAL_REACHED = "goal_reached"
+    GOAL_REJECTED = "goal_rejected"
+    NO_PATH = "no_path"
+    SOLVER_FAILURE = "solver_failure"
+    STALE_INPUT = "stale_input"
+
+
+# outcome -> (stop the robot, event kind, severity)
+_ON_OUTCOME = {
+    Outcome.IDLE: (False, None, None),
+    Outcome.PLANNING: (False, None, None),
+    Outcome.GOAL_REACHED: (True, m.EventKind.GOAL_REACHED, m.Severity.INFO),
+    Outcome.GOAL_REJECTED: (True, m.EventKind.GOAL_REJECTED, m.Severity.WARNING),
+    Outcome.NO_PATH: (True, m.EventKind.NO_PATH, m.Severity.WARNING),
+    Outcome.SOLVER_FAILURE: (False, m.EventKind.SOLVER_FAILURE, m.Severity.WARNING),
+    Outcome.STALE_INPUT: (True, m.EventKind.STALE_INPUT, m.Severity.WARNING),
+}
+
+
+@dataclass(frozen=True)
+class PlanningHostParams:
+    data_dir: str = str(DATA_DIR)
+    slope_deg: float = 0.0
+    solver: str = "ipopt"
+    use_feasible_set: bool = True
+    goal_tolerance_m: float = 0.5
+    stale_odom_s: float = 0.2
+    stale_map_s: float = 3.0
+    global_rate_hz: float = 1.0
+    reactive_rate_hz: float = 10.0
+    local_goal_ahead_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
+                     "local_goal_ahead_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
+        if self.solver not in ("ipopt", "fatrop"):
+            raise ValueError(f"planning_host params: solver must be ipopt or fatrop, got {self.solver!r}")
+
+    @staticmethod
+    def from_dict(raw: dict) -> "PlanningHostParams":
+        known = set(PlanningHostParams.__dataclass_fields__)
+        unknown = set(raw) - known
+        if unknown:
+            raise ValueError(f"planning_host params: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
+        return PlanningHostParams(**raw)
+
+
+def grid_from_message(msg: m.MapGrid, stamp_s: float) -> GridMapData:
+    return GridMapData(origin_xy_m=msg.origin_xy_m, resolution_m=msg.resolution_m,
+                       admissible_height_m=msg.admissible_height_m, cell_class=msg.cell_class, stamp_s=stamp_s)
+
+
+def yaw_of(quat_wxyz: np.ndarray) -> float:
+    w, x, y, z = quat_wxyz
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _plan_arrays(plan: Plan) -> dict:
+    return dict(t_s=np.asarray(plan.t_s, dtype=np.float64), states=np.asarray(plan.states, dtype=np.float64),
+                inputs=np.asarray(plan.inputs, dtype=np.float64), target=np.asarray(plan.target, dtype=np.float64))
+
+
+class PlanningNode(Node):
+    host = "planning_host"
+
+    def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
+        self.params = params
+        path = closed_loop_data_path(params.slope_deg, Path(params.data_dir))
+        try:
+            self.data = load_closed_loop_data(path, expected_slope_deg=params.slope_deg)
+        except ClosedLoopDataError as exc:
+            raise ValueError(f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)") from None
+        options = SolverOptions(solver=params.solver)
+        self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(use_cfeas=params.use_feasible_set)),
+                                  options)
+        self.reactive = ReactivePlanner(
+            self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, use_cfeas=params.use_feasible_set)),
+            options)
+        self.goal: np.ndarray | None = None
+        self.outcome = Outcome.IDLE
+        self.path_xy: np.ndarray | None = None
+        self.local_plan: Plan | None = None
+        self.reactive_plan: Plan | None = None
+        self.last_valid_reactive: Plan | None = None
+        self._grid: GridMapData | None = None
+        self._grid_depth_stamp: float | None = None
+        self._path_for: tuple | None = None
+        self.solve_times_s: dict[str, list[float]] = {"local": [], "reactive": []}
+        self.commands: list[tuple[float, np.ndarray, bool]] = []  # (t, c, from a valid plan)
+        self._perception_alive = True
+
+    # -- wiring -----------------------------------------------------------------------------------
+    def setup(self, ctx: Context) -> None:
+        self.ctx = ctx
+        p = self.params
+        self.map_in = ctx.subscribe("map/grid", self._on_map)
+        self.odom_in = ctx.subscribe("state/odom")
+        self.state_in = ctx.subscribe("state/robot")
+        ctx.subscribe("nav/goal", self._on_goal)
+        ctx.on_hosts(self._on_host)
+        self.pub_path = ctx.publisher("nav/global_path")
+        self.pub_local = ctx.publisher("nav/local_plan")
+        self.pub_reactive = ctx.publisher("nav/reactive_plan")
+        self.pub_cmd = ctx.publisher("control/cmd")
+        ctx.periodic("global", p.global_rate_hz, self._global_cycle)
+        ctx.periodic("reactive", p.reactive_rate_hz, self._reactive_cycle)
+
+    def _on_map(self, msg: m.MapGrid, head: m.Header) -> None:
+        try:
+            self._grid = grid_from_message(msg, head.stamp_s)
+            self._grid_depth_stamp = msg.depth_stamp_s
+        except ValueError as exc:
+            self.ctx.stats.count("rejected_maps")
+            self.ctx._log_limited("map", "map refused: %s", exc)
+
+    def _on_goal(self, msg: m.Goal, head: m.Header) -> None:
+        self.goal = np.array([msg.x_m, msg.y_m])
+        self.path_xy = None
+        self._path_for = None
+        self.local_plan = None
+        self._set_outcome(Outcome.PLANNING, f"new goal ({msg.x_m:.2f}, {msg.y_m:.2f})")
+
+    def _on_host(self, host: str, alive: bool) -> None:
+        if host == "perception_host":
+            self._perception_alive = alive
+
+    # -- outcome table ------------------------------------------------------------------------------
+    def _set_outcome(self, outcome: Outcome, detail: str) -> None:
+        if outcome is self.outcome:
+            return
+        self.outcome = outcome
+        _, kind, severity = _ON_OUTCOME[outcome]
+        if kind is not None:
+            self.ctx.event(kind, severity, detail)
+        self.ctx.log.info("planning outcome: %s (%s)", outcome.value, detail)
+
+    def _pose(self) -> tuple[np.ndarray, float] | None:
+        odom = self.odom_in.get()
+        return None if odom is None else (np.asarray(odom.position_m[:2], dtype=float), yaw_of(odom.orientation_wxyz))
+
+    def _inputs_fresh(self, now_s: float) -> str | None:
+        if not self._perception_alive:
+            return "perception host gone"
+        if self.odom_in.age_s(now_s) > self.params.stale_odom_s:
+            return f"odometry older than {self.params.stale_odom_s} s"
+        if self.map_in.age_s(now_s) > self.params.stale_map_s:
+            return f"map older than {self.params.stale_map_s} s"
+        return None
+
+    def _height_now(self) -> float:
+        state = self.state_in.get()
+        if self.commands:
+            return float(self.commands[-1][1][2])
+        return float(state.walking_height_m) if state is not None else 1.0
+
+    # -- 1 Hz: global path, local goal, local plan ------------------------------------------------
+    def _global_cycle(self, now_s: float) -> None:
+        if self.goal is None or self.outcome in (Outcome.GOAL_REACHED, Outcome.GOAL_REJECTED):
+            return
+        stale = self._inputs_fresh(now_s)
+        if stale is not None:
+            self._set_outcome(Outcome.STALE_INPUT, stale)
+            return
+        pose = self._pose()
+        grid = self._grid
+        assert pose is not None and grid is not None
+        xy, yaw = pose
+        if np.hypot(*(self.goal - xy)) <= self.params.goal_tolerance_m:
+            self._set_outcome(Outcome.GOAL_REACHED, f"within {self.params.goal_tolerance_m} m of the goal")
+            return
+        try:
+            key = (grid.stamp_s, tuple(self.goal))
+            if self._path_for != key:
+                path = plan_path(grid, xy, self.goal)
+                self.path_xy, self._path_for = path.waypoints_xy_m, key
+                cost = float(path.length_m)
+            else:
+                cost = float(np.sum(np.linalg.norm(np.diff(self.path_xy, axis=0), axis=1)))
+        except GoalOccupied as exc:
+            self._publish_path(m.PathStatus.GOAL_OCCUPIED, xy)
+            self._set_outcome(Outcome.GOAL_REJECTED, str(exc))
+            return
+        except (NoPath, StartOccupied, OutsideMap) as exc:
+            self._publish_path(m.PathStatus.NO_PATH, xy)
+            self._set_outcome(Outcome.NO_PATH, str(exc))
+            return
+        goal_local = local_goal(self.path_xy, xy, self.params.local_goal_ahead_m)
+        self._publish_path(m.PathStatus.OK, goal_local, cost)
+        lmap = extract_local_map(grid, xy, goal_local, yaw)
+        x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
+        try:
+            plan = self.local.plan(x0, goal_local, lmap, now_s)
+        except SolverFailed as exc:
+            self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {exc}")
+            return
+        self.solve_times_s["local"].append(plan.solve_time_s)
+        self.local_plan = plan
+        self._lmap = lmap
+        self.pub_local.put(m.LocalPlan(status=m.PlanStatus.OK, footholds_xy_m=np.asarray(plan.footholds_xy_m, dtype=np.float64),
+                                       h_min_m=float(min(plan.h_min_m, 100.0)), solve_time_s=plan.solve_time_s,
+                                       solver=plan.solver, **_plan_arrays(plan)))
+        if self.outcome in (Outcome.SOLVER_FAILURE, Outcome.STALE_INPUT, Outcome.NO_PATH, Outcome.IDLE):
+            self._set_outcome(Outcome.PLANNING, "planning again")
+
+    def _publish_path(self, status: m.PathStatus, local_goal_xy: np.ndarray, cost: float = 0.0) -> None:
+        way = self.path_xy if (status is m.PathStatus.OK and self.path_xy is not None) else np.zeros((0, 2))
+        self.pub_path.put(m.GlobalPath(status=status, waypoints_xy_m=np.asarray(way, dtype=np.float64),
+                                       local_goal_xy_m=np.asarray(local_goal_xy, dtype=np.float64),
+                                       goal_xy_m=np.asarray(self.goal, dtype=np.float64), cost=max(cost, 0.0)))
+
+    # -- 10 Hz: reactive plan and the command -----------------------------------------------------
+    def _reactive_cycle(self, now_s: float) -> None:
+        if self.goal is None:
+            return
+        stale = self._inputs_fresh(now_s)
+        if stale is not None:
+            self._set_outcome(Outcome.STALE_INPUT, stale)
+        stop, _, _ = _ON_OUTCOME[self.outcome]
+        if stop or self.local_plan is None:
+            if stop:
+                self._send(np.array([0.0, 0.0, self._height_now(), 0.0]), now_s, valid=True)
+            return
+        pose = self._pose()
+        if pose is None:
+            return
+        xy, yaw = pose
+        x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
+        try:
+            plan = self.reactive.plan(x0, self.local_plan, self._lmap, now_s)
+            self.solve_times_s["reactive"].append(plan.solve_time_s)
+            self.last_valid_reactive = plan
+            status = m.PlanStatus.OK
+        except SolverFailed as exc:
+            self.ctx.stats.count("reactive_failures")
+            if self.last_valid_reactive is None:
+                self._set_outcome(Outcome.SOLVER_FAILURE, f"reactive planner: {exc}")
+                self._send(np.array([0.0, 0.0, self._height_now(), 0.0]), now_s, valid=True)
+                return
+            plan = fallback_plan(self.last_valid_reactive, now_s)
+            self.last_valid_reactive = plan
+            status = m.PlanStatus.FALLBACK
+            self._set_outcome(Outcome.SOLVER_FAILURE, f"reactive planner: {exc}; following the fallback plan")
+        self.reactive_plan = plan
+        self.pub_reactive.put(m.ReactivePlan(status=status, solve_time_s=plan.solve_time_s, solver=plan.solver,
+                                             **_plan_arrays(plan)))
+        c = command_from_plan(plan).as_array()
+        self._send(c, now_s, valid=status is m.PlanStatus.OK)
+
+    def _send(self, c: np.ndarray, now_s: float, valid: bool) -> None:
+        vx, vy, qz, wz = (float(v) for v in c)
+        msg = m.WalkCommand(vx_mps=min(max(vx, -3.0), 3.0), vy_mps=min(max(vy, -2.0), 2.0),
+                            qz_m=min(max(qz, 0.3), 1.3), yaw_rate_radps=min(max(wz, -3.0), 3.0),
+                            depth_stamp_s=self._grid_depth_stamp)
+        self.commands.append((now_s, msg.as_array(), valid))
+        self.pub_cmd.put(msg)
