@@ -20,10 +20,28 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
 TRIAL_CODE_VERSION = 1  # bump when the trial procedure changes: cached outcomes become stale
+# The closed loop itself: a cached outcome is valid only for the code that produced it.
+CLOSED_LOOP_SOURCES = ("biped_model.py", "biped_constants.py", "backend.py", "estimator.py", "hlip.py",
+                       "controller.py", "controller_config.py", "leg_kinematics.py", "sim.py", "monitors.py",
+                       "worlds.py", "scenario.py")
+
+
+@lru_cache(maxsize=1)
+def closed_loop_fingerprint() -> str:
+    """Hash of the robot_host sources that define the simulated closed loop."""
+    root = Path(__file__).resolve().parents[2] / "robot_host"
+    digest = hashlib.sha1()
+    for name in CLOSED_LOOP_SOURCES:
+        path = root / name
+        digest.update(name.encode())
+        digest.update(path.read_bytes() if path.exists() else b"<missing>")
+    return digest.hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -40,7 +58,8 @@ class TrialSpec:
     max_stance_samples: int = 1500
 
     def key(self) -> str:
-        text = json.dumps({**asdict(self), "v": TRIAL_CODE_VERSION}, sort_keys=True)
+        text = json.dumps({**asdict(self), "v": TRIAL_CODE_VERSION, "loop": closed_loop_fingerprint()},
+                          sort_keys=True)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
