@@ -6,6 +6,8 @@ Walks the biped on flat ground at c = [0.5, 0, 0.9, 0] after a 2 s warm-up and t
 physics step, (a) the controller tick alone (estimator + controller on one SensorReading),
 (b) one full loop step: read sensors, controller tick, write torques, mj_step.  Also reports the
 speed of ``ClosedLoopSim.step`` (which adds the fall/collision monitors) relative to real time.
+Wall-clock percentiles include preemption by other processes on a shared machine, so the
+thread CPU time of the step is reported too, with the load average.
 Target (issue 3): p99 of (b) <= 250 us.
 """
 
@@ -40,10 +42,10 @@ def run(seconds: float) -> dict:
     sim.run(2.0)
     n = int(round(seconds / sim.model.opt.timestep))
     backend, controller = sim.backend, sim.controller
-    tick_ns = np.empty(n)
-    step_ns = np.empty(n)
-    clock = time.perf_counter_ns
+    tick_ns, step_ns, step_cpu_ns = np.empty(n), np.empty(n), np.empty(n)
+    clock, cpu = time.perf_counter_ns, time.thread_time_ns
     for i in range(n):
+        c0 = cpu()
         t0 = clock()
         reading = backend.read_sensors()
         t1 = clock()
@@ -52,8 +54,10 @@ def run(seconds: float) -> dict:
         backend.write_torques(tau)
         backend.step()
         t3 = clock()
+        c3 = cpu()
         tick_ns[i] = t2 - t1
         step_ns[i] = t3 - t0
+        step_cpu_ns[i] = c3 - c0
     wall0 = time.perf_counter()
     sim_t0 = sim.data.time
     sim.step(n)
@@ -63,6 +67,7 @@ def run(seconds: float) -> dict:
         "ticks": n,
         "controller_tick": _percentiles_us(tick_ns),
         "controller_plus_physics_step": _percentiles_us(step_ns),
+        "controller_plus_physics_step_thread_cpu": _percentiles_us(step_cpu_ns),
         "closed_loop_sim_realtime_factor": float((sim.data.time - sim_t0) / wall),
         "fell": sim.monitor.fallen,
         "target_p99_us": 250.0,
@@ -85,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"controller tick            p50 {tick['p50_us']:7.1f} us   p99 {tick['p99_us']:7.1f} us")
     print(f"controller + physics step  p50 {step['p50_us']:7.1f} us   p99 {step['p99_us']:7.1f} us"
           f"   (target p99 <= {result['target_p99_us']:.0f} us)")
+    cpu = result["controller_plus_physics_step_thread_cpu"]
+    print(f"  same, thread CPU time    p50 {cpu['p50_us']:7.1f} us   p99 {cpu['p99_us']:7.1f} us"
+          "   (excludes time the OS gave to other processes)")
     print(f"closed-loop sim speed      {result['closed_loop_sim_realtime_factor']:.2f} x real time")
     print(f"load average (1 min)       {result['machine']['load_average_1min']:.2f} "
           f"on {result['machine']['cpus']} CPUs")

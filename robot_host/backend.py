@@ -99,14 +99,15 @@ class MujocoBackend:
         self._sensor_stamp_s = float(data.time)
 
     def read_sensors(self) -> SensorReading:
-        sd = self.data.sensordata
+        sd = self.data.sensordata.copy()   # one copy; the fields are views of it
+        sd.flags.writeable = False
         return SensorReading(
             stamp_s=self._sensor_stamp_s,
-            imu_quat_wxyz=sd[self._quat].copy(),
-            gyro_radps=sd[self._gyro].copy(),
-            accel_mps2=sd[self._accel].copy(),
-            joint_pos_rad=sd[self._pos_idx].copy(),
-            joint_vel_radps=sd[self._vel_idx].copy(),
+            imu_quat_wxyz=sd[self._quat],
+            gyro_radps=sd[self._gyro],
+            accel_mps2=sd[self._accel],
+            joint_pos_rad=sd[self._pos_idx],
+            joint_vel_radps=sd[self._vel_idx],
             motor_torque_nm=self.data.actuator_force[self._act_slice].copy(),
         )
 

@@ -136,7 +136,8 @@ class WalkingController:
         switched = t - self._step_start_s >= period
         if switched:
             self.stance_leg = 1 - self.stance_leg
-            self._step_start_s += period
+            # whole periods, so a late reading keeps the phase grid
+            self._step_start_s += period * math.floor((t - self._step_start_s) / period)
             self.steps_taken += 1
         est = self.estimator.update(reading, self.stance_leg)
         self.last_state = est
@@ -261,8 +262,8 @@ class WalkingController:
     def _record_touchdown(self, est: EstimatedState) -> None:
         leg = self.stance_leg
         foot = est.foot_rel_pelvis_m[leg]
-        hip_world = self._to_world(est, self._hips[leg])
-        dx, dy, dz = foot[0] - hip_world[0], foot[1] - hip_world[1], foot[2] - hip_world[2]
+        hip_heading = self._pelvis_to_heading(est, self._hips[leg])
+        dx, dy, dz = foot[0] - hip_heading[0], foot[1] - hip_heading[1], foot[2] - hip_heading[2]
         n = max(self._vel_count, 1)
         cmd = self.command
         cfg = self.config
@@ -282,8 +283,8 @@ class WalkingController:
         self._vel_count = 0
 
     @staticmethod
-    def _to_world(est: EstimatedState, v_pelvis: tuple[float, float, float]):
-        """Pelvis-frame vector to heading-frame axes."""
+    def _pelvis_to_heading(est: EstimatedState, v_pelvis: tuple[float, float, float]):
+        """A pelvis-frame vector in heading-frame axes."""
         r = est.rot
         w = (r[0] * v_pelvis[0] + r[1] * v_pelvis[1] + r[2] * v_pelvis[2],
              r[3] * v_pelvis[0] + r[4] * v_pelvis[1] + r[5] * v_pelvis[2],
