@@ -14,6 +14,7 @@ Two ways to run the same loop:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -60,8 +61,11 @@ class RobotHostParams:
     depth_camera: dict = field(default_factory=dict)
     tracking_camera: dict = field(default_factory=dict)
     gate: dict = field(default_factory=dict)
+    start_offset: tuple = (0.0, 0.0, 0.0)  # perturbation of the scenario's start: dx m, dy m, dyaw deg
 
     def __post_init__(self) -> None:
+        if len(self.start_offset) != 3 or not all(math.isfinite(v) for v in self.start_offset):
+            raise ValueError(f"start_offset must be three finite numbers (dx m, dy m, dyaw deg), got {self.start_offset!r}")
         if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0):
             raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor!r}")
         for name in ("state_rate_hz", "odom_rate_hz", "depth_rate_hz", "clock_rate_hz"):
@@ -88,6 +92,11 @@ class RobotSimNode(Node):
         self.threaded = threaded
         self.clock_source = True  # on the sim clock this node is the clock
         self.scenario = resolve_scenario(params.scenario)
+        if any(params.start_offset):
+            dx, dy, dyaw = (float(v) for v in params.start_offset)
+            st = self.scenario.start
+            self.scenario = dataclasses.replace(self.scenario, start=dataclasses.replace(
+                st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
         self.sim = ClosedLoopSim(self.scenario)
         self.model, self.data = self.sim.model, self.sim.data
         self.gate = CommandGate(GateConfig.from_dict(params.gate), self.sim.controller.command.q_z_m)

@@ -1,0 +1,143 @@
+"""``hcnav run SCENARIO_OR_FILE``: a scenario end to end, with a result, plots and a message log.
+
+    hcnav run height_constrained [--inproc] [--seed N] [--no-feasible-set] [--rtf R] [--out DIR]
+
+By default robot_host, perception_host and planning_host run as three processes over Zenoh on
+loopback, on the simulation clock owned by the robot host (``--rtf``: real-time factor, 0 = as fast
+as possible). ``--inproc`` runs the same hosts in one process in lockstep. The output folder gets
+``result.json``, ``speeds_height.png`` (planned vs actual speeds and walking height with the
+admissible height, paper Figs. 8-11), ``topdown.png`` (map, global path, local plans, trajectory,
+Fig. 7) and ``messages.mcap`` (every message; open it in Foxglove or replay it with ``hcnav replay``).
+Exit code 0 when the robot reached the goal without a fall or a collision, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hcnav.run.metrics import clearances, path_length, percentiles, share_inside
+from hcnav.run.plots import plot_speeds_height, plot_topdown
+from hcnav.run.runner import RunOptions, run_inproc, run_zenoh, start_offset
+from hcnav.run.supervisor import Supervisor
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _true_height_fn(scenario):
+    from robot_host.world_truth import ground_truth
+
+    x0, x1 = scenario.map_extent.x_range_m
+    y0, y1 = scenario.map_extent.y_range_m
+    res = 0.1
+    shape = (int(math.ceil((y1 - y0) / res)), int(math.ceil((x1 - x0) / res)))
+    truth = ground_truth(scenario, (x0, y0), res, shape)
+
+    def fn(xy: np.ndarray) -> np.ndarray:
+        col = np.floor((xy[:, 0] - x0) / res).astype(int)
+        row = np.floor((xy[:, 1] - y0) / res).astype(int)
+        ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+        out = np.full(len(xy), np.nan)
+        out[ok] = truth.admissible_height_m[row[ok], col[ok]]
+        return out
+
+    return fn
+
+
+def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) -> dict:
+    from planning_host.closed_loop_data import closed_loop_data_path, load_closed_loop_data
+    from planning_host.planning_node import DATA_DIR
+
+    log = sup.log
+    odom = np.array(log.odom, dtype=float) if log.odom else np.zeros((0, 7))
+    heights = np.interp(odom[:, 0], [r[0] for r in log.state], [r[1] for r in log.state]) if log.state and len(odom) else np.zeros(len(odom))
+    cmds = np.array(log.commands, dtype=float) if log.commands else np.zeros((0, 6))
+    try:
+        data = load_closed_loop_data(closed_loop_data_path(0.0, Path(opts.data_dir) if opts.data_dir else DATA_DIR))
+    except ValueError:
+        data = None
+    falls = [e for _, e in log.events if e.kind.value == "fall"]
+    collisions = [e for _, e in log.events if e.kind.value == "collision"]
+    sent = sup.goal_sent_s
+    latency = cmds[:, 0] - cmds[:, 5] if len(cmds) else np.zeros(0)
+    latency = latency[np.isfinite(latency)]
+    span = {k: max(log.last_stamp[k] - log.first_stamp[k], 1e-9) for k in log.counts}
+    success = sup.outcome == "goal_reached" and not falls and not collisions
+    return {
+        "scenario": scenario.name, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
+        "use_feasible_set": opts.use_feasible_set, "success": success, "outcome": sup.outcome,
+        "time_to_goal_s": (sup.end_s - sent) if success and sent is not None else None,
+        "falls": len(falls), "collisions": [{"t_s": e.event_time_s, "geoms": list(e.geoms), "detail": e.detail}
+                                            for e in collisions],
+        **clearances(scenario, odom, heights),
+        "path_length_m": path_length(odom),
+        "share_commands_in_X_cfeas": share_inside(data, cmds),
+        "planner_solve_time_ms": {"local": percentiles([p[3] for p in log.local_plans], 1e3),
+                                  "reactive": percentiles(log.reactive_solve_s, 1e3),
+                                  "reactive_fallbacks": sum(s == "fallback" for s in log.reactive_status)},
+        "message_rates_hz": {k: (log.counts[k] - 1) / span[k] for k in sorted(log.counts) if log.counts[k] > 1},
+        "pipeline_latency_depth_to_command_s": percentiles(latency),
+        "events": [{"t_s": e.event_time_s, "kind": e.kind.value, "detail": e.detail, "geoms": list(e.geoms)}
+                   for _, e in log.events],
+        **run_info,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hcnav run", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("scenario", help="a shipped scenario name (scenarios/*.toml) or a scenario file")
+    parser.add_argument("--inproc", action="store_true", help="all hosts in one process on the simulated clock")
+    parser.add_argument("--seed", type=int, default=0, help="0 = nominal start; others perturb the start pose")
+    parser.add_argument("--no-feasible-set", action="store_true", help="plan without X_cfeas (the paper's ablation)")
+    parser.add_argument("--rtf", type=float, default=1.0, help="real-time factor over Zenoh (0 = as fast as possible)")
+    parser.add_argument("--out", default=None, help="output folder (default out/run-<scenario>-<seed>)")
+    parser.add_argument("--port-base", type=int, default=7547, help="loopback ports for the three hosts")
+    parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default planning_host/data)")
+    parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
+    args = parser.parse_args(argv)
+    from robot_host.robot_node import resolve_scenario
+
+    try:
+        scenario = resolve_scenario(args.scenario)
+    except ValueError as exc:
+        print(f"hcnav run: {exc}", file=sys.stderr)
+        return 2
+    tag = f"{scenario.name}-s{args.seed}" + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "")
+    out = Path(args.out) if args.out else REPO / "out" / f"run-{tag}"
+    out.mkdir(parents=True, exist_ok=True)
+    opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
+                      use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
+                      data_dir=args.data_dir, record=not args.no_record)
+    sup = Supervisor(scenario.goal_xy_m, scenario.time_limit_s)
+    mode = "in one process" if args.inproc else "as three processes over Zenoh"
+    print(f"hcnav run: {scenario.name} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "
+          f"goal {scenario.goal_xy_m}, limit {scenario.time_limit_s:.0f} s", flush=True)
+    started = time.monotonic()
+    try:
+        info = run_inproc(opts, scenario, sup) if args.inproc else run_zenoh(opts, scenario, sup)
+    except (RuntimeError, ValueError) as exc:
+        print(f"hcnav run: failed: {exc}", file=sys.stderr)
+        return 2
+    result = build_result(opts, scenario, sup, info)
+    (out / "result.json").write_text(json.dumps(result, indent=2, default=float))
+    title = f"{scenario.name}, seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}: {sup.outcome}"
+    plot_speeds_height(sup.log, _true_height_fn(scenario), out / "speeds_height.png", title)
+    plot_topdown(sup.log, scenario, out / "topdown.png", title)
+    print(f"{'SUCCESS' if result['success'] else 'FAILURE'}: {sup.outcome}; time to goal "
+          f"{result['time_to_goal_s']}; falls {result['falls']}; collisions {len(result['collisions'])}; "
+          f"min clearance ground {result['min_ground_clearance_m']}, ceiling {result['min_ceiling_clearance_m']}; "
+          f"real-time factor {result['real_time_factor']:.2f}; {time.monotonic() - started:.0f} s wall", flush=True)
+    print(f"result: {out / 'result.json'}\nplots: {out / 'speeds_height.png'}, {out / 'topdown.png'}"
+          + (f"\nmessages: {out / 'messages.mcap'}" if opts.record else ""))
+    return 0 if result["success"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,177 @@
+"""Run one scenario: in-process (lockstep, simulated clock) or as three processes over Zenoh.
+
+Both modes build the same host nodes with the same parameters (``host_params``); over Zenoh each
+host is its own process started from a per-run config file, the robot host owns the simulation
+clock (``--rtf``) and the supervisor follows it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hcnav.config import default_config_path, load_host_config, loopback_endpoints
+from hcnav.run.supervisor import Supervisor
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: str
+    out: Path
+    inproc: bool = False
+    seed: int = 0
+    use_feasible_set: bool = True
+    rtf: float = 1.0
+    port_base: int = 7547
+    data_dir: str | None = None
+    depth_rate_hz: float = 15.0
+    solver: str = "ipopt"
+    wall_timeout_s: float = 3600.0
+    record: bool = True
+
+
+def start_offset(seed: int) -> tuple[float, float, float]:
+    """Seed 0: the scenario's start; others: +-0.1 m and +-5 deg perturbations (seeded)."""
+    if seed == 0:
+        return (0.0, 0.0, 0.0)
+    rng = np.random.default_rng(seed)
+    return (float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-5.0, 5.0)))
+
+
+def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
+    from robot_host.worlds import terrain_profile
+
+    planning = {"use_feasible_set": opts.use_feasible_set, "solver": opts.solver}
+    if opts.data_dir:
+        planning["data_dir"] = str(opts.data_dir)
+    return {
+        "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz,
+                       "start_offset": list(start_offset(opts.seed)),
+                       "tracking_camera": {"seed": opts.seed}, "depth_camera": {"seed": opts.seed},
+                       "real_time_factor": opts.rtf},
+        "perception_host": {"mapper": {"terrain_profile": terrain_profile(scenario)}},
+        "planning_host": planning,
+    }
+
+
+def _nodes(opts: RunOptions, scenario, params: dict):
+    from perception_host.perception_node import PerceptionHostParams, PerceptionNode
+    from planning_host.planning_node import PlanningHostParams, PlanningNode
+    from robot_host.robot_node import RobotHostParams, RobotSimNode
+
+    robot = RobotSimNode(RobotHostParams.from_dict({**params["robot_host"],
+                                                    "start_offset": tuple(params["robot_host"]["start_offset"])}))
+    perception = PerceptionNode(PerceptionHostParams.from_dict(params["perception_host"]))
+    planning = PlanningNode(PlanningHostParams.from_dict(params["planning_host"]))
+    return robot, perception, planning
+
+
+def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
+    from hcnav.inproc import InProcessRuntime
+
+    params = host_params(opts, scenario)
+    robot, perception, planning = _nodes(opts, scenario, params)
+    runtime = InProcessRuntime([robot, perception, planning, supervisor])
+    recorder = None
+    if opts.record:
+        from hcnav.record import McapRecorder
+
+        recorder = McapRecorder(str(opts.out / "messages.mcap"))
+        runtime.taps.append(recorder.on_message)
+    started = time.monotonic()
+    limit = supervisor.send_goal_at_s + supervisor.time_limit_s + 5.0
+    next_report = 5.0
+    try:
+        while not supervisor.done and runtime.clock.now() < limit:
+            runtime.run(runtime.clock.now() + 0.5, stop_when=lambda: supervisor.done)
+            if runtime.clock.now() >= next_report:
+                next_report += 5.0
+                _progress(supervisor, runtime.clock.now(), time.monotonic() - started)
+            if time.monotonic() - started > opts.wall_timeout_s:
+                supervisor._end("timeout", runtime.clock.now())
+    finally:
+        if recorder is not None:
+            recorder.close()
+        runtime.close()
+    wall = time.monotonic() - started
+    return {"mode": "inproc", "sim_time_s": runtime.clock.now(), "wall_time_s": wall,
+            "real_time_factor": runtime.clock.now() / wall if wall > 0 else None,
+            "host_counters": {h: dict(c.stats.counters) for h, c in runtime.contexts.items()}}
+
+
+def _progress(supervisor: Supervisor, sim_s: float, wall_s: float) -> None:
+    pos = supervisor.log.odom[-1][1:3] if supervisor.log.odom else [math.nan, math.nan]
+    d = math.hypot(pos[0] - supervisor.goal[0], pos[1] - supervisor.goal[1])
+    print(f"  t = {sim_s:6.1f} s sim ({wall_s:6.1f} s wall): robot at ({pos[0]:.2f}, {pos[1]:.2f}), "
+          f"{d:.2f} m to the goal", flush=True)
+
+
+def _write_config(host: str, out: Path, params: dict, port_base: int) -> Path:
+    cfg = load_host_config(default_config_path(host))
+    listen, connect = loopback_endpoints(host, port_base)
+    zenoh = cfg.with_endpoints(listen, connect).zenoh
+    path = out / "config" / f"{host}.json5"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"hcnav": {"host": host, "robot": cfg.robot, "clock": "sim"},
+                                "zenoh": zenoh, "params": params}, indent=2))
+    return path
+
+
+def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
+    from hcnav.config import HostConfig
+    from hcnav.up import HOST_ORDER, stop_hosts
+    from hcnav.zenoh_runtime import run_node
+
+    params = host_params(opts, scenario)
+    logs = opts.out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    procs = {}
+    for host in HOST_ORDER:
+        cfg = _write_config(host, opts.out, params[host], opts.port_base)
+        procs[host] = subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)],
+                                       stdout=open(logs / f"{host}.log", "w"), stderr=subprocess.STDOUT)
+    if opts.record:
+        procs["recorder"] = subprocess.Popen(
+            [sys.executable, "-m", "hcnav.record", "--out", str(opts.out / "messages.mcap"),
+             "--port-base", str(opts.port_base)], stdout=open(logs / "recorder.log", "w"), stderr=subprocess.STDOUT)
+    op = load_host_config(default_config_path("operator"))
+    listen, connect = loopback_endpoints("operator", opts.port_base)
+    op_cfg = HostConfig("operator", op.robot, "sim", op.with_endpoints(listen, connect).zenoh, {}, "run")
+    stop = threading.Event()
+    thread = threading.Thread(target=run_node, args=(supervisor, op_cfg, stop), daemon=True)
+    started = time.monotonic()
+    thread.start()
+    next_report = time.monotonic() + 10.0
+    failed = None
+    try:
+        while not supervisor.done:
+            time.sleep(0.2)
+            for host, proc in procs.items():
+                if proc.poll() is not None:
+                    failed = f"{host} exited with code {proc.returncode} (see {logs / (host + '.log')})"
+            if failed:
+                break
+            if time.monotonic() > next_report:
+                next_report += 10.0
+                sim_now = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
+                _progress(supervisor, sim_now, time.monotonic() - started)
+            if time.monotonic() - started > opts.wall_timeout_s:
+                supervisor._end("timeout", supervisor.ctx.clock.now())
+    finally:
+        sim_end = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
+        stop.set()
+        thread.join(5.0)
+        codes = stop_hosts(procs, timeout_s=5.0)
+    wall = time.monotonic() - started
+    if failed:
+        raise RuntimeError(failed)
+    return {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
+            "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes}
