@@ -34,7 +34,7 @@ from robot_host.worlds import Scenario, add_world, load_scenario, terrain_profil
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_HEIGHT_M = 0.95
-DEFAULT_TILT_DEG = 20.0
+DEFAULT_TILT_DEG = 15.0
 DEFAULT_SPACING_M = 0.1
 
 
@@ -109,8 +109,10 @@ def sweep(scenario: Scenario, path_xy_m: Sequence[Sequence[float]] | None = None
     return SweepResult(grid, mapper, tuple(poses), path, time.perf_counter() - start)
 
 
-def write_png(grid: GridMapData, path: Path, path_xy_m=(), title: str = "") -> None:
-    """Gray-scale admissible height (white = free), black obstacles, light blue unexplored."""
+def write_png(grid: GridMapData, path: Path, path_xy_m=(), title: str = "",
+              view_xy_m: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
+    """Gray-scale admissible height (white = free), black obstacles, light blue unexplored;
+    `view_xy_m` = ((x_min, x_max), (y_min, y_max)) crops the picture (default: the whole grid)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,12 +127,19 @@ def write_png(grid: GridMapData, path: Path, path_xy_m=(), title: str = "") -> N
     x0, y0 = grid.origin_xy_m
     rows, cols = grid.shape
     extent = (x0, x0 + cols * grid.resolution_m, y0, y0 + rows * grid.resolution_m)
-    fig, ax = plt.subplots(figsize=(8, 8 * rows / max(cols, 1) + 0.8), dpi=100)
+    if view_xy_m is not None:
+        aspect = (view_xy_m[1][1] - view_xy_m[1][0]) / max(view_xy_m[0][1] - view_xy_m[0][0], 1e-6)
+    else:
+        aspect = rows / max(cols, 1)
+    fig, ax = plt.subplots(figsize=(10, 10 * aspect + 1.0), dpi=100)
     ax.imshow(rgb, origin="lower", extent=extent, interpolation="nearest")
     if len(path_xy_m):
         pts = np.asarray(path_xy_m, dtype=float)
         ax.plot(pts[:, 0], pts[:, 1], "-", color="red", linewidth=1.5, label="sweep path")
         ax.legend(loc="upper right", fontsize=8)
+    if view_xy_m is not None:
+        ax.set_xlim(*view_xy_m[0])
+        ax.set_ylim(*view_xy_m[1])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title or "2.5D grid: black obstacle, gray height-constrained, blue unexplored")
@@ -192,8 +201,10 @@ def main(argv: list[str] | None = None) -> int:
             "frames": len(result.poses), "noise": args.noise, "camera_height_m": args.height,
             "tilt_deg": args.tilt_deg, "integrate_p50_ms": round(timing.integrate_p50_ms, 2)}
     stem.with_suffix(".json").write_text(json.dumps(grid_to_json_dict(result.grid, meta)))
+    ext = scenario.map_extent
     write_png(result.grid, stem.with_suffix(".png"), result.path_xy_m,
-              title=f"{scenario.name}: black obstacle, gray height-constrained, blue unexplored")
+              title=f"{scenario.name}: black obstacle, gray height-constrained, blue unexplored",
+              view_xy_m=(ext.x_range_m, ext.y_range_m))
     counts = np.bincount(result.grid.cell_class.ravel(), minlength=4)
     print(f"{len(result.poses)} frames in {result.wall_s:.1f} s (integration p50 "
           f"{timing.integrate_p50_ms:.1f} ms); cells unexplored {counts[0]}, free {counts[1]}, "

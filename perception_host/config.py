@@ -15,13 +15,17 @@ Defaults follow the paper (§VI-A/B) and SPEC §6:
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
 | `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
-| `explored_fraction` | 0.5 | share of a cell's robot-height volume that must be observed |
+| `explored_fraction` | 0.5 | share of a cell's walking band (ground to 1.0 m) that must be observed |
+| `explored_head_fraction` | 0.8 | share of its head band (1.0 to 1.25 m) that must be observed |
 | `terrain_profile` | ((0, 0),) | piecewise-linear ground height along world x, flat beyond the ends |
 
-Log-odds occupancy (OctoMap-style): each frame adds `l_hit` to every voxel it hits and `l_miss` to
-every voxel its rays cross before their hit; values are clamped to [`l_min`, `l_max`]; a voxel is
-occupied while its log-odds is at least `l_occupied`. An occupied voxel seen free often enough drops
-below `l_occupied` and disappears from the grid (moving objects, noise).
+Occupancy by hit ratio: each frame counts one hit for every voxel holding one of its returns and
+one miss for every voxel its rays cross before their return; a voxel is occupied while it has at
+least `min_hit_frames` hits and hits / (hits + misses) >= `occupied_ratio`. When a voxel's counts
+pass `count_cap` both are halved, so old evidence fades. An occupied voxel seen free often enough
+falls below the ratio and disappears from the grid (moving objects, noise). The ratio is low on
+purpose: a voxel a surface cuts through is also crossed by rays passing the surface on its free
+side (grazing rays under a ceiling), and those misses must not erase the surface.
 
 Map recentring: with `recentre_margin_m` > 0 the map follows the camera: when the camera comes
 closer than the margin to an edge, the map is re-centred on it (snapped to whole cells) and the part
@@ -67,22 +71,21 @@ class PerceptionConfig:
     max_free_rays: int = 4000
     free_stop_before_hit_m: float = 0.1
     hit_push_m: float = 0.0005
-    l_hit: float = 0.85
-    l_miss: float = -0.4
-    l_min: float = -2.0
-    l_max: float = 3.5
-    l_occupied: float = 1.0
+    min_hit_frames: int = 2
+    occupied_ratio: float = 0.1
+    count_cap: int = 200
 
     ground_threshold_m: float = 0.15
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
     free_from_m: float = 1.0
     explored_fraction: float = 0.5
+    explored_head_fraction: float = 0.9
     terrain_profile: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
     def __post_init__(self) -> None:
         for name in ("voxel_size_m", "cell_size_m", "extent_m", "min_depth_m", "max_depth_m",
-                     "outlier_std_ratio", "outlier_radius_m", "l_hit", "sensor_stack_m",
+                     "outlier_std_ratio", "outlier_radius_m", "sensor_stack_m",
                      "free_from_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -110,21 +113,23 @@ class PerceptionConfig:
         if self.outlier_method not in OUTLIER_METHODS:
             raise ValueError(f"outlier_method must be one of {OUTLIER_METHODS}, "
                              f"got {self.outlier_method!r}")
-        for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays"):
+        for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays", "min_hit_frames",
+                     "count_cap"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if not self.l_miss < 0:
-            raise ValueError(f"l_miss must be negative, got {self.l_miss}")
-        if not self.l_min < 0 < self.l_max:
-            raise ValueError(f"need l_min < 0 < l_max, got [{self.l_min}, {self.l_max}]")
-        if not 0 < self.l_occupied <= self.l_max:
-            raise ValueError(f"l_occupied {self.l_occupied} must be in (0, l_max={self.l_max}]")
+        if not (isinstance(self.occupied_ratio, (int, float)) and 0 < self.occupied_ratio <= 1):
+            raise ValueError(f"occupied_ratio must be in (0, 1], got {self.occupied_ratio!r}")
+        if self.count_cap < 2 * self.min_hit_frames:
+            raise ValueError(f"count_cap {self.count_cap} must be at least twice min_hit_frames "
+                             f"{self.min_hit_frames}")
         if self.obstacle_below_m > self.free_from_m:
             raise ValueError(f"obstacle_below_m {self.obstacle_below_m} exceeds free_from_m "
                              f"{self.free_from_m}")
-        if not 0 < self.explored_fraction <= 1:
-            raise ValueError(f"explored_fraction must be in (0, 1], got {self.explored_fraction}")
+        for name in ("explored_fraction", "explored_head_fraction"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 < value <= 1):
+                raise ValueError(f"{name} must be in (0, 1], got {value!r}")
         if self.ground_threshold_m >= self.free_from_m + self.sensor_stack_m:
             raise ValueError(f"ground_threshold_m {self.ground_threshold_m} is above the robot")
         if self.centre_xy_m is not None:

@@ -127,9 +127,9 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
 def _explored(voxel_map: VoxelMap, ground_z_m: NDArray, h_over: NDArray) -> NDArray[np.bool_]:
     """Cells whose robot-height volume below the lowest overhang was observed well enough.
 
-    Two bands are checked separately, each needing `explored_fraction` observed: the walking band
-    [ground threshold, min(free_from, top)) and the head band [free_from, top), top = min(robot
-    height, h_over). The head band is what tells free from height-constrained, so a cell whose
+    Two bands are checked separately: the walking band [ground threshold, min(free_from, top))
+    needs `explored_fraction` observed, the head band [free_from, top) `explored_head_fraction`,
+    top = min(robot height, h_over). The head band is what tells free from height-constrained, so a cell whose
     floor was seen but whose space at head height was not stays unexplored.
     """
     cfg = voxel_map.config
@@ -140,10 +140,11 @@ def _explored(voxel_map: VoxelMap, ground_z_m: NDArray, h_over: NDArray) -> NDAr
     top = np.repeat(np.repeat(np.minimum(h_over, cfg.robot_height_m), v, axis=0), v, axis=1)
     observed = voxel_map.observed()
     explored = np.ones((n_cells, n_cells), dtype=bool)
-    for lo_m, hi_m in ((cfg.ground_threshold_m, cfg.free_from_m), (cfg.free_from_m, np.inf)):
+    for lo_m, hi_m, fraction in ((cfg.ground_threshold_m, cfg.free_from_m, cfg.explored_fraction),
+                                 (cfg.free_from_m, np.inf, cfg.explored_head_fraction)):
         band_top = np.minimum(top, hi_m)[:, :, None]  # (ny, nx, 1)
         in_band = (centre_rel[None, :, :] >= lo_m) & (centre_rel[None, :, :] < band_top)
         volume = in_band.reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
         seen = (in_band & observed).reshape(n_cells, v, n_cells, v, nz).sum(axis=(1, 3, 4))
-        explored &= (volume == 0) | (seen >= cfg.explored_fraction * volume)
+        explored &= (volume == 0) | (seen >= fraction * volume)
     return explored

@@ -1,4 +1,4 @@
-"""The 0.1 m voxel map: log-odds occupancy plus the space observed free (paper §VI-A).
+"""The 0.1 m voxel map: occupancy by hit ratio plus the space observed free (paper §VI-A).
 
 A dense array over the map's square extent and the z band [z_min, z_max), indexed
 `[iy, ix, iz]` with
@@ -7,11 +7,16 @@ A dense array over the map's square extent and the z band [z_min, z_max), indexe
 
 where (x_0, y_0) = `origin_xy_m` is the world xy of voxel (0, 0)'s corner and s = `voxel_size_m`.
 
-Occupancy per voxel follows OctoMap's clamped log-odds update, once per frame per voxel:
+Occupancy per voxel from frame counts (each frame counts at most once per voxel; a return in the
+voxel beats rays crossing it in the same frame):
 
-    L <- clamp(L + l_hit,  l_min, l_max)   for voxels holding a return of the frame
-    L <- clamp(L + l_miss, l_min, l_max)   for voxels a ray of the frame crossed (and no return hit)
-    occupied  <=>  L >= l_occupied
+    n_hit  <- n_hit + 1    for voxels holding a return of the frame
+    n_miss <- n_miss + 1   for voxels a ray of the frame crossed (and no return of it hit)
+    (n_hit, n_miss) <- (n_hit, n_miss) / 2   once n_hit + n_miss > count_cap (old evidence fades)
+    occupied  <=>  n_hit >= min_hit_frames  and  n_hit / (n_hit + n_miss) >= occupied_ratio
+
+A low ratio keeps a surface that cuts a voxel although rays pass the voxel's free part (OctoMap's
+log-odds loses thin slabs that way); transient returns and noise are outvoted by many misses.
 
 A ray crosses the voxels from the camera up to `free_stop_before_hit_m` short of its return (or up
 to `max_depth_m` along the ray when the pixel had no return). Returns are assigned to the voxel
@@ -47,9 +52,9 @@ class VoxelMap:
         self.config = config
         side = config.cells_per_side * config.voxels_per_cell
         self.shape = (side, side, config.voxel_levels)
-        self._log_odds = np.zeros(self.shape, dtype=np.float32)
         self._z_sum_m = np.zeros(self.shape, dtype=np.float32)
-        self._hits = np.zeros(self.shape, dtype=np.uint32)
+        self._hits = np.zeros(self.shape, dtype=np.float32)
+        self._misses = np.zeros(self.shape, dtype=np.float32)
         self._observed = np.zeros(self.shape, dtype=bool)
         self._scratch = np.zeros(self.shape[0] * self.shape[1] * self.shape[2], dtype=bool)
         self._origin_xy_m: tuple[float, float] | None = None
@@ -64,13 +69,18 @@ class VoxelMap:
         return self._origin_xy_m
 
     def occupied(self) -> NDArray[np.bool_]:
-        return self._log_odds >= self.config.l_occupied
+        cfg = self.config
+        return ((self._hits >= cfg.min_hit_frames)
+                & (self._hits >= cfg.occupied_ratio * (self._hits + self._misses)))
 
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
 
-    def log_odds(self) -> NDArray[np.float32]:
-        return self._log_odds.copy()
+    def hit_counts(self) -> NDArray[np.float32]:
+        return self._hits.copy()
+
+    def miss_counts(self) -> NDArray[np.float32]:
+        return self._misses.copy()
 
     def surface_z_m(self) -> NDArray[np.float32]:
         """Surface height per voxel (mean over frames of the frame's lowest return z); NaN if none."""
@@ -106,23 +116,29 @@ class VoxelMap:
 
         free_lin = self._free_samples(origin, dirs, ranges_m, cloud.no_return_dirs_world)
 
-        flat_lo = self._log_odds.reshape(-1)
         scratch = self._scratch
         scratch[free_lin] = True
         scratch[hit_lin_in] = False
         missed = free_lin[scratch[free_lin]]
         scratch[free_lin] = False
-        flat_lo[missed] = np.maximum(flat_lo[missed] + cfg.l_miss, cfg.l_min)
+        flat_hits = self._hits.reshape(-1)
+        flat_misses = self._misses.reshape(-1)
+        flat_misses[missed] += 1  # duplicates in `missed` count once (buffered fancy indexing)
 
+        touched = missed
         if hit_lin_in.size:
             unique_hits, inverse = np.unique(hit_lin_in, return_inverse=True)
-            flat_lo[unique_hits] = np.minimum(flat_lo[unique_hits] + cfg.l_hit, cfg.l_max)
-            flat_z = self._z_sum_m.reshape(-1)
-            flat_n = self._hits.reshape(-1)
             frame_min_z = np.full(unique_hits.size, np.inf)
             np.minimum.at(frame_min_z, inverse, hit_z)
-            flat_z[unique_hits] += frame_min_z.astype(np.float32)
-            flat_n[unique_hits] += 1
+            self._z_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
+            flat_hits[unique_hits] += 1
+            touched = np.concatenate([missed, unique_hits])
+        full = touched[flat_hits[touched] + flat_misses[touched] > cfg.count_cap]
+        if full.size:
+            full = np.unique(full)
+            flat_hits[full] *= 0.5
+            flat_misses[full] *= 0.5
+            self._z_sum_m.reshape(-1)[full] *= 0.5
         flat_obs = self._observed.reshape(-1)
         flat_obs[free_lin] = True
         flat_obs[hit_lin_in] = True
@@ -192,7 +208,7 @@ class VoxelMap:
         new_origin = self._origin_for_centre((camera_world_m[0], camera_world_m[1]))
         shift_x = int(round((new_origin[0] - x0) / cfg.voxel_size_m))
         shift_y = int(round((new_origin[1] - y0) / cfg.voxel_size_m))
-        for name in ("_log_odds", "_z_sum_m", "_hits", "_observed"):
+        for name in ("_z_sum_m", "_hits", "_misses", "_observed"):
             setattr(self, name, _shifted(getattr(self, name), shift_y, shift_x))
         self._origin_xy_m = new_origin
         self.recentres += 1

@@ -19,6 +19,7 @@ def compare(grid: GridMapData, scenario) -> dict:
     true_obstacle = true == CellClass.OBSTACLE
     missed_obstacle = observed & true_obstacle & (
         (mapped == CellClass.FREE) | (mapped == CellClass.HEIGHT_CONSTRAINED))
+    hc_marked_free = observed & (true == CellClass.HEIGHT_CONSTRAINED) & (mapped == CellClass.FREE)
     both_hc = (mapped == CellClass.HEIGHT_CONSTRAINED) & (true == CellClass.HEIGHT_CONSTRAINED)
     height_error = np.abs(grid.admissible_height_m[both_hc] - truth.admissible_height_m[both_hc])
     true_free_seen = observed & (true == CellClass.FREE) & ~truth.boundary
@@ -31,6 +32,7 @@ def compare(grid: GridMapData, scenario) -> dict:
         "boundary_correct": float(correct[boundary].mean()) if boundary.any() else float("nan"),
         "missed_obstacle": int(missed_obstacle.sum()),
         "missed_obstacle_cells": [tuple(map(int, rc)) for rc in np.argwhere(missed_obstacle)],
+        "hc_marked_free": int(hc_marked_free.sum()),
         "true_hc": int((true == CellClass.HEIGHT_CONSTRAINED).sum()),
         "hc_matched": int(both_hc.sum()),
         "hc_max_error_m": float(height_error.max()) if height_error.size else float("nan"),

@@ -113,7 +113,7 @@ def test_arch_on_a_slope_keeps_its_height_above_the_local_ground():
 def test_noise_adds_no_spurious_obstacles_on_open_floor():
     # box edges off the cell boundaries: it touches exactly the cells x 3.0-3.5, y -1.0-0.0
     box = ((3.1, -0.9, 0.0), (3.4, -0.1, 0.8))
-    grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.02)
+    grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.01)  # D435-like: 1 cm at 2 m
     touched = np.zeros(grid.shape, dtype=bool)
     touched[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] = True
     free = grid.cell_class == CellClass.FREE

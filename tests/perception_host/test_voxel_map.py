@@ -52,13 +52,29 @@ def test_voxel_seen_free_often_enough_is_cleared():
     assert vmap.occupied()[voxel(vmap, *spot)]
     behind = (4.05, 0.05, 1.05)  # the object moved away: rays now pass through the spot
     cleared_after = None
-    for frame in range(30):
+    for frame in range(80):
         vmap.integrate(cloud([behind], origin=(0.05, 0.05, 1.05)))
         if not vmap.occupied()[voxel(vmap, *spot)]:
             cleared_after = frame + 1
             break
-    assert cleared_after is not None and 3 <= cleared_after <= 10
+    # occupied while hits >= occupied_ratio * (hits + misses): 4 hits need more than 36 misses
+    assert cleared_after == 37
     assert vmap.occupied()[voxel(vmap, *behind)]
+
+
+def test_old_evidence_fades_at_the_count_cap():
+    vmap = VoxelMap(PerceptionConfig(extent_m=10.0, centre_xy_m=(0.0, 0.0), count_cap=20))
+    spot = (2.05, 0.05, 1.05)
+    for _ in range(30):
+        vmap.integrate(cloud([spot], origin=(0.05, 0.05, 1.05)))
+    assert vmap.hit_counts()[voxel(vmap, *spot)] <= 20
+    cleared_after = None
+    for frame in range(200):
+        vmap.integrate(cloud([(4.05, 0.05, 1.05)], origin=(0.05, 0.05, 1.05)))
+        if not vmap.occupied()[voxel(vmap, *spot)]:
+            cleared_after = frame + 1
+            break
+    assert cleared_after is not None and cleared_after < 60  # without the cap: 270 misses
 
 
 def test_map_follows_the_camera_and_keeps_what_stays_inside():
