@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
@@ -47,9 +48,12 @@ class EstimatorConfig:
                              f"{self.velocity_time_constant_s!r}")
 
 
-@dataclass(frozen=True, slots=True)
-class EstimatedState:
-    """What the controller knows about the robot at one tick (heading frame unless noted)."""
+class EstimatedState(NamedTuple):
+    """What the controller knows about the robot at one tick (heading frame unless noted).
+
+    An immutable record built 2000 times a second (a NamedTuple costs a tenth of a frozen
+    dataclass to construct).
+    """
 
     stamp_s: float
     rot: tuple[float, ...]          # world <- pelvis, row-major 3x3

@@ -6,7 +6,8 @@ controller every physics step.  The controller sees only ``SensorReading`` from 
 ground truth is used only by the monitors and by the summary (what a motion-capture system
 would measure on a real robot).
 
-Summary figures (``WalkSummary``) are averaged over the window [average_from_s, end]:
+Summary figures (``WalkSummary``) are averaged over the window [average_from_s, end] (up to the
+fall, if the robot fell):
 mean velocity in the heading frame (ground truth pelvis velocity rotated by the pelvis yaw),
 mean walking height (pelvis height above the terrain), steps taken, whether and when it fell.
 """
@@ -171,7 +172,8 @@ class ClosedLoopSim:
             self.steps_run += 1
             if self.steps_run % every == 0:
                 self.monitor.check(data)
-                self._accumulate()
+                if not self.monitor.fallen:   # averages describe walking, not falling
+                    self._accumulate()
 
     def _accumulate(self) -> None:
         d, pid = self.data, self._pelvis_id

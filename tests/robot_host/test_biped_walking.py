@@ -62,3 +62,30 @@ def test_touchdown_records_for_foot_placement_fits():
         assert abs(r.vx_mps - 0.6) < 0.15
         assert abs(r.q_z_m - 0.9) < 0.04
         assert math.copysign(1.0, r.abduction_rad) == (1.0 if r.stance_leg == 0 else -1.0)
+
+
+def test_command_changes_are_smooth_and_keep_the_robot_up():
+    sim = ClosedLoopSim()
+    sim.set_schedule(CommandSchedule((
+        (0.0, WalkCommand(0.6, 0.0, 0.9)),
+        (3.0, WalkCommand(0.0, 0.3, 0.9)),
+        (6.0, WalkCommand(-0.4, 0.0, 0.85, math.radians(20.0))),
+        (9.0, WalkCommand(0.8, 0.0, 1.0, math.radians(-15.0))),
+        (12.0, WalkCommand(0.2, 0.0, 0.65)),
+    )))
+    cfg = sim.controller.config
+    previous = sim.controller.targets
+    dt = 0.01
+    for _ in range(int(18.0 / dt)):
+        sim.step(int(dt / cfg.control_period_s))
+        targets = sim.controller.targets
+        assert abs(targets[0] - previous[0]) <= cfg.accel_limit_mps2 * dt + 1e-9
+        assert abs(targets[1] - previous[1]) <= cfg.accel_limit_mps2 * dt + 1e-9
+        assert abs(targets[2] - previous[2]) <= cfg.height_rate_limit_mps * dt + 1e-9
+        assert abs(targets[3] - previous[3]) <= cfg.yaw_accel_limit_radps2 * dt + 1e-9
+        previous = targets
+    assert not sim.monitor.fallen, sim.monitor.events
+    end = sim.run(2.0, average_from_s=18.0)
+    assert not end.fell
+    assert abs(end.mean_height_m - 0.65) <= 0.03
+    assert abs(end.mean_vx_mps - 0.2) <= 0.1
