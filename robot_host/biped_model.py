@@ -15,9 +15,9 @@ All three hip axes meet in one point, which makes the leg kinematics analytic
 | q_z nominal | 1.0 m | pelvis height above the ground, knees bent about 66 deg |
 | knee limit | 195 N m | Cassie knee peak (12.2 N m motor, 16:1 gear) |
 | hip limits | 112.5 / 112.5 / 195 N m | roll / yaw / pitch (Cassie 4.5 N m x 25, 12.2 N m x 16) |
-| omega_0 | 25 / 25 / 14 / 14 rad/s | joint speed at which motor torque reaches 0 (assumed, order of Cassie's) |
-| joint ranges | roll -15..22 deg, yaw +-22 deg, pitch -80..50 deg, knee 17..155 deg | Cassie-like; hip flexion limits the forward reach when crouched |
-| stall ratio | 2 | DC-motor line tau_max = min(peak, 2 peak (1 - |omega| / omega_0)) while motoring |
+| omega_0 | 12.1 / 12.1 / 8.5 / 8.5 rad/s | joint speed where motor torque reaches 0 (assumed) |
+| joint ranges | roll -15..22, yaw +-22, pitch -80..50, knee 17..155 deg | Cassie-like |
+| stall ratio | 2 | tau_max = min(peak, 2 peak (1 - abs(omega) / omega_0)) while motoring |
 | dt | 0.5 ms | physics timestep; the controller runs every step (2 kHz) |
 
 The spec contains no ground or obstacles: ``worlds.add_world(spec, scenario)`` adds them.

@@ -84,7 +84,8 @@ class ControllerConfig:
         for name in ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
                      "accel_limit_mps2", "height_rate_limit_mps"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"ControllerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+                raise ValueError(f"ControllerConfig.{name} must be > 0, "
+                                 f"got {getattr(self, name)!r}")
         ratio = self.step_time_s / self.control_period_s
         if abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"step_time_s {self.step_time_s!r} is not a whole number of control "

@@ -17,7 +17,8 @@ alternating nominal steps (u_a, u_b) has pre-impact states
     u = u*_a + K (X - X*_a),   K = [1, T_DSP + coth(lambda T_SSP) / lambda]   (deadbeat),
 
 applied with X predicted at impact from the current state by the closed-form LIP solution
-x(t) = x cosh(lambda t) + v / lambda sinh(lambda t), v(t) = x lambda sinh(lambda t) + v cosh(lambda t).
+x(t) = x cosh(lambda t) + v / lambda sinh(lambda t),
+v(t) = x lambda sinh(lambda t) + v cosh(lambda t).
 
 | symbol | meaning | unit |
 |---|---|---|
@@ -47,7 +48,8 @@ def lip_predict(x_m: float, v_mps: float, lam: float, t_s: float) -> tuple[float
     return x_m * c + v_mps * s / lam, x_m * lam * s + v_mps * c
 
 
-def orbit_pre_impact(u_a_m: float, u_b_m: float, lam: float, t_step_s: float) -> tuple[float, float]:
+def orbit_pre_impact(u_a_m: float, u_b_m: float, lam: float,
+                     t_step_s: float) -> tuple[float, float]:
     """Pre-impact state X*_a of the period-2 orbit stepping u_a then u_b (period-1 if equal)."""
     c, s = math.cosh(lam * t_step_s), math.sinh(lam * t_step_s)
     a11, a12, a21, a22 = c, s / lam, lam * s, c
@@ -80,7 +82,8 @@ def nominal_steps(v_des_mps: float, t_step_s: float, width_m: float,
     """(u_a, u_b): this step and the next along one axis.
 
     Sagittal: width 0 and u_a = u_b = v_d T.  Lateral: the swing foot (side sign +1 left, -1
-    right) lands ``width_m`` to its own side of the mean: u_a = v_d T + sign w, u_b = v_d T - sign w.
+    right) lands ``width_m`` to its own side of the mean:
+    u_a = v_d T + sign w, u_b = v_d T - sign w.
     """
     u = v_des_mps * t_step_s
     return u + swing_sign * width_m, u - swing_sign * width_m

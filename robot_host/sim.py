@@ -43,7 +43,8 @@ class CommandSchedule:
             raise ValueError("CommandSchedule needs at least one entry")
         times = [t for t, _ in self.entries]
         if any(not math.isfinite(t) or t < 0 for t in times) or times != sorted(times):
-            raise ValueError(f"CommandSchedule start times must be finite, >= 0 and sorted, got {times!r}")
+            raise ValueError(f"CommandSchedule start times must be finite, >= 0 and sorted, "
+                             f"got {times!r}")
 
     def command_at(self, t_s: float) -> WalkCommand:
         current = self.entries[0][1]
@@ -201,7 +202,8 @@ class ClosedLoopSim:
                 self._averaging = True
             n = min(chunk, int(round((t_end - self.data.time) / self.model.opt.timestep)))
             if not self._averaging:
-                n = min(n, max(1, int(round((avg_from - self.data.time) / self.model.opt.timestep))))
+                to_window = (avg_from - self.data.time) / self.model.opt.timestep
+                n = min(n, max(1, int(round(to_window))))
             self.step(max(n, 1))
             if stop_on_fall and self.monitor.fallen:
                 break

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from robot_host.controller_config import ControllerConfig, WalkCommand
-from robot_host.hlip import (HlipStepper, deadbeat_gain, hlip_step, lip_lambda, lip_predict, nominal_steps,
-                             orbit_pre_impact)
+from robot_host.hlip import (HlipStepper, deadbeat_gain, hlip_step, lip_lambda, lip_predict,
+                             nominal_steps, orbit_pre_impact)
 
 T = 0.4
 LAM = lip_lambda(0.9)
@@ -61,6 +61,7 @@ def test_cached_stepper_matches_the_closed_form():
     stepper.set_height(0.9)
     for x, v, t_left, ua, ub in [(0.02, 0.4, 0.3, 0.2, 0.2), (-0.1, 0.2, 0.1, 0.28, -0.12)]:
         xp, vp = lip_predict(x, v, LAM, t_left)
-        assert stepper.step(x, v, t_left, ua, ub) == pytest.approx(hlip_step(xp, vp, ua, ub, LAM, T))
+        expected = hlip_step(xp, vp, ua, ub, LAM, T)
+        assert stepper.step(x, v, t_left, ua, ub) == pytest.approx(expected)
     with pytest.raises(ValueError, match="set_height"):
         HlipStepper(T).step(0.0, 0.0, 0.1, 0.0, 0.0)

@@ -1,4 +1,4 @@
-"""``python -m robot_host.walk`` (wired as ``hcnav walk``): summary output, JSON, schedule, errors."""
+"""``python -m robot_host.walk`` (``hcnav walk``): summary output, JSON, schedule, errors."""
 
 from __future__ import annotations
 
