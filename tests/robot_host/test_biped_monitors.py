@@ -7,7 +7,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import pytest
 
 from robot_host import biped_constants as bc
 from robot_host import worlds
