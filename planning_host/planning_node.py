@@ -165,7 +165,10 @@ class PlanningNode(Node):
             self.ctx._log_limited("map", "map refused: %s", exc)
 
     def _on_goal(self, msg: m.Goal, head: m.Header) -> None:
-        self.goal = np.array([msg.x_m, msg.y_m])
+        goal = np.array([msg.x_m, msg.y_m])
+        if self.goal is not None and np.allclose(goal, self.goal, atol=1e-3):
+            return  # the same goal again (an operator repeating it until acknowledged)
+        self.goal = goal
         self.path_xy = None
         self._path_for = None
         self.local_plan = None

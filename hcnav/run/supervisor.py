@@ -68,6 +68,10 @@ class Supervisor(Node):
                               ("sensors/depth", None), ("clock", None)):
             ctx.subscribe(name, self._counted(name, handler))
         ctx.periodic("supervise", 10.0, self._tick)
+        self._alive: set[str] = set()
+        ctx.on_hosts(lambda host, alive: (self._alive.add if alive else self._alive.discard)(host))
+        self._goal_acknowledged = False
+        self._last_goal_put_s = -math.inf
 
     @property
     def done(self) -> bool:
@@ -89,11 +93,17 @@ class Supervisor(Node):
             self.ctx.log.info("run ends: %s at %.2f s", outcome, t_s)
 
     def _tick(self, now_s: float) -> None:
-        if self.goal_sent_s is None:
-            if now_s >= self.send_goal_at_s and self.log.odom:
+        # The goal goes out once every host is up and odometry flows, and again every second
+        # until the planner's global path shows it was received.
+        if not self._goal_acknowledged:
+            hosts_up = {"robot_host", "perception_host", "planning_host"} <= self._alive
+            if hosts_up and self.log.odom and now_s >= self.send_goal_at_s and now_s - self._last_goal_put_s >= 1.0:
                 self.pub_goal.put(m.Goal(x_m=float(self.goal[0]), y_m=float(self.goal[1])))
-                self.goal_sent_s = now_s
-            return
+                self._last_goal_put_s = now_s
+                if self.goal_sent_s is None:
+                    self.goal_sent_s = now_s
+            if self.goal_sent_s is None:
+                return
         if self.outcome is None and now_s - self.goal_sent_s > self.time_limit_s:
             self._end("timeout", now_s)
 
@@ -120,6 +130,8 @@ class Supervisor(Node):
         self.log.reactive_status.append(msg.status.value)
 
     def _on_path(self, msg: m.GlobalPath, head: m.Header) -> None:
+        if np.allclose(msg.goal_xy_m, self.goal, atol=1e-6):
+            self._goal_acknowledged = True
         self.log.path_status.append((head.stamp_s, msg.status.value))
         if msg.waypoints_xy_m.shape[0]:
             self.log.path = np.array(msg.waypoints_xy_m)
