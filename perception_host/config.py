@@ -63,7 +63,7 @@ class PerceptionConfig:
     carve_no_return: bool = True
     downsample_voxel_m: float = 0.05
     outlier_method: str = "statistical"
-    outlier_neighbors: int = 12
+    outlier_neighbors: int = 6
     outlier_std_ratio: float = 2.5
     outlier_radius_m: float = 0.15
     outlier_min_points: int = 4
