@@ -189,7 +189,7 @@ class WalkingController:
         x, y, z = est.pelvis_rel_stance_m
         fz = (self._supported_mass_kg * GRAVITY_MPS2
               + cfg.height_kp * (self._z_target - est.q_z_m)
-              + cfg.height_kd * (self._z_rate - est.vel_mps[2]))
+              + cfg.height_kd * (self._z_rate - est.q_z_rate_mps))
         fz = max(fz, 0.0)
         zc = max(z - cfg.com_below_pelvis_m, 0.2)
         force = self._to_leg_frame(est, (fz * x / zc, fz * y / zc, fz))
@@ -243,7 +243,9 @@ class WalkingController:
         lift = cfg.swing_height_m * 16.0 * s_c * s_c * (1 - s_c) * (1 - s_c)
         lift -= cfg.landing_depth_m * s_c * s_c * s_c
         x, y, _ = est.pelvis_rel_stance_m
-        target = (fx - x, fy - y, -est.q_z_m + self._rho + lift)
+        gx, gy = est.ground_slope
+        stance_z = est.foot_rel_pelvis_m[1 - leg][2]
+        target = (fx - x, fy - y, stance_z + gx * fx + gy * fy + lift)
         p = self._to_leg_frame(est, target)
         hip = self._hips[leg]
         yaw_joint = 0.5 * self._yaw_rate * period * _smooth(s)

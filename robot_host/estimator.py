@@ -9,6 +9,9 @@
   stance foot.
 - Velocity: complementary filter, v <- v + (R a - g) dt, then v <- v + (dt / tau_v)(v_kin - v):
   the accelerometer carries the fast part, kinematics the slow part (impacts are smoothed).
+- Ground: at each stance change both feet are on the ground; the foothold step (dx, dy, dz)
+  updates a ground gradient g by normalised LMS, dz = g_x dx + g_y dy (slopes, SPEC §7.6), and
+  q_z is measured from that plane under the pelvis: q_z = -(R p_s)_z + rho + g . (R p_s)_xy.
 - Stance: the controller's phase clock decides the stance leg (fixed 0.4 s steps); the estimator
   reports each leg's axial load F = -tau_knee / (a sin(kappa/2)) (N, positive when pushing),
   from which touchdown and lift-off can be seen.
@@ -41,8 +44,14 @@ class EstimatorConfig:
     """Filter constants of the estimator."""
 
     velocity_time_constant_s: float = 0.03
+    slope_gain: float = 0.5
+    max_slope: float = 0.35
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.slope_gain <= 1.0:
+            raise ValueError(f"slope_gain must be in [0, 1], got {self.slope_gain!r}")
+        if not 0.0 <= self.max_slope < 1.0:
+            raise ValueError(f"max_slope must be in [0, 1), got {self.max_slope!r}")
         if not (self.velocity_time_constant_s > 0 and math.isfinite(self.velocity_time_constant_s)):
             raise ValueError(f"velocity_time_constant_s must be > 0, got "
                              f"{self.velocity_time_constant_s!r}")
@@ -65,7 +74,9 @@ class EstimatedState(NamedTuple):
     stance_leg: int                 # biped_constants.LEFT or RIGHT
     pelvis_rel_stance_m: Vec3       # heading frame
     vel_mps: Vec3                   # heading frame
-    q_z_m: float
+    q_z_m: float                    # above the ground plane under the pelvis
+    q_z_rate_mps: float
+    ground_slope: tuple[float, float]   # dz/dx, dz/dy of the ground, heading frame
     foot_rel_pelvis_m: tuple[Vec3, Vec3]   # per leg, heading frame
     leg_q: tuple[tuple[float, ...], tuple[float, ...]]
     leg_dq: tuple[tuple[float, ...], tuple[float, ...]]
@@ -102,12 +113,29 @@ class StateEstimator:
         self.config = config
         self._a = geometry.segment_length_m
         self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
-        self._vel_world: list[float] | None = None
-        self._last_stamp_s: float | None = None
+        self.reset()
 
     def reset(self) -> None:
-        self._vel_world = None
-        self._last_stamp_s = None
+        self._vel_world: list[float] | None = None
+        self._last_stamp_s: float | None = None
+        self._last_stance: int | None = None
+        self._slope = (0.0, 0.0)
+
+    def _update_ground_slope(self, new_foot: Vec3, old_foot: Vec3) -> None:
+        """Normalised LMS on the foothold step: dz = g_x dx + g_y dy (world axes)."""
+        cfg = self.config
+        dx, dy, dz = new_foot[0] - old_foot[0], new_foot[1] - old_foot[1], new_foot[2] - old_foot[2]
+        n2 = dx * dx + dy * dy
+        if n2 < 0.01:
+            return
+        gx, gy = self._slope
+        err = dz - (gx * dx + gy * dy)
+        gx += cfg.slope_gain * err * dx / n2
+        gy += cfg.slope_gain * err * dy / n2
+        norm = math.hypot(gx, gy)
+        if norm > cfg.max_slope:
+            gx, gy = gx * cfg.max_slope / norm, gy * cfg.max_slope / norm
+        self._slope = (gx, gy)
 
     def update(self, reading: SensorReading, stance_leg: int) -> EstimatedState:
         if stance_leg not in (bc.LEFT, bc.RIGHT):
@@ -126,6 +154,7 @@ class StateEstimator:
         a = self._a
 
         feet_heading = [None, None]
+        feet_world = [None, None]
         jacs = [None, None]
         loads = [0.0, 0.0]
         legs_q = (tuple(jpos[0:4]), tuple(jpos[4:8]))
@@ -142,6 +171,7 @@ class StateEstimator:
             p = (p_leg[0] + hip[0], p_leg[1] + hip[1], p_leg[2] + hip[2])
             pw = rot_apply(rot, p)
             feet_heading[leg] = (cy * pw[0] + sy * pw[1], -sy * pw[0] + cy * pw[1], pw[2])
+            feet_world[leg] = pw
             loads[leg] = -jtau[4 * leg + 3] / (a * max(math.sin(0.5 * q[3]), 0.05))
             if leg == stance_leg:
                 dq = legs_dq[leg]
@@ -167,8 +197,12 @@ class StateEstimator:
             sv = stance_vel_world
             self._vel_world = [pred[0] + k * (sv[0] - pred[0]), pred[1] + k * (sv[1] - pred[1]),
                                pred[2] + k * (sv[2] - pred[2])]
+        if self._last_stance is not None and stance_leg != self._last_stance:
+            self._update_ground_slope(feet_world[stance_leg], feet_world[self._last_stance])
+        self._last_stance = stance_leg
         v = self._vel_world
         r = stance_rel_world
+        gx, gy = self._slope
         return EstimatedState(
             stamp_s=reading.stamp_s, rot=rot, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
             gyro_radps=(wx, wy, wz),
@@ -176,7 +210,9 @@ class StateEstimator:
             stance_leg=stance_leg,
             pelvis_rel_stance_m=(-(cy * r[0] + sy * r[1]), -(-sy * r[0] + cy * r[1]), -r[2]),
             vel_mps=(cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]),
-            q_z_m=-r[2] + self.geometry.foot_radius_m,
+            q_z_m=-r[2] + self.geometry.foot_radius_m + gx * r[0] + gy * r[1],
+            q_z_rate_mps=v[2] - gx * v[0] - gy * v[1],
+            ground_slope=(cy * gx + sy * gy, -sy * gx + cy * gy),
             foot_rel_pelvis_m=(feet_heading[0], feet_heading[1]),
             leg_q=legs_q, leg_dq=legs_dq,
             leg_jac=(jacs[0], jacs[1]), leg_load_n=(loads[0], loads[1]),

@@ -7,6 +7,8 @@ import math
 
 import pytest
 
+from robot_host import biped_constants as bc
+from robot_host import worlds
 from robot_host.controller_config import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 
@@ -89,3 +91,18 @@ def test_command_changes_are_smooth_and_keep_the_robot_up():
     assert not end.fell
     assert abs(end.mean_height_m - 0.65) <= 0.03
     assert abs(end.mean_vx_mps - 0.2) <= 0.1
+
+
+def test_walks_up_and_down_10_degree_slopes():
+    rise = 4.0 * math.tan(math.radians(10.0))
+    scenario = worlds.Scenario(
+        name="slopes_only",
+        ground=worlds.Ground("profile", ((1.5, 0.0), (5.5, rise), (7.5, rise), (11.5, 0.0))),
+        map_extent=worlds.MapExtent((-1.5, 15.0), (-2.5, 2.5)))
+    sim = ClosedLoopSim(scenario)
+    sim.set_command(WalkCommand(0.6, 0.0, 0.85))
+    s = sim.run(22.0, average_from_s=2.0)
+    assert not s.fell, s.events
+    assert sim.data.xpos[sim.model.body(bc.PELVIS_BODY).id][0] > 11.5    # past the decline
+    assert abs(s.mean_height_m - 0.85) <= 0.03
+    assert abs(s.mean_vx_mps - 0.6) <= 0.1
