@@ -49,12 +49,13 @@ def stop_hosts(procs: dict[str, subprocess.Popen], timeout_s: float = 3.0) -> di
 
 
 def up_main(port_base: int, robot_backend: str, duration_s: float | None) -> int:
-    if robot_backend != "sim":
-        print(f"hcnav up: robot backend {robot_backend!r} is not available yet (only 'sim')", file=sys.stderr)
+    if robot_backend != "sim" and not robot_backend.startswith("udp:"):
+        print(f"hcnav up: robot backend {robot_backend!r}: use sim or udp:HOST:PORT", file=sys.stderr)
         return 2
     ports = {h: port_base + p - 7447 for h, p in LOOPBACK_PORTS.items()}
-    print(f"starting {', '.join(HOST_ORDER)} on loopback ports {ports} (Ctrl-C stops all)", flush=True)
-    procs = start_hosts(port_base)
+    print(f"starting {', '.join(HOST_ORDER)} on loopback ports {ports}, robot backend {robot_backend} "
+          "(Ctrl-C stops all)", flush=True)
+    procs = start_hosts(port_base, extra_args={"robot_host": ["--robot", robot_backend]})
     stopping = [False]
 
     def on_signal(_signum: int, _frame: object) -> None:

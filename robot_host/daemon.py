@@ -14,18 +14,23 @@ import dataclasses
 
 from hcnav.config import HostConfig
 from hcnav.daemon import daemon_main
+from robot_host.bridge_node import RobotBridgeNode
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="world: a scenario file or shipped name (default: params or flat)")
     parser.add_argument("--rtf", type=float, default=None, help="real-time factor on the sim clock (0 = as fast as possible)")
-    parser.add_argument("--robot", default="sim", help="backend: sim (MuJoCo in this process)")
+    parser.add_argument("--robot", default="sim",
+                        help="backend: sim (MuJoCo in this process, default) or udp:HOST:PORT (a robot's low-level UDP interface)")
 
 
-def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode:
+def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode | RobotBridgeNode:
+    if args.robot.startswith("udp:"):
+        gate = dict(config.params).get("gate", {})
+        return RobotBridgeNode(args.robot, gate=gate)
     if args.robot != "sim":
-        raise ValueError(f"robot backend {args.robot!r} is not available (only 'sim')")
+        raise ValueError(f"robot backend {args.robot!r}: use sim or udp:HOST:PORT")
     params = RobotHostParams.from_dict(dict(config.params))
     if args.scenario is not None:
         params = dataclasses.replace(params, scenario=args.scenario)

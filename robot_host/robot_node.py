@@ -31,7 +31,7 @@ from robot_host import biped_constants as bc
 from robot_host import worlds
 from robot_host.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.controller_config import WalkCommand
+from robot_host.robot_io import CommandPath, report_latency, state_message
 from robot_host.sim import ClosedLoopSim
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -99,21 +99,18 @@ class RobotSimNode(Node):
                 st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
         self.sim = ClosedLoopSim(self.scenario)
         self.model, self.data = self.sim.model, self.sim.data
-        self.gate = CommandGate(GateConfig.from_dict(params.gate), self.sim.controller.command.q_z_m)
+        self.commands = CommandPath(CommandGate(GateConfig.from_dict(params.gate), self.sim.controller.command.q_z_m),
+                                    self.sim.controller.command.q_z_m)
+        self.gate = self.commands.gate
         self.depth_cam = DepthCamera(self.model, DepthCameraConfig(**params.depth_camera))
         self.tracker = TrackingCamera(self.model, TrackingCameraConfig(**params.tracking_camera))
         self._render_data = mujoco.MjData(self.model)
         self._lock = threading.Lock()
-        self._pending_cmd: tuple[np.ndarray, float | None, float] | None = None
-        self._watchdog_tripped = False
         self._events_seen = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.deadline_misses = 0
         self.loop_periods_s: list[float] = []
-        self.applied_cmd = np.array([0.0, 0.0, self.sim.controller.command.q_z_m, 0.0])
-        self.cmd_depth_stamp_s: float | None = None
-        self.cmd_latency_s: list[float] = []  # command stamp -> first control tick using it
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
@@ -123,7 +120,7 @@ class RobotSimNode(Node):
         self.pub_odom = ctx.publisher("state/odom")
         self.pub_depth = ctx.publisher("sensors/depth")
         self.pub_clock = ctx.publisher("clock")
-        ctx.subscribe("control/cmd", self._on_cmd)
+        ctx.subscribe("control/cmd", self.commands.offer)
         ctx.periodic("state", p.state_rate_hz, self._publish_state)
         ctx.periodic("odom", p.odom_rate_hz, self._publish_odom)
         ctx.periodic("depth", p.depth_rate_hz, self._publish_depth)
@@ -133,6 +130,7 @@ class RobotSimNode(Node):
         if self.threaded:
             if isinstance(ctx.clock, SimClock):
                 ctx.periodic("clock", p.clock_rate_hz, self._publish_clock)
+            self._wall_start, self._sim_start = time.perf_counter(), float(self.data.time)
             self._thread = threading.Thread(target=self._control_thread, name="control-2kHz", daemon=True)
             self._thread.start()
         else:
@@ -143,57 +141,53 @@ class RobotSimNode(Node):
         if self._thread is not None:
             self._thread.join(2.0)
 
-    # -- inputs ---------------------------------------------------------------------------------
-    def _on_cmd(self, msg: m.WalkCommand, head: m.Header) -> None:
-        with self._lock:
-            self._pending_cmd = (msg.as_array(), msg.depth_stamp_s, head.stamp_s)
+    @property
+    def applied_cmd(self) -> np.ndarray:
+        return self.commands.applied
 
     # -- the 2 kHz step ---------------------------------------------------------------------------
     def _control_step(self, now_s: float) -> None:
-        with self._lock:
-            pending, self._pending_cmd = self._pending_cmd, None
-        t = float(self.data.time)
-        if pending is not None:
-            command, depth_stamp, cmd_stamp = pending
-            if self.gate.offer(command, t):
-                self.cmd_depth_stamp_s = depth_stamp
-                self.cmd_latency_s.append(max(0.0, now_s - cmd_stamp))
         est = self.sim.controller.last_state
-        height = est.q_z_m if est is not None else self.applied_cmd[2]
-        out, tripped = self.gate.output(t, height)
-        if tripped:
-            self._watchdog_tripped = True
-        self.applied_cmd = out
-        controller = self.sim.controller
+        height = est.q_z_m if est is not None else self.commands.applied[2]
+        command = self.commands.tick(float(self.data.time), now_s, height)
         if not self.sim.monitor.fallen:
-            controller.set_command(WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3])))
-        self.sim.step(1)
+            self.sim.controller.set_command(command)
+        with self._lock:  # the node thread copies the state for the cameras under this lock
+            self.sim.step(1)
 
     def _control_thread(self) -> None:
+        """Pace the 2 kHz step to the wall clock (times ``real_time_factor`` on the sim clock).
+
+        The thread sleeps while it is ahead and never spins, so the node thread (publishing,
+        cameras) and the other hosts keep their CPU; a step that starts more than one period
+        late counts as a deadline miss, and a loop that falls behind catches up by not sleeping.
+        """
         ctx, dt = self.ctx, self.model.opt.timestep
         sim_clock = ctx.clock if isinstance(ctx.clock, SimClock) else None
         rtf = self.params.real_time_factor
+        paced = sim_clock is None or rtf > 0
+        scale = 1.0 if sim_clock is None else rtf
         wall0 = time.perf_counter()
         sim0 = float(self.data.time)
         last = wall0
         while not self._stop.is_set():
             sim_t = float(self.data.time)
-            if sim_clock is None or rtf > 0:
-                scale = 1.0 if sim_clock is None else rtf
-                target = wall0 + (sim_t - sim0) / scale
-                while (slack := target - time.perf_counter()) > 0 and not self._stop.is_set():
-                    if slack > 0.0012:
-                        time.sleep(slack - 0.001)
-                if -slack > dt:
+            if paced:
+                slack = wall0 + (sim_t - sim0) / scale - time.perf_counter()
+                if slack > 0.002:
+                    time.sleep(slack - 0.001)
+                elif slack < -dt:
                     self.deadline_misses += 1
+                    if slack < -0.25:  # far behind (machine overloaded): re-anchor, do not sprint
+                        wall0, sim0 = time.perf_counter(), sim_t
             now = time.perf_counter()
             if len(self.loop_periods_s) < 200_000:
                 self.loop_periods_s.append(now - last)
             last = now
             self._control_step(sim_t if sim_clock is not None else ctx.clock.now())
             if sim_clock is not None:
-                wall = time.perf_counter() - wall0
-                sim_clock.advance(float(self.data.time), (float(self.data.time) - sim0) / wall if wall > 0 else 0.0)
+                wall = now - self._wall_start
+                sim_clock.advance(float(self.data.time), (float(self.data.time) - self._sim_start) / wall if wall > 0 else 0.0)
 
     # -- outputs (node thread) --------------------------------------------------------------------
     def _snapshot(self) -> mujoco.MjData:
@@ -206,28 +200,8 @@ class RobotSimNode(Node):
         return self._render_data
 
     def _publish_state(self, now_s: float) -> None:
-        controller = self.sim.controller
-        est = controller.last_state
-        yaw = float(est.yaw_rad) if est is not None else self.scenario.start.yaw_rad
-        vel = np.zeros(2)
-        height = float(self.applied_cmd[2])
-        yaw_rate = 0.0
-        if est is not None:
-            vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
-            height = float(est.q_z_m)
-            yaw_rate = float(est.yaw_rate_radps)
-        fallen = self.sim.monitor.fallen
-        if fallen:
-            mode = m.ControllerMode.FALLEN
-        elif self.gate.watchdog_active:
-            mode = m.ControllerMode.STOPPING
-        else:
-            mode = m.ControllerMode.WALKING
-        self.pub_state.put(m.RobotState(
-            walking_height_m=min(max(height, 0.0), 3.0), vel_heading_mps=np.clip(vel, -50, 50),
-            yaw_rad=yaw, yaw_rate_radps=yaw_rate, gait_phase=min(max(controller.phase, 0.0), 1.0),
-            stance_leg=m.StanceLeg.LEFT if controller.stance_leg == bc.LEFT else m.StanceLeg.RIGHT,
-            mode=mode, fallen=fallen, last_cmd=self.applied_cmd.copy()))
+        self.pub_state.put(state_message(self.sim.controller, self.sim.monitor.fallen, self.commands,
+                                         self.scenario.start.yaw_rad))
 
     def _publish_odom(self, now_s: float) -> None:
         data = self._snapshot()
@@ -245,13 +219,15 @@ class RobotSimNode(Node):
         self.pub_clock.put(m.Clock(sim_time_s=clock.now(), real_time_factor=min(getattr(clock, "real_time_factor", 0.0), 1e6)))
 
     def _publish_events(self, now_s: float) -> None:
+        report_latency(self.ctx, self.commands)
+        self.ctx.stats.counters["deadline_misses"] = self.deadline_misses
         events = self.sim.monitor.events
         while self._events_seen < len(events):
             ev = events[self._events_seen]
             self._events_seen += 1
             kind = m.EventKind.FALL if ev.kind == "fall" else m.EventKind.COLLISION
             self.ctx.event(kind, m.Severity.ERROR, f"{ev.kind}: {ev.reason}", tuple(ev.geoms), ev.stamp_s)
-        if self._watchdog_tripped:
-            self._watchdog_tripped = False
+        if self.commands.watchdog_tripped:
+            self.commands.watchdog_tripped = False
             self.ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
                            f"no valid command for {self.gate.config.watchdog_s} s: stepping in place at current height")

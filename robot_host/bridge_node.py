@@ -1,0 +1,98 @@
+"""The robot host node on a real robot's low-level UDP interface (or ``robot_host.udp_sim``).
+
+The 2 kHz loop is paced by the robot: each tick waits for its sensor packet, runs the estimator
+and controller and answers with a motor packet (``robot_host.udp_bridge``). Commands arrive as a
+latest value through the same command gate as in simulation; ``state/robot`` is published from the
+controller's estimate at 100 Hz and link events (damping, restored) as ``events``.
+
+What this path does not provide: odometry and depth frames. On a real robot those come from the
+tracking and depth camera drivers; ``robot_host.udp_sim`` simulates neither, so with this backend
+the perception and planning hosts have no input and the planner stops the robot (stale input).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+import messages as m
+from hcnav.node import Context, Node
+from robot_host.command_gate import CommandGate, GateConfig
+from robot_host.controller import WalkingController
+from robot_host.controller_config import ControllerConfig
+from robot_host.robot_io import CommandPath, report_latency, state_message
+from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_udp_target
+
+
+class RobotBridgeNode(Node):
+    host = "robot_host"
+
+    def __init__(self, target: str, gate: dict | None = None, state_rate_hz: float = 100.0,
+                 link: UdpBridgeConfig = UdpBridgeConfig()) -> None:
+        self.robot_addr = parse_udp_target(target)
+        if self.robot_addr[0] in ("127.0.0.1", "localhost") and link.local_host == "0.0.0.0":
+            link = UdpBridgeConfig(link.link_timeout_s, link.control_period_s, link.late_after_s, "127.0.0.1")
+        self.link_config = link
+        self.controller = WalkingController(config=ControllerConfig())
+        h0 = self.controller.command.q_z_m
+        self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate or {}), h0), h0)
+        self.state_rate_hz = state_rate_hz
+        self._events: deque[LinkEvent] = deque(maxlen=1000)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.backend: UdpBridgeBackend | None = None
+        self.error: str | None = None
+
+    def setup(self, ctx: Context) -> None:
+        self.ctx = ctx
+        self.pub_state = ctx.publisher("state/robot")
+        ctx.subscribe("control/cmd", self.commands.offer)
+        ctx.periodic("state", self.state_rate_hz, self._publish_state)
+        ctx.periodic("events", 50.0, self._publish_events)
+        self.backend = UdpBridgeBackend(self.robot_addr, 0, self.link_config, on_event=self._events.append)
+        self._thread = threading.Thread(target=self._loop, name="control-udp", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self.backend is not None:
+            self.backend.close()
+
+    def _loop(self) -> None:
+        backend = self.backend
+        try:
+            reading = backend.connect(timeout_s=5.0)
+        except LinkTimeout as exc:
+            self.error = f"no robot at {self.robot_addr}: {exc}"
+            self._events.append(LinkEvent("link_lost", 0.0, self.error))
+            return
+        while not self._stop.is_set():
+            reading = backend.read_sensors()
+            est = self.controller.last_state
+            height = est.q_z_m if est is not None else self.commands.applied[2]
+            self.controller.set_command(self.commands.tick(reading.stamp_s, self.ctx.clock.now(), height))
+            backend.write_torques(self.controller.tick(reading))
+            backend.step()
+
+    def _publish_state(self, now_s: float) -> None:
+        if self.controller.last_state is None:
+            return  # no sensor packet yet: nothing true to report
+        damping = self.backend is not None and self.backend.damping
+        self.pub_state.put(state_message(self.controller, False, self.commands, damping=damping))
+
+    def _publish_events(self, now_s: float) -> None:
+        report_latency(self.ctx, self.commands)
+        if self.backend is not None:
+            for name, value in self.backend.counters.as_dict().items():
+                self.ctx.stats.counters[f"udp/{name}"] = value
+        while self._events:
+            ev = self._events.popleft()
+            kind = m.EventKind.DAMPING if ev.kind in ("link_lost", "robot_damping") else m.EventKind.INFO
+            severity = m.Severity.ERROR if kind is m.EventKind.DAMPING else m.Severity.INFO
+            self.ctx.event(kind, severity, f"udp link: {ev.kind}: {ev.detail}")
+        if self.commands.watchdog_tripped:
+            self.commands.watchdog_tripped = False
+            self.ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
+                           f"no valid command for {self.commands.gate.config.watchdog_s} s: stepping in place")

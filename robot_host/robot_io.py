@@ -1,0 +1,93 @@
+"""What every robot host node shares, simulated or real: the command path and the state report.
+
+``CommandPath`` takes wire commands as a latest value (from the node thread), and on each control
+tick (from the 2 kHz thread) passes the newest through the command gate (safety filter, rate
+limits, watchdog) to a controller command. ``state_message`` builds ``state/robot`` from the
+controller's estimate.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+import messages as m
+from robot_host import biped_constants as bc
+from robot_host.command_gate import CommandGate
+from robot_host.controller import WalkingController
+from robot_host.controller_config import WalkCommand
+
+
+class CommandPath:
+    def __init__(self, gate: CommandGate, initial_height_m: float) -> None:
+        self.gate = gate
+        self._lock = threading.Lock()
+        self._pending: tuple[np.ndarray, float | None, float] | None = None
+        self.applied = np.array([0.0, 0.0, initial_height_m, 0.0])
+        self.depth_stamp_s: float | None = None
+        self.latency_s: list[float] = []  # wall time from a command's arrival to the tick that applied it
+        self.watchdog_tripped = False  # set by the control tick, cleared by whoever reports it
+
+    def offer(self, msg: m.WalkCommand, head: m.Header) -> None:
+        """Node thread: keep the newest command."""
+        with self._lock:
+            self._pending = (msg.as_array(), msg.depth_stamp_s, time.time())
+
+    def tick(self, t_s: float, now_s: float, height_m: float) -> WalkCommand:
+        """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time)."""
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is not None:
+            command, depth_stamp, arrived_wall_s = pending
+            if self.gate.offer(command, t_s):
+                self.depth_stamp_s = depth_stamp
+                if len(self.latency_s) < 100_000:
+                    self.latency_s.append(max(0.0, time.time() - arrived_wall_s))
+        out, tripped = self.gate.output(t_s, height_m)
+        self.watchdog_tripped |= tripped
+        self.applied = out
+        return WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
+
+
+def state_message(controller: WalkingController, fallen: bool, path: CommandPath,
+                  default_yaw_rad: float = 0.0, damping: bool = False) -> m.RobotState:
+    est = controller.last_state
+    yaw, vel, yaw_rate = default_yaw_rad, np.zeros(2), 0.0
+    height = float(path.applied[2])
+    if est is not None:
+        yaw, yaw_rate, height = float(est.yaw_rad), float(est.yaw_rate_radps), float(est.q_z_m)
+        vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
+    if fallen:
+        mode = m.ControllerMode.FALLEN
+    elif damping:
+        mode = m.ControllerMode.DAMPING
+    elif path.gate.watchdog_active:
+        mode = m.ControllerMode.STOPPING
+    else:
+        mode = m.ControllerMode.WALKING
+    return m.RobotState(
+        walking_height_m=min(max(height, 0.0), 3.0), vel_heading_mps=np.clip(vel, -50, 50),
+        yaw_rad=yaw, yaw_rate_radps=min(max(yaw_rate, -100.0), 100.0),
+        gait_phase=min(max(controller.phase, 0.0), 1.0),
+        stance_leg=m.StanceLeg.LEFT if controller.stance_leg == bc.LEFT else m.StanceLeg.RIGHT,
+        mode=mode, fallen=fallen, last_cmd=np.clip(path.applied, -10, 10))
+
+
+def report_latency(ctx, path: CommandPath) -> None:
+    """Command-to-actuation latency into the host's health counters, in microseconds: the network
+    part (publisher's send time -> arrival, Zenoh runtime only) and the hand-off part (arrival ->
+    the 2 kHz tick that applied it), wall clock."""
+    if path.latency_s:
+        lat = np.asarray(path.latency_s[-2000:]) * 1e6
+        ctx.stats.counters["cmd_handoff_us_p50"] = int(np.percentile(lat, 50))
+        ctx.stats.counters["cmd_handoff_us_p99"] = int(np.percentile(lat, 99))
+    net = getattr(ctx, "latency", None)
+    if net is not None and net.samples.get("control/cmd"):
+        lat = np.asarray(net.samples["control/cmd"]) * 1e6
+        ctx.stats.counters["cmd_network_us_p50"] = int(np.percentile(lat, 50))
+        ctx.stats.counters["cmd_network_us_p99"] = int(np.percentile(lat, 99))
+    ctx.stats.counters["cmd_rejected"] = path.gate.rejected
+    ctx.stats.counters["cmd_clipped"] = path.gate.clipped
+    ctx.stats.counters["watchdog_trips"] = path.gate.watchdog_trips

@@ -1,0 +1,99 @@
+"""The robot_host daemon over Zenoh: commands from another process walk the robot."""
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import messages as m
+from hcnav.config import loopback_config, loopback_endpoints
+from hcnav.node import Node
+from hcnav.zenoh_runtime import run_node
+
+pytestmark = pytest.mark.serial
+
+
+class Commander(Node):
+    host = "planning_host"
+
+    def setup(self, ctx):
+        self.odom, self.health = [], []
+        pub = ctx.publisher("control/cmd")
+        ctx.subscribe("state/odom", lambda msg, h: self.odom.append((time.time(), msg.position_m.copy())))
+        ctx.subscribe("health", lambda msg, h: self.health.append(msg) if msg.host == "robot_host" else None)
+        ctx.periodic("cmd", 10.0, lambda now: pub.put(m.WalkCommand(0.4, 0.0, 0.95, 0.0)))
+
+
+def _start_robot(port_base, *extra):
+    listen, connect = loopback_endpoints("robot_host", port_base)
+    return subprocess.Popen([sys.executable, "-m", "robot_host", "--listen", ",".join(listen), "--connect",
+                             ",".join(connect), *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _commander(port_base):
+    node, stop = Commander(), threading.Event()
+    thread = threading.Thread(target=run_node, args=(node, loopback_config("planning_host", port_base), stop))
+    thread.start()
+    return node, stop, thread
+
+
+def test_daemon_walks_from_commands_of_another_process(port_base):
+    robot = _start_robot(port_base, "--clock", "sim", "--rtf", "1.0")
+    node, stop, thread = _commander(port_base)
+    try:
+        time.sleep(14.0)
+    finally:
+        stop.set()
+        thread.join(5)
+        robot.send_signal(signal.SIGTERM)
+        out = robot.communicate(timeout=10)[0]
+    assert robot.returncode == 0, out
+    assert len(node.odom) > 30, out
+    xs = np.array([p[0] for _, p in node.odom])
+    assert xs[-1] - xs[0] > 1.0, f"walked only {xs[-1] - xs[0]:.2f} m"
+    counters = node.health[-1].counters
+    assert counters["cmd_rejected"] == 0
+    assert 0 < counters["cmd_network_us_p50"] < 50_000
+    assert 0 < counters["cmd_handoff_us_p50"] < 50_000
+    print(json.dumps({"cmd_to_actuation_latency_us": {
+        "network_p50": counters["cmd_network_us_p50"], "network_p99": counters["cmd_network_us_p99"],
+        "handoff_p50": counters["cmd_handoff_us_p50"], "handoff_p99": counters["cmd_handoff_us_p99"]}}))
+
+
+def test_daemon_with_the_udp_backend_reports_state_from_the_udp_simulator(port_base):
+    sim_port = port_base + 3
+    sim = subprocess.Popen([sys.executable, "-m", "robot_host.udp_sim", "--port", str(sim_port), "--lockstep"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    robot = _start_robot(port_base, "--robot", f"udp:127.0.0.1:{sim_port}")
+    states = []
+
+    class Watcher(Node):
+        host = "planning_host"
+
+        def setup(self, ctx):
+            ctx.subscribe("state/robot", lambda msg, h: states.append(msg))
+
+    stop = threading.Event()
+    thread = threading.Thread(target=run_node, args=(Watcher(), loopback_config("planning_host", port_base), stop))
+    thread.start()
+    try:
+        time.sleep(8.0)
+    finally:
+        stop.set()
+        thread.join(5)
+        robot.send_signal(signal.SIGTERM)
+        robot_out = robot.communicate(timeout=10)[0]
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=10)
+    assert robot.returncode == 0, robot_out
+    assert len(states) > 100, robot_out  # ~100 Hz once the link is up
+    # the first second stands at the start height; later a load spike on this shared machine may
+    # (correctly) trip the bridge's 10 ms link timeout into damping, which the state then reports
+    assert 0.9 < states[10].walking_height_m < 1.1
+    assert all(s.mode in (m.ControllerMode.STOPPING, m.ControllerMode.WALKING, m.ControllerMode.DAMPING)
+               for s in states)
