@@ -25,7 +25,15 @@ least `min_hit_frames` hits and hits / (hits + misses) >= `occupied_ratio`. When
 pass `count_cap` both are halved, so old evidence fades. An occupied voxel seen free often enough
 falls below the ratio and disappears from the grid (moving objects, noise). The ratio is low on
 purpose: a voxel a surface cuts through is also crossed by rays passing the surface on its free
-side (grazing rays under a ceiling), and those misses must not erase the surface.
+side (grazing rays under a ceiling), and those misses must not erase the surface. Rays stop short of
+their return by `free_stop_before_hit_m` + 3 k r^2 (k = `depth_noise_k_per_m`, the stereo depth
+noise model sigma = k r^2), so depth noise does not carve a surface's own voxel.
+
+Edge spill (`edge_spill_factor`): with depth noise, returns from a face lying on a cell edge fall on
+both sides of it. The voxel on the camera side is also crossed by rays (its hit ratio is about
+0.5), the one behind the face is not (ratio near 1). When two occupied voxels face each other
+across a cell edge and one's hit ratio is below `edge_spill_factor` times the other's, the grid
+ignores the weaker one (0 turns this off).
 
 Map recentring: with `recentre_margin_m` > 0 the map follows the camera: when the camera comes
 closer than the margin to an edge, the map is re-centred on it (snapped to whole cells) and the part
@@ -69,11 +77,13 @@ class PerceptionConfig:
     outlier_min_points: int = 4
 
     max_free_rays: int = 4000
-    free_stop_before_hit_m: float = 0.1
+    free_stop_before_hit_m: float = 0.03
+    depth_noise_k_per_m: float = 0.0025
     hit_push_m: float = 0.0005
     min_hit_frames: int = 2
     occupied_ratio: float = 0.1
     count_cap: int = 200
+    edge_spill_factor: float = 0.75
 
     ground_threshold_m: float = 0.15
     sensor_stack_m: float = 0.25
@@ -91,6 +101,7 @@ class PerceptionConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
+                     "depth_noise_k_per_m",
                      "hit_push_m", "ground_threshold_m", "obstacle_below_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -120,6 +131,8 @@ class PerceptionConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if not (isinstance(self.occupied_ratio, (int, float)) and 0 < self.occupied_ratio <= 1):
             raise ValueError(f"occupied_ratio must be in (0, 1], got {self.occupied_ratio!r}")
+        if not (isinstance(self.edge_spill_factor, (int, float)) and 0 <= self.edge_spill_factor < 1):
+            raise ValueError(f"edge_spill_factor must be in [0, 1), got {self.edge_spill_factor!r}")
         if self.count_cap < 2 * self.min_hit_frames:
             raise ValueError(f"count_cap {self.count_cap} must be at least twice min_hit_frames "
                              f"{self.min_hit_frames}")

@@ -4,7 +4,8 @@ Grid convention: `cell_class[row, col]` with row = y index, col = x index; `orig
 world xy of cell (0, 0)'s corner (its minimum x and y), so cell (r, c) covers
 x in [x_0 + c r_g, x_0 + (c + 1) r_g), y in [y_0 + r r_g, y_0 + (r + 1) r_g), r_g = `resolution_m`.
 
-Per voxel column at world x with terrain height z_g(x) (the known profile, paper §IX (iii)), an
+Occupied voxels come from `VoxelMap.occupied()`, less edge spill (see `config.py`). Per voxel
+column at world x with terrain height z_g(x) (the known profile, paper §IX (iii)), an
 occupied voxel is ground when its surface height (mean z of its returns) satisfies
 z - z_g(x) < `ground_threshold_m`. For a cell C,
 
@@ -107,7 +108,7 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     column_x_m = x0 + (np.arange(nx) + 0.5) * cfg.voxel_size_m
     ground_z_m = terrain_height_m(cfg.terrain_profile, column_x_m)  # (nx,)
 
-    occupied_idx = np.flatnonzero(voxel_map.occupied())
+    occupied_idx = np.flatnonzero(_without_edge_spill(voxel_map))
     iy, ix, _ = np.unravel_index(occupied_idx, voxel_map.shape)
     surface_z = voxel_map.surface_z_m().reshape(-1)[occupied_idx]
     height_rel = surface_z - ground_z_m[ix]
@@ -122,6 +123,37 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     return GridMapData(origin_xy_m=(float(x0), float(y0)), resolution_m=cfg.cell_size_m,
                        admissible_height_m=admissible, cell_class=classify(admissible, explored, cfg),
                        stamp_s=float(stamp_s))
+
+
+def _without_edge_spill(voxel_map: VoxelMap) -> NDArray[np.bool_]:
+    """Occupied voxels, minus edge spill: an occupied voxel in a cell's border column is ignored
+    when, across the cell edge (x or y), an occupied voxel at the same height or one voxel above
+    or below has a hit ratio more than 1 / `edge_spill_factor` times its own."""
+    occupied = voxel_map.occupied()
+    factor = voxel_map.config.edge_spill_factor
+    if factor <= 0:
+        return occupied
+    strength = np.where(occupied, voxel_map.hit_ratio(), 0.0)
+    v = voxel_map.config.voxels_per_cell
+    keep = occupied.copy()
+    for axis in (0, 1):  # 0: edges between rows (y), 1: between columns (x)
+        last = np.arange(v - 1, occupied.shape[axis] - 1, v)
+        a, b = strength.take(last, axis), strength.take(last + 1, axis)
+        a_near, b_near = _max_over_z_neighbours(a), _max_over_z_neighbours(b)
+        index_a = [slice(None)] * 3
+        index_b = [slice(None)] * 3
+        index_a[axis], index_b[axis] = last, last + 1
+        keep[tuple(index_a)] &= ~((a > 0) & (a < factor * b_near))
+        keep[tuple(index_b)] &= ~((b > 0) & (b < factor * a_near))
+    return keep
+
+
+def _max_over_z_neighbours(values: NDArray) -> NDArray:
+    """Per voxel, the largest value at its own height or one voxel above or below (new array)."""
+    out = values.copy()
+    np.maximum(out[..., 1:], values[..., :-1], out=out[..., 1:])
+    np.maximum(out[..., :-1], values[..., 1:], out=out[..., :-1])
+    return out
 
 
 def _explored(voxel_map: VoxelMap, ground_z_m: NDArray, h_over: NDArray) -> NDArray[np.bool_]:

@@ -56,7 +56,6 @@ class VoxelMap:
         self._hits = np.zeros(self.shape, dtype=np.float32)
         self._misses = np.zeros(self.shape, dtype=np.float32)
         self._observed = np.zeros(self.shape, dtype=bool)
-        self._scratch = np.zeros(self.shape[0] * self.shape[1] * self.shape[2], dtype=bool)
         self._origin_xy_m: tuple[float, float] | None = None
         self.frames = 0
         self.recentres = 0
@@ -75,6 +74,12 @@ class VoxelMap:
 
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
+
+    def hit_ratio(self) -> NDArray[np.float32]:
+        """n_hit / (n_hit + n_miss) per voxel, 0 where never observed."""
+        total = self._hits + self._misses
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, self._hits / total, 0.0).astype(np.float32)
 
     def hit_counts(self) -> NDArray[np.float32]:
         return self._hits.copy()
@@ -116,14 +121,10 @@ class VoxelMap:
 
         free_lin = self._free_samples(origin, dirs, ranges_m, cloud.no_return_dirs_world)
 
-        scratch = self._scratch
-        scratch[free_lin] = True
-        scratch[hit_lin_in] = False
-        missed = free_lin[scratch[free_lin]]
-        scratch[free_lin] = False
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
-        flat_misses[missed] += 1  # duplicates in `missed` count once (buffered fancy indexing)
+        missed = free_lin
+        flat_misses[missed] += 1  # duplicates count once (buffered fancy indexing)
 
         touched = missed
         if hit_lin_in.size:
@@ -147,7 +148,8 @@ class VoxelMap:
     def _free_samples(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
                       no_return_dirs: NDArray) -> NDArray[np.int64]:
         cfg = self.config
-        lengths = np.concatenate([hit_ranges_m - cfg.free_stop_before_hit_m,
+        stop_m = cfg.free_stop_before_hit_m + 3.0 * cfg.depth_noise_k_per_m * hit_ranges_m ** 2
+        lengths = np.concatenate([hit_ranges_m - stop_m,
                                   np.full(len(no_return_dirs), cfg.max_depth_m)])
         dirs = np.concatenate([hit_dirs, no_return_dirs.reshape(-1, 3)], axis=0)
         if len(dirs) > cfg.max_free_rays:

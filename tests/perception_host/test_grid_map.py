@@ -136,3 +136,14 @@ def test_grid_data_validates_shapes_and_values():
         GridMapData(**{**good, "admissible_height_m": np.full((2, 3), np.nan, dtype=np.float32)})
     with pytest.raises(ValueError, match="resolution_m"):
         GridMapData(**{**good, "resolution_m": 0.0})
+
+
+@pytest.mark.parametrize("edge_spill_factor, spill_expected", [(0.75, False), (0.0, True)])
+def test_noisy_face_on_a_cell_edge_does_not_spill_into_the_free_cell(edge_spill_factor,
+                                                                     spill_expected):
+    box = ((3.0, -0.9, 0.0), (3.4, -0.1, 0.8))  # front face exactly on the x = 3.0 cell edge
+    grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.01,
+                 edge_spill_factor=edge_spill_factor)
+    assert np.all(grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] == CellClass.OBSTACLE)
+    front = grid.cell_class[cells_inside(grid, 2.5, 3.0, -1.0, 0.0)]
+    assert np.any(front == CellClass.OBSTACLE) == spill_expected
