@@ -146,14 +146,14 @@ def _stats(times: list[float], ok: int, total: int, iters: list[int]) -> dict:
             "max_ms": float(arr.max()), "mean_iterations": float(np.mean(iters)) if iters else math.nan}
 
 
-def run_solvers(solvers: list[str]) -> dict:
+def run_solvers(solvers: list[str], stride: int = 1) -> dict:
     data = load_closed_loop_data(DATA)
     files = [json.loads(p.read_text()) for p in sorted(PROBLEMS.glob("*.json"))]
     if not files:
         raise SystemExit("no saved problems: run with --generate first")
     out: dict = {}
     for solver in solvers:
-        options = SolverOptions(solver=solver, max_iter=150 if solver == "fatrop" else 300)
+        options = SolverOptions(solver=solver, max_iter=100 if solver == "fatrop" else 300)
         for warm in (False, True):
             times = {"local": [], "reactive": []}
             iters = {"local": [], "reactive": []}
@@ -164,8 +164,13 @@ def run_solvers(solvers: list[str]) -> dict:
                 lp.reset()
                 rp.reset()
                 seq, plans = f["problems"], [_plan_from(p) for p in f["local_plans"]]
+                n_reactive = 0
                 for prob in seq:
                     kind = prob["kind"]
+                    if kind == "reactive":
+                        n_reactive += 1
+                        if (n_reactive - 1) % stride:
+                            continue
                     total[kind] += 1
                     map_json = prob["local_map"] if kind == "local" else seq[prob["local_map"]]["local_map"]
                     x0, lm, stamp = np.array(prob["x_init"]), _map_from(map_json), prob["stamp_s"]
@@ -216,7 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generate", action="store_true", help="re-record the saved problems first")
     ap.add_argument("--solvers", default="ipopt,fatrop", help="comma-separated: ipopt, fatrop")
+    ap.add_argument("--stride", type=int, default=1, help="solve every k-th reactive problem (k <= 4)")
     args = ap.parse_args(argv)
+    if not 1 <= args.stride <= 4:
+        raise SystemExit(f"--stride must be 1..4 (warm starts span at most 0.4 s), got {args.stride}")
     if args.generate:
         generate()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
@@ -224,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
                            "cpu_count": os.cpu_count(), "load_avg_1min_at_start": load},
                "closed_loop_data": str(DATA.relative_to(ROOT.parent)) + " (TEST FIXTURE, not measured)",
                "targets_ms": {"reactive_p99": 20.0, "local_p99": 250.0},
-               "astar": run_astar(), "solvers": run_solvers(args.solvers.split(","))}
+               "reactive_stride": args.stride, "astar": run_astar(),
+               "solvers": run_solvers(args.solvers.split(","), args.stride)}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {RESULTS.relative_to(ROOT.parent)} (1-min load average at start {load:.2f})")

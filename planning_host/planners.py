@@ -16,8 +16,10 @@
   gait parameter is a convex combination of the planned one and standing in place at the same
   height, it stays in X_cfeas whenever standing at that height is in X_cfeas.
 
-Both planners own a :class:`planning_host.trajopt.TrajectoryOptimizer` built once, and warm start
-from their previous solution advanced to the new time unless told not to.
+Both planners own a :class:`planning_host.trajopt.TrajectoryOptimizer` built once. The reactive
+planner warm starts from its previous solution (primal advanced to the new time, multipliers
+reused) by default; the local planner starts cold (the paper's linear interpolation) by default;
+``plan(..., warm=...)`` overrides either.
 """
 
 from __future__ import annotations
@@ -182,7 +184,9 @@ class _Planner:
 class LocalPlannerConfig:
     ocp: OcpConfig = dataclasses.field(default_factory=local_ocp_config)
     nominal_qz_m: float = 1.0
-    warm_start: bool = True
+    # cold by default: a new local goal and local map each second make the previous plan a poor
+    # guess (on the benchmark problems warm starts saved few iterations and had worse tails)
+    warm_start: bool = False
 
     def __post_init__(self) -> None:
         if not self.ocp.height_constraint:

@@ -54,7 +54,8 @@ class SolverFailed(RuntimeError):
 class SolverOptions:
     solver: str = "ipopt"  # "ipopt" (default, as the paper) or "fatrop"
     max_iter: int = 300
-    tol: float = 1e-6
+    tol: float = 1e-5  # IPOPT's overall (scaled) optimality tolerance
+    constr_viol_tol: float = 1e-6  # absolute tolerance on every constraint (collocation defects)
     max_wall_time_s: float | None = None
     print_level: int = 0
     layout: str = "auto"  # "compact", "stagewise" (fatrop needs it) or "auto" (by solver)
@@ -69,8 +70,8 @@ class SolverOptions:
             raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
-        if not (self.tol > 0.0):
-            raise ValueError(f"tol must be positive, got {self.tol!r}")
+        if not (self.tol > 0.0 and self.constr_viol_tol > 0.0):
+            raise ValueError(f"tol and constr_viol_tol must be positive, got {self.tol!r}, {self.constr_viol_tol!r}")
         if self.max_wall_time_s is not None and not (self.max_wall_time_s > 0.0):
             raise ValueError(f"max_wall_time_s must be positive, got {self.max_wall_time_s!r}")
 
@@ -239,13 +240,14 @@ class TrajectoryOptimizer:
         opt = self.options
         if opt.solver == "ipopt":
             ipopt = {"print_level": opt.print_level, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
-                     "constr_viol_tol": opt.tol}
+                     "constr_viol_tol": opt.constr_viol_tol}
             if opt.max_wall_time_s is not None:
                 ipopt["max_wall_time"] = opt.max_wall_time_s
             opts = {"print_time": False, "ipopt": ipopt}
         else:
             opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
-                    "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter, "tol": opt.tol}}
+                    "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter,
+                               "tol": min(opt.tol, opt.constr_viol_tol)}}
         self._solver = ca.nlpsol("trajopt", opt.solver, nlp, opts)
         self._solver_warm = None
         if opt.solver == "ipopt" and opt.warm_multipliers:

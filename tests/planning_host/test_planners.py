@@ -15,7 +15,7 @@ from planning_host.ocp import OcpProblem, local_ocp_config
 from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,
                                     fallback_plan, initial_condition, reactive_target)
 from planning_host.trajopt import SolverOptions, TrajectoryOptimizer
-from planning_host.vslip import VslipModel
+from planning_host.vslip import VslipModel, rk4_rollout
 
 FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
 TOL = 1e-6
@@ -114,7 +114,6 @@ def _check_constraints(data, model, plan, lm, n_obs_max, nodes_per_step, ceiling
         assert np.all(plan.states[n // 2:, 2] <= ceiling + TOL)
     # one RK4 interval from every node lands near the next node (transcription matches the model)
     for i in range(n):
-        from planning_host.vslip import rk4_rollout
         xs, _ = rk4_rollout(model, plan.states[i], plan.inputs[i:i + 2], dt, 10 ** 6, plan.footholds_xy_m[i])
         assert np.abs(xs[1, :3] - plan.states[i + 1, :3]).max() < 5e-3
 
