@@ -117,18 +117,24 @@ class PlanningNode(Node):
     def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
         self.params = params
         path = closed_loop_data_path(params.slope_deg, Path(params.data_dir))
+        self.data_error: str | None = None
         try:
             self.data = load_closed_loop_data(path, expected_slope_deg=params.slope_deg)
         except ClosedLoopDataError as exc:
-            raise ValueError(f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)") from None
+            # Without the closed loop's data there is nothing safe to plan: the host still runs
+            # (liveliness, health) and refuses every goal with an event saying why.
+            self.data_error = f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)"
+            self.data = None
+        self.goal: np.ndarray | None = None
+        self.outcome = Outcome.IDLE
+        if self.data is None:
+            return
         options = SolverOptions(solver=params.solver)
         self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(use_cfeas=params.use_feasible_set)),
                                   options)
         self.reactive = ReactivePlanner(
             self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, use_cfeas=params.use_feasible_set)),
             options)
-        self.goal: np.ndarray | None = None
-        self.outcome = Outcome.IDLE
         self.path_xy: np.ndarray | None = None
         self.local_plan: Plan | None = None
         self.reactive_plan: Plan | None = None
@@ -144,6 +150,11 @@ class PlanningNode(Node):
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
         p = self.params
+        if self.data is None:
+            ctx.log.error("%s; goals will be refused", self.data_error)
+            ctx.subscribe("nav/goal", lambda msg, head: ctx.event(
+                m.EventKind.GOAL_REJECTED, m.Severity.ERROR, f"cannot plan: {self.data_error}"))
+            return
         self.map_in = ctx.subscribe("map/grid", self._on_map)
         self.odom_in = ctx.subscribe("state/odom")
         self.state_in = ctx.subscribe("state/robot")

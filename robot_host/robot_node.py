@@ -220,7 +220,14 @@ class RobotSimNode(Node):
 
     def _publish_events(self, now_s: float) -> None:
         report_latency(self.ctx, self.commands)
-        self.ctx.stats.counters["deadline_misses"] = self.deadline_misses
+        counters = self.ctx.stats.counters
+        counters["deadline_misses"] = self.deadline_misses
+        if self.loop_periods_s and len(self.loop_periods_s) % 10 < 2:
+            periods = np.asarray(self.loop_periods_s[-4000:]) * 1e6
+            counters["loop_period_us_p50"] = int(np.percentile(periods, 50))
+            counters["loop_period_us_p99"] = int(np.percentile(periods, 99))
+            counters["loop_period_us_max"] = int(periods.max())
+            counters["loop_ticks"] = len(self.loop_periods_s)
         events = self.sim.monitor.events
         while self._events_seen < len(events):
             ev = events[self._events_seen]
