@@ -21,6 +21,7 @@ trial's outcome, borders, fit quality, timing) and plots (``feasible_set_<slope>
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing as mp
@@ -35,7 +36,7 @@ import numpy as np
 
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
-from hcnav.characterize.trials import TrialResult, TrialSpec, run_trial
+from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
 
 TOOL_VERSION = "hcnav-characterize 1"
 REPO = Path(__file__).resolve().parents[2]
@@ -54,7 +55,7 @@ class Settings:
 
     @staticmethod
     def full() -> "Settings":
-        return Settings(heights_m=(0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0), n_rays=12, tol=1 / 16,
+        return Settings(heights_m=(0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0), n_rays=8, tol=1 / 16,
                         trial_s=30.0, verify_s=30.0, n_verify=24, yaw_tol_degps=2.0)
 
     @staticmethod
@@ -186,6 +187,7 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     n_feasible = sum(f for *_, f in tested_list) + sum(not r.fell for r in verified)
     record = {
         "slope_deg": slope, "settings": asdict(s), "tool_version": TOOL_VERSION, "seed": seed,
+        "closed_loop_fingerprint": closed_loop_fingerprint(),
         "tested": [list(t) for t in tested_list],
         "borders": [[k, h, r] for (k, h), r in sorted(borders.items(), key=lambda kv: (kv[0][1], kv[0][0]))],
         "yaw_rate_range_degps": [-yaw[-1], yaw[1]],
@@ -257,7 +259,8 @@ def _write_closed_loop(record: dict, path: Path) -> None:
                               commands_feasible=record["commands_feasible"],
                               note=("quick run: coarse grid, short trials; not for planning"
                                     if record["settings"]["trial_s"] < 30 else
-                                    "measured by hcnav characterize on the simulated biped")))
+                                    "measured by hcnav characterize on the simulated biped")
+                              + f"; closed-loop fingerprint {record['closed_loop_fingerprint']}"))
     save_closed_loop_data(data, path)
 
 
@@ -270,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the verification sampling")
     parser.add_argument("--out", default=None, help="output folder (default planning_host/data, or out/characterize-quick with --quick)")
     parser.add_argument("--cache", default=None, help="trial cache folder (default .cache/characterize)")
+    parser.add_argument("--rays", type=int, default=None, help="rays per height (default 8; quick 4)")
     args = parser.parse_args(argv)
     try:
         slopes = [float(v) for v in args.slopes.split(",") if v.strip()]
@@ -278,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         parser.error("--workers must be >= 1")
     settings = Settings.quick() if args.quick else Settings.full()
+    if args.rays is not None:
+        settings = dataclasses.replace(settings, n_rays=args.rays)
     out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else REPO / "planning_host" / "data")
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(args.cache) if args.cache else REPO / ".cache" / "characterize"
