@@ -51,6 +51,7 @@ def test_noise_free_map_matches_the_truth(name):
     assert result["interior_correct"] >= 0.95, result["wrong_interior"]
     assert result["boundary_correct"] >= 0.9
     assert result["missed_obstacle"] == 0, result["missed_obstacle_cells"]
+    assert result["hc_marked_free"] == 0
     if result["true_hc"]:
         assert result["hc_matched"] >= 2
         assert result["hc_max_error_m"] <= 0.1
@@ -73,6 +74,12 @@ def test_noise_adds_at_most_one_percent_spurious_obstacles(name):
     assert result["true_free_seen"] >= 50
     assert result["spurious_obstacle"] <= 0.01 * result["true_free_seen"]
     assert result["missed_obstacle"] == 0, result["missed_obstacle_cells"]
+    assert result["interior_correct"] >= 0.95, result["wrong_interior"]
+    assert result["boundary_correct"] >= 0.9
+    assert result["hc_marked_free"] == 0
+    if result["true_hc"]:
+        assert result["hc_matched"] >= 2
+        assert result["hc_max_error_m"] <= 0.1
 
 
 @pytest.mark.parametrize("noise", [False, True])
