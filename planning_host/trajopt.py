@@ -233,7 +233,6 @@ class TrajectoryOptimizer:
                 x_k, u_k = x_n, u_n
 
         nlp = {"x": ca.vertcat(*syms), "p": par, "f": cost, "g": ca.vertcat(*g)}
-        self._nlp = nlp
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._n_v = n_v
