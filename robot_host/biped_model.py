@@ -16,7 +16,7 @@ All three hip axes meet in one point, which makes the leg kinematics analytic
 | knee limit | 195 N m | Cassie knee peak (12.2 N m motor, 16:1 gear) |
 | hip limits | 112.5 / 112.5 / 195 N m | roll / yaw / pitch (Cassie 4.5 N m x 25, 12.2 N m x 16) |
 | omega_0 | 12.1 / 12.1 / 8.5 / 8.5 rad/s | joint speed where motor torque reaches 0 (assumed) |
-| joint ranges | roll -15..22, yaw +-22, pitch -80..50, knee 17..155 deg | Cassie-like |
+| joint ranges | roll -15..22, yaw +-22, pitch -72..50, knee 17..155 deg | Cassie-like |
 | stall ratio | 2 | tau_max = min(peak, 2 peak (1 - abs(omega) / omega_0)) while motoring |
 | dt | 0.5 ms | physics timestep; the controller runs every step (2 kHz) |
 
@@ -59,10 +59,10 @@ class BipedGeometry:
     pitch_knee_no_load_speed_radps: float = 8.5
     stall_to_peak_torque_ratio: float = 2.0
     # Cassie-like joint ranges (rad); roll is for the left leg (positive = abduction), mirrored
-    # on the right.  Hip pitch: negative = flexion (thigh forward), 80 deg; extension 50 deg.
+    # on the right.  Hip pitch: negative = flexion (thigh forward), 72 deg; extension 50 deg.
     hip_roll_range_rad: tuple[float, float] = (-0.26, 0.39)
     hip_yaw_range_rad: tuple[float, float] = (-0.39, 0.39)
-    hip_pitch_range_rad: tuple[float, float] = (-1.40, 0.87)
+    hip_pitch_range_rad: tuple[float, float] = (-1.25, 0.87)
     knee_range_rad: tuple[float, float] = (0.30, 2.70)
     joint_armature_kgm2: float = 0.05
     joint_damping_nms: float = 0.5
