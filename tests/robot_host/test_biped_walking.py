@@ -106,3 +106,11 @@ def test_walks_up_and_down_10_degree_slopes():
     assert sim.data.xpos[sim.model.body(bc.PELVIS_BODY).id][0] > 11.5    # past the decline
     assert abs(s.mean_height_m - 0.85) <= 0.03
     assert abs(s.mean_vx_mps - 0.6) <= 0.1
+
+
+def test_crouched_walking_is_slower(walk_at):
+    """1.0 m/s is feasible at 0.95 m (tested above) but not at 0.7 m: crouched, the hip is
+    already flexed and cannot swing the foot far enough forward."""
+    s = walk_at(1.0, 0.0, 0.7, duration_s=30.0)
+    assert s.fell
+    assert s.fall_time_s < 15.0
