@@ -40,6 +40,9 @@ Choices fixed here (the paper leaves them open):
 - Q weights velocities only. The slack cost adds an exact linear penalty d' delta on the
   non-negative slacks (delta_cfeas, delta_obs) to the paper's quadratic delta' D delta, so a
   constraint that can be met is met exactly rather than violated by a small slack.
+- delta_obs has one entry per node and obstacle (the paper writes one per obstacle). Besides
+  suiting fatrop's stage structure, on the benchmark problems the per-obstacle form took more
+  IPOPT iterations (mean 26 vs 24, worst 85 vs 38 for the local planner).
 - Inactive obstacle slots (the problem has a fixed maximum number) are parked
   ``PARK_DISTANCE_M`` from the start, where no 3 s plan can reach.
 """
