@@ -11,6 +11,8 @@ Defaults follow the paper (§VI-A/B) and SPEC §6:
 | `min_depth_m`, `max_depth_m` | 0.3, 6.0 | valid camera depth (optical z), RealSense D435-like |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
 | `outlier_method` | "statistical" | Open3D outlier removal: "statistical", "radius" or "none" |
+| `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
+| `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
 | `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |

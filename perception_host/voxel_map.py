@@ -7,19 +7,21 @@ A dense array over the map's square extent and the z band [z_min, z_max), indexe
 
 where (x_0, y_0) = `origin_xy_m` is the world xy of voxel (0, 0)'s corner and s = `voxel_size_m`.
 
-Occupancy per voxel from frame counts (each frame counts at most once per voxel; a return in the
-voxel beats rays crossing it in the same frame):
+Occupancy per voxel from frame counts (each frame counts at most one hit and one miss per voxel;
+a voxel can get both in one frame, which is what tells a noise spill voxel in front of a face from
+the voxel behind it):
 
     n_hit  <- n_hit + 1    for voxels holding a return of the frame
-    n_miss <- n_miss + 1   for voxels a ray of the frame crossed (and no return of it hit)
+    n_miss <- n_miss + 1   for voxels a ray of the frame crossed before its return
     (n_hit, n_miss) <- (n_hit, n_miss) / 2   once n_hit + n_miss > count_cap (old evidence fades)
     occupied  <=>  n_hit >= min_hit_frames  and  n_hit / (n_hit + n_miss) >= occupied_ratio
 
 A low ratio keeps a surface that cuts a voxel although rays pass the voxel's free part (OctoMap's
 log-odds loses thin slabs that way); transient returns and noise are outvoted by many misses.
 
-A ray crosses the voxels from the camera up to `free_stop_before_hit_m` short of its return (or up
-to `max_depth_m` along the ray when the pixel had no return). Returns are assigned to the voxel
+A ray crosses the voxels from the camera up to d_stop = `free_stop_before_hit_m` + 3 k r^2 short of
+its return at range r (k = `depth_noise_k_per_m`, depth noise sigma = k r^2), or up to `max_depth_m`
+along the ray when the pixel had no return. Returns are assigned to the voxel
 `hit_push_m` further along their ray, so a point on a face lies in the voxel behind the face (the
 obstacle's side of a boundary). Each voxel also keeps its surface height: the mean over the frames
 that hit it of the lowest return z in the voxel in that frame (sub-voxel accuracy for the bottom
