@@ -100,6 +100,19 @@ class InProcessRuntime:
         self._pending.append((topic_name, data))
         self._drain()
 
+    def add(self, node: Node) -> None:
+        """Start a node mid-run (a restarted host); its peers see it come up."""
+        if node.host in self.contexts:
+            raise ValueError(f"host {node.host!r} is already running")
+        ctx = InProcContext(self, node.host)
+        self.contexts[node.host] = ctx
+        self.nodes.append(node)
+        node.setup(ctx)
+        for other in self.contexts.values():
+            for host in self.contexts:
+                other._host_change(host, True)
+        self._drain()
+
     def kill(self, host: str) -> None:
         """Remove a host mid-run (fault tests): its tasks stop, its peers see it go."""
         ctx = self.contexts.pop(host)

@@ -15,6 +15,8 @@ Delivery rules shared by both runtimes (implemented here, once):
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import logging
 import time
 from dataclasses import dataclass
@@ -108,6 +110,9 @@ class Context:
         self._start_clock_s = clock.now()
         self._last_error_log_s: dict[str, float] = {}
         self._health_pub: Publisher | None = None
+        self.faults = None  # hcnav.faults.ReceiverFaults, for fault-injection runs
+        self._delayed: list[tuple[float, int, str, bytes]] = []
+        self._delay_seq = itertools.count()
         if health_rate_hz:
             self._health_pub = self.publisher("health")
             self.periodic("health", health_rate_hz, self._publish_health)
@@ -152,10 +157,30 @@ class Context:
         self.publisher("events").put(m.Event(kind, severity, detail[:1024], when, tuple(geoms)))
 
     # --- shared delivery path ------------------------------------------------------------
-    def _deliver(self, topic_name: str, data: bytes) -> None:
+    def install_faults(self, faults) -> None:
+        """Drop or delay arriving messages (``hcnav.faults.ReceiverFaults``) from now on."""
+        self.faults = faults
+        if faults is not None and faults.delay:
+            self.periodic("fault_delay", 200.0, self._release_delayed)
+
+    def _release_delayed(self, now_s: float) -> None:
+        while self._delayed and self._delayed[0][0] <= now_s:
+            _, _, topic_name, data = heapq.heappop(self._delayed)
+            self._deliver(topic_name, data, faults=False)
+
+    def _deliver(self, topic_name: str, data: bytes, faults: bool = True) -> None:
         sub = self._subs.get(topic_name)
         if sub is None:
             return
+        if faults and self.faults is not None:
+            if self.faults.dropped(topic_name):
+                self.stats.count(f"dropped_fault/{topic_name}")
+                return
+            delay = self.faults.delay.get(topic_name, 0.0)
+            if delay > 0.0:
+                heapq.heappush(self._delayed, (self.clock.now() + delay, next(self._delay_seq), topic_name, data))
+                self.stats.count("delayed")
+                return
         try:
             env = m.decode(data, sub.topic.message)
         except m.DecodeError as exc:

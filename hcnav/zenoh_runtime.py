@@ -175,6 +175,9 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
     try:
         if isinstance(clock, SimClock) and not getattr(node, "clock_source", False):
             ctx.follow_sim_clock(clock)
+        from hcnav.faults import ReceiverFaults
+
+        ctx.install_faults(ReceiverFaults.from_env())
         node.setup(ctx)
         ctx.declare_liveliness()
         if ready is not None:

@@ -71,6 +71,7 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
     success = sup.outcome == "goal_reached" and not falls and not collisions
     return {
         "scenario": scenario.name, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
+        "faults": list(opts.faults),
         "use_feasible_set": opts.use_feasible_set, "success": success, "outcome": sup.outcome,
         "time_to_goal_s": (sup.end_s - sent) if success and sent is not None else None,
         "falls": len(falls), "collisions": [{"t_s": e.event_time_s, "geoms": list(e.geoms), "detail": e.detail}
@@ -101,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--port-base", type=int, default=7547, help="loopback ports for the three hosts")
     parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default planning_host/data)")
     parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
+    parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                        help="inject a fault (repeatable): kill:HOST@T, restart:HOST@T, pause:HOST@T+D, "
+                             "drop:TOPIC=P, delay:TOPIC=S, drift:R (see docs/faults.md)")
     args = parser.parse_args(argv)
     from robot_host.robot_node import resolve_scenario
 
@@ -114,7 +118,14 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
                       use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
-                      data_dir=args.data_dir, record=not args.no_record)
+                      data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault))
+    from hcnav.faults import FaultError, parse_faults
+
+    try:
+        parse_faults(list(args.fault))
+    except FaultError as exc:
+        print(f"hcnav run: {exc}", file=sys.stderr)
+        return 2
     sup = Supervisor(scenario.goal_xy_m, scenario.time_limit_s)
     mode = "in one process" if args.inproc else "as three processes over Zenoh"
     print(f"hcnav run: {scenario.name} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "

@@ -36,6 +36,7 @@ class RunOptions:
     solver: str = "ipopt"
     wall_timeout_s: float = 3600.0
     record: bool = True
+    faults: tuple[str, ...] = ()
 
 
 def start_offset(seed: int) -> tuple[float, float, float]:
@@ -49,13 +50,18 @@ def start_offset(seed: int) -> tuple[float, float, float]:
 def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     from robot_host.worlds import terrain_profile
 
+    from hcnav.faults import parse_faults
+
+    plan = parse_faults(list(opts.faults), opts.seed)
     planning = {"use_feasible_set": opts.use_feasible_set, "solver": opts.solver}
     if opts.data_dir:
         planning["data_dir"] = str(opts.data_dir)
     return {
         "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz,
                        "start_offset": list(start_offset(opts.seed)),
-                       "tracking_camera": {"seed": opts.seed}, "depth_camera": {"seed": opts.seed},
+                       "tracking_camera": {"seed": opts.seed, "pos_drift_m_per_sqrt_s": plan.odom_drift,
+                                           "yaw_drift_rad_per_sqrt_s": plan.odom_drift},
+                       "depth_camera": {"seed": opts.seed},
                        "real_time_factor": opts.rtf},
         "perception_host": {"mapper": {"terrain_profile": terrain_profile(scenario)}},
         "planning_host": planning,
@@ -77,9 +83,18 @@ def _nodes(opts: RunOptions, scenario, params: dict):
 def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     from hcnav.inproc import InProcessRuntime
 
+    from hcnav.faults import ReceiverFaults, parse_faults
+
     params = host_params(opts, scenario)
     robot, perception, planning = _nodes(opts, scenario, params)
     runtime = InProcessRuntime([robot, perception, planning, supervisor])
+    plan = parse_faults(list(opts.faults), opts.seed)
+    for ctx in runtime.contexts.values():
+        if plan.drop or plan.delay:
+            ctx.install_faults(ReceiverFaults(plan.drop, plan.delay, opts.seed))
+    pending = list(plan.host_faults)
+    if any(f.action == "pause" for f in pending):
+        raise ValueError("pause faults need separate processes: run without --inproc")
     recorder = None
     if opts.record:
         from hcnav.record import McapRecorder
@@ -91,7 +106,18 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     next_report = 5.0
     try:
         while not supervisor.done and runtime.clock.now() < limit:
-            runtime.run(runtime.clock.now() + 0.5, stop_when=lambda: supervisor.done)
+            until = runtime.clock.now() + 0.5
+            if pending:
+                until = min(until, pending[0].at_s)
+            runtime.run(until, stop_when=lambda: supervisor.done)
+            while pending and runtime.clock.now() >= pending[0].at_s - 1e-9:
+                fault = pending.pop(0)
+                print(f"  fault: {fault.action} {fault.host} at {runtime.clock.now():.2f} s", flush=True)
+                if fault.action == "kill":
+                    runtime.kill(fault.host)
+                else:
+                    node = {"robot_host": 0, "perception_host": 1, "planning_host": 2}[fault.host]
+                    runtime.add(_nodes(opts, scenario, params)[node])
             if runtime.clock.now() >= next_report:
                 next_report += 5.0
                 _progress(supervisor, runtime.clock.now(), time.monotonic() - started)
@@ -133,11 +159,24 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     params = host_params(opts, scenario)
     logs = opts.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
+    import os
+    import signal
+
+    from hcnav.faults import ENV, parse_faults
+
+    plan = parse_faults(list(opts.faults), opts.seed)
+    env = {**os.environ, ENV: plan.to_env()} if (plan.drop or plan.delay) else None
     procs = {}
-    for host in HOST_ORDER:
+
+    def launch(host: str) -> subprocess.Popen:
         cfg = _write_config(host, opts.out, params[host], opts.port_base)
-        procs[host] = subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)],
-                                       stdout=open(logs / f"{host}.log", "w"), stderr=subprocess.STDOUT)
+        return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
+                                stdout=open(logs / f"{host}.log", "a"), stderr=subprocess.STDOUT)
+
+    for host in HOST_ORDER:
+        procs[host] = launch(host)
+    pending = list(plan.host_faults)
+    resume_at: list[tuple[float, str]] = []
     if opts.record:
         procs["recorder"] = subprocess.Popen(
             [sys.executable, "-m", "hcnav.record", "--out", str(opts.out / "messages.mcap"),
@@ -151,11 +190,30 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     thread.start()
     next_report = time.monotonic() + 10.0
     failed = None
+    killed: set[str] = set()
     try:
         while not supervisor.done:
-            time.sleep(0.2)
+            time.sleep(0.05)
+            sim_now = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
+            while pending and sim_now >= pending[0].at_s:
+                fault = pending.pop(0)
+                print(f"  fault: {fault.action} {fault.host} at {sim_now:.2f} s", flush=True)
+                if fault.action == "kill":
+                    procs[fault.host].kill()
+                    procs[fault.host].wait()
+                    killed.add(fault.host)
+                elif fault.action == "restart":
+                    procs[fault.host] = launch(fault.host)
+                    killed.discard(fault.host)
+                else:
+                    procs[fault.host].send_signal(signal.SIGSTOP)
+                    resume_at.append((fault.at_s + fault.duration_s, fault.host))
+            for when, host in list(resume_at):
+                if sim_now >= when:
+                    procs[host].send_signal(signal.SIGCONT)
+                    resume_at.remove((when, host))
             for host, proc in procs.items():
-                if proc.poll() is not None:
+                if host not in killed and proc.poll() is not None:
                     failed = f"{host} exited with code {proc.returncode} (see {logs / (host + '.log')})"
             if failed:
                 break
@@ -169,7 +227,9 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         sim_end = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
         stop.set()
         thread.join(5.0)
-        codes = stop_hosts(procs, timeout_s=5.0)
+        for _, host in resume_at:
+            procs[host].send_signal(signal.SIGCONT)
+        codes = stop_hosts({h: p for h, p in procs.items() if h not in killed}, timeout_s=5.0)
     wall = time.monotonic() - started
     if failed:
         raise RuntimeError(failed)

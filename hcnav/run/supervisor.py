@@ -69,9 +69,14 @@ class Supervisor(Node):
             ctx.subscribe(name, self._counted(name, handler))
         ctx.periodic("supervise", 10.0, self._tick)
         self._alive: set[str] = set()
-        ctx.on_hosts(lambda host, alive: (self._alive.add if alive else self._alive.discard)(host))
+        ctx.on_hosts(self._on_host)
         self._goal_acknowledged = False
         self._last_goal_put_s = -math.inf
+
+    def _on_host(self, host: str, alive: bool) -> None:
+        (self._alive.add if alive else self._alive.discard)(host)
+        if host == "planning_host" and alive and self.goal_sent_s is not None:
+            self._goal_acknowledged = False  # a restarted planner has no goal yet: send it again
 
     @property
     def done(self) -> bool:
