@@ -125,6 +125,7 @@ class ClosedLoopSim:
         self._place_robot(controller_config)
         self._acc = np.zeros(5)   # vx, vy, yaw rate, height, samples
         self._averaging = False
+        self._acc_from_s = 0.0
         self.steps_run = 0
 
     def _ground_height(self, x: float, y: float) -> float:
@@ -199,6 +200,7 @@ class ClosedLoopSim:
         while self.data.time < t_end - 1e-9:
             if self.data.time >= avg_from - 1e-9 and not self._averaging:
                 self._acc[:] = 0.0
+                self._acc_from_s = float(self.data.time)
                 self._averaging = True
             n = min(chunk, int(round((t_end - self.data.time) / self.model.opt.timestep)))
             if not self._averaging:
@@ -207,13 +209,14 @@ class ClosedLoopSim:
             self.step(max(n, 1))
             if stop_on_fall and self.monitor.fallen:
                 break
-        return self.summary(avg_from)
+        return self.summary()
 
-    def summary(self, average_from_s: float = 0.0) -> WalkSummary:
+    def summary(self) -> WalkSummary:
+        """Averages since the last window start (the whole run if it ended before the window)."""
         n = max(self._acc[4], 1.0)
         mon = self.monitor
         return WalkSummary(
-            duration_s=float(self.data.time), average_from_s=float(average_from_s),
+            duration_s=float(self.data.time), average_from_s=self._acc_from_s,
             mean_vx_mps=float(self._acc[0] / n), mean_vy_mps=float(self._acc[1] / n),
             mean_yaw_rate_radps=float(self._acc[2] / n), mean_height_m=float(self._acc[3] / n),
             steps=self.controller.steps_taken, fell=mon.fallen, fall_time_s=mon.fall_time_s,
