@@ -15,7 +15,7 @@ def test_fault_specs_parse_and_bad_ones_say_why():
         ("pause", "perception_host", 3.0), ("kill", "planning_host", 20.0), ("restart", "planning_host", 25.0)]
     assert plan.drop == {"control/cmd": 0.2} and plan.delay == {"state/odom": 0.1} and plan.odom_drift == 0.01
     for bad, words in (("kill:toaster@1", "HOST"), ("drop:nope=0.1", "TOPIC"), ("drop:control/cmd=2", "outside"),
-                       ("pause:robot_host@3", "T+D"), ("bogus", "KIND")):
+                       ("pause:robot_host@3", r"T\+D"), ("bogus", "KIND")):
         with pytest.raises(FaultError, match=words):
             parse_faults([bad])
 
