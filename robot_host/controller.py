@@ -11,15 +11,25 @@ It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, r
    pitch add PD torques that hold the torso upright, the stance hip yaw servos the heading.
 3. Swing leg: the H-LIP step u (``hlip.py``, sagittal period-1, lateral period-2) is the landing
    point relative to the stance foot; the foot follows a smooth curve from its lift-off point
-   (quintic blend, bell-shaped lift of ``swing_height_m``) and the joints track the analytic IK
-   of that curve with PD.  The swing hip yaw pre-turns by yaw_rate T / 2.
+   (quintic blend, bell-shaped lift of ``swing_height_m`` above the estimated ground plane)
+   and the joints track the analytic IK of that curve with PD.  The swing hip yaw pre-turns
+   by yaw_rate T / 2.
 4. At every touchdown a ``TouchdownRecord`` stores the new stance leg's virtual leg length,
    angle and abduction and the gait parameter p = [vx, vy, q_z] of the step just ended
    (foot-placement heuristics, paper §IV-C eq. 5-6).
 
-Height limits on speed come from the robot, not from a table here: crouched, the knee carries
-the load near its torque limit (tau ~ F a sin(kappa / 2)) and lambda is larger, so long steps
-saturate the knee and the robot falls.
+Height limits on speed come from the robot, not from a table here: crouched, the knee is bent
+further (l = 2 a cos(kappa/2)), so the thigh is already flexed and the hip flexion limit leaves
+less forward leg angle; long steps then land short and the robot falls (1.0 m/s walks at
+0.95 m and falls at 0.7 m).  Near 1.0 m the leg's length limits the reach instead.
+
+| symbol | meaning | unit |
+|---|---|---|
+| x, y, z | pelvis relative to the stance foot, heading frame | m |
+| q_z*, dq_z* | rate-limited height target and its rate | m, m/s |
+| K_z, D_z | ``height_kp``, ``height_kd`` | N/m, N s/m |
+| u | H-LIP step, new stance foot minus old (x forward, y left) | m |
+| T | step time (0.4) | s |
 """
 
 from __future__ import annotations
