@@ -77,10 +77,14 @@ class PlanningHostParams:
     global_rate_hz: float = 1.0
     reactive_rate_hz: float = 10.0
     local_goal_ahead_m: float = 1.0
+    # r_robot in the obstacle constraint. The paper's 0.5 m (Cassie with its sensor stack) leaves
+    # no room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
+    # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
+    r_robot_m: float = 0.35
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
-                     "local_goal_ahead_m"):
+                     "local_goal_ahead_m", "r_robot_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
@@ -130,11 +134,10 @@ class PlanningNode(Node):
         if self.data is None:
             return
         options = SolverOptions(solver=params.solver)
-        self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(use_cfeas=params.use_feasible_set)),
-                                  options)
+        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m}
+        self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options)
         self.reactive = ReactivePlanner(
-            self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, use_cfeas=params.use_feasible_set)),
-            options)
+            self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options)
         self.path_xy: np.ndarray | None = None
         self.local_plan: Plan | None = None
         self.reactive_plan: Plan | None = None
