@@ -6,6 +6,7 @@
     hcnav echo TOPIC [--count N]                 print decoded messages of a topic
     hcnav goal X Y [--yaw RAD]                   send a navigation goal
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
+    hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
     hcnav walk ...                               run the biped closed loop at a fixed command
     hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
     hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
@@ -59,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate("hcnav.map_tool", argv[1:])
     if argv and argv[0] == "run":
         return _delegate("hcnav.run.main", argv[1:])
+    if argv and argv[0] == "eval":
+        return _delegate("hcnav.run.eval", argv[1:])
     if argv and argv[0] == "characterize":
         return _delegate("hcnav.characterize.main", argv[1:])
     for verb, module in (("record", "hcnav.record"), ("replay", "hcnav.replay"), ("view", "hcnav.live_view")):
@@ -93,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
     sub.add_parser("run", help="run a scenario end to end (see hcnav run --help)")
+    sub.add_parser("eval", help="every paper scenario over seeds plus the ablation (see hcnav eval --help)")
     sub.add_parser("record", help="record topics to MCAP (see hcnav record --help)")
     sub.add_parser("replay", help="publish an MCAP recording back onto Zenoh (see hcnav replay --help)")
     sub.add_parser("view", help="live 3D view for Foxglove, or a PNG snapshot of a recording (see --help)")
