@@ -10,8 +10,10 @@ refers to the local plan and local map current at its time), so a warm start mea
 the sequence with each planner warm-started from its previous solution; cold means the paper's
 linear-interpolation guess every time.
 
-Measured: local and reactive solve times (p50, p99, max) and success rates for IPOPT and fatrop,
-cold and warm; A* on a 20 m and a 100 m map. Results: benchmarks/results/planners.json.
+Measured: local and reactive solve times (p50, p99, max), iterations and success rates for IPOPT
+(cold, warm) and fatrop on the full problem, and for both solvers on the ablation problem without
+X_cfeas (where fatrop converges); A* on a 20 m and a 100 m map. Times depend on the machine's load,
+which is recorded; iteration counts do not. Results: benchmarks/results/planners.json.
 Closed-loop data: no measured file exists yet, so the labelled test fixture is used.
 """
 
@@ -33,8 +35,9 @@ from planning_host.closed_loop_data import load_closed_loop_data
 from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_goal import local_goal
 from planning_host.local_map import LocalMap, extract_local_map
-from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, fallback_plan,
-                                    initial_condition)
+from planning_host.ocp import local_ocp_config, reactive_ocp_config
+from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
+                                    SolverFailed, fallback_plan, initial_condition)
 from planning_host.trajopt import SolverOptions
 
 ROOT = Path(__file__).resolve().parent
@@ -146,53 +149,68 @@ def _stats(times: list[float], ok: int, total: int, iters: list[int]) -> dict:
             "max_ms": float(arr.max()), "mean_iterations": float(np.mean(iters)) if iters else math.nan}
 
 
+# (label, solver, warm start, X_cfeas on). fatrop stalls on the full problem (X_cfeas on), so
+# its warm run there is skipped; the ablation problem (X_cfeas off) compares the two solvers
+# where both converge.
+RUNS = (("ipopt_cold", "ipopt", False, True), ("ipopt_warm", "ipopt", True, True),
+        ("fatrop_cold", "fatrop", False, True),
+        ("ipopt_cold_no_cfeas", "ipopt", False, False), ("fatrop_cold_no_cfeas", "fatrop", False, False),
+        ("fatrop_warm_no_cfeas", "fatrop", True, False))
+
+
+def _planners(data, solver: str, use_cfeas: bool) -> tuple[LocalPlanner, ReactivePlanner]:
+    options = SolverOptions(solver=solver, max_iter=100 if solver == "fatrop" else 300)
+    local_cfg = LocalPlannerConfig(ocp=local_ocp_config(use_cfeas=use_cfeas))
+    reactive_cfg = ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, use_cfeas=use_cfeas))
+    return LocalPlanner(data, local_cfg, options), ReactivePlanner(data, reactive_cfg, options)
+
+
 def run_solvers(solvers: list[str], stride: int = 1) -> dict:
     data = load_closed_loop_data(DATA)
     files = [json.loads(p.read_text()) for p in sorted(PROBLEMS.glob("*.json"))]
     if not files:
         raise SystemExit("no saved problems: run with --generate first")
     out: dict = {}
-    for solver in solvers:
-        options = SolverOptions(solver=solver, max_iter=100 if solver == "fatrop" else 300)
-        for warm in (False, True):
-            times = {"local": [], "reactive": []}
-            iters = {"local": [], "reactive": []}
-            ok = {"local": 0, "reactive": 0}
-            total = {"local": 0, "reactive": 0}
-            lp, rp = LocalPlanner(data, options=options), ReactivePlanner(data, options=options)
-            for f in files:
-                lp.reset()
-                rp.reset()
-                seq, plans = f["problems"], [_plan_from(p) for p in f["local_plans"]]
-                n_reactive = 0
-                for prob in seq:
-                    kind = prob["kind"]
-                    if kind == "reactive":
-                        n_reactive += 1
-                        if (n_reactive - 1) % stride:
-                            continue
-                    total[kind] += 1
-                    map_json = prob["local_map"] if kind == "local" else seq[prob["local_map"]]["local_map"]
-                    x0, lm, stamp = np.array(prob["x_init"]), _map_from(map_json), prob["stamp_s"]
-                    t0 = time.perf_counter()
-                    try:
-                        if kind == "local":
-                            plan = lp.plan(x0, np.array(prob["local_goal_xy_m"]), lm, stamp, warm=warm)
-                        else:
-                            plan = rp.plan(x0, plans[prob["local_plan"]], lm, stamp, warm=warm)
-                    except SolverFailed:
-                        (lp if kind == "local" else rp).reset()
-                        times[kind].append(time.perf_counter() - t0)
+    for key, solver, warm, use_cfeas in RUNS:
+        if solver not in solvers:
+            continue
+        times = {"local": [], "reactive": []}
+        iters = {"local": [], "reactive": []}
+        ok = {"local": 0, "reactive": 0}
+        total = {"local": 0, "reactive": 0}
+        lp, rp = _planners(data, solver, use_cfeas)
+        for f in files:
+            lp.reset()
+            rp.reset()
+            seq, plans = f["problems"], [_plan_from(p) for p in f["local_plans"]]
+            n_reactive = 0
+            for prob in seq:
+                kind = prob["kind"]
+                if kind == "reactive":
+                    n_reactive += 1
+                    if (n_reactive - 1) % stride:
                         continue
-                    ok[kind] += 1
-                    times[kind].append(plan.solve_time_s)
-                    iters[kind].append(plan.iterations)
-            key = f"{solver}_{'warm' if warm else 'cold'}"
-            out[key] = {k: _stats(times[k], ok[k], total[k], iters[k]) for k in ("local", "reactive")}
-            for k in ("local", "reactive"):
-                s = out[key][k]
-                print(f"{key:13s} {k:8s} ok {s['success']:3d}/{s['n']:3d}  p50 {s['p50_ms']:7.1f} ms  "
-                      f"p99 {s['p99_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms  iters {s['mean_iterations']:.1f}")
+                total[kind] += 1
+                map_json = prob["local_map"] if kind == "local" else seq[prob["local_map"]]["local_map"]
+                x0, lm, stamp = np.array(prob["x_init"]), _map_from(map_json), prob["stamp_s"]
+                t0 = time.perf_counter()
+                try:
+                    if kind == "local":
+                        plan = lp.plan(x0, np.array(prob["local_goal_xy_m"]), lm, stamp, warm=warm)
+                    else:
+                        plan = rp.plan(x0, plans[prob["local_plan"]], lm, stamp, warm=warm)
+                except SolverFailed:
+                    (lp if kind == "local" else rp).reset()
+                    times[kind].append(time.perf_counter() - t0)
+                    continue
+                ok[kind] += 1
+                times[kind].append(plan.solve_time_s)
+                iters[kind].append(plan.iterations)
+        out[key] = {k: _stats(times[k], ok[k], total[k], iters[k]) for k in ("local", "reactive")}
+        for k in ("local", "reactive"):
+            st = out[key][k]
+            print(f"{key:21s} {k:8s} ok {st['success']:3d}/{st['n']:3d}  p50 {st['p50_ms']:7.1f} ms  "
+                  f"p99 {st['p99_ms']:7.1f} ms  max {st['max_ms']:7.1f} ms  iters {st['mean_iterations']:.1f}")
     return out
 
 
