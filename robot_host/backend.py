@@ -80,9 +80,10 @@ class MujocoBackend:
         self.model = model
         self.data = data
         limits = np.array(geometry.torque_limits_nm * 2)
-        self._peak_nm = limits.tolist()
-        self._stall_nm = (limits * geometry.stall_to_peak_torque_ratio).tolist()
-        self._inv_no_load = (1.0 / np.array(geometry.no_load_speeds_radps * 2)).tolist()
+        stall = limits * geometry.stall_to_peak_torque_ratio
+        inv_no_load = 1.0 / np.array(geometry.no_load_speeds_radps * 2)
+        # per joint: (peak torque, stall torque, 1 / no-load speed)
+        self._motor = tuple(zip(limits.tolist(), stall.tolist(), inv_no_load.tolist()))
         self._qvel_idx = _as_slice([int(model.jnt_dofadr[model.joint(n).id])
                                     for n in bc.JOINT_NAMES])
         self._quat = _sensor_slice(model, bc.SENSOR_IMU_QUAT)
@@ -93,7 +94,6 @@ class MujocoBackend:
         self._pos_idx = _as_slice(pos_adr)
         self._vel_idx = _as_slice(vel_adr)
         self._act_slice = _as_slice([int(model.actuator(n).id) for n in bc.ACTUATOR_NAMES])
-        self._ctrl = [0.0] * bc.N_JOINTS
         # mj_step evaluates the sensors before integrating, so after a step the sensor data
         # describe the state at the step's start time; the stamp says so.
         self._sensor_stamp_s = float(data.time)
@@ -115,14 +115,15 @@ class MujocoBackend:
         tau = np.asarray(tau_nm, dtype=float).tolist()
         if len(tau) != bc.N_JOINTS or not math.isfinite(sum(tau)):
             raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau_nm!r}")
-        omega = self.data.qvel[self._qvel_idx].tolist()
-        peak, stall, inv = self._peak_nm, self._stall_nm, self._inv_no_load
-        out = self._ctrl
-        for i in range(bc.N_JOINTS):
-            t, w, lim = tau[i], omega[i], peak[i]
+        out = []
+        for t, w, (peak, stall, inv_no_load) in zip(tau, self.data.qvel[self._qvel_idx].tolist(),
+                                                    self._motor):
+            lim = peak
             if t * w > 0.0:   # motoring: the DC-motor line caps the torque
-                lim = min(lim, max(0.0, stall[i] * (1.0 - abs(w) * inv[i])))
-            out[i] = min(max(t, -lim), lim)
+                line = stall * (1.0 - (w if w > 0.0 else -w) * inv_no_load)
+                if line < lim:
+                    lim = line if line > 0.0 else 0.0
+            out.append(lim if t > lim else (-lim if t < -lim else t))
         self.data.ctrl[self._act_slice] = out
 
     def step(self) -> None:

@@ -71,8 +71,13 @@ class TouchdownRecord:
     command: tuple[float, float, float, float]
 
 
+def _clamp(value: float, bound: float) -> float:
+    """value limited to [-bound, bound] (bound >= 0)."""
+    return bound if value > bound else (-bound if value < -bound else value)
+
+
 def _smooth(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
+    s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
@@ -169,24 +174,21 @@ class WalkingController:
         t_in_step = t - self._step_start_s
         self._stance_torques(est, stance, tau)
         self._swing_torques(est, swing, t_in_step, tau)
-        lim = self._limits
-        return np.array([min(max(tau[i], -lim[i]), lim[i]) for i in range(bc.N_JOINTS)])
+        return np.array([lim if t > lim else (-lim if t < -lim else t)
+                         for t, lim in zip(tau, self._limits)])
 
     # -- internals -------------------------------------------------------------------------------
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
-        dv = cfg.accel_limit_mps2 * dt
-        self._vx += min(max(cmd.vx_mps - self._vx, -dv), dv)
-        self._vy += min(max(cmd.vy_mps - self._vy, -dv), dv)
-        dw = cfg.yaw_accel_limit_radps2 * dt
-        self._yaw_rate += min(max(cmd.yaw_rate_radps - self._yaw_rate, -dw), dw)
-        dz = cfg.height_rate_limit_mps * dt
-        step_z = min(max(cmd.q_z_m - self._z_target, -dz), dz)
+        self._vx += _clamp(cmd.vx_mps - self._vx, cfg.accel_limit_mps2 * dt)
+        self._vy += _clamp(cmd.vy_mps - self._vy, cfg.accel_limit_mps2 * dt)
+        self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate,
+                                 cfg.yaw_accel_limit_radps2 * dt)
+        step_z = _clamp(cmd.q_z_m - self._z_target, cfg.height_rate_limit_mps * dt)
         self._z_target += step_z
         self._z_rate = step_z / dt if dt > 0 else 0.0
         err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
-        err = min(max(err, -cfg.yaw_error_limit_rad), cfg.yaw_error_limit_rad)
-        self._yaw_target = est.yaw_rad + err
+        self._yaw_target = est.yaw_rad + _clamp(err, cfg.yaw_error_limit_rad)
 
     def _to_leg_frame(self, est: EstimatedState, v_heading: tuple[float, float, float]):
         cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
@@ -265,11 +267,12 @@ class WalkingController:
         self._q_swing_prev = q_des
         q, dq = est.leg_q[leg], est.leg_dq[leg]
         o = leg * bc.N_LEG_JOINTS
-        dt = self.config.control_period_s
-        for j in range(4):
-            dq_des = 0.0 if prev is None else (q_des[j] - prev[j]) / dt
-            tau[o + j] = (cfg.swing_kp[j] * (q_des[j] - q[j])
-                          + cfg.swing_kd[j] * (dq_des - dq[j]))
+        inv_dt = 1.0 / cfg.control_period_s
+        if prev is None:
+            prev = q_des
+        for j, (qd, qp, qj, dqj, kp, kd) in enumerate(zip(q_des, prev, q, dq, cfg.swing_kp,
+                                                          cfg.swing_kd)):
+            tau[o + j] = kp * (qd - qj) + kd * ((qd - qp) * inv_dt - dqj)
 
     def _record_touchdown(self, est: EstimatedState) -> None:
         leg = self.stance_leg

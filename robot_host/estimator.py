@@ -144,7 +144,7 @@ class StateEstimator:
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         rot = quat_to_rot(qw / norm, qx / norm, qy / norm, qz / norm)
         roll = math.atan2(rot[7], rot[8])
-        pitch = -math.asin(max(-1.0, min(1.0, rot[6])))
+        pitch = -math.asin(-1.0 if rot[6] < -1.0 else (1.0 if rot[6] > 1.0 else rot[6]))
         yaw = math.atan2(rot[3], rot[0])
         cy, sy = math.cos(yaw), math.sin(yaw)
         wx, wy, wz = reading.gyro_radps.tolist()

@@ -65,10 +65,12 @@ def inverse_kinematics(p: Vec3, psi: float, a: float,
     with hip yaw ``psi``.  The leg length is clamped to [min_length_m, 0.999 * 2a]."""
     px, py, pz = p
     length = math.sqrt(px * px + py * py + pz * pz)
-    length = min(max(length, min_length_m), 2.0 * a * 0.999)
+    max_length = 2.0 * a * 0.999
+    length = min_length_m if length < min_length_m else (max_length if length > max_length
+                                                          else length)
     kappa = 2.0 * math.acos(length / (2.0 * a))
     s_phi = -px / (length * math.cos(psi))
-    s_phi = min(max(s_phi, -0.999), 0.999)
+    s_phi = -0.999 if s_phi < -0.999 else (0.999 if s_phi > 0.999 else s_phi)
     phi = math.asin(s_phi)
     wy = -length * s_phi * math.sin(psi)
     wz = -length * math.cos(phi)
