@@ -9,6 +9,9 @@ Defaults follow the paper (§VI-A/B) and SPEC §6:
 | `extent_m` | 20.0 | side of the square map (paper: about 20 m); a whole number of cells |
 | `z_min_m`, `z_max_m` | -1.0, 3.0 | world-z band the voxel map stores (absolute heights) |
 | `min_depth_m`, `max_depth_m` | 0.3, 6.0 | valid camera depth (optical z), RealSense D435-like |
+| `carve_no_return` | True | rays without return are free up to `max_depth_m` (when trusted) |
+| `no_return_max_fraction` | 0.5 | above this share of blank pixels, no ray without return is trusted |
+| `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
 | `outlier_method` | "statistical" | Open3D outlier removal: "statistical", "radius" or "none" |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
@@ -34,8 +37,8 @@ noise model sigma = k r^2), so depth noise does not carve a surface's own voxel.
 Edge spill (`edge_spill_factor`): with depth noise, returns from a face lying on a cell edge fall on
 both sides of it. The voxel on the camera side is also crossed by rays (its hit ratio is about
 0.5), the one behind the face is not (ratio near 1). When two occupied voxels face each other
-across a cell edge and one's hit ratio is below `edge_spill_factor` times the other's, the grid
-ignores the weaker one (0 turns this off).
+across a cell edge, one's returns lie within `edge_spill_band_m` of the edge on average and its
+hit ratio is below `edge_spill_factor` times the other's, the grid ignores it (0 turns this off).
 
 Map recentring: with `recentre_margin_m` > 0 the map follows the camera: when the camera comes
 closer than the margin to an edge, the map is re-centred on it (snapped to whole cells) and the part
@@ -71,6 +74,9 @@ class PerceptionConfig:
     min_depth_m: float = 0.3
     max_depth_m: float = 6.0
     carve_no_return: bool = True
+    no_return_max_fraction: float = 0.5
+    no_return_near_m: float = 0.6
+    no_return_guard_px: int = 3
     downsample_voxel_m: float = 0.05
     outlier_method: str = "statistical"
     outlier_neighbors: int = 6
@@ -86,6 +92,7 @@ class PerceptionConfig:
     occupied_ratio: float = 0.1
     count_cap: int = 200
     edge_spill_factor: float = 0.75
+    edge_spill_band_m: float = 0.03
 
     ground_threshold_m: float = 0.15
     sensor_stack_m: float = 0.25
@@ -103,7 +110,7 @@ class PerceptionConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
-                     "depth_noise_k_per_m",
+                     "depth_noise_k_per_m", "edge_spill_band_m",
                      "hit_push_m", "ground_threshold_m", "obstacle_below_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -127,10 +134,16 @@ class PerceptionConfig:
             raise ValueError(f"outlier_method must be one of {OUTLIER_METHODS}, "
                              f"got {self.outlier_method!r}")
         for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays", "min_hit_frames",
-                     "count_cap"):
+                     "count_cap", "no_return_guard_px"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not (isinstance(self.no_return_max_fraction, (int, float))
+                and 0 <= self.no_return_max_fraction <= 1):
+            raise ValueError(f"no_return_max_fraction must be in [0, 1], got "
+                             f"{self.no_return_max_fraction!r}")
+        if not (isinstance(self.no_return_near_m, (int, float)) and self.no_return_near_m >= 0):
+            raise ValueError(f"no_return_near_m must be >= 0, got {self.no_return_near_m!r}")
         if not (isinstance(self.occupied_ratio, (int, float)) and 0 < self.occupied_ratio <= 1):
             raise ValueError(f"occupied_ratio must be in (0, 1], got {self.occupied_ratio!r}")
         if not (isinstance(self.edge_spill_factor, (int, float)) and 0 <= self.edge_spill_factor < 1):

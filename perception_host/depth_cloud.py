@@ -16,7 +16,9 @@ Steps: back-projection (Open3D `PointCloud.create_from_depth_image`, depth trunc
 `max_depth_m`), depths below `min_depth_m` dropped, voxel down-sampling (Open3D), statistical or
 radius outlier removal (Open3D), transform to the world. Pixels with no return (d = 0) or beyond
 `max_depth_m` become unit ray directions in the world: the space along them up to `max_depth_m` was
-seen empty. Pixels closer than `min_depth_m` carry no information and are ignored.
+seen empty, unless they may hide a surface closer than the minimum range (next to near returns, or
+most of the image blank; see `_trusted_no_return`). Pixels closer than `min_depth_m` carry no
+information and are ignored.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import dataclasses
 import numpy as np
 import open3d as o3d
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from perception_host.config import PerceptionConfig
 
@@ -88,7 +91,7 @@ def depth_to_cloud(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
     points_world = np.array(cloud.points, dtype=np.float64).reshape(-1, 3)
 
     if config.carve_no_return:
-        v, u = np.nonzero((depth == 0) | (depth > config.max_depth_m))
+        v, u = np.nonzero(_trusted_no_return(depth, config))
         dirs_camera = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones(u.shape)], axis=1)
         dirs_camera /= np.linalg.norm(dirs_camera, axis=1, keepdims=True)
         no_return = dirs_camera @ pose[:3, :3].T
@@ -96,6 +99,24 @@ def depth_to_cloud(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
         no_return = np.zeros((0, 3))
     return DepthCloud(origin_world_m=pose[:3, 3].copy(), points_world_m=points_world,
                       no_return_dirs_world=no_return)
+
+
+def _trusted_no_return(depth: NDArray[np.float32], config: PerceptionConfig) -> NDArray[np.bool_]:
+    """Pixels whose ray may be taken as empty up to the range limit.
+
+    A stereo camera also returns nothing for surfaces closer than its minimum range, so a pixel
+    without return is not trusted when it lies within `no_return_guard_px` pixels of a return
+    nearer than `no_return_near_m`, and none is trusted when more than `no_return_max_fraction`
+    of the image has no return (the camera is pressed against something)."""
+    none = (depth == 0) | (depth > config.max_depth_m)
+    if none.mean() > config.no_return_max_fraction:
+        return np.zeros_like(none)
+    near = (depth > 0) & (depth < config.no_return_near_m)
+    if np.any(near):
+        guard = config.no_return_guard_px
+        near = ndimage.binary_dilation(near, structure=np.ones((2 * guard + 1, 2 * guard + 1)))
+        none &= ~near
+    return none
 
 
 def _remove_outliers(cloud: o3d.geometry.PointCloud,

@@ -18,6 +18,10 @@ z - z_g(x) < `ground_threshold_m`. For a cell C,
 | h_adm | admissible height = largest walking height q_z under that surface | m |
 | 0.25 | sensor stack on top of the pelvis (`sensor_stack_m`, §VI-B remark) | m |
 
+A column whose space below its lowest overhead surface was mostly (more than 1 - `explored_fraction`)
+never observed counts as solid from the ground (h = 0): the top of a box seen only from above is
+not an overhang.
+
 Classes (`messages.CellClass`), in this order of precedence:
 obstacle if h_adm < 0.7; unexplored if less than `explored_fraction` of the cell's robot-height
 volume (voxels with centre between the ground threshold and min(1.25 m, h_over) above the local
@@ -113,10 +117,10 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     surface_z = voxel_map.surface_z_m().reshape(-1)[occupied_idx]
     height_rel = surface_z - ground_z_m[ix]
     overhead = height_rel >= cfg.ground_threshold_m
-    h_over = np.full(n_cells * n_cells, np.inf)
-    np.minimum.at(h_over, (iy[overhead] // v) * n_cells + ix[overhead] // v,
-                  height_rel[overhead])
-    h_over = h_over.reshape(n_cells, n_cells)
+    h_column = np.full(ny * nx, np.inf)
+    np.minimum.at(h_column, iy[overhead] * nx + ix[overhead], height_rel[overhead])
+    h_column = _solid_below_unseen(voxel_map, ground_z_m, h_column.reshape(ny, nx))
+    h_over = h_column.reshape(n_cells, v, n_cells, v).min(axis=(1, 3))
 
     explored = _explored(voxel_map, ground_z_m, h_over)
     admissible = (h_over - cfg.sensor_stack_m).astype(np.float32)
@@ -125,26 +129,50 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
                        stamp_s=float(stamp_s))
 
 
+def _solid_below_unseen(voxel_map: VoxelMap, ground_z_m: NDArray,
+                        h_column: NDArray) -> NDArray:
+    """Columns whose space below their lowest overhead surface was mostly never observed are
+    treated as solid from the ground up (h = 0): a surface seen only from above, such as the top of
+    a box whose sides were out of view, is not an overhang until the space under it is seen.
+    Returns a new (ny, nx) array."""
+    cfg = voxel_map.config
+    centre_rel = voxel_map.voxel_centres_z_m()[None, :] - ground_z_m[:, None]  # (nx, nz)
+    below = ((centre_rel[None, :, :] >= cfg.ground_threshold_m)
+             & (centre_rel[None, :, :] < h_column[:, :, None]))
+    volume = below.sum(axis=2)
+    seen = (below & voxel_map.observed()).sum(axis=2)
+    unseen = np.isfinite(h_column) & (seen < cfg.explored_fraction * volume)
+    return np.where(unseen, 0.0, h_column)
+
+
 def _without_edge_spill(voxel_map: VoxelMap) -> NDArray[np.bool_]:
     """Occupied voxels, minus edge spill: an occupied voxel in a cell's border column is ignored
-    when, across the cell edge (x or y), an occupied voxel at the same height or one voxel above
-    or below has a hit ratio more than 1 / `edge_spill_factor` times its own."""
+    when its returns lie within `edge_spill_band_m` of the cell edge on average and, across the
+    edge (x or y), an occupied voxel at the same height or one voxel above or below has a hit ratio
+    more than 1 / `edge_spill_factor` times its own. (A thin wall across the edge, seen from both
+    sides, keeps both faces: each face's returns lie half a voxel from the edge.)"""
+    cfg = voxel_map.config
     occupied = voxel_map.occupied()
-    factor = voxel_map.config.edge_spill_factor
-    if factor <= 0:
+    if cfg.edge_spill_factor <= 0:
         return occupied
     strength = np.where(occupied, voxel_map.hit_ratio(), 0.0)
-    v = voxel_map.config.voxels_per_cell
+    surface_xy = voxel_map.surface_xy_m()
+    v, s = cfg.voxels_per_cell, cfg.voxel_size_m
     keep = occupied.copy()
-    for axis in (0, 1):  # 0: edges between rows (y), 1: between columns (x)
+    for axis, coordinate in ((0, 1), (1, 0)):  # rows are y, columns are x
         last = np.arange(v - 1, occupied.shape[axis] - 1, v)
+        edge_m = ((last + 1) * s).reshape([-1 if a == axis else 1 for a in range(3)])
         a, b = strength.take(last, axis), strength.take(last + 1, axis)
+        a_gap = np.abs(surface_xy[..., coordinate].take(last, axis) - edge_m)
+        b_gap = np.abs(surface_xy[..., coordinate].take(last + 1, axis) - edge_m)
         a_near, b_near = _max_over_z_neighbours(a), _max_over_z_neighbours(b)
         index_a = [slice(None)] * 3
         index_b = [slice(None)] * 3
         index_a[axis], index_b[axis] = last, last + 1
-        keep[tuple(index_a)] &= ~((a > 0) & (a < factor * b_near))
-        keep[tuple(index_b)] &= ~((b > 0) & (b < factor * a_near))
+        keep[tuple(index_a)] &= ~((a > 0) & (a < cfg.edge_spill_factor * b_near)
+                                  & (a_gap <= cfg.edge_spill_band_m))
+        keep[tuple(index_b)] &= ~((b > 0) & (b < cfg.edge_spill_factor * a_near)
+                                  & (b_gap <= cfg.edge_spill_band_m))
     return keep
 
 

@@ -55,6 +55,7 @@ class VoxelMap:
         side = config.cells_per_side * config.voxels_per_cell
         self.shape = (side, side, config.voxel_levels)
         self._z_sum_m = np.zeros(self.shape, dtype=np.float32)
+        self._xy_sum_m = np.zeros(self.shape + (2,), dtype=np.float32)  # offsets from the corner
         self._hits = np.zeros(self.shape, dtype=np.float32)
         self._misses = np.zeros(self.shape, dtype=np.float32)
         self._observed = np.zeros(self.shape, dtype=bool)
@@ -76,6 +77,13 @@ class VoxelMap:
 
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
+
+    def surface_xy_m(self) -> NDArray[np.float32]:
+        """(ny, nx, nz, 2) mean x, y of the returns per voxel (mean over frames of the frame's mean),
+        as offsets from the map corner `origin_xy_m`; NaN where none."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self._xy_sum_m / self._hits[..., None]
+        return np.where(self._hits[..., None] > 0, mean, np.nan).astype(np.float32)
 
     def hit_ratio(self) -> NDArray[np.float32]:
         """n_hit / (n_hit + n_miss) per voxel, 0 where never observed."""
@@ -120,6 +128,7 @@ class VoxelMap:
         inside = hit_lin >= 0
         hit_lin_in = hit_lin[inside]
         hit_z = points[inside, 2]
+        hit_xy = points[inside, :2] - np.asarray(self._origin_xy_m)
 
         free_lin = self._free_samples(origin, dirs, ranges_m, cloud.no_return_dirs_world)
 
@@ -134,6 +143,11 @@ class VoxelMap:
             frame_min_z = np.full(unique_hits.size, np.inf)
             np.minimum.at(frame_min_z, inverse, hit_z)
             self._z_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
+            count = np.bincount(inverse)
+            flat_xy = self._xy_sum_m.reshape(-1, 2)
+            for axis in (0, 1):
+                frame_mean = np.bincount(inverse, weights=hit_xy[:, axis]) / count
+                flat_xy[unique_hits, axis] += frame_mean.astype(np.float32)
             flat_hits[unique_hits] += 1
             touched = np.concatenate([missed, unique_hits])
         full = touched[flat_hits[touched] + flat_misses[touched] > cfg.count_cap]
@@ -142,6 +156,7 @@ class VoxelMap:
             flat_hits[full] *= 0.5
             flat_misses[full] *= 0.5
             self._z_sum_m.reshape(-1)[full] *= 0.5
+            self._xy_sum_m.reshape(-1, 2)[full] *= 0.5
         flat_obs = self._observed.reshape(-1)
         flat_obs[free_lin] = True
         flat_obs[hit_lin_in] = True
@@ -214,6 +229,11 @@ class VoxelMap:
         shift_y = int(round((new_origin[1] - y0) / cfg.voxel_size_m))
         for name in ("_z_sum_m", "_hits", "_misses", "_observed"):
             setattr(self, name, _shifted(getattr(self, name), shift_y, shift_x))
+        # xy sums are offsets from the map corner: move them with the corner
+        moved = _shifted(self._xy_sum_m, shift_y, shift_x)
+        moved[..., 0] -= np.float32(shift_x * cfg.voxel_size_m) * self._hits
+        moved[..., 1] -= np.float32(shift_y * cfg.voxel_size_m) * self._hits
+        self._xy_sum_m = moved
         self._origin_xy_m = new_origin
         self.recentres += 1
 

@@ -27,9 +27,9 @@ def test_flat_floor_back_projects_onto_z_zero_in_the_world():
 def test_range_limits_and_no_return_rays():
     fx, fy, cx, cy = intrinsics(8, 4)
     depth = np.full((4, 8), 2.0, dtype=np.float32)
-    depth[0, :3] = 0.0  # no return
-    depth[1, 0] = 0.1  # too close: no information
-    depth[2, 0] = 7.0  # beyond range: counts as no return
+    depth[0, 5:] = 0.0  # no return
+    depth[3, 0] = 0.1  # too close: no information
+    depth[2, 7] = 7.0  # beyond range: counts as no return
     pose = np.eye(4)
     before = depth.copy()
     cloud = depth_to_cloud(depth, fx, fy, cx, cy, pose, CFG)
@@ -37,9 +37,23 @@ def test_range_limits_and_no_return_rays():
     assert len(cloud.points_world_m) == 32 - 5
     assert cloud.no_return_dirs_world.shape == (4, 3)
     assert np.allclose(np.linalg.norm(cloud.no_return_dirs_world, axis=1), 1.0)
-    u, v = 0, 0
+    u, v = 5, 0
     expected = np.array([(u - cx) / fx, (v - cy) / fy, 1.0])
     assert np.allclose(cloud.no_return_dirs_world[0], expected / np.linalg.norm(expected))
+
+
+def test_blank_pixels_that_may_hide_a_close_surface_are_not_free():
+    fx, fy, cx, cy = intrinsics(8, 4)
+    depth = np.full((4, 8), 2.0, dtype=np.float32)
+    depth[0, 1] = 0.0  # blank next to a near return: maybe a surface closer than 0.3 m
+    depth[0, 7] = 0.0  # blank far from it: trusted
+    depth[1, 0] = 0.4  # near return
+    cloud = depth_to_cloud(depth, fx, fy, cx, cy, np.eye(4), CFG)
+    assert cloud.no_return_dirs_world.shape == (1, 3)
+    mostly_blank = np.zeros((4, 8), dtype=np.float32)
+    mostly_blank[3, :3] = 2.0  # 3 of 32 pixels return: the camera faces something too close
+    cloud = depth_to_cloud(mostly_blank, fx, fy, cx, cy, np.eye(4), CFG)
+    assert cloud.no_return_dirs_world.shape == (0, 3)
 
 
 def test_statistical_outlier_removal_drops_isolated_points():

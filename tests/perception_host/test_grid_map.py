@@ -147,3 +147,29 @@ def test_noisy_face_on_a_cell_edge_does_not_spill_into_the_free_cell(edge_spill_
     assert np.all(grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] == CellClass.OBSTACLE)
     front = grid.cell_class[cells_inside(grid, 2.5, 3.0, -1.0, 0.0)]
     assert np.any(front == CellClass.OBSTACLE) == spill_expected
+
+
+def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_seen():
+    from perception_host.depth_cloud import DepthCloud
+    from perception_host.grid_map import build_grid
+    from perception_host.voxel_map import VoxelMap
+
+    cfg = PerceptionConfig(extent_m=10.0, centre_xy_m=(3.0, 0.0), recentre_margin_m=0.0)
+    vmap = VoxelMap(cfg)
+    xs, ys = np.meshgrid(np.arange(2.02, 2.5, 0.04), np.arange(0.02, 0.5, 0.04))
+    top = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 1.0)], axis=1)
+    none = np.zeros((0, 3))
+    for _ in range(3):  # looked at from above only
+        vmap.integrate(DepthCloud(np.array([0.25, 0.25, 2.5]), top, none))
+    cell = build_grid(vmap, 0.0).cell_of(2.25, 0.25)
+    assert build_grid(vmap, 0.0).cell_class[cell] == CellClass.OBSTACLE
+
+    zs, ys2 = np.meshgrid(np.arange(0.05, 1.0, 0.02), np.arange(-0.2, 0.7, 0.02))
+    wall = np.stack([np.full(zs.size, 4.0), ys2.ravel(), zs.ravel()], axis=1)
+    for height_m in (0.3, 0.5, 0.7, 0.9):  # then rays pass under it to a wall behind
+        for y_m in (0.05, 0.25, 0.45):
+            for _ in range(2):
+                vmap.integrate(DepthCloud(np.array([0.25, y_m, height_m]), wall, none))
+    grid = build_grid(vmap, 0.0)
+    assert grid.cell_class[cell] == CellClass.HEIGHT_CONSTRAINED
+    assert abs(grid.admissible_height_m[cell] - 0.75) < 0.02
