@@ -114,3 +114,17 @@ def test_crouched_walking_is_slower(walk_at):
     s = walk_at(1.0, 0.0, 0.7, duration_s=30.0)
     assert s.fell
     assert s.fall_time_s < 15.0
+
+
+def test_tracks_a_command_that_changes_at_10_hz_like_the_planner():
+    sim = ClosedLoopSim()
+    vx_true = []
+    for k in range(250):                      # 25 s, a new command every 0.1 s
+        t = 0.1 * k
+        sim.set_command(WalkCommand(0.4 + 0.2 * math.sin(2 * math.pi * t / 6.0),
+                                    0.1 * math.sin(2 * math.pi * t / 8.0), 0.9))
+        sim.step(200)
+        if t >= 5.0:
+            vx_true.append(float(sim.data.qvel[0]))
+    assert not sim.monitor.fallen
+    assert abs(sum(vx_true) / len(vx_true) - 0.4) <= 0.05
