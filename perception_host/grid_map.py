@@ -114,7 +114,7 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
 
     occupied_idx = np.flatnonzero(_without_edge_spill(voxel_map))
     iy, ix, _ = np.unravel_index(occupied_idx, voxel_map.shape)
-    surface_z = voxel_map.surface_z_m().reshape(-1)[occupied_idx]
+    surface_z = voxel_map.surface_z_at(occupied_idx)
     height_rel = surface_z - ground_z_m[ix]
     overhead = height_rel >= cfg.ground_threshold_m
     h_column = np.full(ny * nx, np.inf)
@@ -155,24 +155,22 @@ def _without_edge_spill(voxel_map: VoxelMap) -> NDArray[np.bool_]:
     occupied = voxel_map.occupied()
     if cfg.edge_spill_factor <= 0:
         return occupied
-    strength = np.where(occupied, voxel_map.hit_ratio(), 0.0)
-    surface_xy = voxel_map.surface_xy_m()
     v, s = cfg.voxels_per_cell, cfg.voxel_size_m
     keep = occupied.copy()
-    for axis, coordinate in ((0, 1), (1, 0)):  # rows are y, columns are x
+    for axis in (0, 1):  # 0: edges between rows (y), 1: between columns (x)
         last = np.arange(v - 1, occupied.shape[axis] - 1, v)
         edge_m = ((last + 1) * s).reshape([-1 if a == axis else 1 for a in range(3)])
-        a, b = strength.take(last, axis), strength.take(last + 1, axis)
-        a_gap = np.abs(surface_xy[..., coordinate].take(last, axis) - edge_m)
-        b_gap = np.abs(surface_xy[..., coordinate].take(last + 1, axis) - edge_m)
+        _, a, a_mean = voxel_map.slab_stats(axis, last)
+        _, b, b_mean = voxel_map.slab_stats(axis, last + 1)
+        with np.errstate(invalid="ignore"):
+            a_close = np.abs(a_mean - edge_m) <= cfg.edge_spill_band_m
+            b_close = np.abs(b_mean - edge_m) <= cfg.edge_spill_band_m
         a_near, b_near = _max_over_z_neighbours(a), _max_over_z_neighbours(b)
         index_a = [slice(None)] * 3
         index_b = [slice(None)] * 3
         index_a[axis], index_b[axis] = last, last + 1
-        keep[tuple(index_a)] &= ~((a > 0) & (a < cfg.edge_spill_factor * b_near)
-                                  & (a_gap <= cfg.edge_spill_band_m))
-        keep[tuple(index_b)] &= ~((b > 0) & (b < cfg.edge_spill_factor * a_near)
-                                  & (b_gap <= cfg.edge_spill_band_m))
+        keep[tuple(index_a)] &= ~((a > 0) & (a < cfg.edge_spill_factor * b_near) & a_close)
+        keep[tuple(index_b)] &= ~((b > 0) & (b < cfg.edge_spill_factor * a_near) & b_close)
     return keep
 
 

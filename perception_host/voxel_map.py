@@ -85,6 +85,20 @@ class VoxelMap:
             mean = self._xy_sum_m / self._hits[..., None]
         return np.where(self._hits[..., None] > 0, mean, np.nan).astype(np.float32)
 
+    def slab_stats(self, axis: int, indices: NDArray[np.int64]):
+        """For the voxel planes `indices` along `axis` (0 = y rows, 1 = x columns): occupied mask,
+        hit ratio (0 where unoccupied) and mean return coordinate along that axis (offset from the
+        map corner; NaN where no return). Cheaper than the full-map arrays."""
+        cfg = self.config
+        hits, misses = self._hits.take(indices, axis), self._misses.take(indices, axis)
+        coordinate = 1 - axis  # rows are y (xy index 1), columns are x (xy index 0)
+        xy_sum = self._xy_sum_m[..., coordinate].take(indices, axis)
+        occupied = (hits >= cfg.min_hit_frames) & (hits >= cfg.occupied_ratio * (hits + misses))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(occupied, hits / (hits + misses), 0.0)
+            mean = np.where(hits > 0, xy_sum / hits, np.nan)
+        return occupied, ratio, mean
+
     def hit_ratio(self) -> NDArray[np.float32]:
         """n_hit / (n_hit + n_miss) per voxel, 0 where never observed."""
         total = self._hits + self._misses
@@ -101,6 +115,13 @@ class VoxelMap:
         """Surface height per voxel (mean over frames of the frame's lowest return z); NaN if none."""
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(self._hits > 0, self._z_sum_m / self._hits, np.nan).astype(np.float32)
+
+    def surface_z_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """Surface height of the voxels at these flat (row-major) indices; NaN where no return."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(hits > 0, self._z_sum_m.reshape(-1)[flat_indices] / hits,
+                            np.nan).astype(np.float32)
 
     def voxel_centres_z_m(self) -> NDArray[np.float64]:
         s = self.config.voxel_size_m
