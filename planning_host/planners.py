@@ -163,11 +163,21 @@ class _Planner:
         self._last = None
 
     def _obstacles(self, local_map: LocalMap, robot_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The ``n_obs_max`` local obstacles nearest the robot (a plan stays within ~1.5 m of it)."""
+        """The ``n_obs_max`` local obstacles nearest the robot (a plan stays within ~1.5 m of it).
+
+        When the robot already stands inside an obstacle's inflated square (tracking error), that
+        obstacle's radius shrinks to the robot's present l4 distance: the plan may not go deeper,
+        but it is not forced to leap out (which would command a violent escape).
+        """
         all_obs = local_map.obstacles_xy_m
         order = np.argsort(np.linalg.norm(all_obs - robot_xy_m, axis=1), kind="stable")
         obs = all_obs[order[: self.ocp.n_obs_max]]
-        return obs, np.full(obs.shape[0], local_map.r_obs_m)
+        r_obs = np.full(obs.shape[0], local_map.r_obs_m)
+        if obs.shape[0]:
+            extra = self.ocp.r_robot_m + self.ocp.s_obs_m
+            d4 = np.sum(np.abs(obs - np.asarray(robot_xy_m).reshape(1, 2)) ** 4, axis=1) ** 0.25
+            r_obs = np.minimum(r_obs, d4 - extra)
+        return obs, r_obs
 
     def _solve(self, problem: OcpProblem, stamp_s: float, target: np.ndarray, h_min_m: float,
                warm: bool | None) -> Plan:
