@@ -99,12 +99,6 @@ class VoxelMap:
             mean = np.where(hits > 0, xy_sum / hits, np.nan)
         return occupied, ratio, mean
 
-    def hit_ratio(self) -> NDArray[np.float32]:
-        """n_hit / (n_hit + n_miss) per voxel, 0 where never observed."""
-        total = self._hits + self._misses
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(total > 0, self._hits / total, 0.0).astype(np.float32)
-
     def hit_counts(self) -> NDArray[np.float32]:
         return self._hits.copy()
 

@@ -83,9 +83,13 @@ def test_map_follows_the_camera_and_keeps_what_stays_inside():
     for _ in range(2):
         vmap.integrate(cloud([spot], origin=(0.05, 0.05, 1.05)))
     assert vmap.origin_xy_m == (-5.0, -5.0)
+    assert np.allclose(vmap.surface_xy_m()[voxel(vmap, *spot)], [2.05 + 5.0, 0.05 + 5.0],
+                       atol=1e-5)
     vmap.integrate(cloud([], origin=(3.6, 0.0, 1.0)))  # within 2 m of the +x edge
     assert vmap.recentres == 1 and vmap.origin_xy_m == (-1.5, -5.0)
     assert vmap.occupied()[voxel(vmap, *spot)]
+    assert np.allclose(vmap.surface_xy_m()[voxel(vmap, *spot)], [2.05 + 1.5, 0.05 + 5.0],
+                       atol=1e-5)
     assert vmap.occupied().sum() == 1
     vmap.integrate(cloud([], origin=(40.0, 0.0, 1.0)))
     assert vmap.recentres == 2 and not vmap.occupied().any()
