@@ -34,7 +34,7 @@ from planning_host.astar import GoalOccupied, NoPath, StartOccupied, plan_path
 from planning_host.closed_loop_data import ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
-from planning_host.local_map import extract_local_map
+from planning_host.local_map import LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition)
@@ -81,6 +81,16 @@ class PlanningHostParams:
     # no room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
     # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
     r_robot_m: float = 0.35
+    # Initial condition (§V-B-3): "feedforward" = the paper's (velocities from the last reactive
+    # output); "measured" = planar and yaw velocities from the odometry. The feed-forward scheme
+    # assumes the controller tracks the planned velocity closely; this biped's controller settles
+    # in ~2 s after a command step, the planner never learns the lag, and in height_constrained the
+    # robot drifted ~0.3 m off its plans into an obstacle. With measured velocities (clean in
+    # simulation; noisy on hardware, which is why the paper avoided them) it tracks within ~0.1 m.
+    initial_velocity: str = "measured"
+    # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
+    # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
+    local_map_rear_m: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
@@ -88,6 +98,9 @@ class PlanningHostParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
+        if self.initial_velocity not in ("feedforward", "measured"):
+            raise ValueError(f"planning_host params: initial_velocity must be feedforward or measured, "
+                             f"got {self.initial_velocity!r}")
         if self.solver not in ("ipopt", "fatrop"):
             raise ValueError(f"planning_host params: solver must be ipopt or fatrop, got {self.solver!r}")
 
@@ -202,6 +215,14 @@ class PlanningNode(Node):
             self.ctx.event(kind, severity, detail)
         self.ctx.log.info("planning outcome: %s (%s)", outcome.value, detail)
 
+    def _x_init(self, xy: np.ndarray, yaw: float, now_s: float) -> np.ndarray:
+        x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
+        if self.params.initial_velocity == "measured":
+            odom = self.odom_in.get()
+            x0[4:6] = odom.lin_vel_world_mps[:2]
+            x0[7] = odom.ang_vel_body_radps[2]
+        return x0
+
     def _pose(self) -> tuple[np.ndarray, float] | None:
         odom = self.odom_in.get()
         return None if odom is None else (np.asarray(odom.position_m[:2], dtype=float), yaw_of(odom.orientation_wxyz))
@@ -254,8 +275,9 @@ class PlanningNode(Node):
             return
         goal_local = local_goal(self.path_xy, xy, self.params.local_goal_ahead_m)
         self._publish_path(m.PathStatus.OK, goal_local, cost)
-        lmap = extract_local_map(grid, xy, goal_local, yaw)
-        x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
+        lmap = extract_local_map(grid, xy, goal_local, yaw, LocalMapConfig(
+            length_m=2.75 + self.params.local_map_rear_m, rear_m=self.params.local_map_rear_m))
+        x0 = self._x_init(xy, yaw, now_s)
         try:
             plan = self.local.plan(x0, goal_local, lmap, now_s)
         except SolverFailed as exc:
@@ -292,7 +314,7 @@ class PlanningNode(Node):
         if pose is None:
             return
         xy, yaw = pose
-        x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
+        x0 = self._x_init(xy, yaw, now_s)
         try:
             plan = self.reactive.plan(x0, self.local_plan, self._lmap, now_s)
             self.solve_times_s["reactive"].append(plan.solve_time_s)

@@ -79,7 +79,7 @@ IMU_SITE = "robot/imu"
 DEPTH_CAMERA_SITE = "robot/depth_camera"
 TRACKING_CAMERA_SITE = "robot/tracking_camera"
 FOOT_SITES = ("robot/left_foot_site", "robot/right_foot_site")
-DEPTH_CAMERA_TILT_RAD = math.radians(35.0)
+DEPTH_CAMERA_TILT_RAD = math.radians(20.0)  # low enough to see ceilings ahead before walking under them
 
 # -- sensors ------------------------------------------------------------------------------------
 SENSOR_IMU_QUAT = "robot/imu_quat"

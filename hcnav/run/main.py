@@ -90,6 +90,16 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
     }
 
 
+def _override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise SystemExit(f"hcnav run: --planner wants KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        return key, value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hcnav run", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--port-base", type=int, default=7547, help="loopback ports for the three hosts")
     parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default planning_host/data)")
     parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
+    parser.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a planning_host parameter (e.g. r_robot_m=0.4, initial_velocity=measured)")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="inject a fault (repeatable): kill:HOST@T, restart:HOST@T, pause:HOST@T+D, "
                              "drop:TOPIC=P, delay:TOPIC=S, drift:R (see docs/faults.md)")
@@ -118,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
                       use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
-                      data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault))
+                      data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault),
+                      planning_overrides=tuple(_override(kv) for kv in args.planner))
     from hcnav.faults import FaultError, parse_faults
 
     try:

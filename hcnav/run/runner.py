@@ -37,6 +37,7 @@ class RunOptions:
     wall_timeout_s: float = 3600.0
     record: bool = True
     faults: tuple[str, ...] = ()
+    planning_overrides: tuple = ()  # (key, value) pairs for planning_host params (experiments)
 
 
 def start_offset(seed: int) -> tuple[float, float, float]:
@@ -56,6 +57,7 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     planning = {"use_feasible_set": opts.use_feasible_set, "solver": opts.solver}
     if opts.data_dir:
         planning["data_dir"] = str(opts.data_dir)
+    planning.update(dict(opts.planning_overrides))
     return {
         "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz,
                        "start_offset": list(start_offset(opts.seed)),
