@@ -1,6 +1,6 @@
 """``hcnav``: the operator's command.
 
-    hcnav demo [--port-base N] [--out DIR]       the main job: the three hosts over Zenoh on loopback
+    hcnav demo [--port-base N] [--out DIR]       the main job: height_constrained over Zenoh, result, plots
     hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback
     hcnav topics [--duration S] [--json]         live topics: rate, size, latency p50/p99, hosts
     hcnav echo TOPIC [--count N]                 print decoded messages of a topic
@@ -71,9 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hcnav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="verb", required=True)
-    p = sub.add_parser("demo", help="run the demo: the three hosts over Zenoh on loopback")
+    p = sub.add_parser("demo", help="the main job: the height-constrained scenario over Zenoh, result and plots")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
-    p.add_argument("--out", default=None, help="folder for the hosts' logs (default: a temporary folder)")
+    p.add_argument("--out", default=None, help="output folder (default out/demo)")
+    p.add_argument("--rtf", type=float, default=1.0, help="requested real-time factor (default 1)")
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.verb == "demo":
         from hcnav.demo import demo_main
-        return demo_main(args.port_base, args.out)
+        return demo_main(args.port_base, args.out, args.rtf)
     if args.verb == "up":
         from hcnav.up import up_main
         return up_main(args.port_base, args.robot, args.duration)
