@@ -81,6 +81,9 @@ class PlanningHostParams:
     # no room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
     # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
     r_robot_m: float = 0.35
+    # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
+    # no ceiling constraint (paper Table II), to wander up a little under an arch.
+    s_h_m: float = 0.05
     # Initial condition (§V-B-3): "feedforward" = the paper's (velocities from the last reactive
     # output); "measured" = planar and yaw velocities from the odometry. The feed-forward scheme
     # assumes the controller tracks the planned velocity closely; this biped's controller settles
@@ -94,7 +97,7 @@ class PlanningHostParams:
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
-                     "local_goal_ahead_m", "r_robot_m"):
+                     "local_goal_ahead_m", "r_robot_m", "s_h_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
@@ -147,7 +150,7 @@ class PlanningNode(Node):
         if self.data is None:
             return
         options = SolverOptions(solver=params.solver)
-        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m}
+        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
         self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options)
         self.reactive = ReactivePlanner(
             self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options)
