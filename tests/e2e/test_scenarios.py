@@ -42,7 +42,7 @@ def test_height_constrained_over_zenoh(tmp_path, port_base):
     assert (out / "messages.mcap").stat().st_size > 100_000
 
 
-@pytest.mark.parametrize("scenario", ["maze_2d", "multiple_arches"])
+@pytest.mark.parametrize("scenario", ["maze_2d", "sim_validation"])
 def test_scenario_in_process(tmp_path, scenario):
     proc, result, out = _run(tmp_path, scenario, "--inproc", "--no-record")
     _assert_success(proc, result, out)
