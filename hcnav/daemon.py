@@ -43,6 +43,16 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format=f"%(asctime)s {host} %(levelname)s %(message)s")
     log = logging.getLogger(f"hcnav.{host}")
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("signal %d: shutting down", signum)
+        stop.set()
+
+    # Installed before the node is built (a planner takes seconds to build its problems), so a
+    # signal during start-up still ends in a clean exit.
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     try:
         config = load_host_config(args.config).with_endpoints(_endpoints(args.listen), _endpoints(args.connect))
         if config.host != host:
@@ -54,14 +64,9 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
     except (ConfigError, ValueError) as exc:
         print(f"{host}: configuration error: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: object) -> None:
-        log.info("signal %d: shutting down", signum)
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    if stop.is_set():
+        log.info("stopped before start")
+        return 0
     log.info("starting (config %s, listen %s, connect %s)", config.source,
              config.zenoh.get("listen", {}).get("endpoints"), config.zenoh.get("connect", {}).get("endpoints"))
     try:

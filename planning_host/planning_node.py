@@ -84,6 +84,9 @@ class PlanningHostParams:
     # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
     # no ceiling constraint (paper Table II), to wander up a little under an arch.
     s_h_m: float = 0.05
+    # The depth camera looks forward: walking backward fast goes into space the map has not seen
+    # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
+    max_backward_mps: float = 0.2
     # Initial condition (§V-B-3): "feedforward" = the paper's (velocities from the last reactive
     # output); "measured" = planar and yaw velocities from the odometry. The feed-forward scheme
     # assumes the controller tracks the planned velocity closely; this biped's controller settles
@@ -97,7 +100,7 @@ class PlanningHostParams:
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
-                     "local_goal_ahead_m", "r_robot_m", "s_h_m"):
+                     "local_goal_ahead_m", "r_robot_m", "s_h_m", "max_backward_mps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
@@ -114,6 +117,24 @@ class PlanningHostParams:
         if unknown:
             raise ValueError(f"planning_host params: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
         return PlanningHostParams(**raw)
+
+
+def limit_backward(data, max_backward_mps: float):
+    """X_cfeas intersected with vx >= -max_backward_mps (a convex subset of a convex set)."""
+    import dataclasses
+
+    from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+    p = data.p_cfeas
+    if p[:, 0].min() >= -max_backward_mps:
+        return data
+    hull = ConvexHull(p)
+    cut = np.array([[-1.0, 0.0, 0.0, -max_backward_mps]])  # -vx - max_back <= 0
+    qz_mid = 0.5 * (p[:, 2].min() + p[:, 2].max())
+    inner = np.array([0.0, 0.0, qz_mid])  # standing in place: inside X_cfeas (loader check)
+    pts = HalfspaceIntersection(np.vstack([hull.equations, cut]), inner).intersections
+    pts = pts[ConvexHull(pts).vertices]
+    return dataclasses.replace(data, p_cfeas=np.round(pts, 9))
 
 
 def grid_from_message(msg: m.MapGrid, stamp_s: float) -> GridMapData:
@@ -149,6 +170,7 @@ class PlanningNode(Node):
         self.outcome = Outcome.IDLE
         if self.data is None:
             return
+        self.data = limit_backward(self.data, params.max_backward_mps)
         options = SolverOptions(solver=params.solver)
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
         self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options)
