@@ -69,7 +69,8 @@ def test_depth_camera_site_is_an_optical_frame_tilted_down(model):
     assert np.allclose(x_axis, [0, -1, 0], atol=1e-9)           # image x = robot right
     assert y_axis[2] < 0                                         # image y points down
     tilt = math.degrees(-math.asin(z_axis[2]))
-    assert 30 <= tilt <= 45 and z_axis[0] > 0                    # looks forward and down
+    assert tilt == pytest.approx(math.degrees(bc.DEPTH_CAMERA_TILT_RAD), abs=1e-6)
+    assert 15 <= tilt <= 45 and z_axis[0] > 0                    # looks forward and down
     model.site(bc.TRACKING_CAMERA_SITE)
 
 
