@@ -108,3 +108,15 @@ def loopback_config(host: str, port_base: int = 7447) -> HostConfig:
     """The shipped loopback config of ``host`` with its endpoints moved to ``port_base``."""
     listen, connect = loopback_endpoints(host, port_base)
     return load_host_config(default_config_path(host)).with_endpoints(listen, connect)
+
+
+def from_dict_strict(cls, raw: dict, label: str):
+    """``cls(**raw)`` for a frozen config dataclass, refusing unknown keys (named, with the known
+    ones) and turning JSON lists into tuples."""
+    if not isinstance(raw, dict):
+        raise ValueError(f"{label}: expected an object, got {type(raw).__name__}")
+    known = set(cls.__dataclass_fields__)
+    unknown = set(raw) - known
+    if unknown:
+        raise ValueError(f"{label}: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})

@@ -17,6 +17,7 @@ import messages as m
 from hcnav.node import Context, Node
 from perception_host.config import PerceptionConfig
 from perception_host.mapper import Mapper
+from hcnav.config import from_dict_strict
 
 
 @dataclass(frozen=True)
@@ -30,11 +31,7 @@ class PerceptionHostParams:
 
     @staticmethod
     def from_dict(raw: dict) -> "PerceptionHostParams":
-        known = set(PerceptionHostParams.__dataclass_fields__)
-        unknown = set(raw) - known
-        if unknown:
-            raise ValueError(f"perception_host params: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
-        return PerceptionHostParams(**raw)
+        return from_dict_strict(PerceptionHostParams, raw, "perception_host params")
 
 
 def grid_message(grid) -> m.MapGrid:

@@ -39,6 +39,7 @@ from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition)
 from planning_host.trajopt import SolverOptions
+from hcnav.config import from_dict_strict
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -112,11 +113,7 @@ class PlanningHostParams:
 
     @staticmethod
     def from_dict(raw: dict) -> "PlanningHostParams":
-        known = set(PlanningHostParams.__dataclass_fields__)
-        unknown = set(raw) - known
-        if unknown:
-            raise ValueError(f"planning_host params: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
-        return PlanningHostParams(**raw)
+        return from_dict_strict(PlanningHostParams, raw, "planning_host params")
 
 
 def limit_backward(data, max_backward_mps: float):

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from hcnav.config import from_dict_strict
 
 
 @dataclass(frozen=True)
@@ -42,12 +43,7 @@ class GateConfig:
 
     @staticmethod
     def from_dict(raw: dict) -> "GateConfig":
-        known = set(GateConfig.__dataclass_fields__)
-        unknown = set(raw) - known
-        if unknown:
-            raise ValueError(f"command gate: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
-        fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
-        return GateConfig(**fixed)
+        return from_dict_strict(GateConfig, raw, "command gate")
 
 
 class CommandGate:

@@ -33,6 +33,7 @@ from robot_host.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, T
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, report_latency, state_message
 from robot_host.sim import ClosedLoopSim
+from hcnav.config import from_dict_strict
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -75,11 +76,7 @@ class RobotHostParams:
 
     @staticmethod
     def from_dict(raw: dict) -> "RobotHostParams":
-        known = set(RobotHostParams.__dataclass_fields__)
-        unknown = set(raw) - known
-        if unknown:
-            raise ValueError(f"robot_host params: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
-        return RobotHostParams(**raw)
+        return from_dict_strict(RobotHostParams, raw, "robot_host params")
 
 
 class RobotSimNode(Node):
