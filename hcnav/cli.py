@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("demo", help="the main job: the height-constrained scenario over Zenoh, result and plots")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--out", default=None, help="output folder (default out/demo)")
-    p.add_argument("--rtf", type=float, default=0.5,
-                   help="requested real-time factor (default 0.5: three hosts and the simulation share 2 cores)")
+    p.add_argument("--rtf", type=float, default=0.3,
+                   help="requested real-time factor (default 0.3: three hosts and the simulation share 2 cores)")
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")

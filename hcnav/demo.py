@@ -13,7 +13,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 
-def demo_main(port_base: int, out_dir: str | None, rtf: float = 0.5) -> int:
+def demo_main(port_base: int, out_dir: str | None, rtf: float = 0.3) -> int:
     from hcnav.run.main import main as run_main
 
     out = out_dir or str(REPO / "out" / "demo")

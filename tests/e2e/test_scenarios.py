@@ -35,7 +35,7 @@ def _assert_success(proc, result, out):
 
 @pytest.mark.serial
 def test_height_constrained_over_zenoh(tmp_path, port_base):
-    proc, result, out = _run(tmp_path, "height_constrained", "--port-base", str(port_base), "--rtf", "0.5")
+    proc, result, out = _run(tmp_path, "height_constrained", "--port-base", str(port_base), "--rtf", "0.3")
     _assert_success(proc, result, out)
     assert result["mode"] == "zenoh"
     assert result["min_ceiling_clearance_m"] is not None and result["min_ceiling_clearance_m"] > 0.0
