@@ -28,7 +28,7 @@ def spawn_node(node: Node, config: HostConfig) -> mp.Process:
     return proc
 
 
-def stop_process(proc: mp.Process, timeout_s: float = 3.0) -> int | None:
+def stop_process(proc: mp.Process, timeout_s: float = 8.0) -> int | None:
     """SIGTERM, wait, then SIGKILL if it did not stop; returns the exit code."""
     if proc.is_alive():
         proc.terminate()
