@@ -20,7 +20,7 @@ from hcnav.node import Context, Node
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.controller import WalkingController
 from robot_host.controller_config import ControllerConfig
-from robot_host.robot_io import CommandPath, report_latency, state_message
+from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
 from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_udp_target
 
 
@@ -92,7 +92,4 @@ class RobotBridgeNode(Node):
             kind = m.EventKind.DAMPING if ev.kind in ("link_lost", "robot_damping") else m.EventKind.INFO
             severity = m.Severity.ERROR if kind is m.EventKind.DAMPING else m.Severity.INFO
             self.ctx.event(kind, severity, f"udp link: {ev.kind}: {ev.detail}")
-        if self.commands.watchdog_tripped:
-            self.commands.watchdog_tripped = False
-            self.ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
-                           f"no valid command for {self.commands.gate.config.watchdog_s} s: stepping in place")
+        report_watchdog(self.ctx, self.commands)

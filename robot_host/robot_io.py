@@ -91,3 +91,11 @@ def report_latency(ctx, path: CommandPath) -> None:
     ctx.stats.counters["cmd_rejected"] = path.gate.rejected
     ctx.stats.counters["cmd_clipped"] = path.gate.clipped
     ctx.stats.counters["watchdog_trips"] = path.gate.watchdog_trips
+
+
+def report_watchdog(ctx, path: CommandPath) -> None:
+    """Raise the ``watchdog`` event once per trip of the command gate's watchdog."""
+    if path.watchdog_tripped:
+        path.watchdog_tripped = False
+        ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
+                  f"no valid command for {path.gate.config.watchdog_s} s: stepping in place at current height")

@@ -31,7 +31,7 @@ from robot_host import biped_constants as bc
 from robot_host import worlds
 from robot_host.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.robot_io import CommandPath, report_latency, state_message
+from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
 from robot_host.sim import ClosedLoopSim
 from hcnav.config import from_dict_strict
 
@@ -231,7 +231,4 @@ class RobotSimNode(Node):
             self._events_seen += 1
             kind = m.EventKind.FALL if ev.kind == "fall" else m.EventKind.COLLISION
             self.ctx.event(kind, m.Severity.ERROR, f"{ev.kind}: {ev.reason}", tuple(ev.geoms), ev.stamp_s)
-        if self.commands.watchdog_tripped:
-            self.commands.watchdog_tripped = False
-            self.ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
-                           f"no valid command for {self.gate.config.watchdog_s} s: stepping in place at current height")
+        report_watchdog(self.ctx, self.commands)

@@ -35,16 +35,17 @@ def _start_robot(port_base, *extra):
                              ",".join(connect), *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def _commander(port_base):
-    node, stop = Commander(), threading.Event()
+def _run_in_thread(node, port_base):
+    stop = threading.Event()
     thread = threading.Thread(target=run_node, args=(node, loopback_config("planning_host", port_base), stop))
     thread.start()
-    return node, stop, thread
+    return stop, thread
 
 
 def test_daemon_walks_from_commands_of_another_process(port_base):
     robot = _start_robot(port_base, "--clock", "sim", "--rtf", "1.0")
-    node, stop, thread = _commander(port_base)
+    node = Commander()
+    stop, thread = _run_in_thread(node, port_base)
     try:
         time.sleep(14.0)
     finally:
@@ -78,9 +79,7 @@ def test_daemon_with_the_udp_backend_reports_state_from_the_udp_simulator(port_b
         def setup(self, ctx):
             ctx.subscribe("state/robot", lambda msg, h: states.append(msg))
 
-    stop = threading.Event()
-    thread = threading.Thread(target=run_node, args=(Watcher(), loopback_config("planning_host", port_base), stop))
-    thread.start()
+    stop, thread = _run_in_thread(Watcher(), port_base)
     try:
         time.sleep(8.0)
     finally:
