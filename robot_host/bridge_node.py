@@ -70,9 +70,8 @@ class RobotBridgeNode(Node):
             return
         while not self._stop.is_set():
             reading = backend.read_sensors()
-            est = self.controller.last_state
-            height = est.q_z_m if est is not None else self.commands.applied[2]
-            self.controller.set_command(self.commands.tick(reading.stamp_s, self.ctx.clock.now(), height))
+            self.controller.set_command(self.commands.tick(reading.stamp_s, self.ctx.clock.now(),
+                                                           self.controller.last_state))
             backend.write_torques(self.controller.tick(reading))
             backend.step()
 

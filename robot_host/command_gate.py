@@ -1,22 +1,40 @@
 """The robot host's command gate: safety filter and watchdog in front of the controller.
 
-Every walking command from the wire passes here before the controller sees it:
+Every walking command c = [vx, vy, q_z, yaw_rate] from the wire passes here before the controller
+sees it:
 
 1. finiteness and sanity (the codec already refuses NaN/inf and out-of-range wire values; the gate
-   refuses them again for commands from any other source);
-2. clipping into the command box [vx, vy, q_z, yaw_rate] limits (counted as ``clipped``);
-3. rate limiting of each component (m/s^2, m/s, rad/s^2), so a jump never reaches the legs;
-4. watchdog: with no valid command for ``watchdog_s`` the target decelerates to stepping in place
-   at the current walking height (never rising into a ceiling) and the gate reports it once.
+   refuses them again for commands from any other source), counted as ``rejected``;
+2. the command box: a command with a component outside its [lo, hi] limit is counted as ``clipped``
+   and its yaw rate is clipped into [-yaw_rate_max, yaw_rate_max] (independent of the rest, paper
+   §III-C);
+3. X_cfeas: the gait parameter p = [vx, vy, q_z] is replaced by its projection onto X_cfeas ∩ box
+   (``feasible_set.py``; Euclidean with the height weighted by ``height_weight``, so an infeasible
+   command is slowed down rather than raised), the set measured on the slope nearest to the
+   estimated ground slope; a command whose box-clipped p lies outside X_cfeas is counted as ``projected``.
+   With ``feasible_set = "none"`` p is only clipped into the box;
+4. rate limiting (m/s^2, m/s, rad/s^2), so a jump never reaches the legs. p moves along the
+   straight segment towards its target, as fast as the slowest component's limit allows, so
+   every output between two points of the convex set X_cfeas ∩ box is itself inside it; the yaw
+   rate is limited on its own;
+5. watchdog: with no valid command for ``watchdog_s`` the target decelerates to stepping in place
+   at the current walking height (never rising into a ceiling; projected onto X_cfeas as well) and
+   the gate reports it once.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
 from hcnav.config import from_dict_strict
+from robot_host.feasible_set import FeasibleSets, load_feasible_sets
+
+# The repository's closed-loop data folder, found by path (the planning host is another computer).
+DEFAULT_FEASIBLE_SET = str(Path(__file__).resolve().parent.parent / "planning_host" / "data")
 
 
 @dataclass(frozen=True)
@@ -29,14 +47,20 @@ class GateConfig:
     height_rate_max_mps: float = 0.3
     yaw_accel_max_radps2: float = 1.0
     watchdog_s: float = 0.3
+    # a closed_loop_<slope>.json file, a folder of them (one set per slope), or "none" (box only)
+    feasible_set: str = DEFAULT_FEASIBLE_SET
+    # w of the projection metric ||(dvx, dvy, w dq_z)||: > 1 slows down rather than rising (feasible_set.py)
+    height_weight: float = 30.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.feasible_set, str) or not self.feasible_set:
+            raise ValueError(f"GateConfig.feasible_set must be a path or 'none', got {self.feasible_set!r}")
         for name in ("vx_range_mps", "vy_range_mps", "q_z_range_m"):
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ValueError(f"GateConfig.{name} must be a finite (lo, hi) with lo < hi, got {(lo, hi)!r}")
         for name in ("yaw_rate_max_radps", "accel_max_mps2", "height_rate_max_mps",
-                     "yaw_accel_max_radps2", "watchdog_s"):
+                     "yaw_accel_max_radps2", "watchdog_s", "height_weight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"GateConfig.{name} must be positive, got {value!r}")
@@ -47,32 +71,59 @@ class GateConfig:
 
 
 class CommandGate:
-    """Feed ``offer(c, now)`` with wire commands and read ``output(now, height)`` every tick."""
+    """Feed ``offer(c, now, slope)`` with wire commands and read ``output(now, height)`` every tick.
+
+    Raises :class:`robot_host.feasible_set.FeasibleSetError` (a ``ValueError``) at construction
+    when the configured feasible set cannot be loaded: the robot host refuses to start."""
 
     def __init__(self, config: GateConfig = GateConfig(), initial_height_m: float = 1.0) -> None:
         self.config = config
         self.rejected = 0
         self.clipped = 0
+        self.projected = 0
         self.watchdog_trips = 0
         self.watchdog_active = True  # until the first command arrives the robot steps in place
+        cfg = config
+        self._lows = np.array([cfg.vx_range_mps[0], cfg.vy_range_mps[0], cfg.q_z_range_m[0], -cfg.yaw_rate_max_radps])
+        self._highs = np.array([cfg.vx_range_mps[1], cfg.vy_range_mps[1], cfg.q_z_range_m[1], cfg.yaw_rate_max_radps])
+        self.feasible_sets: FeasibleSets | None = None
+        if cfg.feasible_set.lower() != "none":
+            self.feasible_sets = load_feasible_sets(cfg.feasible_set, self._lows[:3], self._highs[:3],
+                                                    cfg.height_weight)
+        self._slope_deg = 0.0
         self._target = np.array([0.0, 0.0, initial_height_m, 0.0])
         self._out = self._target.copy()
         self._last_valid_s: float | None = None
         self._last_s: float | None = None
 
-    def offer(self, command: np.ndarray, now_s: float) -> bool:
-        """A command [vx, vy, q_z, yaw_rate]; returns False (and counts it) when refused."""
+    def _feasible(self, p: np.ndarray) -> np.ndarray:
+        """p = [vx, vy, q_z] moved onto X_cfeas ∩ box (onto the box alone without a feasible set)."""
+        if self.feasible_sets is None:
+            return np.clip(p, self._lows[:3], self._highs[:3])
+        return self.feasible_sets.nearest(self._slope_deg).project(p)
+
+    def offer(self, command: np.ndarray, now_s: float, ground_slope_deg: float = 0.0) -> bool:
+        """A command [vx, vy, q_z, yaw_rate]; returns False (and counts it) when refused.
+
+        ``ground_slope_deg``: the estimated slope of the ground along the heading (+ uphill), which
+        picks the X_cfeas measured on the nearest slope."""
         c = np.asarray(command, dtype=float)
         if c.shape != (4,) or not np.all(np.isfinite(c)):
             self.rejected += 1
             return False
-        cfg = self.config
-        lows = np.array([cfg.vx_range_mps[0], cfg.vy_range_mps[0], cfg.q_z_range_m[0], -cfg.yaw_rate_max_radps])
-        highs = np.array([cfg.vx_range_mps[1], cfg.vy_range_mps[1], cfg.q_z_range_m[1], cfg.yaw_rate_max_radps])
-        clipped = np.clip(c, lows, highs)
-        if not np.array_equal(clipped, c):
+        if math.isfinite(ground_slope_deg):
+            self._slope_deg = float(ground_slope_deg)
+        boxed = np.clip(c, self._lows, self._highs)
+        if not np.array_equal(boxed, c):
             self.clipped += 1
-        self._target = clipped
+        if self.feasible_sets is None:
+            p = boxed[:3]
+        else:
+            polytope = self.feasible_sets.nearest(self._slope_deg)
+            if not polytope.contains(boxed[:3]):
+                self.projected += 1
+            p = polytope.project(c[:3])  # = boxed[:3] when that is in X_cfeas
+        self._target = np.append(p, boxed[3])
         self._last_valid_s = now_s
         self.watchdog_active = False
         return True
@@ -86,10 +137,17 @@ class CommandGate:
             self.watchdog_trips += 1
             tripped = True
             low, high = cfg.q_z_range_m
-            self._target = np.array([0.0, 0.0, min(max(current_height_m, low), high, self._out[2]), 0.0])
+            stand = np.array([0.0, 0.0, min(max(current_height_m, low), high, self._out[2])])
+            self._target = np.append(self._feasible(stand), 0.0)
         dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
         self._last_s = now_s
         step = np.array([cfg.accel_max_mps2, cfg.accel_max_mps2, cfg.height_rate_max_mps,
                          cfg.yaw_accel_max_radps2]) * dt
-        self._out = self._out + np.clip(self._target - self._out, -step, step)
+        delta = self._target - self._out
+        moving = np.abs(delta[:3]) > step[:3]
+        scale = float(np.min(step[:3][moving] / np.abs(delta[:3][moving]))) if moving.any() else 1.0
+        out = self._out.copy()
+        out[:3] += scale * delta[:3]
+        out[3] += float(np.clip(delta[3], -step[3], step[3]))
+        self._out = out
         return self._out.copy(), tripped

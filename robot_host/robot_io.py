@@ -8,6 +8,7 @@ controller's estimate.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -18,6 +19,7 @@ from robot_host import biped_constants as bc
 from robot_host.command_gate import CommandGate
 from robot_host.controller import WalkingController
 from robot_host.controller_config import WalkCommand
+from robot_host.estimator import EstimatedState
 
 
 class CommandPath:
@@ -35,13 +37,18 @@ class CommandPath:
         with self._lock:
             self._pending = (msg.as_array(), msg.depth_stamp_s, time.time())
 
-    def tick(self, t_s: float, now_s: float, height_m: float) -> WalkCommand:
-        """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time)."""
+    def tick(self, t_s: float, now_s: float, est: EstimatedState | None) -> WalkCommand:
+        """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time).
+
+        ``est`` is the controller's latest estimate (None before the first tick): its walking
+        height feeds the watchdog, its ground slope along the heading picks the gate's X_cfeas."""
+        height_m = float(est.q_z_m) if est is not None else float(self.applied[2])
+        slope_deg = math.degrees(math.atan(est.ground_slope[0])) if est is not None else 0.0
         with self._lock:
             pending, self._pending = self._pending, None
         if pending is not None:
             command, depth_stamp, arrived_wall_s = pending
-            if self.gate.offer(command, t_s):
+            if self.gate.offer(command, t_s, slope_deg):
                 self.depth_stamp_s = depth_stamp
                 if len(self.latency_s) < 100_000:
                     self.latency_s.append(max(0.0, time.time() - arrived_wall_s))
@@ -90,6 +97,7 @@ def report_latency(ctx, path: CommandPath) -> None:
         ctx.stats.counters["cmd_network_us_p99"] = int(np.percentile(lat, 99))
     ctx.stats.counters["cmd_rejected"] = path.gate.rejected
     ctx.stats.counters["cmd_clipped"] = path.gate.clipped
+    ctx.stats.counters["cmd_projected"] = path.gate.projected
     ctx.stats.counters["watchdog_trips"] = path.gate.watchdog_trips
 
 

@@ -144,9 +144,7 @@ class RobotSimNode(Node):
 
     # -- the 2 kHz step ---------------------------------------------------------------------------
     def _control_step(self, now_s: float) -> None:
-        est = self.sim.controller.last_state
-        height = est.q_z_m if est is not None else self.commands.applied[2]
-        command = self.commands.tick(float(self.data.time), now_s, height)
+        command = self.commands.tick(float(self.data.time), now_s, self.sim.controller.last_state)
         if not self.sim.monitor.fallen:
             self.sim.controller.set_command(command)
         with self._lock:  # the node thread copies the state for the cameras under this lock

@@ -86,7 +86,7 @@ def test_bad_commands_never_reach_the_controller():
 
 
 def test_gate_rate_limits_and_refuses_non_finite():
-    gate = CommandGate(GateConfig(accel_max_mps2=1.0), initial_height_m=1.0)
+    gate = CommandGate(GateConfig(accel_max_mps2=1.0, feasible_set="none"), initial_height_m=1.0)
     assert not gate.offer(np.array([math.nan, 0, 1, 0]), 0.0)
     assert gate.rejected == 1
     assert gate.offer(np.array([1.0, 0.0, 0.7, 0.0]), 0.0)
