@@ -1,7 +1,8 @@
 """A Foxglove layout for the hcnav view (``hcnav view --layout OUT.json``; import it in Foxglove).
 
 Left, a 3D panel in the ``world`` frame following the pelvis, with the class grid, the scene
-entities and the frames on; the admissible-height grid is listed but off (toggle it to compare).
+entities (map, voxels, robot, plans) and the frames on; the admissible-height grid is listed but off
+(toggle it to compare).
 Right, top to bottom: planned vs actual speed, planned vs actual height with ``h_min`` of the local
 plan, and the depth image. Topic names are those of ``hcnav.foxglove_scene``.
 """
@@ -28,6 +29,7 @@ def hcnav_layout() -> fl.Layout:
             "/map/class": fl.BaseRendererGridTopicSettings(visible=True, color_mode=rgba),
             "/map/admissible_height": fl.BaseRendererGridTopicSettings(visible=False, color_mode=rgba),
             "/scene/map": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+            "/scene/voxels": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
             "/scene/robot": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
             "/scene/plans": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
         }))

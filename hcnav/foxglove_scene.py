@@ -8,6 +8,7 @@ Used by the live view (``hcnav.live_view``, logging to a WebSocket server) and b
 | ``/map/class`` | foxglove.Grid (RGBA) | ``map/grid`` cell classes (``view_state.CLASS_RGBA``) |
 | ``/map/admissible_height`` | foxglove.Grid (RGBA) | ``map/grid`` admissible height; +inf transparent |
 | ``/scene/map`` | foxglove.SceneUpdate | obstacle cells as columns of ``OBSTACLE_DRAW_HEIGHT_M`` (the grid carries no obstacle height), height-constrained cells as slabs at their admissible height (the ceiling) |
+| ``/scene/voxels`` | foxglove.SceneUpdate | ``map/voxels``: one cube per occupied voxel (edge ``voxel_size_m``), coloured by the z of its centre (``view_state.voxel_rgba``) |
 | ``/scene/robot`` | foxglove.SceneUpdate | pelvis box and heading arrow from ``state/odom``, trail |
 | ``/scene/plans`` | foxglove.SceneUpdate | global path, local goal, goal; local plan (CoM nodes, footholds); reactive plan; ``h_min_m`` of the local plan drawn at its height over the plan |
 | ``/tf`` | foxglove.FrameTransform | world -> pelvis (odometry), world -> camera (``T_world_camera``) |
@@ -15,7 +16,8 @@ Used by the live view (``hcnav.live_view``, logging to a WebSocket server) and b
 | ``/plot/speed_height`` | JSON | planned vs actual speed and height, ``h_min_m`` (``view_state``) |
 | ``<zenoh key>`` | JSON + JSON Schema | every hcnav message, as recorded (``hcnav.mcap_schema``) |
 
-The voxel map is not on the wire (it lives inside perception_host), so it is not shown.
+The voxels are those the perception host sends: occupied, not ground, at most its cap (8192 by
+default) nearest the camera, every 2 s. A full update of 8192 cubes is about 0.75 MB.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from foxglove import messages as fm
 
 import messages as m
 from hcnav.mcap_schema import json_schema, message_json
-from hcnav.view_state import ViewState, class_rgba, height_rgba, rotation_wxyz, yaw_of
+from hcnav.view_state import ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba, yaw_of
 
 WORLD = "world"
 OBSTACLE_DRAW_HEIGHT_M = 1.0  # display only: the 2.5D grid says a cell is blocked, not how tall
@@ -87,6 +89,7 @@ class FoxgloveScene:
         self.map_class = fc.GridChannel("/map/class", **kw)
         self.map_height = fc.GridChannel("/map/admissible_height", **kw)
         self.scene_map = fc.SceneUpdateChannel("/scene/map", **kw)
+        self.scene_voxels = fc.SceneUpdateChannel("/scene/voxels", **kw)
         self.scene_robot = fc.SceneUpdateChannel("/scene/robot", **kw)
         self.scene_plans = fc.SceneUpdateChannel("/scene/plans", **kw)
         self.tf = fc.FrameTransformChannel("/tf", **kw)
@@ -107,6 +110,8 @@ class FoxgloveScene:
             self.map_class.log(_rgba_grid(class_rgba(msg.cell_class), msg, t_s, 0.0), **lt)
             self.map_height.log(_rgba_grid(height_rgba(msg.admissible_height_m), msg, t_s, 0.005), **lt)
             self.scene_map.log(self._map_scene(msg, t_s), **lt)
+        elif topic_name == "map/voxels":
+            self.scene_voxels.log(self._voxel_scene(msg, t_s), **lt)
         elif topic_name == "state/odom":
             self.tf.log(fm.FrameTransform(timestamp=_stamp(t_s), parent_frame_id=WORLD, child_frame_id="pelvis",
                                           translation=_vec3(msg.position_m),
@@ -163,6 +168,14 @@ class FoxgloveScene:
         return fm.SceneUpdate(entities=[
             fm.SceneEntity(timestamp=_stamp(t_s), frame_id=WORLD, id="obstacles", cubes=cubes),
             fm.SceneEntity(timestamp=_stamp(t_s), frame_id=WORLD, id="ceiling", cubes=slabs)])
+
+    def _voxel_scene(self, voxels: m.MapVoxels, t_s: float) -> fm.SceneUpdate:
+        centres = voxels.centres_m()
+        rgba = voxel_rgba(centres[:, 2]) / 255.0
+        edge = fm.Vector3(x=voxels.voxel_size_m, y=voxels.voxel_size_m, z=voxels.voxel_size_m)
+        cubes = [fm.CubePrimitive(pose=_pose(c), size=edge, color=_color(col)) for c, col in zip(centres, rgba)]
+        return fm.SceneUpdate(entities=[fm.SceneEntity(timestamp=_stamp(t_s), frame_id=WORLD, id="voxels",
+                                                       cubes=cubes)])
 
     def _robot_scene(self, odom: m.Odometry, t_s: float) -> fm.SceneUpdate:
         yaw = yaw_of(odom.orientation_wxyz)

@@ -15,7 +15,8 @@ bring a second data model and a native viewer binary onto every operator machine
                                                     recording to MCAP, for Foxglove's 3D panel
     hcnav view --layout OUT.json                    write a Foxglove layout for these channels
 
-What is shown is what the wire carries; the voxel map is not on the wire and is not shown.
+What is shown is what the wire carries: the 2.5D grid, and the voxel map as the perception host
+sends it on map/voxels (occupied, non-ground voxels nearest the camera, capped).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ other end of each link, with everything not listed denied:
 |---|---|
 | put ``control/cmd``, ``nav/global_path``, ``nav/local_plan``, ``nav/reactive_plan`` | planning_host |
 | put ``state/*``, ``sensors/*``, ``clock`` | robot_host |
-| put ``map/grid`` | perception_host |
+| put ``map/grid``, ``map/voxels`` | perception_host |
 | put ``nav/goal`` | operator |
 | put ``events``, ``health/<own name>``, liveliness token ``alive/<own name>`` | every host |
 | subscribe to a topic | the hosts in :data:`SUBSCRIBERS` (SPEC §1 "from -> to"; the operator monitors all) |
@@ -49,6 +49,7 @@ SUBSCRIBERS: dict[str, tuple[str, ...]] = {
     "state/odom": ("perception_host", "planning_host"),
     "state/robot": ("planning_host",),
     "map/grid": ("planning_host",),
+    "map/voxels": (),  # for the viewers and the recorder (the operator's monitor)
     "nav/goal": ("planning_host",),
     "nav/global_path": (),
     "nav/local_plan": (),

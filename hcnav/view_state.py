@@ -4,8 +4,8 @@
 bounded trail of robot positions and time series of planned vs actual speed and height. The live
 Foxglove view (``hcnav.live_view``) and the PNG snapshot (``hcnav.view_snapshot``) both draw from it.
 
-Everything here comes from the wire. The voxel map stays inside perception_host (it is not a
-topic), so the views show the 2.5D grid, not voxels.
+Everything here comes from the wire: the 2.5D grid (``map/grid``) and the occupied voxels the
+perception host publishes (``map/voxels``, capped to those nearest the camera).
 
 | series | planned (from) | actual (from) |
 |---|---|---|
@@ -15,7 +15,8 @@ topic), so the views show the 2.5D grid, not voxels.
 
 Colours: cell classes (``messages.CellClass``) use ``CLASS_RGBA``; admissible height h maps linearly
 from ``HEIGHT_LO_M`` (red, too low to pass crouched) to ``HEIGHT_HI_M`` (blue, free standing) and
-+inf ("nothing overhead") is transparent.
++inf ("nothing overhead") is transparent. Voxels are coloured by the world z of their centre, from
+``VOXEL_Z_LO_M`` (dark purple) through ``VOXEL_STOPS_RGB`` to ``VOXEL_Z_HI_M`` (yellow), clipped.
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ HEIGHT_LO_M = 0.3
 HEIGHT_HI_M = 1.5
 HEIGHT_STOPS_RGB = np.array([[215, 48, 39], [252, 141, 89], [254, 224, 144], [145, 191, 219], [69, 117, 180]],
                          dtype=np.float64)
+VOXEL_Z_LO_M = 0.0
+VOXEL_Z_HI_M = 2.0
+VOXEL_STOPS_RGB = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]],
+                           dtype=np.float64)  # viridis at 0, 1/4, ..., 1
 TRAIL_MIN_STEP_M = 0.02
 
 
@@ -55,13 +60,26 @@ def height_rgba(admissible_height_m: np.ndarray, lo_m: float = HEIGHT_LO_M,
         raise ValueError(f"height colour range [{lo_m}, {hi_m}] is empty")
     h = np.asarray(admissible_height_m, dtype=np.float64)
     finite = np.isfinite(h)
-    u = np.clip((np.where(finite, h, hi_m) - lo_m) / (hi_m - lo_m), 0.0, 1.0)
-    pos = u * (len(HEIGHT_STOPS_RGB) - 1)
-    i = np.minimum(pos.astype(int), len(HEIGHT_STOPS_RGB) - 2)
-    frac = (pos - i)[..., None]
-    rgb = HEIGHT_STOPS_RGB[i] * (1.0 - frac) + HEIGHT_STOPS_RGB[i + 1] * frac
+    rgb = _ramp_rgb(np.where(finite, h, hi_m), lo_m, hi_m, HEIGHT_STOPS_RGB)
     alpha = np.where(finite, 210, 0)[..., None]
     return np.concatenate([rgb, alpha], axis=-1).round().astype(np.uint8)
+
+
+def voxel_rgba(z_m: np.ndarray, lo_m: float = VOXEL_Z_LO_M, hi_m: float = VOXEL_Z_HI_M,
+               alpha: int = 230) -> np.ndarray:
+    """(..., 4) uint8 colours of voxel centre heights (world z), ``VOXEL_STOPS_RGB`` clipped to the range."""
+    if not hi_m > lo_m:
+        raise ValueError(f"voxel colour range [{lo_m}, {hi_m}] is empty")
+    rgb = _ramp_rgb(np.asarray(z_m, dtype=np.float64), lo_m, hi_m, VOXEL_STOPS_RGB)
+    return np.concatenate([rgb, np.full(rgb.shape[:-1] + (1,), alpha)], axis=-1).round().astype(np.uint8)
+
+
+def _ramp_rgb(value: np.ndarray, lo: float, hi: float, stops_rgb: np.ndarray) -> np.ndarray:
+    """(..., 3) float RGB: ``value`` clipped to [lo, hi], linear between equally spaced stops."""
+    pos = np.clip((value - lo) / (hi - lo), 0.0, 1.0) * (len(stops_rgb) - 1)
+    i = np.minimum(pos.astype(int), len(stops_rgb) - 2)
+    frac = (pos - i)[..., None]
+    return stops_rgb[i] * (1.0 - frac) + stops_rgb[i + 1] * frac
 
 
 def yaw_of(orientation_wxyz: np.ndarray) -> float:

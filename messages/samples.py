@@ -35,6 +35,10 @@ def sample_messages(depth_shape: tuple[int, int] = (12, 16)) -> dict[str, object
             origin_xy_m=np.array([-10.0, -10.0]), resolution_m=0.5,
             admissible_height_m=np.array([[np.inf, 0.75], [0.2, np.inf]], dtype=np.float32),
             cell_class=np.array([[1, 2], [3, 0]], dtype=np.uint8), depth_stamp_s=12.5),
+        "hcnav.MapVoxels": t.MapVoxels(
+            origin_m=np.array([-10.0, -10.0, -1.0]), voxel_size_m=0.1,
+            index_xyz=np.array([[100, 100, 15], [101, 100, 15], [120, 95, 30]], dtype=np.int16),
+            nearest_to_m=np.array([0.1, -0.2, 1.25]), occupied_count=5, depth_stamp_s=12.5),
         "hcnav.Goal": t.Goal(x_m=8.0, y_m=0.5, yaw_rad=None),
         "hcnav.GlobalPath": t.GlobalPath(
             status=t.PathStatus.OK, waypoints_xy_m=np.array([[0.0, 0.0], [0.5, 0.5], [1.0, 0.5]]),

@@ -60,6 +60,8 @@ _TABLE = (
           priority="interactive_high", congestion="drop", express=True, latest_only=True),
     Topic("map/grid", "hcnav/{robot}/map/grid", t.MapGrid, 1.0, "perception_host",
           priority="data", congestion="drop", latest_only=True),
+    Topic("map/voxels", "hcnav/{robot}/map/voxels", t.MapVoxels, 0.5, "perception_host",
+          priority="data_low", congestion="drop", latest_only=True),
     Topic("nav/goal", "hcnav/{robot}/nav/goal", t.Goal, None, "operator",
           priority="interactive_low", congestion="block"),
     Topic("nav/global_path", "hcnav/{robot}/nav/global_path", t.GlobalPath, 1.0, "planning_host",

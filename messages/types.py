@@ -154,6 +154,39 @@ class MapGrid:
         return []
 
 
+MAX_VOXELS = 200_000  # decode limit of MapVoxels; publishers cap far lower (perception: 8192)
+
+
+@message("hcnav.MapVoxels", 1)
+class MapVoxels:
+    """Occupied voxels of the perception host's 0.1 m voxel map, nearest the sensor first.
+
+    Voxel k spans ``origin_m + voxel_size_m * index_xyz[k]`` to that plus ``voxel_size_m`` on each
+    axis (world frame, index order x, y, z); its centre is ``origin_m + (index_xyz[k] + 0.5) s``.
+    The publisher keeps at most a capped number of the voxels closest to ``nearest_to_m`` (the
+    newest camera position); ``occupied_count`` is how many there were before the cap.
+    """
+
+    origin_m: np.ndarray = array("<f8", (3,), lo=-1e5, hi=1e5)
+    voxel_size_m: float = f64(0.01, 10.0)
+    index_xyz: np.ndarray = array("<i2", (ANY, 3))
+    nearest_to_m: np.ndarray = array("<f8", (3,), lo=-1e5, hi=1e5)
+    occupied_count: int = i64(0, 1 << 40)
+    depth_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # newest depth frame integrated
+
+    def check(self) -> list[tuple[str, str]]:
+        n = self.index_xyz.shape[0]
+        if n > MAX_VOXELS:
+            return [("index_xyz", f"{n} voxels exceed {MAX_VOXELS}")]
+        if n > self.occupied_count:
+            return [("occupied_count", f"{self.occupied_count} is below the {n} voxels sent")]
+        return []
+
+    def centres_m(self) -> np.ndarray:
+        """(N, 3) float64 world centres of the voxels."""
+        return self.origin_m + (self.index_xyz.astype(np.float64) + 0.5) * self.voxel_size_m
+
+
 @message("hcnav.Goal", 1)
 class Goal:
     x_m: float = f64(-1e5, 1e5)

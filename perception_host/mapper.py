@@ -3,9 +3,10 @@
     depth image --(intrinsics, T_world_camera)--> world point cloud (depth_cloud.py)
                 --> 0.1 m log-odds voxel map with observed-free space (voxel_map.py)
                 --> 0.5 m admissible-height grid with cell classes (grid_map.py)
+                --> (for viewers) the occupied voxels nearest the camera (voxel_export.py)
 
 No I/O: the daemon (`python -m perception_host`) and the in-process runtime feed frames and publish
-`grid()` at 1 Hz. Wall-clock timing of each stage is kept for the benchmark and health reports.
+`grid()` at 1 Hz and `voxels()` at 0.5 Hz. Wall-clock timing of each stage is kept for the benchmark and health reports.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 from perception_host.config import PerceptionConfig
 from perception_host.depth_cloud import depth_to_cloud
 from perception_host.grid_map import GridMapData, build_grid
+from perception_host.voxel_export import OccupiedVoxels, nearest_occupied_voxels
 from perception_host.voxel_map import VoxelMap
 
 TIMING_WINDOW = 10_000
@@ -48,6 +50,7 @@ class Mapper:
         self.config = PerceptionConfig() if config is None else config
         self.voxel_map = VoxelMap(self.config)
         self._last_stamp_s: float | None = None
+        self._last_camera_m: NDArray[np.float64] | None = None
         self._cloud_ms: deque[float] = deque(maxlen=TIMING_WINDOW)
         self._voxel_ms: deque[float] = deque(maxlen=TIMING_WINDOW)
         self._grid_ms: deque[float] = deque(maxlen=TIMING_WINDOW)
@@ -77,6 +80,7 @@ class Mapper:
         self._cloud_ms.append((mid - start) * 1e3)
         self._voxel_ms.append((end - mid) * 1e3)
         self._last_stamp_s = float(stamp_s)
+        self._last_camera_m = np.array(cloud.origin_world_m, dtype=np.float64)
 
     def grid(self) -> GridMapData:
         """The current 2.5D grid, stamped with the newest frame's stamp (0 before any frame)."""
@@ -84,6 +88,19 @@ class Mapper:
         grid = build_grid(self.voxel_map, 0.0 if self._last_stamp_s is None else self._last_stamp_s)
         self._grid_ms.append((time.perf_counter() - start) * 1e3)
         return grid
+
+    @property
+    def last_camera_m(self) -> NDArray[np.float64] | None:
+        """World position of the camera in the newest integrated frame (None before any)."""
+        return None if self._last_camera_m is None else self._last_camera_m.copy()
+
+    def voxels(self, max_count: int) -> OccupiedVoxels:
+        """The at most `max_count` occupied non-ground voxels nearest the newest camera position.
+
+        Raises ValueError before the first frame."""
+        if self._last_camera_m is None:
+            raise ValueError("no frame integrated yet")
+        return nearest_occupied_voxels(self.voxel_map, self._last_camera_m, max_count)
 
     def timing(self) -> MapperTiming:
         cloud = np.asarray(self._cloud_ms)

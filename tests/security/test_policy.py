@@ -39,6 +39,7 @@ def _put_in(acl: dict, host: str) -> list[str]:
     ("hcnav/*/sensors/depth", {"robot_host"}),
     ("hcnav/*/clock", {"robot_host"}),
     ("hcnav/*/map/grid", {"perception_host"}),
+    ("hcnav/*/map/voxels", {"perception_host"}),
     ("hcnav/*/nav/goal", {"operator"}),
     ("hcnav/*/events", set(HOSTS)),
 ])

@@ -15,19 +15,39 @@ from hcnav.inproc import InProcessRuntime
 from hcnav.live_view import export_scene, live_main
 from hcnav.record import McapRecorder
 from hcnav.view_snapshot import render_snapshot, state_at
-from hcnav.view_state import CLASS_RGBA, ViewState, class_rgba, height_rgba, rotation_wxyz, yaw_of
+from hcnav.view_state import (CLASS_RGBA, ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba,
+                              yaw_of)
 from messages.samples import sample_messages
+from proto_read import fields, vector
 from scene_nodes import Follower, Mapper, MovingRobot, Planner
 from ws_client import WsClient
 
-SCENE_TOPICS = {"/map/class", "/map/admissible_height", "/scene/map", "/scene/robot", "/scene/plans", "/tf",
-                "/camera/depth", "/plot/speed_height"}
+SCENE_TOPICS = {"/map/class", "/map/admissible_height", "/scene/map", "/scene/voxels", "/scene/robot",
+                "/scene/plans", "/tf", "/camera/depth", "/plot/speed_height"}
+
+
+class VoxelMapper(Mapper):
+    """The grid stand-in, plus map/voxels at 1 Hz: a wall 1 m tall that grows by one column of 10 voxels per message."""
+
+    def setup(self, ctx):
+        super().setup(ctx)
+        pub, self.voxels_sent = ctx.publisher("map/voxels"), 0
+
+        def put_voxels(now_s):
+            self.voxels_sent += 1
+            iy, iz = np.meshgrid(np.arange(5 + self.voxels_sent), np.arange(10), indexing="ij")
+            index = np.column_stack([np.full(iy.size, 30), iy.ravel(), iz.ravel()]).astype(np.int16)
+            pub.put(m.MapVoxels(origin_m=np.array([-1.0, -1.5, 0.0]), voxel_size_m=0.1, index_xyz=index,
+                                nearest_to_m=np.array([0.5 * now_s, 0.0, 1.0]), occupied_count=len(index),
+                                depth_stamp_s=now_s))
+
+        ctx.periodic("voxels", 1.0, put_voxels)
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("view") / "scene.mcap"
-    runtime = InProcessRuntime([MovingRobot(), Mapper(), Follower(), Planner()])
+    runtime = InProcessRuntime([MovingRobot(), VoxelMapper(), Follower(), Planner()])
     with McapRecorder(path) as recorder:
         runtime.taps.append(recorder.on_message)
         runtime.run(2.0)
@@ -97,7 +117,7 @@ def test_scene_reaches_a_foxglove_websocket_client():
         samples = sample_messages()
         advertised, counts = {}, {}
         for i in range(20):
-            for name in ("state/odom", "map/grid", "nav/local_plan", "sensors/depth"):
+            for name in ("state/odom", "map/grid", "map/voxels", "nav/local_plan", "sensors/depth"):
                 env = m.decode(m.encode(samples[m.topic(name).message.SCHEMA], stamp_s=1.0 + 0.1 * i, seq=i,
                                         source="robot_host"))
                 scene.on_message(name, m.topic(name).key(), env)
@@ -111,7 +131,8 @@ def test_scene_reaches_a_foxglove_websocket_client():
     assert SCENE_TOPICS | {"hcnav/cassie/state/odom", "hcnav/cassie/map/grid"} <= set(advertised)
     assert advertised["/map/class"]["schemaName"] == "foxglove.Grid"
     assert advertised["hcnav/cassie/map/grid"]["schemaName"] == "hcnav.MapGrid"
-    for topic in ("/map/class", "/scene/map", "/scene/robot", "/scene/plans", "/camera/depth",
+    assert advertised["/scene/voxels"]["schemaName"] == "foxglove.SceneUpdate"
+    for topic in ("/map/class", "/scene/map", "/scene/voxels", "/scene/robot", "/scene/plans", "/camera/depth",
                   "hcnav/cassie/state/odom"):
         assert counts.get(topic, 0) >= 5, (topic, counts)
 
@@ -131,6 +152,39 @@ def test_scene_export_writes_foxglove_schemas_for_every_recorded_message(recordi
     assert schemas["/camera/depth"] == "foxglove.RawImage" and schemas["/tf"] == "foxglove.FrameTransform"
     assert counts["/scene/plans"] == 3 * sum(e.topic == "nav/local_plan" for e in runtime.log)
     assert 0 < counts["/scene/robot"] <= counts["hcnav/cassie/state/odom"]
+    n_voxels = sum(e.topic == "map/voxels" for e in runtime.log)
+    assert n_voxels == 3 and counts["/scene/voxels"] == counts["hcnav/cassie/map/voxels"] == n_voxels
+
+
+def test_scene_draws_every_voxel_as_a_cube_coloured_by_height(recording, tmp_path):
+    path, _ = recording
+    out = tmp_path / "scene.mcap"
+    export_scene(path, out)
+    with open(out, "rb") as stream:
+        updates = [msg.data for _, ch, msg in make_reader(stream).iter_messages(topics=["/scene/voxels"])]
+    last = state_at(path)[0].latest["map/voxels"]
+    (entity_bytes,) = fields(updates[-1])[2]  # SceneUpdate.entities: one entity
+    entity = fields(entity_bytes)
+    assert entity[3] == [b"voxels"] and entity[2] == [b"world"]  # id, frame_id
+    cubes = [fields(c) for c in entity[8]]  # SceneEntity.cubes
+    assert len(cubes) == len(last.index_xyz) == 8 * 10  # third message: 5 + 3 rows of 10 voxels
+    centres = np.array([vector(fields(c[1][0])[1][0]) for c in cubes])  # pose.position
+    assert np.allclose(centres, last.centres_m())
+    assert all(np.allclose(vector(c[2][0]), [0.1, 0.1, 0.1]) for c in cubes)  # size = voxel edge
+    colours = np.array([vector(c[3][0], (1, 2, 3, 4)) for c in cubes])
+    assert np.allclose(colours, voxel_rgba(centres[:, 2]) / 255.0)
+    low, high = np.argmin(centres[:, 2]), np.argmax(centres[:, 2])
+    assert centres[high, 2] - centres[low, 2] == pytest.approx(0.9)
+    assert colours[low, 1] < 0.05 and colours[high, 1] - colours[low, 1] > 0.4  # dark purple low, teal at 0.95 m
+
+
+def test_voxel_colours_follow_height():
+    rgba = voxel_rgba(np.array([-1.0, 0.0, 1.0, 2.0, 5.0]))
+    assert np.array_equal(rgba[0], rgba[1]) and np.array_equal(rgba[3], rgba[4])  # clipped
+    assert rgba[1, 2] > rgba[1, 1] and rgba[3, 0] > 200 and rgba[3, 1] > 200  # purple low, yellow high
+    assert np.all(rgba[:, 3] == 230)
+    with pytest.raises(ValueError, match="empty"):
+        voxel_rgba(np.zeros(1), lo_m=1.0, hi_m=0.5)
 
 
 def test_snapshot_png_shows_the_grid_classes(recording, tmp_path):

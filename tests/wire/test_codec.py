@@ -123,6 +123,25 @@ def test_out_of_range_and_cross_field_rejected():
         m.decode(_pack(raw))
 
 
+def test_voxels_carry_int16_indices_and_their_count_is_checked():
+    voxels = SAMPLES["hcnav.MapVoxels"]
+    body = _raw(voxels)["b"]
+    assert body["index_xyz"]["dtype"] == "<i2" and len(body["index_xyz"]["data"]) == 6 * 3
+    assert np.allclose(voxels.centres_m()[0], [0.05, 0.05, 0.55])  # -10 + 100.5 * 0.1, ..., -1 + 15.5 * 0.1
+    raw = _raw(voxels)
+    raw["b"]["occupied_count"] = 2  # fewer than the three voxels sent
+    with pytest.raises(m.DecodeError, match="occupied_count"):
+        m.decode(_pack(raw))
+    raw = _raw(voxels)
+    raw["b"]["index_xyz"]["dtype"] = "<f4"
+    with pytest.raises(m.DecodeError, match="index_xyz.*dtype"):
+        m.decode(_pack(raw))
+    many = np.zeros((m.MAX_VOXELS + 1, 3), dtype=np.int16)
+    with pytest.raises(m.EncodeError, match="index_xyz"):
+        m.encode(m.MapVoxels(voxels.origin_m, 0.1, many, voxels.nearest_to_m, m.MAX_VOXELS + 1),
+                 stamp_s=0, seq=0, source="t")
+
+
 def test_missing_extra_fields_and_topic_mismatch_rejected():
     raw = _raw(SAMPLES["hcnav.Goal"])
     del raw["b"]["x_m"]
