@@ -35,6 +35,10 @@ Policy
 
 Errors: :class:`StartOccupied`, :class:`GoalOccupied`, :class:`NoPath` (all :class:`AStarError`);
 start or goal outside the grid raise :class:`planning_host.grid.OutsideMap`.
+
+Goals beyond the map: the perception map is a ~20 m window that follows the robot, so a goal can
+lie outside it. :func:`goal_within_grid` then gives the passable border cell nearest the goal; the
+robot walks toward it, the map re-centres as it goes, and the real goal enters the window.
 """
 
 from __future__ import annotations
@@ -188,6 +192,24 @@ def plan_path(grid: GridMapData, start_xy_m: np.ndarray, goal_xy_m: np.ndarray,
     waypoints[-1] = goal
     length = float(np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)))
     return AStarPath(waypoints, cells, length, expanded)
+
+
+def goal_within_grid(grid: GridMapData, goal_xy_m: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(target, clamped)``: the goal itself when it lies on the grid, else the centre of the
+    non-obstacle border cell nearest to it (``clamped`` True). Raises :class:`NoPath` when every
+    border cell is an obstacle (the robot is walled in as far as the map knows)."""
+    goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
+    if bool(grid.contains(grid.world_to_cell(goal))):
+        return goal, False
+    h, w = grid.shape
+    ring = np.zeros((h, w), dtype=bool)
+    ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
+    rows, cols = np.nonzero(ring & (grid.cell_class != CellClass.OBSTACLE))
+    if rows.size == 0:
+        raise NoPath(f"goal {goal.tolist()} lies outside the map and every border cell is an obstacle")
+    centres = grid.cell_center(np.stack([rows, cols], axis=-1))
+    best = int(np.argmin(np.hypot(centres[:, 0] - goal[0], centres[:, 1] - goal[1])))
+    return centres[best], True
 
 
 def path_blocked(path: AStarPath, grid: GridMapData) -> bool:

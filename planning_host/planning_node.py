@@ -30,7 +30,7 @@ import numpy as np
 
 import messages as m
 from hcnav.node import Context, Node
-from planning_host.astar import GoalOccupied, NoPath, StartOccupied, plan_path
+from planning_host.astar import GoalOccupied, NoPath, StartOccupied, goal_within_grid, plan_path
 from planning_host.closed_loop_data import ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
@@ -282,7 +282,8 @@ class PlanningNode(Node):
         try:
             key = (grid.stamp_s, tuple(self.goal))
             if self._path_for != key:
-                path = plan_path(grid, xy, self.goal)
+                target, _ = goal_within_grid(grid, self.goal)
+                path = plan_path(grid, xy, target)
                 self.path_xy, self._path_for = path.waypoints_xy_m, key
                 cost = float(path.length_m)
             else:

@@ -5,8 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, height_cost, path_blocked,
-                                 plan_path)
+from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, height_cost,
+                                 path_blocked, plan_path)
 from planning_host.grid import CellClass, OutsideMap, grid_from_classes
 
 FREE, HC, OBS, UNX = CellClass.FREE, CellClass.HEIGHT_CONSTRAINED, CellClass.OBSTACLE, CellClass.UNEXPLORED
@@ -129,6 +129,25 @@ def test_typed_errors_for_occupied_start_goal_and_no_path():
         plan_path(grid_from_classes(walled), np.array([2.0, 1.0]), np.array([2.0, 4.0]))
     with pytest.raises(OutsideMap):
         plan_path(grid, np.array([-1.0, 2.0]), np.array([2.0, 2.0]))
+
+
+def test_a_goal_beyond_the_map_is_approached_through_the_nearest_passable_border_cell():
+    cls = np.full((10, 10), UNX, dtype=np.uint8)  # 5 m x 5 m, origin (0, 0)
+    grid = grid_from_classes(cls)
+    inside = np.array([2.0, 3.0])
+    target, clamped = goal_within_grid(grid, inside)
+    assert not clamped and np.allclose(target, inside)
+    target, clamped = goal_within_grid(grid, np.array([12.0, 2.6]))
+    assert clamped and np.allclose(target, [4.75, 2.75])
+    cls[5, 9] = OBS  # that border cell is now an obstacle: the next nearest passable one
+    target, _ = goal_within_grid(grid_from_classes(cls), np.array([12.0, 2.6]))
+    assert np.allclose(target, [4.75, 2.25])
+    path = plan_path(grid_from_classes(cls), np.array([0.5, 2.5]), target)
+    assert np.allclose(path.waypoints_xy_m[-1], target)
+    walled = np.full((10, 10), FREE, dtype=np.uint8)
+    walled[0, :] = walled[-1, :] = walled[:, 0] = walled[:, -1] = OBS
+    with pytest.raises(NoPath):
+        goal_within_grid(grid_from_classes(walled), np.array([12.0, 2.6]))
 
 
 def test_height_cost_grows_as_the_ceiling_drops():
