@@ -141,6 +141,11 @@ class Context:
             sub.handlers.append(handler)
         return sub.latest
 
+    @property
+    def subscribed_topics(self) -> list[str]:
+        """The topics this host subscribes to: what a replay into it injects."""
+        return sorted(self._subs)
+
     def periodic(self, name: str, rate_hz: float, callback: Callable[[float], None]) -> Periodic:
         task = Periodic(name, rate_hz, callback)
         task.start(self.clock.now())

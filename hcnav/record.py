@@ -6,9 +6,13 @@ One recording holds, per Zenoh key (one key per topic; ``health`` has one per ho
 |---|---|---|---|
 | ``<key>`` e.g. ``hcnav/cassie/map/grid`` | ``json`` | ``jsonschema`` named after the message (``hcnav.MapGrid``) | display copy, see ``hcnav.mcap_schema`` |
 | ``msgpack/<key>`` | ``msgpack`` | none (self-describing) | the exact wire bytes, what replay publishes |
+| ``inproc_step/<key>`` | ``msgpack`` | none | in-process runs only (``attach``): for each wire message, ``[clock_s, due_s, scheduled_s, host_rank, task_rank]``, the simulated time it was published and the ``StepKey`` of the tick it came from |
 
 Channel metadata names the topic (``hcnav_topic``), the Zenoh key (``key``) and the message schema.
-A file metadata record ``hcnav`` holds the robot id and the log-time convention.
+A file metadata record ``hcnav`` holds the robot id and the log-time convention; an attached
+recording adds ``hcnav.inproc`` with each host's rank in the runtime (``InProcessRuntime.host_ranks``).
+The step records let a replay interleave recorded messages with a node's periodic ticks exactly as the
+runtime did (``hcnav.replay.replay_into``).
 
 Log time (what viewers and replay order by):
 - ``"stamp"`` (in-process runs): the message's publish stamp, the simulated clock; deterministic.
@@ -32,6 +36,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import msgpack
 import zenoh
 from mcap.writer import Writer
 
@@ -41,6 +46,7 @@ from hcnav.mcap_schema import json_schema_bytes, message_json_bytes
 LOG_TIME_MODES = ("stamp", "receive")
 DEFAULT_JSON_MAX_HZ = {"sensors/depth": 2.0}
 RAW_PREFIX = "msgpack/"
+STEP_PREFIX = "inproc_step/"
 PROFILE = "hcnav"
 
 
@@ -85,6 +91,14 @@ class McapRecorder:
         self.counts: dict[str, int] = {}
         self.malformed = 0
         self.closed = False
+        self._runtime = None  # an attached InProcessRuntime: step records are written
+
+    def attach(self, runtime) -> None:
+        """Record every message of an ``InProcessRuntime``, with the tick each one came from."""
+        if self._runtime is not None:
+            raise ValueError("recorder is already attached to a runtime")
+        self._runtime = runtime
+        runtime.taps.append(self.on_message)
 
     # --- writing --------------------------------------------------------------------------
     def on_message(self, topic_name: str, data: bytes, key: str | None = None,
@@ -107,7 +121,7 @@ class McapRecorder:
 
     def _write(self, topic: m.Topic, key: str, data: bytes, env: m.Envelope | None,
                receive_s: float | None) -> None:
-        json_id, raw_id = self._channel_ids(topic, key)
+        json_id, raw_id, step_id = self._channel_ids(topic, key)
         if self.log_time == "receive":
             log_ns = _ns(self._wall_clock() if receive_s is None else receive_s)
         elif env is not None:
@@ -115,13 +129,16 @@ class McapRecorder:
         else:
             log_ns = self._last_log_ns
         self._last_log_ns = max(self._last_log_ns, log_ns)
+        publish_ns = log_ns if env is None else _ns(env.header.stamp_s)
+        seq = 0 if env is None else env.header.seq & 0xFFFFFFFF
+        self._writer.add_message(raw_id, log_ns, bytes(data), publish_ns, seq)
+        if self._runtime is not None:
+            step = self._runtime.step
+            self._writer.add_message(step_id, log_ns, msgpack.packb([self._runtime.clock.now(), *step]),
+                                     publish_ns, seq)
         if env is None:
             self.malformed += 1
-            self._writer.add_message(raw_id, log_ns, bytes(data), log_ns, 0)
             return
-        publish_ns = _ns(env.header.stamp_s)
-        seq = env.header.seq & 0xFFFFFFFF
-        self._writer.add_message(raw_id, log_ns, bytes(data), publish_ns, seq)
         if self._json_due(topic.name, key, log_ns * 1e-9):
             self._writer.add_message(json_id, log_ns, message_json_bytes(env), publish_ns, seq)
         self.counts[key] = self.counts.get(key, 0) + 1
@@ -136,7 +153,7 @@ class McapRecorder:
         self._last_json_s[key] = t_s
         return True
 
-    def _channel_ids(self, topic: m.Topic, key: str) -> tuple[int, int]:
+    def _channel_ids(self, topic: m.Topic, key: str) -> tuple[int, int, int | None]:
         ids = self._channels.get(key)
         if ids is not None:
             return ids
@@ -148,8 +165,11 @@ class McapRecorder:
         meta = {"hcnav_topic": topic.name, "key": key, "schema": cls.SCHEMA, "version": str(cls.VERSION)}
         json_id = self._writer.register_channel(key, "json", schema_id, {**meta, "copy": "display"})
         raw_id = self._writer.register_channel(RAW_PREFIX + key, "msgpack", 0, {**meta, "copy": "exact"})
-        self._channels[key] = (json_id, raw_id)
-        return json_id, raw_id
+        step_id = None
+        if self._runtime is not None:
+            step_id = self._writer.register_channel(STEP_PREFIX + key, "msgpack", 0, {**meta, "copy": "step"})
+        self._channels[key] = (json_id, raw_id, step_id)
+        return self._channels[key]
 
     def close(self) -> None:
         with self._lock:
@@ -157,6 +177,9 @@ class McapRecorder:
                 return
             self.closed = True
             try:
+                if self._runtime is not None:
+                    self._writer.add_metadata("hcnav.inproc", {
+                        host: str(rank) for host, rank in self._runtime.host_ranks.items()})
                 self._writer.finish()
             finally:
                 self._file.close()

@@ -4,7 +4,11 @@ Replay reads only the ``msgpack/<key>`` channels written by ``hcnav.record``: th
 with their original keys, stamps and sequence numbers, in log-time order. Timing follows the log
 times: over Zenoh, message i goes out at ``start + (t_i - t_0) / rate`` of the wall clock; in-process,
 the runtime is advanced to each message's time and the bytes are injected (``InProcessRuntime.inject``),
-so a node downstream of the recorded topics sees what it saw live.
+so a node downstream of the recorded topics sees what it saw live. A recording of an in-process run
+(``McapRecorder.attach``) also says which tick each message came from; replayed into an in-process
+runtime, each message is then delivered between the same two ticks of the receiving node as live,
+also when a tick and a message share a simulated time, and a deterministic node reproduces its
+outputs byte for byte.
 
 ``hcnav replay`` leaves ``control/cmd`` out unless ``--topics`` names it: recorded walking commands
 would fight the planner under test, and must not reach a real robot by accident.
@@ -30,8 +34,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
-from hcnav.record import RAW_PREFIX, parse_topics
+from hcnav.inproc import InProcessRuntime, StepKey
+from hcnav.record import RAW_PREFIX, STEP_PREFIX, parse_topics
 
 
 NOT_REPLAYED_BY_DEFAULT = ("control/cmd",)  # old walking commands must never reach a robot unasked
@@ -50,12 +54,12 @@ class Recorded:
     data: bytes
 
 
-def _raw_channels(reader, topics: set[str] | None) -> list[str]:
+def _raw_channels(reader, topics: set[str] | None, prefix: str = RAW_PREFIX) -> list[str]:
     summary = reader.get_summary()
     if summary is None:
         raise RecordingError("recording has no summary (was it finished? a recorder must close it)")
     return sorted(ch.topic for ch in summary.channels.values()
-                  if ch.message_encoding == "msgpack" and ch.topic.startswith(RAW_PREFIX)
+                  if ch.message_encoding == "msgpack" and ch.topic.startswith(prefix)
                   and "hcnav_topic" in ch.metadata
                   and (topics is None or ch.metadata["hcnav_topic"] in topics))
 
@@ -78,16 +82,58 @@ def read_recording(path: str | Path, topics: list[str] | None = None) -> Iterato
         raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
 
 
-def recording_info(path: str | Path) -> dict[str, str]:
-    """The ``hcnav`` metadata record of a recording (robot, log_time convention); {} if absent."""
+def recording_info(path: str | Path, name: str = "hcnav") -> dict[str, str]:
+    """A metadata record of a recording: ``hcnav`` (robot, log_time convention) or ``hcnav.inproc``
+    (host ranks of an attached recording); {} if absent."""
     try:
         with open(path, "rb") as stream:
             for record in make_reader(stream).iter_metadata():
-                if record.name == "hcnav":
+                if record.name == name:
                     return dict(record.metadata)
     except _UNREADABLE as exc:
         raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
     return {}
+
+
+@dataclass(frozen=True)
+class Stepped:
+    clock_s: float  # simulated time of the publish, when the receivers got it
+    step: StepKey  # the tick it came from (or the last tick before it, for a publish between ticks)
+    topic_name: str
+    data: bytes
+
+
+def read_steps(path: str | Path, topics: list[str] | None = None) -> list[Stepped] | None:
+    """The recorded messages with their ticks, in run order; None unless every message has its step
+    record (a recording of an in-process run written with ``McapRecorder.attach``)."""
+    wanted = None if topics is None else set(topics)
+    rows: list[Stepped] = []
+    try:
+        with open(path, "rb") as stream:
+            reader = make_reader(stream)
+            raw = _raw_channels(reader, wanted)
+            steps = _raw_channels(reader, wanted, STEP_PREFIX)
+            if len(steps) != len(raw):
+                return None
+            last: dict[str, tuple[str, bytes]] = {}  # key -> its raw message waiting for its step
+            for _, channel, message in reader.iter_messages(topics=raw + steps, log_time_order=False):
+                key = channel.metadata["key"]
+                if channel.topic.startswith(RAW_PREFIX):
+                    if key in last:
+                        return None
+                    last[key] = (channel.metadata["hcnav_topic"], message.data)
+                    continue
+                if key not in last:
+                    return None
+                clock_s, *step = msgpack.unpackb(message.data)
+                name, data = last.pop(key)
+                rows.append(Stepped(float(clock_s), StepKey(*step), name, data))
+    except _UNREADABLE as exc:
+        raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
+    if last:
+        return None
+    order = sorted(range(len(rows)), key=lambda i: (rows[i].step, i))  # already in run order
+    return [rows[i] for i in order]
 
 
 def _stamp_s(data: bytes) -> float | None:
@@ -108,12 +154,21 @@ def replay_into(runtime: InProcessRuntime, path: str | Path, topics: list[str] |
     their outputs as they did live. Otherwise the first message is placed at ``start_s`` and the
     others follow at their log-time offsets.
 
-    Periodic tasks of the runtime due at or before a message's time run before it is injected. Live,
-    a tick and a message at exactly the same simulated time ran in the heap order of that run, which
-    replay cannot know; a node whose ticks coincide exactly with recorded stamps (all tasks start at
-    the same time, for instance) may therefore see one message a tick later than it did live.
-    Message-driven nodes reproduce exactly.
+    A recording of an in-process run made with ``McapRecorder.attach`` and replayed at its own times
+    is exact: the runtime's hosts get the ranks they had in the recorded run
+    (``InProcessRuntime.rank_hosts``), every message is injected right after the recorded tick it
+    came from (``InProcessRuntime.run_through``), and the runtime's own ticks run in the order they
+    had live, also those at the very time of a message. Otherwise the runtime's periodic tasks due at
+    or before a message's time run before it is injected, so a node may see a message that shared a
+    tick's time a tick later than it did live; message-driven nodes reproduce exactly either way.
     """
+    stepped = read_steps(path, topics) if start_s is None else None
+    if stepped:
+        runtime.rank_hosts({host: int(rank) for host, rank in recording_info(path, "hcnav.inproc").items()})
+        for rec in stepped:
+            runtime.run_through(rec.step, rec.clock_s)
+            runtime.inject(rec.topic_name, rec.data)
+        return len(stepped)
     exact = start_s is None and recording_info(path).get("log_time") == "stamp"
     shift = None
     count = 0

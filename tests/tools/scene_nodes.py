@@ -117,3 +117,25 @@ class Planner(Node):
                                         0.01, "ipopt"))
 
         ctx.periodic("plan", 2.0, plan)
+
+
+class Sampler(Node):
+    """planning_host stand-in driven by its own 10 Hz tick: each tick commands the latest grid's ceiling.
+
+    Its ticks coincide exactly with some stamps of the 2 Hz grid (0 s and 0.5 s), so what it
+    commands at those times depends on whether the grid or the tick came first."""
+
+    host = "planning_host"
+
+    def setup(self, ctx: Context) -> None:
+        cmd = ctx.publisher("control/cmd")
+        grid = ctx.subscribe("map/grid")
+
+        def tick(now_s: float) -> None:
+            msg = grid.get()
+            ceiling = 1.3 if msg is None else float(np.nanmin(np.where(
+                np.isfinite(msg.admissible_height_m), msg.admissible_height_m, np.nan)))
+            cmd.put(m.WalkCommand(vx_mps=0.3, vy_mps=0.0, qz_m=min(ceiling, 1.3), yaw_rate_radps=0.0,
+                                  depth_stamp_s=None if msg is None else msg.depth_stamp_s))
+
+        ctx.periodic("reactive", 10.0, tick)

@@ -1,9 +1,12 @@
 """MCAP recording and replay: in-process record, read back, JSON Schema validation, exact replay."""
 
+import dataclasses
 import hashlib
 import json
+from pathlib import Path
 
 import jsonschema
+import msgpack
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -12,9 +15,9 @@ import messages as m
 from hcnav.inproc import InProcessRuntime
 from hcnav.mcap_schema import json_schema, message_json
 from hcnav.record import McapRecorder
-from hcnav.replay import RecordingError, read_recording, recording_info, replay_into, replay_topics
+from hcnav.replay import RecordingError, read_recording, read_steps, recording_info, replay_into, replay_topics
 from messages.samples import sample_messages
-from scene_nodes import Follower, Mapper, MovingRobot
+from scene_nodes import Follower, Mapper, MovingRobot, Sampler
 
 INPUTS = ["state/odom", "state/robot", "sensors/depth", "map/grid"]
 
@@ -28,7 +31,7 @@ def live_run(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.mcap"
     runtime = InProcessRuntime([MovingRobot(), Mapper(), Follower()])
     with McapRecorder(path, json_max_hz={}) as recorder:
-        runtime.taps.append(recorder.on_message)
+        recorder.attach(runtime)
         runtime.run(3.0)
     runtime.close()
     return path, runtime, recorder
@@ -38,11 +41,14 @@ def test_every_topic_is_recorded_with_decodable_msgpack_and_schema_valid_json(li
     path, runtime, _ = live_run
     raw: dict[str, list[bytes]] = {}
     shown: dict[str, list[dict]] = {}
+    steps: dict[str, list[list]] = {}
     validators: dict[int, jsonschema.Draft202012Validator] = {}
     with open(path, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages():
             name = channel.metadata["hcnav_topic"]
-            if channel.message_encoding == "msgpack":
+            if channel.topic.startswith("inproc_step/"):
+                steps.setdefault(name, []).append(msgpack.unpackb(message.data))
+            elif channel.message_encoding == "msgpack":
                 assert channel.topic == "msgpack/" + channel.metadata["key"]
                 m.decode(message.data, m.topic(name).message)  # raises if not decodable
                 raw.setdefault(name, []).append(message.data)
@@ -60,6 +66,10 @@ def test_every_topic_is_recorded_with_decodable_msgpack_and_schema_valid_json(li
         digests = [e.digest for e in runtime.log if e.topic == name]
         assert [hashlib.sha1(d).hexdigest() for d in raw[name]] == digests, name
         assert len(shown[name]) == len(digests)
+        assert [step[0] for step in steps[name]] == [e.t_s for e in runtime.log if e.topic == name]
+    assert all(len(step) == 5 for rows in steps.values() for step in rows)
+    assert recording_info(path, "hcnav.inproc") == {"robot_host": "0", "perception_host": "1",
+                                                    "planning_host": "2"}
     grid = shown["map/grid"][0]
     assert grid["admissible_height_m"][0][0] is None  # +inf: nothing overhead
     assert grid["admissible_height_m"][2][3] == pytest.approx(1.2)
@@ -90,6 +100,41 @@ def test_replaying_the_inputs_into_the_planner_reproduces_its_commands(live_run)
     assert injected == sum(e.topic in INPUTS for e in live.log)
     assert len(_commands(live)) == injected > 100
     assert _commands(replay) == _commands(live)
+
+
+def _tie_run(tmp_path, name, attach):
+    path = tmp_path / name
+    live = InProcessRuntime([MovingRobot(), Mapper(), Sampler()])
+    with McapRecorder(path, json_max_hz={}) as recorder:
+        if attach:
+            recorder.attach(live)
+        else:
+            live.taps.append(recorder.on_message)
+        live.run(3.0)
+    return path, live
+
+
+def test_replay_delivers_a_message_that_shares_a_ticks_time_where_it_was_live(tmp_path):
+    """At equal times the grid goes first (the slower task; at 0 s the earlier host). With the
+    recorded steps replay reproduces that; without them the tick runs first and commands differ."""
+    path, live = _tie_run(tmp_path, "steps.mcap", attach=True)
+    ticks = {e.t_s for e in live.log if e.topic == "control/cmd"}
+    grids = [e.t_s for e in live.log if e.topic == "map/grid"]
+    assert ticks & set(grids) >= {0.0, 0.5}  # exact ties (float sums of 0.1 miss 1.0, 1.5, ...)
+    replay = InProcessRuntime([Sampler()])
+    assert replay_into(replay, path, topics=["map/grid"]) == len(grids)
+    replay.run(3.0)
+    assert len(_commands(live)) == 30 and _commands(replay) == _commands(live)
+    steps = read_steps(path, ["map/grid"])
+    assert [s.clock_s for s in steps] == grids and all(s.step.host_rank == 1 for s in steps)
+
+    plain, live_plain = _tie_run(tmp_path, "plain.mcap", attach=False)
+    assert read_steps(plain) is None and _commands(live_plain) == _commands(live)
+    replay = InProcessRuntime([Sampler()])
+    replay_into(replay, plain, topics=["map/grid"])
+    replay.run(3.0)
+    differ = {t for (t, *a), (_, *b) in zip(_commands(replay), _commands(live)) if a != b}
+    assert differ and differ <= set(grids)
 
 
 def test_replay_into_a_later_start_shifts_times_but_keeps_spacing(live_run):
@@ -210,3 +255,86 @@ def test_zenoh_record_then_replay_round_trip_on_loopback(tmp_path, port_base):
     recorded_span_s = odom_t[-1] - odom_t[0]
     assert (got[-1] - got[0]) == pytest.approx(recorded_span_s / 2.0, rel=0.15)
     assert len(arrivals["map/grid"]) == sum(name == "map/grid" for _, name, _, _ in recorded)
+
+
+# --- the real hosts: record a short run, replay the planning host's inputs into a fresh planner ---
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "test" / "overhang.toml"
+PLANNING_INPUTS = ["map/grid", "nav/goal", "state/odom", "state/robot"]
+PLANNING_OUTPUTS = ["control/cmd", "nav/global_path", "nav/local_plan", "nav/reactive_plan", "events", "health"]
+
+
+def _planning_node(params):
+    from planning_host.planning_node import PlanningHostParams, PlanningNode
+
+    return PlanningNode(PlanningHostParams.from_dict(params["planning_host"]))
+
+
+@pytest.fixture(scope="module")
+def hosts_run(tmp_path_factory):
+    """2.6 s of the overhang world with the robot, perception and planning hosts and the supervisor:
+    the goal goes out at 0.5 s, the planner plans at 1 s and 2 s and commands at 10 Hz after 1 s."""
+    from perception_host.perception_node import PerceptionHostParams, PerceptionNode
+    from robot_host.robot_node import RobotHostParams, RobotSimNode, resolve_scenario
+
+    from hcnav.run.runner import RunOptions, host_params
+    from hcnav.run.supervisor import Supervisor
+
+    scenario = resolve_scenario(str(SCENARIO))
+    path = tmp_path_factory.mktemp("hosts") / "run.mcap"
+    params = host_params(RunOptions(scenario=str(SCENARIO), out=path.parent, inproc=True), scenario)
+    robot = params["robot_host"]
+    live = InProcessRuntime([
+        RobotSimNode(RobotHostParams.from_dict({**robot, "start_offset": tuple(robot["start_offset"])})),
+        PerceptionNode(PerceptionHostParams.from_dict(params["perception_host"])),
+        _planning_node(params),
+        Supervisor(scenario.goal_xy_m, time_limit_s=60.0, send_goal_at_s=0.5)])
+    with McapRecorder(path) as recorder:
+        recorder.attach(live)
+        live.run(2.6)
+    live.close()
+    return path, live, params
+
+
+def _without_solve_time(name, data):
+    """(topic, stamp, seq, wire bytes with solve_time_s zeroed): solve_time_s is wall-clock time."""
+    env = m.decode(data, m.topic(name).message)
+    body = env.body
+    if hasattr(body, "solve_time_s"):
+        body = dataclasses.replace(body, solve_time_s=0.0)
+    head = env.header
+    return name, head.stamp_s, head.seq, m.encode(body, stamp_s=head.stamp_s, seq=head.seq, source=head.source)
+
+
+def test_a_recorded_run_of_the_real_hosts_has_every_topic_decodable(hosts_run):
+    path, live, _ = hosts_run
+    rows = list(read_recording(path))
+    published = {e.topic for e in live.log}
+    assert published >= {*PLANNING_INPUTS, *PLANNING_OUTPUTS, "sensors/depth"} - {"events"}
+    assert len(rows) == len(live.log) and {name for _, name, _, _ in rows} == published
+    for _, name, _, data in rows:
+        m.decode(data, m.topic(name).message)  # raises if not decodable
+
+
+def test_replaying_the_planning_inputs_into_a_fresh_planning_host_reproduces_its_outputs(hosts_run):
+    path, live, params = hosts_run
+    replay = InProcessRuntime([_planning_node(params)])
+    assert replay.contexts["planning_host"].subscribed_topics == PLANNING_INPUTS
+    replayed = []
+    replay.taps.append(lambda name, data: replayed.append((name, data)))
+    injected = replay_into(replay, path, topics=PLANNING_INPUTS)
+    replay.run(2.6)
+    replay.close()
+    assert injected == sum(e.topic in PLANNING_INPUTS for e in live.log)
+    # The commands, byte for byte, at the same simulated times and with the same sequence numbers.
+    assert len(_commands(live)) >= 10 and _commands(replay) == _commands(live)
+    # Everything the planner published: byte for byte but for solve_time_s.
+    recorded = [(name, data) for _, name, _, data in read_recording(path, PLANNING_OUTPUTS)
+                if m.decode(data).header.source == "planning_host"]
+    assert {name for name, _ in recorded} >= {"control/cmd", "nav/global_path", "nav/local_plan",
+                                              "nav/reactive_plan", "health"}
+    assert [_without_solve_time(*r) for r in replayed] == [_without_solve_time(*r) for r in recorded]
+    # The live run had a planner input at the very time of one of its ticks, before the tick:
+    # the 1 Hz map and the 1 Hz global cycle at 1 s and 2 s.
+    plan_times = {e.t_s for e in live.log if e.topic == "nav/local_plan"}
+    map_steps = [s for s in read_steps(path, ["map/grid"]) if s.clock_s in plan_times]
+    assert map_steps and all(s.step.host_rank < live.host_ranks["planning_host"] for s in map_steps)
