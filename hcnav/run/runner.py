@@ -102,7 +102,7 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         from hcnav.record import McapRecorder
 
         recorder = McapRecorder(str(opts.out / "messages.mcap"))
-        runtime.taps.append(recorder.on_message)
+        recorder.attach(runtime)  # with the tick of each message: exact in-process replay
     started = time.monotonic()
     limit = supervisor.send_goal_at_s + supervisor.time_limit_s + 5.0
     next_report = 5.0
