@@ -252,10 +252,10 @@ class PlanningNode(Node):
     def _inputs_fresh(self, now_s: float) -> str | None:
         if not self._perception_alive:
             return "perception host gone"
-        if self.odom_in.age_s(now_s) > self.params.stale_odom_s:
-            return f"odometry older than {self.params.stale_odom_s} s"
-        if self.map_in.age_s(now_s) > self.params.stale_map_s:
-            return f"map older than {self.params.stale_map_s} s"
+        for name, latest, limit_s in (("odometry", self.odom_in, self.params.stale_odom_s),
+                                      ("map", self.map_in, self.params.stale_map_s)):
+            if latest.age_s(now_s) > limit_s:
+                return f"no {name} yet" if latest.get() is None else f"{name} older than {limit_s} s"
         return None
 
     def _height_now(self) -> float:

@@ -1,6 +1,7 @@
 """``hcnav run SCENARIO_OR_FILE``: a scenario end to end, with a result, plots and a message log.
 
     hcnav run height_constrained [--inproc] [--seed N] [--no-feasible-set] [--rtf R] [--out DIR]
+              [--fault SPEC ...] [--time-limit S]
 
 By default robot_host, perception_host and planning_host run as three processes over Zenoh on
 loopback, on the simulation clock owned by the robot host (``--rtf``: real-time factor, 0 = as fast
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcnav.run.metrics import clearances, path_length, percentiles, share_inside
+from hcnav.run.metrics import clearances, fault_figures, path_length, percentiles, share_inside
 from hcnav.run.plots import plot_speeds_height, plot_topdown
 from hcnav.run.runner import RunOptions, run_inproc, run_zenoh, start_offset
 from hcnav.run.supervisor import Supervisor
@@ -69,9 +70,13 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
     latency = latency[np.isfinite(latency)]
     span = {k: max(log.last_stamp[k] - log.first_stamp[k], 1e-9) for k in log.counts}
     success = sup.outcome == "goal_reached" and not falls and not collisions
+    state = np.array([[r[0], r[7], r[8]] for r in log.state], dtype=float) if log.state else np.zeros((0, 3))
+    run_info = dict(run_info)
+    response = fault_figures(odom, state, [(t, e.kind.value) for t, e in log.events],
+                             run_info.pop("applied_faults", []), sup.end_s, sup.outcome == "goal_reached")
     return {
         "scenario": scenario.name, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
-        "faults": list(opts.faults),
+        "faults": list(opts.faults), "fault_response": response,
         "use_feasible_set": opts.use_feasible_set, "success": success, "outcome": sup.outcome,
         "time_to_goal_s": (sup.end_s - sent) if success and sent is not None else None,
         "falls": len(falls), "collisions": [{"t_s": e.event_time_s, "geoms": list(e.geoms), "detail": e.detail}
@@ -114,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
     parser.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                         help="override a planning_host parameter (e.g. r_robot_m=0.4, initial_velocity=measured)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="end the run S simulation seconds after the goal (default: the scenario's limit)")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="inject a fault (repeatable): kill:HOST@T, restart:HOST@T, pause:HOST@T+D, "
                              "drop:TOPIC=P, delay:TOPIC=S, drift:R (see docs/faults.md)")
@@ -139,10 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     except FaultError as exc:
         print(f"hcnav run: {exc}", file=sys.stderr)
         return 2
-    sup = Supervisor(scenario.goal_xy_m, scenario.time_limit_s)
+    time_limit_s = scenario.time_limit_s if args.time_limit is None else args.time_limit
+    if not (math.isfinite(time_limit_s) and time_limit_s > 0):
+        print(f"hcnav run: --time-limit must be a positive number of seconds, got {args.time_limit!r}", file=sys.stderr)
+        return 2
+    sup = Supervisor(scenario.goal_xy_m, time_limit_s)
     mode = "in one process" if args.inproc else "as three processes over Zenoh"
     print(f"hcnav run: {scenario.name} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "
-          f"goal {scenario.goal_xy_m}, limit {scenario.time_limit_s:.0f} s", flush=True)
+          f"goal {scenario.goal_xy_m}, limit {time_limit_s:.0f} s", flush=True)
     started = time.monotonic()
     try:
         info = run_inproc(opts, scenario, sup) if args.inproc else run_zenoh(opts, scenario, sup)

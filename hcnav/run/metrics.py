@@ -97,3 +97,83 @@ def height_under(grid, xy: np.ndarray) -> np.ndarray:
     out = np.full(len(xy), np.nan)
     out[ok] = grid.admissible_height_m[row[ok], col[ok]]
     return out
+
+
+# One gait cycle: two steps of the walking controller (robot_host ControllerConfig.step_time_s = 0.4 s).
+# The pelvis sways from one stance foot to the other every step (about +-0.3 m/s sideways while
+# stepping in place), so the displacement over a single step is not zero even on the spot; over a
+# whole cycle it is.
+GAIT_CYCLE_S = 0.8
+# Cycle-averaged pelvis speed below which the robot counts as stepping in place: stepping in place
+# measures under 0.08 m/s once settled, walking in the scenarios 0.35-0.45 m/s.
+STOPPED_SPEED_MPS = 0.15
+ZERO_COMMAND_MPS = 0.01  # applied (gated) command speed counted as zero
+
+
+def cycle_averaged_speed(odom: np.ndarray, window_s: float = GAIT_CYCLE_S) -> np.ndarray:
+    """[t, speed]: horizontal pelvis displacement over the trailing ``window_s`` divided by it.
+
+    The trailing window makes the figure causal (what an onboard monitor could compute) and late
+    by up to ``window_s``: a stop time read from it is an upper bound. Samples closer than
+    ``window_s`` to the start of the log are left out."""
+    if len(odom) < 2:
+        return np.zeros((0, 2))
+    t = odom[:, 0]
+    keep = t >= t[0] + window_s
+    past = np.column_stack([np.interp(t[keep] - window_s, t, odom[:, i]) for i in (1, 2)])
+    speed = np.linalg.norm(odom[keep, 1:3] - past, axis=1) / window_s
+    return np.column_stack([t[keep], speed])
+
+
+def _settled_after(series: np.ndarray, t0: float, t1: float, below: float) -> float | None:
+    """First time in [t0, t1] from which ``series[:, 1]`` stays below ``below`` up to t1, minus t0."""
+    inside = series[(series[:, 0] >= t0) & (series[:, 0] <= t1)]
+    if len(inside) == 0:
+        return None
+    above = np.nonzero(inside[:, 1] >= below)[0]
+    if len(above) == 0:
+        return 0.0
+    if above[-1] == len(inside) - 1:
+        return None
+    return float(inside[above[-1] + 1, 0] - t0)
+
+
+def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: list, end_s: float | None,
+                  goal_reached: bool) -> list[dict]:
+    """How the robot answered each host fault of the run.
+
+    ``odom`` rows [t, x, y, ...], ``state`` rows [t, applied vx, applied vy], ``events`` (t, kind)
+    pairs, ``applied`` the faults as executed ({action, host, t_s}). For a kill, the window it
+    judges runs to the host's restart or the run's end:
+
+    - ``command_zero_after_s``: until the robot's applied command speed stays below
+      ``ZERO_COMMAND_MPS``;
+    - ``stopped_after_s``: until the cycle-averaged speed stays below ``STOPPED_SPEED_MPS``;
+    - ``watchdog_after_s`` / ``stale_input_after_s``: the first such event after the kill.
+
+    For a restart, ``goal_after_restart_s`` is the time from the restart to reaching the goal.
+    Every figure is None when it did not happen in its window.
+    """
+    speed = cycle_averaged_speed(odom)
+    cmd = (np.column_stack([state[:, 0], np.hypot(state[:, 1], state[:, 2])]) if len(state)
+           else np.zeros((0, 2)))
+    end = end_s if end_s is not None else (odom[-1, 0] if len(odom) else 0.0)
+    out = []
+    for i, fault in enumerate(applied):
+        t0 = fault["t_s"]
+        row = dict(fault)
+        if fault["action"] == "kill":
+            back = [f["t_s"] for f in applied[i + 1:] if f["host"] == fault["host"] and f["action"] == "restart"]
+            t1 = back[0] if back else end
+            before = speed[speed[:, 0] <= t0]
+            row["speed_at_fault_mps"] = float(before[-1, 1]) if len(before) else None
+            row["window_s"] = t1 - t0
+            row["command_zero_after_s"] = _settled_after(cmd, t0, t1, ZERO_COMMAND_MPS)
+            row["stopped_after_s"] = _settled_after(speed, t0, t1, STOPPED_SPEED_MPS)
+            for kind in ("watchdog", "stale_input"):
+                after = [t for t, k in events if k == kind and t0 <= t <= t1]
+                row[f"{kind}_after_s"] = (min(after) - t0) if after else None
+        elif fault["action"] == "restart":
+            row["goal_after_restart_s"] = (end - t0) if goal_reached and end_s is not None else None
+        out.append(row)
+    return out

@@ -70,31 +70,43 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     }
 
 
-def _nodes(opts: RunOptions, scenario, params: dict):
-    from perception_host.perception_node import PerceptionHostParams, PerceptionNode
-    from planning_host.planning_node import PlanningHostParams, PlanningNode
-    from robot_host.robot_node import RobotHostParams, RobotSimNode
+def _node(host: str, params: dict):
+    """A fresh node for ``host`` built from the run's parameters (start and restart)."""
+    if host == "robot_host":
+        from robot_host.robot_node import RobotHostParams, RobotSimNode
 
-    robot = RobotSimNode(RobotHostParams.from_dict({**params["robot_host"],
-                                                    "start_offset": tuple(params["robot_host"]["start_offset"])}))
-    perception = PerceptionNode(PerceptionHostParams.from_dict(params["perception_host"]))
-    planning = PlanningNode(PlanningHostParams.from_dict(params["planning_host"]))
-    return robot, perception, planning
+        raw = params["robot_host"]
+        return RobotSimNode(RobotHostParams.from_dict({**raw, "start_offset": tuple(raw["start_offset"])}))
+    if host == "perception_host":
+        from perception_host.perception_node import PerceptionHostParams, PerceptionNode
+
+        return PerceptionNode(PerceptionHostParams.from_dict(params["perception_host"]))
+    from planning_host.planning_node import PlanningHostParams, PlanningNode
+
+    return PlanningNode(PlanningHostParams.from_dict(params["planning_host"]))
 
 
 def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
+    """Lockstep run. ``kill`` removes a host: its tasks stop at once and every peer sees its
+    liveliness go, as the Zenoh runtime reports a killed process's token disappearing; ``restart``
+    adds a fresh node for the host, which starts with no state, like a restarted process."""
     from hcnav.inproc import InProcessRuntime
 
     from hcnav.faults import ReceiverFaults, parse_faults
 
     params = host_params(opts, scenario)
-    robot, perception, planning = _nodes(opts, scenario, params)
-    runtime = InProcessRuntime([robot, perception, planning, supervisor])
+    runtime = InProcessRuntime([_node(h, params) for h in ("robot_host", "perception_host", "planning_host")]
+                               + [supervisor])
     plan = parse_faults(list(opts.faults), opts.seed)
-    for ctx in runtime.contexts.values():
+
+    def install_faults(ctx) -> None:
         if plan.drop or plan.delay:
             ctx.install_faults(ReceiverFaults(plan.drop, plan.delay, opts.seed))
+
+    for ctx in runtime.contexts.values():
+        install_faults(ctx)
     pending = list(plan.host_faults)
+    applied: list[dict] = []
     if any(f.action == "pause" for f in pending):
         raise ValueError("pause faults need separate processes: run without --inproc")
     recorder = None
@@ -115,11 +127,12 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             while pending and runtime.clock.now() >= pending[0].at_s - 1e-9:
                 fault = pending.pop(0)
                 print(f"  fault: {fault.action} {fault.host} at {runtime.clock.now():.2f} s", flush=True)
+                applied.append({"action": fault.action, "host": fault.host, "t_s": runtime.clock.now()})
                 if fault.action == "kill":
                     runtime.kill(fault.host)
                 else:
-                    node = {"robot_host": 0, "perception_host": 1, "planning_host": 2}[fault.host]
-                    runtime.add(_nodes(opts, scenario, params)[node])
+                    runtime.add(_node(fault.host, params))
+                    install_faults(runtime.contexts[fault.host])
             if runtime.clock.now() >= next_report:
                 next_report += 5.0
                 _progress(supervisor, runtime.clock.now(), time.monotonic() - started)
@@ -132,7 +145,8 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     wall = time.monotonic() - started
     return {"mode": "inproc", "sim_time_s": runtime.clock.now(), "wall_time_s": wall,
             "real_time_factor": runtime.clock.now() / wall if wall > 0 else None,
-            "host_counters": {h: dict(c.stats.counters) for h, c in runtime.contexts.items()}}
+            "host_counters": {h: dict(c.stats.counters) for h, c in runtime.contexts.items()},
+            "applied_faults": applied}
 
 
 def _progress(supervisor: Supervisor, sim_s: float, wall_s: float) -> None:
@@ -178,6 +192,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     for host in HOST_ORDER:
         procs[host] = launch(host)
     pending = list(plan.host_faults)
+    applied: list[dict] = []
     resume_at: list[tuple[float, str]] = []
     if opts.record:
         procs["recorder"] = subprocess.Popen(
@@ -200,6 +215,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             while pending and sim_now >= pending[0].at_s:
                 fault = pending.pop(0)
                 print(f"  fault: {fault.action} {fault.host} at {sim_now:.2f} s", flush=True)
+                applied.append({"action": fault.action, "host": fault.host, "t_s": sim_now})
                 if fault.action == "kill":
                     procs[fault.host].kill()
                     procs[fault.host].wait()
@@ -236,4 +252,5 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     if failed:
         raise RuntimeError(failed)
     return {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
-            "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes}
+            "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes,
+            "applied_faults": applied}

@@ -24,7 +24,9 @@ from hcnav.node import Context, Node
 @dataclass
 class RunLog:
     odom: list = field(default_factory=list)  # [t, x, y, z, yaw, vx_world, vy_world]
-    state: list = field(default_factory=list)  # [t, height, vx_head, vy_head, yaw_rate, fallen, mode]
+    # [t, height, vx_head, vy_head, yaw_rate, fallen, mode, applied vx, applied vy] (applied: after the
+    # robot's command gate)
+    state: list = field(default_factory=list)
     commands: list = field(default_factory=list)  # [t, vx, vy, qz, yaw_rate, depth_stamp or nan]
     local_plans: list = field(default_factory=list)  # (t, states N+1 x 8, h_min, solve_time, status)
     reactive_solve_s: list = field(default_factory=list)
@@ -120,7 +122,8 @@ class Supervisor(Node):
 
     def _on_state(self, msg: m.RobotState, head: m.Header) -> None:
         self.log.state.append([head.stamp_s, msg.walking_height_m, msg.vel_heading_mps[0], msg.vel_heading_mps[1],
-                               msg.yaw_rate_radps, float(msg.fallen), msg.mode.value])
+                               msg.yaw_rate_radps, float(msg.fallen), msg.mode.value,
+                               float(msg.last_cmd[0]), float(msg.last_cmd[1])])
 
     def _on_cmd(self, msg: m.WalkCommand, head: m.Header) -> None:
         self.log.commands.append([head.stamp_s, msg.vx_mps, msg.vy_mps, msg.qz_m, msg.yaw_rate_radps,
