@@ -89,12 +89,15 @@ class PlanningHostParams:
     # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
     max_backward_mps: float = 0.2
     # Initial condition (§V-B-3): "feedforward" = the paper's (velocities from the last reactive
-    # output); "measured" = planar and yaw velocities from the odometry. The feed-forward scheme
-    # assumes the controller tracks the planned velocity closely; this biped's controller settles
-    # in ~2 s after a command step, the planner never learns the lag, and in height_constrained the
-    # robot drifted ~0.3 m off its plans into an obstacle. With measured velocities (clean in
-    # simulation; noisy on hardware, which is why the paper avoided them) it tracks within ~0.1 m.
-    initial_velocity: str = "measured"
+    # output); "measured" = planar and yaw velocities from the odometry; "zero" = every plan starts
+    # at rest in velocity (position, yaw and height as measured), so the planner's command is the
+    # velocity it wants, not a correction of what it sees. The feed-forward scheme assumes the
+    # controller tracks the planned velocity closely; this biped's controller settles in ~2 s after
+    # a command step, the planner never learns the lag, and in height_constrained the robot drifted
+    # ~0.3 m off its plans into an obstacle. "zero" is what every validated scenario run used (until
+    # the odometry's velocities were mended, "measured" read zeros); the pelvis sways about
+    # +-0.3 m/s from foot to foot, which "measured" feeds straight into the plan.
+    initial_velocity: str = "zero"
     # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
     # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
     local_map_rear_m: float = 0.5
@@ -105,8 +108,8 @@ class PlanningHostParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
-        if self.initial_velocity not in ("feedforward", "measured"):
-            raise ValueError(f"planning_host params: initial_velocity must be feedforward or measured, "
+        if self.initial_velocity not in ("feedforward", "measured", "zero"):
+            raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
                              f"got {self.initial_velocity!r}")
         if self.solver not in ("ipopt", "fatrop"):
             raise ValueError(f"planning_host params: solver must be ipopt or fatrop, got {self.solver!r}")
@@ -243,6 +246,9 @@ class PlanningNode(Node):
             odom = self.odom_in.get()
             x0[4:6] = odom.lin_vel_world_mps[:2]
             x0[7] = odom.ang_vel_body_radps[2]
+        elif self.params.initial_velocity == "zero":
+            x0[4:6] = 0.0
+            x0[7] = 0.0
         return x0
 
     def _pose(self) -> tuple[np.ndarray, float] | None:

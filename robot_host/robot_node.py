@@ -191,7 +191,8 @@ class RobotSimNode(Node):
             self._render_data.qvel[:] = self.data.qvel
             self._render_data.time = self.data.time
         mujoco.mj_kinematics(self.model, self._render_data)
-        mujoco.mj_comVel(self.model, self._render_data)
+        mujoco.mj_comPos(self.model, self._render_data)  # cdof, needed by mj_comVel
+        mujoco.mj_comVel(self.model, self._render_data)  # cvel: the odometry's velocities
         return self._render_data
 
     def _publish_state(self, now_s: float) -> None:

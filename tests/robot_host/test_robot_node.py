@@ -57,6 +57,18 @@ def test_commands_walk_the_robot_and_outputs_flow(walked):
     assert np.mean([s.vel_heading_mps[0] for s in walking]) == pytest.approx(0.4, abs=0.15)
 
 
+def test_odometry_velocities_follow_the_motion(walked):
+    """The odometry's world velocity matches its own position differences (and is not zero)."""
+    _, _, cmd = walked
+    odoms = cmd.odoms[60:120]  # 2-4 s at 30 Hz: walking at 0.4 m/s
+    pos = np.array([o.position_m for o in odoms])
+    vel = np.array([o.lin_vel_world_mps for o in odoms])
+    mean_from_positions = (pos[-1, :2] - pos[0, :2]) / ((len(odoms) - 1) / 30.0)
+    assert mean_from_positions[0] > 0.2
+    np.testing.assert_allclose(vel[:-1, :2].mean(axis=0), mean_from_positions, atol=0.08)
+    assert np.std(vel[:, 1]) > 0.02  # the pelvis sways from foot to foot
+
+
 def test_watchdog_stops_at_current_height_and_reports(walked):
     rt, robot, cmd = walked
     assert [e.kind for e in cmd.events] == [m.EventKind.WATCHDOG]
