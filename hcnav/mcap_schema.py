@@ -94,8 +94,8 @@ def header_schema(cls: type) -> dict:
     return {
         "type": "object",
         "properties": {
-            "schema": {"const": cls.SCHEMA},
-            "version": {"const": cls.VERSION},
+            "schema": {"type": "string", "const": cls.SCHEMA},
+            "version": {"type": "integer", "const": cls.VERSION},
             "stamp_s": {"type": "number", "description": "publish stamp, seconds of the clock in use"},
             "seq": {"type": "integer", "minimum": 0},
             "source": {"type": "string", "maxLength": 64},
