@@ -58,8 +58,13 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     if opts.data_dir:
         planning["data_dir"] = str(opts.data_dir)
     planning.update(dict(opts.planning_overrides))
+    # The robot's command gate projects onto the same X_cfeas as the planner; the ablation
+    # (--no-feasible-set) turns both off, or the gate would quietly repair the planner's commands.
+    gate = {"feasible_set": str(opts.data_dir) if opts.data_dir else None} if opts.use_feasible_set \
+        else {"feasible_set": "none"}
+    gate = {k: v for k, v in gate.items() if v is not None}
     return {
-        "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz,
+        "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz, "gate": gate,
                        "start_offset": list(start_offset(opts.seed)),
                        "tracking_camera": {"seed": opts.seed, "pos_drift_m_per_sqrt_s": plan.odom_drift,
                                            "yaw_drift_rad_per_sqrt_s": plan.odom_drift},
