@@ -30,7 +30,8 @@ def sample_messages(depth_shape: tuple[int, int] = (12, 16)) -> dict[str, object
         "hcnav.RobotState": t.RobotState(
             walking_height_m=0.95, vel_heading_mps=np.array([0.4, -0.05]), yaw_rad=0.25,
             yaw_rate_radps=0.05, gait_phase=0.375, stance_leg=t.StanceLeg.LEFT,
-            mode=t.ControllerMode.WALKING, fallen=False, last_cmd=np.array([0.4, 0.0, 0.95, 0.0])),
+            mode=t.ControllerMode.WALKING, fallen=False, last_cmd=np.array([0.4, 0.0, 0.95, 0.0]),
+            ground_slope_deg=2.5),
         "hcnav.MapGrid": t.MapGrid(
             origin_xy_m=np.array([-10.0, -10.0]), resolution_m=0.5,
             admissible_height_m=np.array([[np.inf, 0.75], [0.2, np.inf]], dtype=np.float32),

@@ -116,7 +116,7 @@ class Odometry:
         return []
 
 
-@message("hcnav.RobotState", 1)
+@message("hcnav.RobotState", 2)
 class RobotState:
     """Estimator and controller state of the robot, 100 Hz."""
 
@@ -129,6 +129,7 @@ class RobotState:
     mode: ControllerMode = choice(ControllerMode)
     fallen: bool = flag()
     last_cmd: np.ndarray = array("<f8", (4,), lo=-10.0, hi=10.0)  # [vx, vy, qz, yaw_rate] applied
+    ground_slope_deg: float = f64(-60.0, 60.0)  # ground slope along the heading (+ uphill), from footholds
 
 
 @message("hcnav.MapGrid", 1)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import enum
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,7 +70,13 @@ _ON_OUTCOME = {
 @dataclass(frozen=True)
 class PlanningHostParams:
     data_dir: str = str(DATA_DIR)
+    # The slope whose closed-loop data the planner starts with. With ``slope_switching`` it also
+    # loads every other slope's data in ``data_dir`` and plans on the set nearest the robot's
+    # measured ground slope (``state/robot`` ground_slope_deg), switching once the measurement is
+    # ``slope_hysteresis_deg`` nearer the new slope than the current one.
     slope_deg: float = 0.0
+    slope_switching: bool = True
+    slope_hysteresis_deg: float = 2.0
     solver: str = "ipopt"
     use_feasible_set: bool = True
     goal_tolerance_m: float = 0.5
@@ -88,6 +95,12 @@ class PlanningHostParams:
     # The depth camera looks forward: walking backward fast goes into space the map has not seen
     # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
     max_backward_mps: float = 0.2
+    # ...and walking sideways goes there too: in obstructed_door the robot side-stepped toward a
+    # local goal behind its shoulder and met a wall it had never seen. X_cfeas is also cut to the
+    # directions the camera sees, |vy| <= tan(view_half_angle_deg) vx + view_lateral_allowance_mps
+    # (the depth camera's half field of view is 43.5 deg); 0 turns the cut off. Turning is free.
+    view_half_angle_deg: float = 40.0
+    view_lateral_allowance_mps: float = 0.15
     # Initial condition (§V-B-3): "feedforward" = the paper's (velocities from the last reactive
     # output); "measured" = planar and yaw velocities from the odometry; "zero" = every plan starts
     # at rest in velocity (position, yaw and height as measured), so the planner's command is the
@@ -104,10 +117,16 @@ class PlanningHostParams:
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
-                     "local_goal_ahead_m", "r_robot_m", "s_h_m", "max_backward_mps"):
+                     "local_goal_ahead_m", "r_robot_m", "s_h_m", "max_backward_mps",
+                     "view_lateral_allowance_mps", "slope_hysteresis_deg"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
+        if not isinstance(self.slope_switching, bool):
+            raise ValueError(f"planning_host params: slope_switching must be true or false, got {self.slope_switching!r}")
+        if not (isinstance(self.view_half_angle_deg, (int, float)) and 0.0 <= self.view_half_angle_deg < 90.0):
+            raise ValueError(f"planning_host params: view_half_angle_deg must be in [0, 90), "
+                             f"got {self.view_half_angle_deg!r}")
         if self.initial_velocity not in ("feedforward", "measured", "zero"):
             raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
                              f"got {self.initial_velocity!r}")
@@ -119,22 +138,42 @@ class PlanningHostParams:
         return from_dict_strict(PlanningHostParams, raw, "planning_host params")
 
 
-def limit_backward(data, max_backward_mps: float):
-    """X_cfeas intersected with vx >= -max_backward_mps (a convex subset of a convex set)."""
+def limit_to_view(data, max_backward_mps: float, view_half_angle_deg: float = 0.0,
+                  view_lateral_allowance_mps: float = 0.0):
+    """X_cfeas intersected with vx >= -max_backward_mps and, when ``view_half_angle_deg`` > 0,
+    with the walking directions the depth camera sees: |vy| <= tan(half angle) vx + allowance
+    (two half-spaces; a convex subset of a convex set, standing in place stays inside)."""
     import dataclasses
 
     from scipy.spatial import ConvexHull, HalfspaceIntersection
 
     p = data.p_cfeas
-    if p[:, 0].min() >= -max_backward_mps:
+    cuts = [[-1.0, 0.0, 0.0, -max_backward_mps]]  # -vx - max_back <= 0
+    if view_half_angle_deg > 0.0:
+        k = math.tan(math.radians(view_half_angle_deg))
+        cuts += [[-k, 1.0, 0.0, -view_lateral_allowance_mps],   # vy - k vx <= allowance
+                 [-k, -1.0, 0.0, -view_lateral_allowance_mps]]  # -vy - k vx <= allowance
+    cuts = np.array(cuts)
+    if np.all(p @ cuts[:, :3].T + cuts[:, 3] <= 1e-12):
         return data
     hull = ConvexHull(p)
-    cut = np.array([[-1.0, 0.0, 0.0, -max_backward_mps]])  # -vx - max_back <= 0
     qz_mid = 0.5 * (p[:, 2].min() + p[:, 2].max())
     inner = np.array([0.0, 0.0, qz_mid])  # standing in place: inside X_cfeas (loader check)
-    pts = HalfspaceIntersection(np.vstack([hull.equations, cut]), inner).intersections
+    pts = HalfspaceIntersection(np.vstack([hull.equations, cuts]), inner).intersections
     pts = pts[ConvexHull(pts).vertices]
     return dataclasses.replace(data, p_cfeas=np.round(pts, 9))
+
+
+def _slopes_to_load(params: PlanningHostParams) -> list[float]:
+    """``slope_deg`` first (its file must exist), then, with ``slope_switching``, every other
+    slope that has a ``closed_loop_<slope>.json`` in ``data_dir``."""
+    slopes = [float(params.slope_deg)]
+    if params.slope_switching:
+        for path in sorted(Path(params.data_dir).glob("closed_loop_*.json")):
+            match = re.fullmatch(r"closed_loop_([+-]\d+)\.json", path.name)
+            if match and float(match.group(1)) not in slopes:
+                slopes.append(float(match.group(1)))
+    return slopes
 
 
 def grid_from_message(msg: m.MapGrid, stamp_s: float) -> GridMapData:
@@ -157,25 +196,36 @@ class PlanningNode(Node):
 
     def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
         self.params = params
-        path = closed_loop_data_path(params.slope_deg, Path(params.data_dir))
         self.data_error: str | None = None
-        try:
-            self.data = load_closed_loop_data(path, expected_slope_deg=params.slope_deg)
-        except ClosedLoopDataError as exc:
-            # Without the closed loop's data there is nothing safe to plan: the host still runs
-            # (liveliness, health) and refuses every goal with an event saying why.
-            self.data_error = f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)"
-            self.data = None
+        loaded: dict[float, object] = {}
+        for slope in _slopes_to_load(params):
+            path = closed_loop_data_path(slope, Path(params.data_dir))
+            try:
+                loaded[slope] = load_closed_loop_data(path, expected_slope_deg=slope)
+            except ClosedLoopDataError as exc:
+                # Without the closed loop's data there is nothing safe to plan: the host still runs
+                # (liveliness, health) and refuses every goal with an event saying why. A broken
+                # file for another slope counts too: the robot would walk that slope on wrong data.
+                self.data_error = f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)"
+                break
         self.goal: np.ndarray | None = None
         self.outcome = Outcome.IDLE
-        if self.data is None:
+        self.data = None
+        if self.data_error is not None:
             return
-        self.data = limit_backward(self.data, params.max_backward_mps)
         options = SolverOptions(solver=params.solver)
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
-        self.local = LocalPlanner(self.data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options)
-        self.reactive = ReactivePlanner(
-            self.data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options)
+        # One planner pair per measured slope, built up front (building takes seconds; switching
+        # on a slope must not). A pair's warm start is used only while it is recent.
+        self.planner_sets: dict[float, tuple] = {}
+        for slope, data in loaded.items():
+            data = limit_to_view(data, params.max_backward_mps, params.view_half_angle_deg,
+                                 params.view_lateral_allowance_mps)
+            self.planner_sets[slope] = (
+                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options),
+                ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
+        self.active_slope_deg = float(params.slope_deg)
+        self.data, self.local, self.reactive = self.planner_sets[self.active_slope_deg]
         self.path_xy: np.ndarray | None = None
         self.local_plan: Plan | None = None
         self.reactive_plan: Plan | None = None
@@ -255,6 +305,22 @@ class PlanningNode(Node):
         odom = self.odom_in.get()
         return None if odom is None else (np.asarray(odom.position_m[:2], dtype=float), yaw_of(odom.orientation_wxyz))
 
+    def _follow_slope(self) -> None:
+        """Plan on the closed-loop data of the measured slope nearest the robot's ground slope."""
+        state = self.state_in.get()
+        if state is None or len(self.planner_sets) == 1:
+            return
+        measured = float(state.ground_slope_deg)
+        nearest = min(self.planner_sets, key=lambda slope: abs(slope - measured))
+        if nearest == self.active_slope_deg or (abs(measured - nearest) + self.params.slope_hysteresis_deg
+                                                 >= abs(measured - self.active_slope_deg)):
+            return
+        previous, self.active_slope_deg = self.active_slope_deg, nearest
+        self.data, self.local, self.reactive = self.planner_sets[nearest]
+        self.ctx.event(m.EventKind.INFO, m.Severity.INFO,
+                       f"ground slope {measured:+.1f} deg: planning on the {nearest:+.0f} deg closed-loop data "
+                       f"(was {previous:+.0f} deg)")
+
     def _inputs_fresh(self, now_s: float) -> str | None:
         if not self._perception_alive:
             return "perception host gone"
@@ -278,6 +344,7 @@ class PlanningNode(Node):
         if stale is not None:
             self._set_outcome(Outcome.STALE_INPUT, stale)
             return
+        self._follow_slope()
         pose = self._pose()
         grid = self._grid
         assert pose is not None and grid is not None

@@ -61,11 +61,12 @@ class CommandPath:
 def state_message(controller: WalkingController, fallen: bool, path: CommandPath,
                   default_yaw_rad: float = 0.0, damping: bool = False) -> m.RobotState:
     est = controller.last_state
-    yaw, vel, yaw_rate = default_yaw_rad, np.zeros(2), 0.0
+    yaw, vel, yaw_rate, slope_deg = default_yaw_rad, np.zeros(2), 0.0, 0.0
     height = float(path.applied[2])
     if est is not None:
         yaw, yaw_rate, height = float(est.yaw_rad), float(est.yaw_rate_radps), float(est.q_z_m)
         vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
+        slope_deg = math.degrees(math.atan(est.ground_slope[0]))
     if fallen:
         mode = m.ControllerMode.FALLEN
     elif damping:
@@ -79,7 +80,8 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
         yaw_rad=yaw, yaw_rate_radps=min(max(yaw_rate, -100.0), 100.0),
         gait_phase=min(max(controller.phase, 0.0), 1.0),
         stance_leg=m.StanceLeg.LEFT if controller.stance_leg == bc.LEFT else m.StanceLeg.RIGHT,
-        mode=mode, fallen=fallen, last_cmd=np.clip(path.applied, -10, 10))
+        mode=mode, fallen=fallen, last_cmd=np.clip(path.applied, -10, 10),
+        ground_slope_deg=min(max(slope_deg, -60.0), 60.0))
 
 
 def report_latency(ctx, path: CommandPath) -> None:

@@ -1,0 +1,40 @@
+"""X_cfeas cut to the walking directions the depth camera sees (planning_node.limit_to_view)."""
+
+import math
+
+import numpy as np
+from scipy.spatial import ConvexHull, Delaunay
+
+from planning_host.closed_loop_data import load_closed_loop_data
+from planning_host.planning_node import DATA_DIR, limit_to_view
+
+
+def _inside(points: np.ndarray, hull_pts: np.ndarray) -> np.ndarray:
+    return Delaunay(hull_pts).find_simplex(points) >= 0
+
+
+def test_view_cut_keeps_only_seen_directions_inside_the_measured_set():
+    data = load_closed_loop_data(DATA_DIR / "closed_loop_+00.json", expected_slope_deg=0.0)
+    cut = limit_to_view(data, 0.2, 40.0, 0.15)
+    k = math.tan(math.radians(40.0))
+    v = cut.p_cfeas
+    assert np.all(np.abs(v[:, 1]) <= k * v[:, 0] + 0.15 + 1e-7)
+    assert np.all(v[:, 0] >= -0.2 - 1e-7)
+    eq = ConvexHull(data.p_cfeas).equations
+    assert np.all(eq[:, :3] @ v.T + eq[:, 3:] <= 1e-7)  # every vertex inside or on the measured hull
+    qz = 0.5 * (data.p_cfeas[:, 2].min() + data.p_cfeas[:, 2].max())
+    assert _inside(np.array([[0.0, 0.0, qz]]), v)[0]  # standing in place
+    rng = np.random.default_rng(0)
+    lo, hi = data.p_cfeas.min(axis=0), data.p_cfeas.max(axis=0)
+    samples = rng.uniform(lo, hi, size=(4000, 3))
+    expected = _inside(samples, data.p_cfeas) & (np.abs(samples[:, 1]) <= k * samples[:, 0] + 0.15) \
+        & (samples[:, 0] >= -0.2)
+    np.testing.assert_array_equal(_inside(samples, v), expected)
+    # sideways walking at standstill is limited to the allowance; forward walking keeps its width
+    assert not _inside(np.array([[0.0, 0.3, qz]]), v)[0]
+    assert _inside(np.array([[0.6, 0.3, 0.95]]), v)[0]
+
+
+def test_no_view_cut_when_turned_off():
+    data = load_closed_loop_data(DATA_DIR / "closed_loop_+00.json", expected_slope_deg=0.0)
+    assert limit_to_view(data, 5.0, 0.0, 0.0) is data
