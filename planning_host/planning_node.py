@@ -35,7 +35,7 @@ from planning_host.astar import GoalOccupied, NoPath, StartOccupied, goal_within
 from planning_host.closed_loop_data import ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
-from planning_host.local_map import LocalMapConfig, extract_local_map
+from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition)
@@ -174,6 +174,17 @@ def _slopes_to_load(params: PlanningHostParams) -> list[float]:
             if match and float(match.group(1)) not in slopes:
                 slopes.append(float(match.group(1)))
     return slopes
+
+
+def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float) -> bool:
+    """Lower the command's walking height ``c[2]`` to the local planner's ceiling bound
+    h_min - s_h when the local map is height-constrained; True when it was lowered. The reactive
+    planner has no ceiling constraint (paper Table II): on the 10 deg incline its command drifted
+    0.02 m above the local plan and the sensor head met the arch."""
+    if not lmap.height_constrained or c[2] <= lmap.h_min_m - s_h_m:
+        return False
+    c[2] = lmap.h_min_m - s_h_m
+    return True
 
 
 def grid_from_message(msg: m.MapGrid, stamp_s: float) -> GridMapData:
@@ -430,6 +441,8 @@ class PlanningNode(Node):
         self.pub_reactive.put(m.ReactivePlan(status=status, solve_time_s=plan.solve_time_s, solver=plan.solver,
                                              **_plan_arrays(plan)))
         c = command_from_plan(plan).as_array()
+        if self._lmap is not None and cap_height(c, self._lmap, self.params.s_h_m):
+            self.ctx.stats.count("cmd_height_capped")
         self._send(c, now_s, valid=status is m.PlanStatus.OK)
 
     def _send(self, c: np.ndarray, now_s: float, valid: bool) -> None:

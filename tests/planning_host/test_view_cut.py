@@ -1,8 +1,9 @@
-"""X_cfeas cut to the walking directions the depth camera sees (planning_node.limit_to_view)."""
+"""X_cfeas cut to the directions the camera sees (limit_to_view); commands under the ceiling bound (cap_height)."""
 
 import math
 
 import numpy as np
+import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
 from planning_host.closed_loop_data import load_closed_loop_data
@@ -38,3 +39,18 @@ def test_view_cut_keeps_only_seen_directions_inside_the_measured_set():
 def test_no_view_cut_when_turned_off():
     data = load_closed_loop_data(DATA_DIR / "closed_loop_+00.json", expected_slope_deg=0.0)
     assert limit_to_view(data, 5.0, 0.0, 0.0) is data
+
+
+def test_commands_never_ask_for_more_height_than_the_ceiling_bound():
+    from planning_host.local_map import LocalMap
+    from planning_host.planning_node import cap_height
+
+    def lmap(h_min: float, constrained: bool) -> LocalMap:
+        return LocalMap(np.zeros((0, 2)), 0.25, h_min, constrained, np.zeros((4, 2)), 0.0)
+
+    c = np.array([0.35, 0.0, 0.79, 0.0])
+    assert cap_height(c, lmap(0.82, True), 0.05) and c[2] == pytest.approx(0.77)
+    c = np.array([0.35, 0.0, 0.76, 0.0])
+    assert not cap_height(c, lmap(0.82, True), 0.05) and c[2] == 0.76
+    c = np.array([0.35, 0.0, 0.95, 0.0])
+    assert not cap_height(c, lmap(1.0, False), 0.05) and c[2] == 0.95
