@@ -18,9 +18,12 @@ z - z_g(x) < `ground_threshold_m`. For a cell C,
 | h_adm | admissible height = largest walking height q_z under that surface | m |
 | 0.25 | sensor stack on top of the pelvis (`sensor_stack_m`, §VI-B remark) | m |
 
-A column whose space below its lowest overhead surface was mostly (more than 1 - `explored_fraction`)
-never observed counts as solid from the ground (h = 0): the top of a box seen only from above is
-not an overhang.
+The lowest overhead surface z_s of a column counts only where it was seen from below: unless
+free space was observed within `underside_gap_m` under it (free-space layers of 1/8 voxel), the
+column's h is the top of the observed free space under z_s instead (0 when there is none), since
+what was seen may be the top of a slab whose underside the camera never saw. A column whose space
+below its lowest overhead surface was mostly (more than 1 - `explored_fraction`) never observed
+counts as solid from the ground (h = 0): the top of a box seen only from above is not an overhang.
 
 Classes (`messages.CellClass`), in this order of precedence:
 obstacle if h_adm < 0.7; unexplored if less than `explored_fraction` of the cell's robot-height
@@ -39,7 +42,7 @@ from numpy.typing import NDArray
 from messages import CellClass
 from perception_host.config import PerceptionConfig
 from perception_host.terrain import terrain_height_m
-from perception_host.voxel_map import VoxelMap
+from perception_host.voxel_map import FREE_BINS_PER_VOXEL, VoxelMap
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +122,8 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     overhead = height_rel >= cfg.ground_threshold_m
     h_column = np.full(ny * nx, np.inf)
     np.minimum.at(h_column, iy[overhead] * nx + ix[overhead], height_rel[overhead])
-    h_column = _solid_below_unseen(voxel_map, ground_z_m, h_column.reshape(ny, nx))
+    h_column = _ceiling_at_free_top(voxel_map, ground_z_m, h_column.reshape(ny, nx))
+    h_column = _solid_below_unseen(voxel_map, ground_z_m, h_column)
     h_over = h_column.reshape(n_cells, v, n_cells, v).min(axis=(1, 3))
 
     explored = _explored(voxel_map, ground_z_m, h_over)
@@ -127,6 +131,34 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     return GridMapData(origin_xy_m=(float(x0), float(y0)), resolution_m=cfg.cell_size_m,
                        admissible_height_m=admissible, cell_class=classify(admissible, explored, cfg),
                        stamp_s=float(stamp_s))
+
+
+def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
+                         h_column: NDArray) -> NDArray:
+    """Columns whose lowest overhead surface was not seen from below get the top of the free
+    space observed under it instead: z_top = the highest free-space layer (`VoxelMap.free_bins`,
+    lower edge) lying wholly below the surface z_s. When z_s - z_top <= `underside_gap_m` the
+    surface is the underside (free space reaches up to it) and stays; otherwise h = z_top - z_g,
+    or 0 when no free layer lies below. A camera above the plane of a slab's underside (the slab
+    tilted up the slope, seen from the foot of it) sees the front face and the top, never the
+    underside; the space under the slab, seen past the front edge, ends a slab's thickness
+    below the top. Returns a new (ny, nx) array."""
+    cfg = voxel_map.config
+    rows, cols = np.nonzero(np.isfinite(h_column))
+    if rows.size == 0:
+        return h_column.copy()
+    nz = voxel_map.shape[2]
+    layer_m = cfg.voxel_size_m / FREE_BINS_PER_VOXEL
+    layer_bottom_m = cfg.z_min_m + np.arange(nz * FREE_BINS_PER_VOXEL) * layer_m
+    surface_m = (h_column[rows, cols] + ground_z_m[cols])[:, None]
+    free = np.unpackbits(voxel_map.free_bins()[rows, cols], axis=1, bitorder="little")
+    below = free.astype(bool) & (layer_bottom_m[None, :] + layer_m <= surface_m + 1e-4)
+    top_m = np.where(below, layer_bottom_m[None, :], -np.inf).max(axis=1)
+    seen_from_below = top_m >= surface_m[:, 0] - cfg.underside_gap_m
+    out = h_column.copy()
+    out[rows, cols] = np.where(seen_from_below, h_column[rows, cols],
+                               np.maximum(top_m - ground_z_m[cols], 0.0))
+    return out
 
 
 def _solid_below_unseen(voxel_map: VoxelMap, ground_z_m: NDArray,

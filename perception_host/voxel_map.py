@@ -26,7 +26,11 @@ along the ray when the pixel had no return. Returns are assigned to the voxel
 obstacle's side of a boundary). Each voxel also keeps its surface height: the mean over the frames
 that hit it of the lowest return z in the voxel in that frame (sub-voxel accuracy for the bottom
 edge of an overhang, averaged over frames against noise). A voxel is `observed` once any
-ray crossed it or ended in it.
+ray crossed it or ended in it. Free space is also kept at finer height: each voxel holds
+`FREE_BINS_PER_VOXEL` layers of s / 8 (1.25 cm), bit b of `free_bins()` set once a free-ray
+sample fell in layer b (height z_min + (iz + b / 8) s to z_min + (iz + (b + 1) / 8) s). That is
+how the grid tells a surface seen from below (free space reaches up to it) from the top of a
+slab seen past its front edge (free space ends a slab's thickness lower; see grid_map.py).
 
 Rays are sampled at one voxel per step with a deterministic per-ray offset that changes from frame to
 frame (a vectorised stand-in for exact voxel traversal); at most `max_free_rays` rays per frame carve
@@ -45,6 +49,8 @@ from perception_host.config import PerceptionConfig
 from perception_host.depth_cloud import DepthCloud
 
 _GOLDEN = 0.6180339887498949
+FREE_BINS_PER_VOXEL = 8
+"""Height layers per voxel in the free-space bit mask (`VoxelMap.free_bins`, one uint8 bit each)."""
 
 
 class VoxelMap:
@@ -59,6 +65,7 @@ class VoxelMap:
         self._hits = np.zeros(self.shape, dtype=np.float32)
         self._misses = np.zeros(self.shape, dtype=np.float32)
         self._observed = np.zeros(self.shape, dtype=bool)
+        self._free_bins = np.zeros(self.shape, dtype=np.uint8)
         self._origin_xy_m: tuple[float, float] | None = None
         self.frames = 0
         self.recentres = 0
@@ -77,6 +84,11 @@ class VoxelMap:
 
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
+
+    def free_bins(self) -> NDArray[np.uint8]:
+        """Per voxel, bit b set when a free-ray sample fell in its height layer b (module
+        docstring); a new array."""
+        return self._free_bins.copy()
 
     def surface_xy_m(self) -> NDArray[np.float32]:
         """(ny, nx, nz, 2) mean x, y of the returns per voxel (mean over frames of the frame's mean),
@@ -145,7 +157,10 @@ class VoxelMap:
         hit_z = points[inside, 2]
         hit_xy = points[inside, :2] - np.asarray(self._origin_xy_m)
 
-        free_lin = self._free_samples(origin, dirs, ranges_m, cloud.no_return_dirs_world)
+        free_lin, free_layer = self._free_samples(origin, dirs, ranges_m,
+                                                  cloud.no_return_dirs_world)
+        np.bitwise_or.at(self._free_bins.reshape(-1), free_lin,
+                         np.left_shift(np.uint8(1), free_layer.astype(np.uint8)))
 
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
@@ -178,7 +193,9 @@ class VoxelMap:
         self.frames += 1
 
     def _free_samples(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
-                      no_return_dirs: NDArray) -> NDArray[np.int64]:
+                      no_return_dirs: NDArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Flat voxel index and height layer (0 .. FREE_BINS_PER_VOXEL - 1) of every free-ray
+        sample of the frame."""
         cfg = self.config
         stop_m = cfg.free_stop_before_hit_m + 3.0 * cfg.depth_noise_k_per_m * hit_ranges_m ** 2
         lengths = np.concatenate([hit_ranges_m - stop_m,
@@ -191,7 +208,7 @@ class VoxelMap:
         keep = lengths > 0
         dirs, lengths = dirs[keep], lengths[keep]
         if len(dirs) == 0:
-            return np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the camera.
         s = cfg.voxel_size_m
         x0, y0 = self._origin_xy_m
@@ -208,9 +225,12 @@ class VoxelMap:
         ny, nx, nz = self.shape
         ix = np.floor(origin_vox[0] + t_vox * dirs32[ray, 0]).astype(np.int64)
         iy = np.floor(origin_vox[1] + t_vox * dirs32[ray, 1]).astype(np.int64)
-        iz = np.floor(origin_vox[2] + t_vox * dirs32[ray, 2]).astype(np.int64)
+        z_vox = origin_vox[2] + t_vox * dirs32[ray, 2]
+        iz = np.floor(z_vox).astype(np.int64)
+        layer = np.clip(np.floor((z_vox - iz) * FREE_BINS_PER_VOXEL).astype(np.int64), 0,
+                        FREE_BINS_PER_VOXEL - 1)
         inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
-        return ((iy[inside] * nx + ix[inside]) * nz + iz[inside])
+        return (iy[inside] * nx + ix[inside]) * nz + iz[inside], layer[inside]
 
     # ------------------------------------------------------------------ indexing
 
@@ -242,7 +262,7 @@ class VoxelMap:
         new_origin = self._origin_for_centre((camera_world_m[0], camera_world_m[1]))
         shift_x = int(round((new_origin[0] - x0) / cfg.voxel_size_m))
         shift_y = int(round((new_origin[1] - y0) / cfg.voxel_size_m))
-        for name in ("_z_sum_m", "_hits", "_misses", "_observed"):
+        for name in ("_z_sum_m", "_hits", "_misses", "_observed", "_free_bins"):
             setattr(self, name, _shifted(getattr(self, name), shift_y, shift_x))
         # xy sums are offsets from the map corner: move them with the corner
         moved = _shifted(self._xy_sum_m, shift_y, shift_x)

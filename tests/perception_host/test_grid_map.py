@@ -166,10 +166,18 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
 
     zs, ys2 = np.meshgrid(np.arange(0.05, 1.0, 0.02), np.arange(-0.2, 0.7, 0.02))
     wall = np.stack([np.full(zs.size, 4.0), ys2.ravel(), zs.ravel()], axis=1)
-    for height_m in (0.3, 0.5, 0.7, 0.9):  # then rays pass under it to a wall behind
-        for y_m in (0.05, 0.25, 0.45):
-            for _ in range(2):
-                vmap.integrate(DepthCloud(np.array([0.25, y_m, height_m]), wall, none))
-    grid = build_grid(vmap, 0.0)
+
+    def pass_under(heights_m):  # rays pass under the surface to a wall behind
+        for height_m in heights_m:
+            for y_m in (0.05, 0.25, 0.45):
+                for _ in range(2):
+                    vmap.integrate(DepthCloud(np.array([0.25, y_m, height_m]), wall, none))
+        return build_grid(vmap, 0.0)
+
+    # free space seen up to about 0.95 m only: the surface may be thick, the ceiling is taken at
+    # the top of the free space, not at the surface (0.75 m would over-estimate by up to 5 cm)
+    grid = pass_under((0.3, 0.5, 0.7, 0.9))
+    assert grid.admissible_height_m[cell] <= 0.75 - 0.03
+    grid = pass_under((0.98,))  # free space seen up to within 2 cm of it: the underside
     assert grid.cell_class[cell] == CellClass.HEIGHT_CONSTRAINED
     assert abs(grid.admissible_height_m[cell] - 0.75) < 0.02

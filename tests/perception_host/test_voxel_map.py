@@ -100,3 +100,16 @@ def test_points_outside_the_z_band_are_ignored():
     vmap.integrate(cloud([(1.0, 0.0, 3.5), (1.0, 0.0, -1.5)], origin=(0.0, 0.0, 1.0)))
     vmap.integrate(cloud([(1.0, 0.0, 3.5), (1.0, 0.0, -1.5)], origin=(0.0, 0.0, 1.0)))
     assert not vmap.occupied().any()
+
+
+def test_free_space_is_kept_in_layers_of_an_eighth_of_a_voxel():
+    vmap = VoxelMap(CFG)
+    vmap.integrate(cloud([(3.05, 0.05, 1.03)], origin=(0.05, 0.05, 1.03)))  # level ray
+    bins = vmap.free_bins()
+    layer = int((1.03 - 1.0) / (vmap.config.voxel_size_m / 8))  # 1.025 to 1.0375 m: layer 2
+    for x in (0.55, 1.55, 2.55):
+        assert bins[voxel(vmap, x, 0.05, 1.03)] == 1 << layer
+    assert bins[voxel(vmap, 3.05, 0.05, 1.03)] == 0  # the return's own voxel is not carved
+    assert np.count_nonzero(bins) == np.count_nonzero(vmap.observed()) - 1
+    bins[:] = 0
+    assert np.count_nonzero(vmap.free_bins())  # a copy
