@@ -18,6 +18,7 @@ Defaults follow the paper (§VI-A/B) and SPEC §6:
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.025 | an overhead surface is an underside when free space was seen this close below it |
+| `underside_reach_m` | 1.5 | a surface not seen from below takes the lowest underside seen from below within this distance |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
 | `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
@@ -97,6 +98,7 @@ class PerceptionConfig:
 
     ground_threshold_m: float = 0.15
     underside_gap_m: float = 0.025
+    underside_reach_m: float = 1.5
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
     free_from_m: float = 1.0
@@ -114,7 +116,7 @@ class PerceptionConfig:
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
                      "depth_noise_k_per_m", "edge_spill_band_m",
                      "hit_push_m", "ground_threshold_m", "obstacle_below_m",
-                     "underside_gap_m"):
+                     "underside_gap_m", "underside_reach_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")

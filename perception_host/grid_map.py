@@ -135,14 +135,18 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
 
 def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
                          h_column: NDArray) -> NDArray:
-    """Columns whose lowest overhead surface was not seen from below get the top of the free
-    space observed under it instead: z_top = the highest free-space layer (`VoxelMap.free_bins`,
-    lower edge) lying wholly below the surface z_s. When z_s - z_top <= `underside_gap_m` the
-    surface is the underside (free space reaches up to it) and stays; otherwise h = z_top - z_g,
-    or 0 when no free layer lies below. A camera above the plane of a slab's underside (the slab
-    tilted up the slope, seen from the foot of it) sees the front face and the top, never the
-    underside; the space under the slab, seen past the front edge, ends a slab's thickness
-    below the top. Returns a new (ny, nx) array."""
+    """Columns whose lowest overhead surface was not seen from below get a lower, safe ceiling.
+
+    A surface is seen from below when free space was observed up to within `underside_gap_m` of
+    it (`VoxelMap.free_bins`, 1.25 cm layers). A camera above the plane of a slab's underside sees
+    the slab's front face and its top, never the underside: its columns report the top, a slab's
+    thickness too high (on the 10 deg incline 0.90 m for 0.80 m). Such a column takes
+    min(surface, the lowest seen-from-below ceiling, relative to the local ground, among the
+    columns within `underside_reach_m`): the slab's front edge, seen from below, stands for the
+    underside behind it (only ceilings high enough to walk under count). With no such ceiling in reach it takes the top of the free
+    space observed under the surface (0 when none). Returns a new (ny, nx) array."""
+    from scipy.ndimage import minimum_filter
+
     cfg = voxel_map.config
     rows, cols = np.nonzero(np.isfinite(h_column))
     if rows.size == 0:
@@ -155,9 +159,18 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
     below = free.astype(bool) & (layer_bottom_m[None, :] + layer_m <= surface_m + 1e-4)
     top_m = np.where(below, layer_bottom_m[None, :], -np.inf).max(axis=1)
     seen_from_below = top_m >= surface_m[:, 0] - cfg.underside_gap_m
+    # only ceilings one could walk under stand in for their neighbours (not the foot of a wall)
+    walkable = h_column[rows, cols] - cfg.sensor_stack_m >= cfg.obstacle_below_m
+    ref = seen_from_below & walkable
+    undersides = np.full(h_column.shape, np.inf)
+    # the top of the free space under it, not the surface: a noisy face can sit a layer high
+    undersides[rows[ref], cols[ref]] = top_m[ref] - ground_z_m[cols[ref]]
+    reach = 2 * int(round(cfg.underside_reach_m / cfg.voxel_size_m)) + 1
+    nearby = minimum_filter(undersides, size=reach, mode="constant", cval=np.inf)[rows, cols]
+    fallback = np.maximum(top_m - ground_z_m[cols], 0.0)
+    unseen_value = np.where(np.isfinite(nearby), np.minimum(h_column[rows, cols], nearby), fallback)
     out = h_column.copy()
-    out[rows, cols] = np.where(seen_from_below, h_column[rows, cols],
-                               np.maximum(top_m - ground_z_m[cols], 0.0))
+    out[rows, cols] = np.where(seen_from_below, h_column[rows, cols], unseen_value)
     return out
 
 
