@@ -17,7 +17,7 @@ Defaults follow the paper (§VI-A/B) and SPEC §6:
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
-| `underside_gap_m` | 0.025 | an overhead surface is an underside when free space was seen this close below it |
+| `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |
 | `underside_reach_m` | 1.5 | a surface not seen from below takes the lowest underside seen from below within this distance |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
 | `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
@@ -97,7 +97,7 @@ class PerceptionConfig:
     edge_spill_band_m: float = 0.03
 
     ground_threshold_m: float = 0.15
-    underside_gap_m: float = 0.025
+    underside_gap_m: float = 0.05
     underside_reach_m: float = 1.5
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
