@@ -20,6 +20,10 @@ from hcnav.secure import with_certificates
 from hcnav.zenoh_runtime import run_node
 
 
+class _StopDuringStartup(BaseException):
+    """Raised by the signal handler while the daemon is still building its node."""
+
+
 def _endpoints(text: str | None) -> list[str] | None:
     if text is None:
         return None
@@ -44,13 +48,16 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
     logging.basicConfig(level=args.log_level, format=f"%(asctime)s {host} %(levelname)s %(message)s")
     log = logging.getLogger(f"hcnav.{host}")
     stop = threading.Event()
+    running = threading.Event()
 
     def on_signal(signum: int, _frame: object) -> None:
         log.info("signal %d: shutting down", signum)
         stop.set()
+        if not running.is_set():
+            raise _StopDuringStartup  # abandon the build: nothing is open yet
 
-    # Installed before the node is built (a planner takes seconds to build its problems), so a
-    # signal during start-up still ends in a clean exit.
+    # Installed before the node is built (a planner takes seconds to build its problems, one pair
+    # per slope), so a signal during start-up ends it at once, with a clean exit.
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
@@ -61,6 +68,10 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
             config = dataclasses.replace(config, clock=args.clock)
         config = with_certificates(config)  # ${HCNAV_CERT_DIR} in TLS configs; plain configs unchanged
         node = make_node(config, args)
+        running.set()
+    except _StopDuringStartup:
+        log.info("stopped before start")
+        return 0
     except (ConfigError, ValueError) as exc:
         print(f"{host}: configuration error: {exc}", file=sys.stderr)
         return 2
