@@ -258,3 +258,9 @@ def save_closed_loop_data(data: ClosedLoopData, path: str | Path) -> None:
 def closed_loop_data_path(slope_deg: float, data_dir: Path = DATA_DIR) -> Path:
     """Conventional file for a slope: ``closed_loop_+00.json``, ``closed_loop_+10.json``, ``closed_loop_-10.json``."""
     return data_dir / f"closed_loop_{round(slope_deg):+03d}.json"
+
+
+def measured_slopes(data_dir: Path = DATA_DIR) -> list[float]:
+    """The slopes (deg, ascending) that have a conventionally named file in ``data_dir``."""
+    found = (re.fullmatch(r"closed_loop_([+-]\d+)\.json", p.name) for p in Path(data_dir).glob("closed_loop_*.json"))
+    return sorted(float(m.group(1)) for m in found if m)

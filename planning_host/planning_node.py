@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import enum
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +31,8 @@ import numpy as np
 import messages as m
 from hcnav.node import Context, Node
 from planning_host.astar import GoalOccupied, NoPath, StartOccupied, goal_within_grid, plan_path
-from planning_host.closed_loop_data import ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data
+from planning_host.closed_loop_data import (ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
+                                            measured_slopes)
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
@@ -167,13 +167,9 @@ def limit_to_view(data, max_backward_mps: float, view_half_angle_deg: float = 0.
 def _slopes_to_load(params: PlanningHostParams) -> list[float]:
     """``slope_deg`` first (its file must exist), then, with ``slope_switching``, every other
     slope that has a ``closed_loop_<slope>.json`` in ``data_dir``."""
-    slopes = [float(params.slope_deg)]
-    if params.slope_switching:
-        for path in sorted(Path(params.data_dir).glob("closed_loop_*.json")):
-            match = re.fullmatch(r"closed_loop_([+-]\d+)\.json", path.name)
-            if match and float(match.group(1)) not in slopes:
-                slopes.append(float(match.group(1)))
-    return slopes
+    first = float(params.slope_deg)
+    others = measured_slopes(Path(params.data_dir)) if params.slope_switching else []
+    return [first] + [slope for slope in others if slope != first]
 
 
 def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float) -> bool:
@@ -221,14 +217,13 @@ class PlanningNode(Node):
                 break
         self.goal: np.ndarray | None = None
         self.outcome = Outcome.IDLE
-        self.data = None
+        self.planner_sets: dict[float, tuple] = {}  # slope -> (data, local planner, reactive planner)
         if self.data_error is not None:
             return
         options = SolverOptions(solver=params.solver)
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
         # on a slope must not). A pair's warm start is used only while it is recent.
-        self.planner_sets: dict[float, tuple] = {}
         for slope, data in loaded.items():
             data = limit_to_view(data, params.max_backward_mps, params.view_half_angle_deg,
                                  params.view_lateral_allowance_mps)
@@ -236,7 +231,6 @@ class PlanningNode(Node):
                 data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options),
                 ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
         self.active_slope_deg = float(params.slope_deg)
-        self.data, self.local, self.reactive = self.planner_sets[self.active_slope_deg]
         self.path_xy: np.ndarray | None = None
         self.local_plan: Plan | None = None
         self.reactive_plan: Plan | None = None
@@ -247,6 +241,19 @@ class PlanningNode(Node):
         self.solve_times_s: dict[str, list[float]] = {"local": [], "reactive": []}
         self.commands: list[tuple[float, np.ndarray, bool]] = []  # (t, c, from a valid plan)
         self._perception_alive = True
+
+    # The closed-loop data and planners of the active slope (None without data).
+    @property
+    def data(self):
+        return self.planner_sets[self.active_slope_deg][0] if self.planner_sets else None
+
+    @property
+    def local(self) -> LocalPlanner:
+        return self.planner_sets[self.active_slope_deg][1]
+
+    @property
+    def reactive(self) -> ReactivePlanner:
+        return self.planner_sets[self.active_slope_deg][2]
 
     # -- wiring -----------------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
@@ -327,7 +334,6 @@ class PlanningNode(Node):
                                                  >= abs(measured - self.active_slope_deg)):
             return
         previous, self.active_slope_deg = self.active_slope_deg, nearest
-        self.data, self.local, self.reactive = self.planner_sets[nearest]
         self.ctx.event(m.EventKind.INFO, m.Severity.INFO,
                        f"ground slope {measured:+.1f} deg: planning on the {nearest:+.0f} deg closed-loop data "
                        f"(was {previous:+.0f} deg)")
