@@ -43,11 +43,11 @@ class CommandPath:
         ``est`` is the controller's latest estimate (None before the first tick): its walking
         height feeds the watchdog, its ground slope along the heading picks the gate's X_cfeas."""
         height_m = float(est.q_z_m) if est is not None else float(self.applied[2])
-        slope_deg = math.degrees(math.atan(est.ground_slope[0])) if est is not None else 0.0
         with self._lock:
             pending, self._pending = self._pending, None
         if pending is not None:
             command, depth_stamp, arrived_wall_s = pending
+            slope_deg = heading_slope_deg(est) if est is not None else 0.0
             if self.gate.offer(command, t_s, slope_deg):
                 self.depth_stamp_s = depth_stamp
                 if len(self.latency_s) < 100_000:
@@ -58,6 +58,11 @@ class CommandPath:
         return WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
 
 
+def heading_slope_deg(est: EstimatedState) -> float:
+    """The estimator's ground slope along the heading, degrees (+ uphill)."""
+    return math.degrees(math.atan(est.ground_slope[0]))
+
+
 def state_message(controller: WalkingController, fallen: bool, path: CommandPath,
                   default_yaw_rad: float = 0.0, damping: bool = False) -> m.RobotState:
     est = controller.last_state
@@ -66,7 +71,7 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
     if est is not None:
         yaw, yaw_rate, height = float(est.yaw_rad), float(est.yaw_rate_radps), float(est.q_z_m)
         vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
-        slope_deg = math.degrees(math.atan(est.ground_slope[0]))
+        slope_deg = heading_slope_deg(est)
     if fallen:
         mode = m.ControllerMode.FALLEN
     elif damping:
