@@ -60,9 +60,10 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     planning.update(dict(opts.planning_overrides))
     # The robot's command gate projects onto the same X_cfeas as the planner; the ablation
     # (--no-feasible-set) turns both off, or the gate would quietly repair the planner's commands.
-    gate = {"feasible_set": str(opts.data_dir) if opts.data_dir else None} if opts.use_feasible_set \
-        else {"feasible_set": "none"}
-    gate = {k: v for k, v in gate.items() if v is not None}
+    if not opts.use_feasible_set:
+        gate = {"feasible_set": "none"}
+    else:
+        gate = {"feasible_set": str(opts.data_dir)} if opts.data_dir else {}
     return {
         "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz, "gate": gate,
                        "start_offset": list(start_offset(opts.seed)),
