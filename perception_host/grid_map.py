@@ -19,9 +19,10 @@ z - z_g(x) < `ground_threshold_m`. For a cell C,
 | 0.25 | sensor stack on top of the pelvis (`sensor_stack_m`, §VI-B remark) | m |
 
 The lowest overhead surface z_s of a column counts only where it was seen from below: unless
-free space was observed within `underside_gap_m` under it (free-space layers of 1/8 voxel), the
-column's h is the top of the observed free space under z_s instead (0 when there is none), since
-what was seen may be the top of a slab whose underside the camera never saw. A column whose space
+free space was observed within `underside_gap_m` under it (free-space layers of 1/8 voxel), what
+was seen may be the top of a slab whose underside the camera never saw, and the column takes the
+lowest walkable ceiling seen from below within `underside_reach_m` (if lower than z_s), else the
+top of the observed free space under z_s (0 when there is none). A column whose space
 below its lowest overhead surface was mostly (more than 1 - `explored_fraction`) never observed
 counts as solid from the ground (h = 0): the top of a box seen only from above is not an overhang.
 
@@ -38,6 +39,7 @@ import dataclasses
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import minimum_filter
 
 from messages import CellClass
 from perception_host.config import PerceptionConfig
@@ -143,10 +145,9 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
     thickness too high (on the 10 deg incline 0.90 m for 0.80 m). Such a column takes
     min(surface, the lowest seen-from-below ceiling, relative to the local ground, among the
     columns within `underside_reach_m`): the slab's front edge, seen from below, stands for the
-    underside behind it (only ceilings high enough to walk under count). With no such ceiling in reach it takes the top of the free
-    space observed under the surface (0 when none). Returns a new (ny, nx) array."""
-    from scipy.ndimage import minimum_filter
-
+    underside behind it (only ceilings high enough to walk under count). With no such ceiling in
+    reach it takes the top of the free space observed under the surface (0 when none). Returns a
+    new (ny, nx) array."""
     cfg = voxel_map.config
     rows, cols = np.nonzero(np.isfinite(h_column))
     if rows.size == 0:
