@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import signal
 import sys
 import threading
@@ -20,8 +21,31 @@ from hcnav.secure import with_certificates
 from hcnav.zenoh_runtime import run_node
 
 
-class _StopDuringStartup(BaseException):
-    """Raised by the signal handler while the daemon is still building its node."""
+def _build(make: Callable[[], Node], stop: threading.Event, log: logging.Logger) -> Node:
+    """``make()`` on a worker thread while the main thread waits, so a signal is handled at once
+    even when the build sits for seconds in one C call (a CasADi solver). On a signal before the
+    node exists the process ends with exit code 0 straight away: nothing is open yet."""
+    result: dict = {}
+
+    def work() -> None:
+        try:
+            result["node"] = make()
+        except BaseException as exc:  # handed to the main thread
+            result["error"] = exc
+
+    worker = threading.Thread(target=work, name="node-build", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.05)
+        if stop.is_set():
+            log.info("stopped before start")
+            logging.shutdown()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
+    if "error" in result:
+        raise result["error"]
+    return result["node"]
 
 
 def _endpoints(text: str | None) -> list[str] | None:
@@ -48,16 +72,13 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
     logging.basicConfig(level=args.log_level, format=f"%(asctime)s {host} %(levelname)s %(message)s")
     log = logging.getLogger(f"hcnav.{host}")
     stop = threading.Event()
-    running = threading.Event()
 
     def on_signal(signum: int, _frame: object) -> None:
         log.info("signal %d: shutting down", signum)
         stop.set()
-        if not running.is_set():
-            raise _StopDuringStartup  # abandon the build: nothing is open yet
 
     # Installed before the node is built (a planner takes seconds to build its problems, one pair
-    # per slope), so a signal during start-up ends it at once, with a clean exit.
+    # per slope), so a signal during start-up still ends in a clean exit, at once: see _build.
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
@@ -67,11 +88,7 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
         if args.clock is not None:
             config = dataclasses.replace(config, clock=args.clock)
         config = with_certificates(config)  # ${HCNAV_CERT_DIR} in TLS configs; plain configs unchanged
-        node = make_node(config, args)
-        running.set()
-    except _StopDuringStartup:
-        log.info("stopped before start")
-        return 0
+        node = _build(lambda: make_node(config, args), stop, log)
     except (ConfigError, ValueError) as exc:
         print(f"{host}: configuration error: {exc}", file=sys.stderr)
         return 2
