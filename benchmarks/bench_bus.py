@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import messages as m
-from hcnav.config import loopback_config
-from hcnav.probe import ProbePublisher, ProbeRecorder
-from hcnav.spawn import spawn_node, stop_process
+from runtime.config import loopback_config
+from runtime.probe import ProbePublisher, ProbeRecorder
+from runtime.spawn import spawn_node, stop_process
 from messages.samples import sample_messages
 
 

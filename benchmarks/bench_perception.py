@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_perception.py [--world height_constrained] [--frames 150]
 
-Frames come from the simulated D435-like camera (robot_host.cameras, default 212 x 120, noise on)
+Frames come from the simulated D435-like camera (simworld.cameras, default 212 x 120, noise on)
 swept along the scenario's route; they are rendered first, then fed to `perception_host.Mapper`
 with the default `PerceptionConfig` (20 m map, 0.1 m voxels, 0.5 m cells). Open3D is limited to one
 thread (OMP_NUM_THREADS=1) so the figures are for one core. Both wall time and the process CPU
@@ -28,8 +28,8 @@ from hcnav.map_tool import (DEFAULT_HEIGHT_M, DEFAULT_TILT_DEG, resolve_world,  
                             world_model)
 from perception_host.config import PerceptionConfig  # noqa: E402
 from perception_host.mapper import Mapper  # noqa: E402
-from robot_host.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses  # noqa: E402
-from robot_host.worlds import load_scenario, terrain_profile  # noqa: E402
+from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses  # noqa: E402
+from simworld.worlds import load_scenario, terrain_profile  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "perception.json"
 FRAME_RATE_HZ = 30.0

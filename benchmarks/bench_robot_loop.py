@@ -18,10 +18,10 @@ import threading
 import time
 from pathlib import Path
 
-from hcnav.config import loopback_config
-from hcnav.node import Node
+from runtime.config import loopback_config
+from runtime.node import Node
 from hcnav.up import start_hosts, stop_hosts
-from hcnav.zenoh_runtime import run_node
+from runtime.zenoh_runtime import run_node
 
 
 class HealthWatch(Node):

@@ -29,8 +29,8 @@ from perception_host.config import PerceptionConfig
 from perception_host.grid_json import grid_to_json_dict
 from perception_host.grid_map import GridMapData
 from perception_host.mapper import Mapper
-from robot_host.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
-from robot_host.worlds import Scenario, add_world, load_scenario, terrain_profile
+from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
+from simworld.worlds import Scenario, add_world, load_scenario, terrain_profile
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_HEIGHT_M = 0.95

@@ -12,9 +12,9 @@ import numpy as np
 import zenoh
 
 import messages as m
-from hcnav.config import load_host_config, loopback_endpoints, default_config_path
-from hcnav.secure import with_certificates
-from hcnav.zenoh_runtime import declare_publisher, open_session, put, sent_time
+from runtime.config import load_host_config, loopback_endpoints, default_config_path
+from runtime.secure import with_certificates
+from runtime.zenoh_runtime import declare_publisher, open_session, put, sent_time
 
 
 def operator_session(port_base: int | None, config_path: str | None) -> zenoh.Session:

@@ -34,7 +34,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 import messages as m
-from hcnav.inproc import InProcessRuntime, StepKey
+from runtime.inproc import InProcessRuntime, StepKey
 from hcnav.record import RAW_PREFIX, STEP_PREFIX, parse_topics
 
 
@@ -193,7 +193,7 @@ def replay_topics(text: str | None) -> list[str]:
 def replay_main(argv: list[str]) -> int:
     """``hcnav replay FILE.mcap [--rate R] [--topics a,b] [--port-base N]``."""
     from hcnav.operator_tools import operator_session, wait_for_peers
-    from hcnav.zenoh_runtime import declare_publisher, put
+    from runtime.zenoh_runtime import declare_publisher, put
 
     p = argparse.ArgumentParser(prog="hcnav replay", description="publish an MCAP recording onto Zenoh")
     p.add_argument("file", help="recording written by hcnav record")

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from hcnav.config import LOOPBACK_PORTS, default_config_path, loopback_endpoints
+from runtime.config import LOOPBACK_PORTS, default_config_path, loopback_endpoints
 
 HOST_ORDER = ("robot_host", "perception_host", "planning_host")
 

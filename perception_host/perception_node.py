@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import messages as m
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 from perception_host.config import PerceptionConfig
 from perception_host.mapper import Mapper
 from perception_host.voxel_export import OccupiedVoxels, check_int16_shape
-from hcnav.config import from_dict_strict
+from runtime.config import from_dict_strict
 
 
 @dataclass(frozen=True)

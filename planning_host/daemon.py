@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from hcnav.config import HostConfig
-from hcnav.daemon import daemon_main
+from runtime.config import HostConfig
+from runtime.daemon import daemon_main
 from planning_host.planning_node import PlanningHostParams, PlanningNode
 
 

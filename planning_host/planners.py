@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from planning_host.closed_loop_data import ClosedLoopData
+from closed_loop_data import ClosedLoopData
 from planning_host.local_map import LocalMap
 from planning_host.ocp import OcpConfig, OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.trajopt import Solution, SolverFailed, SolverOptions, TrajectoryOptimizer

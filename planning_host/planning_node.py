@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 import messages as m
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 from planning_host.astar import GoalOccupied, NoPath, StartOccupied, goal_within_grid, plan_path
-from planning_host.closed_loop_data import (ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
-                                            measured_slopes)
+from closed_loop_data import (DATA_DIR, ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
+                              measured_slopes)
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
@@ -40,9 +40,8 @@ from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition)
 from planning_host.trajopt import SolverOptions
-from hcnav.config import from_dict_strict
+from runtime.config import from_dict_strict
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
 class Outcome(enum.Enum):

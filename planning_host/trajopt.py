@@ -37,7 +37,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from planning_host.closed_loop_data import ClosedLoopData
+from closed_loop_data import ClosedLoopData
 from planning_host.ocp import OcpConfig, OcpProblem
 from planning_host.vslip import NU, NX, VslipModel, casadi_functions
 

@@ -39,7 +39,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from planning_host.closed_loop_data import ClosedLoopData
+from closed_loop_data import ClosedLoopData
 
 __all__ = ["GRAVITY_MPS2", "NX", "NU", "VslipModel", "casadi_functions", "rk4_rollout"]
 

@@ -16,7 +16,7 @@ import threading
 from collections import deque
 
 import messages as m
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.controller import WalkingController
 from robot_host.controller_config import ControllerConfig

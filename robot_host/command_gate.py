@@ -26,15 +26,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from hcnav.config import from_dict_strict
+from closed_loop_data import DATA_DIR
+from runtime.config import from_dict_strict
 from robot_host.feasible_set import FeasibleSets, load_feasible_sets
 
-# The repository's closed-loop data folder, found by path (the planning host is another computer).
-DEFAULT_FEASIBLE_SET = str(Path(__file__).resolve().parent.parent / "planning_host" / "data")
+# The closed-loop data folder shared with the planning host (package ``closed_loop_data``).
+DEFAULT_FEASIBLE_SET = str(DATA_DIR)
 
 
 @dataclass(frozen=True)

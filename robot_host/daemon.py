@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from hcnav.config import HostConfig
-from hcnav.daemon import daemon_main
+from runtime.config import HostConfig
+from runtime.daemon import daemon_main
 from robot_host.bridge_node import RobotBridgeNode
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 

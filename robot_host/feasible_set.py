@@ -33,7 +33,7 @@ well under a millisecond.
 | B       | the command gate's box for [vx, vy, q_z]          | m/s, m/s, m |
 | w       | weight of q_z in the projection metric            | (m/s)/m     |
 
-The files are the planners' ``planning_host/data/closed_loop_<slope>.json``
+The files are the planners' ``closed_loop_data/data/closed_loop_<slope>.json``
 (``docs/closed_loop_data.md``). The robot host does not import planning_host (another computer):
 this module reads only the fields it needs (``schema``, ``version``, ``slope_deg``,
 ``X_cfeas.p_cfeas``) and checks them; the planner validates the rest of the file.

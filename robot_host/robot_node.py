@@ -25,15 +25,15 @@ import mujoco
 import numpy as np
 
 import messages as m
-from hcnav.clock import ManualClock, SimClock
-from hcnav.node import Context, Node
+from runtime.clock import ManualClock, SimClock
+from runtime.node import Context, Node
 from robot_host import biped_constants as bc
-from robot_host import worlds
-from robot_host.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
+from simworld import worlds
+from simworld.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
 from robot_host.sim import ClosedLoopSim
-from hcnav.config import from_dict_strict
+from runtime.config import from_dict_strict
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from robot_host import biped_constants as bc
-from robot_host import worlds
+from simworld import worlds
 from robot_host.backend import MujocoBackend
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry, build_biped_spec, standing_qpos
 from robot_host.controller import WalkingController

@@ -52,7 +52,7 @@ import mujoco
 import numpy as np
 
 from robot_host import biped_constants as bc
-from robot_host import worlds
+from simworld import worlds
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 from robot_host.controller_config import ControllerConfig
 from robot_host.sim import ClosedLoopSim

@@ -19,7 +19,7 @@ import math
 import sys
 from pathlib import Path
 
-from robot_host import worlds
+from simworld import worlds
 from robot_host.controller_config import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule, WalkSummary
 

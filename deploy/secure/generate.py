@@ -1,11 +1,11 @@
-"""Write deploy/secure/{loopback,lab}/<host>.json5 from the plain configs and hcnav.secure's policy.
+"""Write deploy/secure/{loopback,lab}/<host>.json5 from the plain configs and runtime.secure's policy.
 
     .venv/bin/python deploy/secure/generate.py          # rewrite the files
     .venv/bin/python deploy/secure/generate.py --check  # exit 1 if a file is out of date
 
 Each secure file is the plain file of the same layout (deploy/loopback, deploy/lab) with TLS-only
 endpoints, mutual TLS and the access-control list added. tests/security checks that the shipped
-files equal what this writes, so edit the policy in hcnav/secure.py and re-run this.
+files equal what this writes, so edit the policy in runtime/secure.py and re-run this.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from hcnav.config import DEPLOY_DIR, load_host_config
-from hcnav.secure import CERT_DIR_PLACEHOLDER, secure_config_path, secure_zenoh
+from runtime.config import DEPLOY_DIR, load_host_config
+from runtime.secure import CERT_DIR_PLACEHOLDER, secure_config_path, secure_zenoh
 from messages.topics import HOSTS
 
 LAYOUTS = {"loopback": "all hosts on one machine, loopback only",
@@ -53,8 +53,8 @@ def render(host: str, layout: str) -> str:
     doc = secure_document(host, layout)
     head = [
         f"// hcnav {host}: {LAYOUTS[layout]}; Zenoh over mutual TLS with access control",
-        "// Written by deploy/secure/generate.py from deploy/" + layout + f"/{host}.json5 and hcnav/secure.py.",
-        f"// {CERT_DIR_PLACEHOLDER}: the certificate directory, filled in by hcnav.secure.with_certificates",
+        "// Written by deploy/secure/generate.py from deploy/" + layout + f"/{host}.json5 and runtime/secure.py.",
+        f"// {CERT_DIR_PLACEHOLDER}: the certificate directory, filled in by runtime.secure.with_certificates",
         "// ($HCNAV_CERT_DIR, default deploy/secure/certs). See docs/security.md.",
     ]
     body = ["{"]

@@ -2,5 +2,5 @@
 
 Runs trials of the simulated biped (``robot_host.sim.ClosedLoopSim``) in-process, in parallel,
 cached and seeded, and writes the closed-loop data files the planners load
-(``planning_host/data/closed_loop_<slope>.json``) plus the raw trial outcomes and plots.
+(``closed_loop_data/data/closed_loop_<slope>.json``) plus the raw trial outcomes and plots.
 """

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from closed_loop_data import DATA_DIR
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
@@ -245,7 +246,7 @@ def _validate_rollouts(verified: list[TrialResult], vslip, feet, horizon_s: floa
 
 
 def _write_closed_loop(record: dict, path: Path) -> None:
-    from planning_host.closed_loop_data import ClosedLoopData, Provenance, save_closed_loop_data
+    from closed_loop_data import ClosedLoopData, Provenance, save_closed_loop_data
 
     data = ClosedLoopData(
         slope_deg=record["slope_deg"], p_cfeas=np.array(record["X_cfeas"]["vertices"]),
@@ -271,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--slopes", default="0", help="comma-separated slopes in degrees (default 0; e.g. 0,10,-10)")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2)), help="trial processes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the verification sampling")
-    parser.add_argument("--out", default=None, help="output folder (default planning_host/data, or out/characterize-quick with --quick)")
+    parser.add_argument("--out", default=None, help="output folder (default closed_loop_data/data, or out/characterize-quick with --quick)")
     parser.add_argument("--cache", default=None, help="trial cache folder (default .cache/characterize)")
     parser.add_argument("--rays", type=int, default=None, help="rays per height (default 8; quick 4)")
     args = parser.parse_args(argv)
@@ -284,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     settings = Settings.quick() if args.quick else Settings.full()
     if args.rays is not None:
         settings = dataclasses.replace(settings, n_rays=args.rays)
-    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else REPO / "planning_host" / "data")
+    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else DATA_DIR)
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(args.cache) if args.cache else REPO / ".cache" / "characterize"
     from robot_host.biped_model import DEFAULT_GEOMETRY

@@ -27,19 +27,20 @@ import numpy as np
 
 TRIAL_CODE_VERSION = 1  # bump when the trial procedure changes: cached outcomes become stale
 # The closed loop itself: a cached outcome is valid only for the code that produced it.
-CLOSED_LOOP_SOURCES = ("biped_model.py", "biped_constants.py", "backend.py", "estimator.py", "hlip.py",
-                       "controller.py", "controller_config.py", "leg_kinematics.py", "sim.py", "monitors.py",
-                       "worlds.py", "scenario.py")
+CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
+    "biped_model.py", "biped_constants.py", "backend.py", "estimator.py", "hlip.py", "controller.py",
+    "controller_config.py", "leg_kinematics.py", "sim.py", "monitors.py")) + ("simworld/worlds.py", "simworld/scenario.py")
 
 
 @lru_cache(maxsize=1)
 def closed_loop_fingerprint() -> str:
-    """Hash of the robot_host sources that define the simulated closed loop."""
-    root = Path(__file__).resolve().parents[2] / "robot_host"
+    """Hash of the sources that define the simulated closed loop (each named by its file name, so a
+    file moved between packages keeps the fingerprint)."""
+    root = Path(__file__).resolve().parents[2]
     digest = hashlib.sha1()
-    for name in CLOSED_LOOP_SOURCES:
-        path = root / name
-        digest.update(name.encode())
+    for rel in CLOSED_LOOP_SOURCES:
+        path = root / rel
+        digest.update(path.name.encode())
         digest.update(path.read_bytes() if path.exists() else b"<missing>")
     return digest.hexdigest()[:12]
 
@@ -87,7 +88,7 @@ class TrialResult:
 
 def slope_scenario(slope_deg: float):
     """An unbounded plane tilted about y by ``slope_deg`` (+: uphill toward +x), start at x = 0."""
-    from robot_host import worlds
+    from simworld import worlds
 
     if abs(slope_deg) < 1e-9:
         return worlds.flat_scenario("characterization_flat")

@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _true_height_fn(scenario):
-    from robot_host.world_truth import ground_truth
+    from simworld.world_truth import ground_truth
 
     x0, x1 = scenario.map_extent.x_range_m
     y0, y1 = scenario.map_extent.y_range_m
@@ -52,7 +52,7 @@ def _true_height_fn(scenario):
 
 
 def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) -> dict:
-    from planning_host.closed_loop_data import closed_loop_data_path, load_closed_loop_data
+    from closed_loop_data import closed_loop_data_path, load_closed_loop_data
     from planning_host.planning_node import DATA_DIR
 
     log = sup.log
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rtf", type=float, default=1.0, help="real-time factor over Zenoh (0 = as fast as possible)")
     parser.add_argument("--out", default=None, help="output folder (default out/run-<scenario>-<seed>)")
     parser.add_argument("--port-base", type=int, default=7547, help="loopback ports for the three hosts")
-    parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default planning_host/data)")
+    parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default closed_loop_data/data)")
     parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
     parser.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                         help="override a planning_host parameter (e.g. r_robot_m=0.4, initial_velocity=measured)")
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                       use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
                       data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault),
                       planning_overrides=tuple(_override(kv) for kv in args.planner))
-    from hcnav.faults import FaultError, parse_faults
+    from runtime.faults import FaultError, parse_faults
 
     try:
         parse_faults(list(args.fault))

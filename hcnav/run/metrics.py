@@ -1,7 +1,7 @@
 """Figures of a run, from the supervisor's log and the scenario's geometry.
 
 Clearances use the pelvis point of the odometry trajectory and the scenario's solids
-(``robot_host.worlds.scenario_solids``):
+(``simworld.worlds.scenario_solids``):
 
 - ground clearance: the smallest horizontal distance from the pelvis to the footprint of any
   ground obstacle (boxes, walls, posts, doors) minus ``robot_radius_m`` (0.2 m, Cassie's footprint
@@ -39,7 +39,7 @@ def _polygon_distance(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def clearances(scenario, odom: np.ndarray, heights: np.ndarray) -> dict:
     """Minimum ground and ceiling clearance along the trajectory (see module docstring)."""
-    from robot_host.worlds import scenario_solids
+    from simworld.worlds import scenario_solids
 
     if len(odom) == 0:
         return {"min_ground_clearance_m": None, "min_ceiling_clearance_m": None}

@@ -70,7 +70,7 @@ def plot_topdown(log, scenario, path: Path, title: str) -> None:
         ax.plot(odom[0, 1], odom[0, 2], "o", color="tab:red")
     gx, gy = scenario.goal_xy_m
     ax.add_patch(plt.Circle((gx, gy), 0.5, color="tab:blue", alpha=0.35, label="goal (0.5 m)"))
-    from robot_host.worlds import scenario_solids
+    from simworld.worlds import scenario_solids
 
     for solid in scenario_solids(scenario):
         poly = np.array(solid.footprint_xy_m + (solid.footprint_xy_m[0],))

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcnav.config import default_config_path, load_host_config, loopback_endpoints
+from runtime.config import default_config_path, load_host_config, loopback_endpoints
 from hcnav.run.supervisor import Supervisor
 
 
@@ -49,9 +49,9 @@ def start_offset(seed: int) -> tuple[float, float, float]:
 
 
 def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
-    from robot_host.worlds import terrain_profile
+    from simworld.worlds import terrain_profile
 
-    from hcnav.faults import parse_faults
+    from runtime.faults import parse_faults
 
     plan = parse_faults(list(opts.faults), opts.seed)
     planning = {"use_feasible_set": opts.use_feasible_set, "solver": opts.solver}
@@ -96,9 +96,9 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     """Lockstep run. ``kill`` removes a host: its tasks stop at once and every peer sees its
     liveliness go, as the Zenoh runtime reports a killed process's token disappearing; ``restart``
     adds a fresh node for the host, which starts with no state, like a restarted process."""
-    from hcnav.inproc import InProcessRuntime
+    from runtime.inproc import InProcessRuntime
 
-    from hcnav.faults import ReceiverFaults, parse_faults
+    from runtime.faults import ReceiverFaults, parse_faults
 
     params = host_params(opts, scenario)
     runtime = InProcessRuntime([_node(h, params) for h in ("robot_host", "perception_host", "planning_host")]
@@ -174,9 +174,9 @@ def _write_config(host: str, out: Path, params: dict, port_base: int) -> Path:
 
 
 def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
-    from hcnav.config import HostConfig
+    from runtime.config import HostConfig
     from hcnav.up import HOST_ORDER, stop_hosts
-    from hcnav.zenoh_runtime import run_node
+    from runtime.zenoh_runtime import run_node
 
     params = host_params(opts, scenario)
     logs = opts.out / "logs"
@@ -184,7 +184,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     import os
     import signal
 
-    from hcnav.faults import ENV, parse_faults
+    from runtime.faults import ENV, parse_faults
 
     plan = parse_faults(list(opts.faults), opts.seed)
     env = {**os.environ, ENV: plan.to_env()} if (plan.drop or plan.delay) else None

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import messages as m
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 
 
 @dataclass

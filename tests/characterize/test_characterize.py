@@ -12,7 +12,7 @@ from scipy.spatial import ConvexHull
 from hcnav.characterize.feasible_set import (SweepPlan, bisect_ray, convex_subset, feasible_volume,
                                              inside_hull, sample_inside)
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, leg_coordinates
-from planning_host.closed_loop_data import load_closed_loop_data
+from closed_loop_data import load_closed_loop_data
 
 
 def _ellipse(vx, vy, qz):

@@ -2,7 +2,7 @@
 
 The height-constrained space runs as three host processes over Zenoh (serial part of the suite:
 it wants the machine to itself); two more scenarios run in one process. They use the committed
-closed-loop data (planning_host/data) measured by ``hcnav characterize``.
+closed-loop data (closed_loop_data/data) measured by ``hcnav characterize``.
 """
 
 import json

@@ -1,4 +1,4 @@
-"""Compare a mapped grid with the scenario's ground truth (robot_host.world_truth)."""
+"""Compare a mapped grid with the scenario's ground truth (simworld.world_truth)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 
 from messages import CellClass
 from perception_host.grid_map import GridMapData
-from robot_host.world_truth import ground_truth
+from simworld.world_truth import ground_truth
 
 
 def compare(grid: GridMapData, scenario) -> dict:

@@ -1,4 +1,4 @@
-"""Mapping accuracy against each paper scenario's ground truth (robot_host.world_truth).
+"""Mapping accuracy against each paper scenario's ground truth (simworld.world_truth).
 
 The simulated depth camera sweeps kinematically along the scenario's route (hcnav.map_tool.sweep,
 default camera height and tilt, one frame every 0.2 m to keep the suite short);
@@ -15,8 +15,8 @@ import pytest
 from accuracy import compare
 from hcnav.map_tool import resolve_world, sweep
 from messages import CellClass
-from robot_host.worlds import load_scenario
-from robot_host.world_truth import ground_truth
+from simworld.worlds import load_scenario
+from simworld.world_truth import ground_truth
 
 SPACING_M = 0.2
 SCENARIOS = ["sim_validation", "maze_2d", "height_constrained", "multiple_arches",

@@ -4,7 +4,7 @@ The robot's own depth camera (mount and 20 degree tilt from the biped model) mov
 with a level pelvis along y = 0.1 m at 0.35 m/s, 15 frames/s, as in a closed-loop run: standing at
 q_z = 1.0 m for 2 s at the start, then crouching to 0.77 m over the first 0.7 m of walking (or
 crouched from the start), and walking on to x = 4.0 m, under the arch. The grid is built once a
-second (the daemon's rate) and compared with `robot_host.world_truth`.
+second (the daemon's rate) and compared with `simworld.world_truth`.
 
 From the standing camera (1.16 m, above the plane of the tilted slab's underside) the slab shows
 its front face and its top, never its underside; the top is 0.1 m (the slab's thickness) above
@@ -24,9 +24,9 @@ from messages import CellClass
 from perception_host.mapper import Mapper
 from robot_host import biped_constants as bc
 from robot_host.biped_model import build_biped_spec
-from robot_host.cameras import DepthCamera, DepthCameraConfig, pose_from_site
-from robot_host.world_truth import ground_truth
-from robot_host.worlds import load_scenario, terrain_profile
+from simworld.cameras import DepthCamera, DepthCameraConfig, pose_from_site
+from simworld.world_truth import ground_truth
+from simworld.worlds import load_scenario, terrain_profile
 
 SPEED_MPS = 0.35
 FRAME_RATE_HZ = 15.0

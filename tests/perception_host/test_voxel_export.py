@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
-from hcnav.node import Context, Node
+from runtime.inproc import InProcessRuntime
+from runtime.node import Context, Node
 from perception_host.config import PerceptionConfig
 from perception_host.mapper import Mapper
 from perception_host.perception_node import PerceptionHostParams, PerceptionNode

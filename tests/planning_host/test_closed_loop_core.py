@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from planning_host.astar import plan_path
-from planning_host.closed_loop_data import load_closed_loop_data
+from closed_loop_data import load_closed_loop_data
 from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_goal import local_goal
 from planning_host.local_map import extract_local_map

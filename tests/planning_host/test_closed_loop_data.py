@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planning_host.closed_loop_data import (ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
-                                            parse_closed_loop_data, save_closed_loop_data)
+from closed_loop_data import (ClosedLoopDataError, closed_loop_data_path, load_closed_loop_data,
+                              parse_closed_loop_data, save_closed_loop_data)
 
 FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
 

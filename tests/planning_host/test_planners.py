@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
-from planning_host.closed_loop_data import load_closed_loop_data
+from closed_loop_data import load_closed_loop_data
 from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_map import extract_local_map
 from planning_host.ocp import OcpProblem, local_ocp_config

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
-from planning_host.closed_loop_data import load_closed_loop_data
+from closed_loop_data import load_closed_loop_data
 from planning_host.planning_node import DATA_DIR, limit_to_view
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planning_host.closed_loop_data import load_closed_loop_data
+from closed_loop_data import load_closed_loop_data
 from planning_host.vslip import VslipModel, casadi_functions, rk4_rollout
 
 FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from robot_host import biped_constants as bc
-from robot_host import worlds
+from simworld import worlds
 from robot_host.backend import MujocoBackend, SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, build_biped_spec, standing_qpos
 from robot_host.controller import WalkingController

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from robot_host import biped_constants as bc
-from robot_host import worlds
+from simworld import worlds
 from robot_host.biped_model import build_biped_spec, standing_qpos
 from robot_host.controller_config import WalkCommand
 from robot_host.monitors import SafetyMonitor

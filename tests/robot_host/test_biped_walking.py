@@ -8,7 +8,7 @@ import math
 import pytest
 
 from robot_host import biped_constants as bc
-from robot_host import worlds
+from simworld import worlds
 from robot_host.controller_config import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from messages.types import DepthFrame, Odometry
-from robot_host.cameras import (DepthCamera, DepthCameraConfig, TrackingCamera,
+from simworld.cameras import (DepthCamera, DepthCameraConfig, TrackingCamera,
                                 TrackingCameraConfig, kinematic_sweep_poses, optical_rotation,
                                 pose_from_site)
-from robot_host.worlds import add_world, flat_scenario, parse_scenario
+from simworld.worlds import add_world, flat_scenario, parse_scenario
 
 CAMERA_HEIGHT_M = 1.0
 
@@ -273,7 +273,7 @@ def test_to_odom_frame_applies_the_drift():
 def test_open3d_backend_matches_mujoco_backend():
     from pathlib import Path
 
-    from robot_host.worlds import load_scenario
+    from simworld.worlds import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parents[2] / "scenarios/slopes.toml")
     spec = mujoco.MjSpec()

@@ -9,12 +9,13 @@ import pytest
 from scipy.optimize import minimize
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
+from closed_loop_data import DATA_DIR
+from runtime.inproc import InProcessRuntime
 from robot_host.command_gate import DEFAULT_FEASIBLE_SET, CommandGate, GateConfig
 from robot_host.feasible_set import FeasibleSetError, load_feasible_sets, read_p_cfeas
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 
-DATA = Path(__file__).resolve().parents[2] / "planning_host" / "data" / "closed_loop_+00.json"
+DATA = DATA_DIR / "closed_loop_+00.json"
 BOX_LO, BOX_HI = np.array([-0.6, -0.5, 0.65]), np.array([1.2, 0.5, 1.0])
 
 

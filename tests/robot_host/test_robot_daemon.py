@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import messages as m
-from hcnav.config import loopback_config, loopback_endpoints
-from hcnav.node import Node
-from hcnav.zenoh_runtime import run_node
+from runtime.config import loopback_config, loopback_endpoints
+from runtime.node import Node
+from runtime.zenoh_runtime import run_node
 
 pytestmark = pytest.mark.serial
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
-from hcnav.node import Node
+from runtime.inproc import InProcessRuntime
+from runtime.node import Node
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 

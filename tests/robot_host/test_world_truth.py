@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from messages.types import CellClass
-from robot_host.world_truth import classify, ground_truth, ground_truth_grid
-from robot_host.worlds import load_scenario, parse_scenario
+from simworld.world_truth import classify, ground_truth, ground_truth_grid
+from simworld.worlds import load_scenario, parse_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 FREE, HC, OBS = CellClass.FREE, CellClass.HEIGHT_CONSTRAINED, CellClass.OBSTACLE

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robot_host.worlds import (ScenarioError, add_world, flat_scenario, load_scenario,
+from simworld.worlds import (ScenarioError, add_world, flat_scenario, load_scenario,
                                parse_scenario, scenario_solids, terrain_height, terrain_profile)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -230,7 +230,7 @@ def test_round_trip_of_a_shipped_file_through_tomllib_is_equal():
 
 
 def test_direct_construction_is_checked_too():
-    from robot_host.worlds import Box, Overhang, Scenario
+    from simworld.worlds import Box, Overhang, Scenario
 
     with pytest.raises(ScenarioError, match=r"Box.size_m: must be > 0"):
         Box("b", (1.0, 0.0), (0.5, -0.5, 1.0))

@@ -6,9 +6,9 @@ from dataclasses import dataclass
 import numpy as np
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
-from hcnav.node import Context, Node
-from hcnav.probe import ProbePublisher
+from runtime.inproc import InProcessRuntime
+from runtime.node import Context, Node
+from runtime.probe import ProbePublisher
 
 
 @dataclass

@@ -5,9 +5,9 @@ import time
 
 import pytest
 
-from hcnav.clock import ManualClock, SimClock, WallClock
-from hcnav.config import DEPLOY_DIR, ConfigError, load_host_config, loopback_endpoints, parse_host_config
-from hcnav.rate import Periodic
+from runtime.clock import ManualClock, SimClock, WallClock
+from runtime.config import DEPLOY_DIR, ConfigError, load_host_config, loopback_endpoints, parse_host_config
+from runtime.rate import Periodic
 
 
 def test_overruns_are_counted_and_deadlines_skip_ahead():

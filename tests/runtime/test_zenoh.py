@@ -12,10 +12,10 @@ import msgpack
 import pytest
 
 import messages as m
-from hcnav.config import loopback_config, loopback_endpoints
-from hcnav.probe import ProbePublisher, ProbeRecorder, observed_rate_hz
-from hcnav.spawn import spawn_node, stop_process
-from hcnav.zenoh_runtime import declare_publisher, open_session, put
+from runtime.config import loopback_config, loopback_endpoints
+from runtime.probe import ProbePublisher, ProbeRecorder, observed_rate_hz
+from runtime.spawn import spawn_node, stop_process
+from runtime.zenoh_runtime import declare_publisher, open_session, put
 
 pytestmark = pytest.mark.serial
 

@@ -3,9 +3,9 @@
 import pytest
 
 import messages as m
-from hcnav.faults import FaultError, ReceiverFaults, parse_faults
-from hcnav.inproc import InProcessRuntime
-from hcnav.node import Node
+from runtime.faults import FaultError, ReceiverFaults, parse_faults
+from runtime.inproc import InProcessRuntime
+from runtime.node import Node
 
 
 def test_fault_specs_parse_and_bad_ones_say_why():

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
+from runtime.inproc import InProcessRuntime
 from messages.samples import sample_messages
 from perception_host.perception_node import PerceptionNode
 from planning_host.planning_node import PlanningHostParams, PlanningNode

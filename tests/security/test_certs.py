@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from hcnav.config import DEPLOY_DIR
+from runtime.config import DEPLOY_DIR
 
 from messages.topics import HOSTS
 

@@ -7,8 +7,8 @@ import json
 import pytest
 import zenoh
 
-import hcnav.secure as sec
-from hcnav.config import DEPLOY_DIR, ConfigError, load_host_config
+import runtime.secure as sec
+from runtime.config import DEPLOY_DIR, ConfigError, load_host_config
 from messages.topics import HOSTS, TOPICS
 
 LAYOUTS = ("loopback", "lab")

@@ -18,10 +18,10 @@ import pytest
 import zenoh
 
 import messages as m
-from hcnav.node import Node
+from runtime.node import Node
 from hcnav.operator_tools import alive_hosts
-from hcnav.secure import SUBSCRIBERS, secure_loopback_config, tls_section
-from hcnav.zenoh_runtime import declare_publisher, open_session, put, run_node
+from runtime.secure import SUBSCRIBERS, secure_loopback_config, tls_section
+from runtime.zenoh_runtime import declare_publisher, open_session, put, run_node
 from messages.samples import sample_messages
 from messages.topics import HOSTS
 

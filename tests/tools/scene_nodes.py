@@ -3,7 +3,7 @@
 import numpy as np
 
 import messages as m
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 from messages.samples import sample_messages
 
 

@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 
 import messages as m
 from hcnav.foxglove_scene import FoxgloveScene
-from hcnav.inproc import InProcessRuntime
+from runtime.inproc import InProcessRuntime
 from hcnav.live_view import export_scene, live_main
 from hcnav.record import McapRecorder
 from hcnav.view_snapshot import render_snapshot, state_at
@@ -229,9 +229,9 @@ def test_view_arguments_are_checked(tmp_path, capsys):
 
 @pytest.mark.serial
 def test_hcnav_view_serves_a_running_robot_over_zenoh(port_base):
-    from hcnav.config import loopback_config
-    from hcnav.probe import ProbePublisher
-    from hcnav.spawn import spawn_node, stop_process
+    from runtime.config import loopback_config
+    from runtime.probe import ProbePublisher
+    from runtime.spawn import spawn_node, stop_process
 
     ws_port = _free_port()
     robot = spawn_node(ProbePublisher("robot_host", {"state/odom": 30.0, "map/grid": 2.0}),

@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 import messages as m
-from hcnav.inproc import InProcessRuntime
+from runtime.inproc import InProcessRuntime
 from hcnav.mcap_schema import json_schema, message_json
 from hcnav.record import McapRecorder
 from hcnav.replay import RecordingError, read_recording, read_steps, recording_info, replay_into, replay_topics
@@ -220,9 +220,9 @@ def test_zenoh_record_then_replay_round_trip_on_loopback(tmp_path, port_base):
     import sys
     import time
 
-    from hcnav.config import loopback_config
-    from hcnav.probe import ProbePublisher, ProbeRecorder
-    from hcnav.spawn import spawn_node, stop_process
+    from runtime.config import loopback_config
+    from runtime.probe import ProbePublisher, ProbeRecorder
+    from runtime.spawn import spawn_node, stop_process
 
     path, arrivals_path = tmp_path / "bus.mcap", tmp_path / "arrivals.json"
     rates = {"state/odom": 30.0, "map/grid": 2.0}

@@ -9,12 +9,12 @@ import multiprocessing as mp
 import signal
 import threading
 
-from hcnav.config import HostConfig
-from hcnav.node import Node
+from runtime.config import HostConfig
+from runtime.node import Node
 
 
 def _child(node: Node, config: HostConfig) -> None:
-    from hcnav.zenoh_runtime import run_node
+    from runtime.zenoh_runtime import run_node
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

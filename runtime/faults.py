@@ -10,7 +10,7 @@
 | ``drift:R`` | odometry drift: random walk of R m/sqrt(s) in position and R rad/sqrt(s) in yaw |
 
 Receiver-side faults (drop, delay) act in the shared delivery path of every host
-(``hcnav.node.Context``), so they behave the same under both runtimes; over Zenoh they reach the
+(``runtime.node.Context``), so they behave the same under both runtimes; over Zenoh they reach the
 host processes through the ``HCNAV_FAULTS`` environment variable (JSON).
 """
 

@@ -10,7 +10,7 @@ import json
 import time
 from pathlib import Path
 
-from hcnav.node import Context, Node
+from runtime.node import Context, Node
 from messages.samples import sample_messages
 
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from messages.types import CellClass
-from robot_host.worlds import SENSOR_STACK_M, Scenario, scenario_solids
+from simworld.worlds import SENSOR_STACK_M, Scenario, scenario_solids
 
 __all__ = ["GroundTruthGrid", "ground_truth", "ground_truth_grid", "Q_Z_MIN_M", "Q_Z_MAX_M",
            "classify"]

@@ -30,7 +30,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from robot_host.scenario import (Box, Door, Ground, MapExtent, Overhang, Scenario, ScenarioError,
+from simworld.scenario import (Box, Door, Ground, MapExtent, Overhang, Scenario, ScenarioError,
                                  StartPose, Wall, parse_scenario_dict)
 
 __all__ = [

@@ -15,10 +15,10 @@ import sys
 import threading
 from typing import Callable
 
-from hcnav.config import ConfigError, HostConfig, default_config_path, load_host_config
-from hcnav.node import Node
-from hcnav.secure import with_certificates
-from hcnav.zenoh_runtime import run_node
+from runtime.config import ConfigError, HostConfig, default_config_path, load_host_config
+from runtime.node import Node
+from runtime.secure import with_certificates
+from runtime.zenoh_runtime import run_node
 
 
 def _build(make: Callable[[], Node], stop: threading.Event, log: logging.Logger) -> Node:

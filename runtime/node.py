@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import messages as m
-from hcnav.clock import Clock
-from hcnav.rate import Periodic
+from runtime.clock import Clock
+from runtime.rate import Periodic
 
 Handler = Callable[[Any, m.Header], None]
 
@@ -110,7 +110,7 @@ class Context:
         self._start_clock_s = clock.now()
         self._last_error_log_s: dict[str, float] = {}
         self._health_pub: Publisher | None = None
-        self.faults = None  # hcnav.faults.ReceiverFaults, for fault-injection runs
+        self.faults = None  # runtime.faults.ReceiverFaults, for fault-injection runs
         self._delayed: list[tuple[float, int, str, bytes]] = []
         self._delay_seq = itertools.count()
         if health_rate_hz:
@@ -163,7 +163,7 @@ class Context:
 
     # --- shared delivery path ------------------------------------------------------------
     def install_faults(self, faults) -> None:
-        """Drop or delay arriving messages (``hcnav.faults.ReceiverFaults``) from now on."""
+        """Drop or delay arriving messages (``runtime.faults.ReceiverFaults``) from now on."""
         self.faults = faults
         if faults is not None and faults.delay:
             self.periodic("fault_delay", 200.0, self._release_delayed)

@@ -20,9 +20,9 @@ from typing import Any
 import zenoh
 
 import messages as m
-from hcnav.clock import Clock, SimClock, WallClock
-from hcnav.config import HostConfig
-from hcnav.node import Context, Node, Publisher, _Subscription
+from runtime.clock import Clock, SimClock, WallClock
+from runtime.config import HostConfig
+from runtime.node import Context, Node, Publisher, _Subscription
 
 _RELIABILITY = {"reliable": zenoh.Reliability.RELIABLE, "best_effort": zenoh.Reliability.BEST_EFFORT}
 _PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
@@ -175,7 +175,7 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
     try:
         if isinstance(clock, SimClock) and not getattr(node, "clock_source", False):
             ctx.follow_sim_clock(clock)
-        from hcnav.faults import ReceiverFaults
+        from runtime.faults import ReceiverFaults
 
         ctx.install_faults(ReceiverFaults.from_env())
         node.setup(ctx)

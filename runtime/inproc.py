@@ -24,9 +24,9 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Iterable, NamedTuple
 
-from hcnav.clock import ManualClock
-from hcnav.node import Context, Node, Publisher, _Subscription
-from hcnav.rate import Periodic
+from runtime.clock import ManualClock
+from runtime.node import Context, Node, Publisher, _Subscription
+from runtime.rate import Periodic
 
 
 class StepKey(NamedTuple):

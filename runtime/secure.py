@@ -32,7 +32,7 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-from hcnav.config import DEPLOY_DIR, ConfigError, HostConfig, load_host_config, loopback_endpoints
+from runtime.config import DEPLOY_DIR, ConfigError, HostConfig, load_host_config, loopback_endpoints
 from messages.topics import HOSTS, TOPICS, alive_key
 
 CERT_DIR_ENV = "HCNAV_CERT_DIR"
@@ -70,7 +70,7 @@ def _check_host(host: str) -> None:
 def _check_table() -> None:
     if set(SUBSCRIBERS) != set(TOPICS):
         missing, extra = sorted(set(TOPICS) - set(SUBSCRIBERS)), sorted(set(SUBSCRIBERS) - set(TOPICS))
-        raise ConfigError(f"hcnav.secure.SUBSCRIBERS out of step with the topic table: "
+        raise ConfigError(f"runtime.secure.SUBSCRIBERS out of step with the topic table: "
                           f"missing {missing}, unknown {extra}")
     for name, hosts in SUBSCRIBERS.items():
         for host in hosts:
