@@ -1,4 +1,4 @@
-"""Closed-loop data the planners plan for (SPEC §3-4, paper §III-C, §IV-C): loading and validation.
+"""Closed-loop data the planners plan for (docs/design.md §3-4, paper §III-C, §IV-C): loading and validation.
 
 One JSON file per ground slope, written by the characterization tool (``hcnav characterize``)
 from the simulated closed loop and loaded here. The format is specified in

@@ -1,4 +1,4 @@
-"""The topic table of SPEC §1, as data: the one place that names keys, rates and QoS.
+"""The topic table of docs/design.md §1, as data: the one place that names keys, rates and QoS.
 
 ``key_template`` holds ``{robot}`` (and ``{host}`` for per-host keys). Rates are defaults in Hz
 (None = on demand). QoS values are plain strings so this module imports no transport; the bus maps

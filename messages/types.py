@@ -1,4 +1,4 @@
-"""The hcnav wire messages, one frozen dataclass per topic of SPEC §1.
+"""The hcnav wire messages, one frozen dataclass per topic of docs/design.md §1.
 
 Units are SI, angles in radians. The world frame is z up; the heading frame is x forward, y left,
 rotated by the pelvis yaw. Array fields are numpy arrays of the dtype and shape in their spec; on
@@ -15,7 +15,7 @@ from messages.schema import ANY, array, choice, f64, flag, i64, message, num_map
 
 
 class CellClass(enum.IntEnum):
-    """Class of a 2.5D grid cell (SPEC §6)."""
+    """Class of a 2.5D grid cell (docs/design.md §6)."""
 
     UNEXPLORED = 0
     FREE = 1
@@ -134,7 +134,7 @@ class RobotState:
 
 @message("hcnav.MapGrid", 1)
 class MapGrid:
-    """The 2.5D admissible-height grid (SPEC §6).
+    """The 2.5D admissible-height grid (docs/design.md §6).
 
     Row index = y, column index = x; ``origin_xy_m`` is the world xy of the lower-left corner of
     cell (0, 0). ``admissible_height_m`` is +inf where nothing is overhead.
@@ -208,7 +208,7 @@ class GlobalPath:
 class LocalPlan:
     """Local vSLIP trajectory: N+1 nodes of state (8) and input (4), footholds of each step.
 
-    States are x = [q_x, q_y, q_z, q_phi, dq_x, dq_y, dq_z, dq_phi] (SPEC §4), world frame.
+    States are x = [q_x, q_y, q_z, q_phi, dq_x, dq_y, dq_z, dq_phi] (docs/design.md §4), world frame.
     """
 
     status: PlanStatus = choice(PlanStatus)
@@ -245,7 +245,7 @@ class ReactivePlan:
 
 @message("hcnav.WalkCommand", 1)
 class WalkCommand:
-    """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (SPEC §3).
+    """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (docs/design.md §3).
 
     Ranges here are the wire's sanity limits; the robot host's safety filter projects every
     command into X_cfeas before it reaches the controller.

@@ -1,6 +1,6 @@
 """Perception configuration: depth filtering, the 0.1 m voxel map and the 0.5 m 2.5D grid.
 
-Defaults follow the paper (§VI-A/B) and SPEC §6:
+Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 
 | field | default | meaning |
 |---|---|---|

@@ -1,4 +1,4 @@
-"""The 0.5 m 2.5D admissible-height grid built from the voxel map (paper §VI-B, SPEC §6).
+"""The 0.5 m 2.5D admissible-height grid built from the voxel map (paper §VI-B, docs/design.md §6).
 
 Grid convention: `cell_class[row, col]` with row = y index, col = x index; `origin_xy_m` is the
 world xy of cell (0, 0)'s corner (its minimum x and y), so cell (r, c) covers

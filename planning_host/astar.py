@@ -1,4 +1,4 @@
-"""A* global planner on the 2.5D grid (paper §VI-C-1, SPEC §6).
+"""A* global planner on the 2.5D grid (paper §VI-C-1, docs/design.md §6).
 
 Cost of a node n, exactly as the paper writes it::
 

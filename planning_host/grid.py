@@ -1,4 +1,4 @@
-"""The 2.5D admissible-height grid as the planning host sees it (SPEC §6, paper §VI-B).
+"""The 2.5D admissible-height grid as the planning host sees it (docs/design.md §6, paper §VI-B).
 
 The perception host publishes the same fields on the wire (``messages.MapGrid``); the planning
 daemon converts that message into a :class:`GridMapData` and the pure planners work on this.

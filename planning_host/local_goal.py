@@ -1,4 +1,4 @@
-"""Local goal on the global path (paper §VI-C-2, SPEC §6).
+"""Local goal on the global path (paper §VI-C-2, docs/design.md §6).
 
 The local goal is the point ``lookahead_m`` (1 m) ahead of the robot along the global path:
 

@@ -1,4 +1,4 @@
-"""Local map: the planners' view of the grid around the robot (paper §VI-B-2, SPEC §6).
+"""Local map: the planners' view of the grid around the robot (paper §VI-B-2, docs/design.md §6).
 
 A box ``width_m`` (1.2 m) wide and ``length_m`` (2.75 m) long, oriented from the robot toward the
 local goal. Its rear edge passes ``rear_m`` behind the robot (0 by default: the robot sits at the

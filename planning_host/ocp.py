@@ -1,4 +1,4 @@
-"""The trajectory-optimization problem of the local and reactive planners (paper §V-A, SPEC §5).
+"""The trajectory-optimization problem of the local and reactive planners (paper §V-A, docs/design.md §5).
 
 Formulation only; :mod:`planning_host.trajopt` transcribes it for a solver. On N+1 nodes,
 dt = T / N, with x_i, u_i of :mod:`planning_host.vslip`::

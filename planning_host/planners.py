@@ -1,4 +1,4 @@
-"""Local and reactive planners, initial condition, walking command and fallback (paper §V-B, SPEC §5).
+"""Local and reactive planners, initial condition, walking command and fallback (paper §V-B, docs/design.md §5).
 
 | | local planner | reactive planner |
 |---|---|---|

@@ -1,4 +1,4 @@
-"""vSLIP reduced-order model (paper §IV, SPEC §4) in CasADi and numpy.
+"""vSLIP reduced-order model (paper §IV, docs/design.md §4) in CasADi and numpy.
 
 State, input, foothold::
 

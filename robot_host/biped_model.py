@@ -1,4 +1,4 @@
-"""The hcnav Cassie-class biped, written with ``mujoco.MjSpec`` (SPEC §3 "The simulated biped").
+"""The hcnav Cassie-class biped, written with ``mujoco.MjSpec`` (docs/design.md §3 "The simulated biped").
 
 A floating pelvis (most of the mass) carries a 0.25 m sensor head on top and two legs.  Each leg
 has hip roll, hip yaw, hip pitch and knee (all actuated, Cassie's joint order q1..q4) and a

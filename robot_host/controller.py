@@ -1,4 +1,4 @@
-"""The 2 kHz walking controller: H-LIP stepping on virtual legs (SPEC §3, paper §III-C).
+"""The 2 kHz walking controller: H-LIP stepping on virtual legs (docs/design.md §3, paper §III-C).
 
 It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, rad/s) with fixed
 0.4 s steps and instant support transfer, from ``EstimatedState`` only:

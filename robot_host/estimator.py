@@ -1,4 +1,4 @@
-"""State estimation for the walking controller from a ``SensorReading`` only (SPEC §3).
+"""State estimation for the walking controller from a ``SensorReading`` only (docs/design.md §3).
 
 - Orientation R (world <- pelvis) and angular rate come from the IMU (its orientation output and
   gyro), roll/pitch/yaw are Z-Y-X angles of R; the heading frame is the world rotated by yaw.
@@ -10,7 +10,7 @@
 - Velocity: complementary filter, v <- v + (R a - g) dt, then v <- v + (dt / tau_v)(v_kin - v):
   the accelerometer carries the fast part, kinematics the slow part (impacts are smoothed).
 - Ground: at each stance change both feet are on the ground; the foothold step (dx, dy, dz)
-  updates a ground gradient g by normalised LMS, dz = g_x dx + g_y dy (slopes, SPEC §7.6), and
+  updates a ground gradient g by normalised LMS, dz = g_x dx + g_y dy (slopes, the slopes scenario), and
   q_z is measured from that plane under the pelvis: q_z = -(R p_s)_z + rho + g . (R p_s)_xy.
 - Stance: the controller's phase clock decides the stance leg (fixed 0.4 s steps); the estimator
   reports each leg's axial load F = -tau_knee / (a sin(kappa/2)) (N, positive when pushing),

@@ -1,6 +1,6 @@
 """The robot host's copy of X_cfeas: reading it from the closed-loop data files and projecting onto it.
 
-The convex feasible command set X_cfeas (SPEC §3, paper §III-C) is the convex hull of the vertices
+The convex feasible command set X_cfeas (docs/design.md §3, paper §III-C) is the convex hull of the vertices
 ``p_cfeas`` measured by the characterization tool, rows p = [vx, vy, q_z] of the gait parameter in
 the heading frame. The command gate (``command_gate.py``) moves every accepted command's p onto
 

@@ -1,4 +1,4 @@
-"""H-LIP stepping stabilization (Xiong & Ames, T-RO 2022), as summarised in SPEC §3.
+"""H-LIP stepping stabilization (Xiong & Ames, T-RO 2022) (docs/design.md §3).
 
 Horizontal CoM position x relative to the stance foot and its velocity v follow the linear
 inverted pendulum ddx = lambda^2 x during a step, lambda = sqrt(g / z0).  With single support

@@ -12,7 +12,7 @@ other end of each link, with everything not listed denied:
 | put ``map/grid``, ``map/voxels`` | perception_host |
 | put ``nav/goal`` | operator |
 | put ``events``, ``health/<own name>``, liveliness token ``alive/<own name>`` | every host |
-| subscribe to a topic | the hosts in :data:`SUBSCRIBERS` (SPEC §1 "from -> to"; the operator monitors all) |
+| subscribe to a topic | the hosts in :data:`SUBSCRIBERS` (who reads each topic, `docs/design.md` §1 and `docs/wire.md`; the operator monitors all) |
 
 Publishing rights come from the topic table (``messages.topics``, field ``publisher``); a topic added
 there without a :data:`SUBSCRIBERS` entry is an error here. Rules name key expressions with ``*`` for
@@ -43,7 +43,7 @@ ROBOT_WILDCARD = "*"
 TLS_PATH_KEYS = ("root_ca_certificate", "listen_private_key", "listen_certificate",
                  "connect_private_key", "connect_certificate")
 
-# Who subscribes to each topic (SPEC §1; the operator's monitors subscribe to everything).
+# Who subscribes to each topic (docs/design.md §1; the operator's monitors subscribe to everything).
 SUBSCRIBERS: dict[str, tuple[str, ...]] = {
     "sensors/depth": ("perception_host",),
     "state/odom": ("perception_host", "planning_host"),

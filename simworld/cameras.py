@@ -1,4 +1,4 @@
-"""Simulated cameras: a RealSense D435-like depth camera and a T265-like tracking camera (SPEC §3).
+"""Simulated cameras: a RealSense D435-like depth camera and a T265-like tracking camera (docs/design.md §3).
 
 Depth camera (pinhole, optical frame x right, y down, z forward). For an image of W x H pixels and
 field of view (hfov, vfov):
@@ -65,7 +65,7 @@ def _check(name: str, value: float, lo: float | None = None, hi: float | None = 
 
 @dataclass(frozen=True)
 class DepthCameraConfig:
-    """D435-like depth camera at reduced resolution (defaults: SPEC §3)."""
+    """D435-like depth camera at reduced resolution (defaults: docs/design.md §3)."""
 
     width_px: int = 212
     height_px: int = 120

@@ -1,6 +1,6 @@
 """Ground-truth 2.5D admissible-height grid, computed from the scenario geometry (not a mapper).
 
-Rules (SPEC §6, paper §VI-B), per grid cell of side ``resolution_m`` (0.5 m in the paper):
+Rules (docs/design.md §6, paper §VI-B), per grid cell of side ``resolution_m`` (0.5 m in the paper):
 
     h_adm(cell) = min over overhangs touching the cell of (clearance above the ground) - 0.25 m
                 = -0.25 m if a ground obstacle touches the cell (its surface starts at the ground)

@@ -11,7 +11,7 @@ Every obstacle is reduced to oriented boxes (:class:`Solid`) by :func:`scenario_
 solids become MuJoCo geoms (:func:`add_world`) and the ground truth map (``world_truth.py``), so the
 two cannot disagree.
 
-Frames and conventions (SPEC §2, docs/ARCHITECTURE.md): world z up, origin at the start on flat
+Frames and conventions (docs/design.md §2, docs/ARCHITECTURE.md): world z up, origin at the start on flat
 ground; terrain is a piecewise-linear height profile along world x ``[[x0, z0], [x1, z1], ...]``,
 flat beyond its ends; heights of obstacles are measured above the local ground. Admissible height
 of a place = (lowest overhanging surface above the ground) - 0.25 m (§VI-B remark), so an arch of

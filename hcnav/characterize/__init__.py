@@ -1,4 +1,4 @@
-"""``hcnav characterize``: measure the closed loop the planners plan for (SPEC §3-4, paper §III-C, §IV).
+"""``hcnav characterize``: measure the closed loop the planners plan for (docs/design.md §3-4, paper §III-C, §IV).
 
 Runs trials of the simulated biped (``robot_host.sim.ClosedLoopSim``) in-process, in parallel,
 cached and seeded, and writes the closed-loop data files the planners load

@@ -3,7 +3,7 @@
 It is an ordinary node (host ``operator``) and sees only what is on the wire, so it judges a run
 the same way under the Zenoh and the in-process runtimes:
 
-- success: the odometry is within ``goal_tolerance_m`` of the goal (SPEC §7: 0.5 m);
+- success: the odometry is within ``goal_tolerance_m`` of the goal (docs/design.md §7: 0.5 m);
 - failure: a ``fall`` or ``collision`` event from the robot host, or the scenario's time limit
   (counted from when the goal was sent) runs out.
 

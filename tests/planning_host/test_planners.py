@@ -1,4 +1,4 @@
-"""Local and reactive planners: the solutions satisfy every constraint of SPEC §5 (paper §V)."""
+"""Local and reactive planners: the solutions satisfy every constraint of docs/design.md §5 (paper §V)."""
 
 import math
 from pathlib import Path

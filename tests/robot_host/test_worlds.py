@@ -63,7 +63,7 @@ def test_every_scenario_loads_and_compiles(path):
     assert {s.name for s in solids} <= set(names)
     assert len(names) == len(solids) + sum(n.startswith("ground") for n in names)
     assert model.nlight == 1
-    # SPEC §2: the world origin is the start, on flat ground
+    # docs/design.md §2: the world origin is the start, on flat ground
     assert (scenario.start.x_m, scenario.start.y_m) == (0.0, 0.0)
     assert terrain_height(scenario, 0.0) == 0.0
     assert terrain_height(scenario, -0.5) == terrain_height(scenario, 0.5) == 0.0
