@@ -1,9 +1,13 @@
 """``hcnav``: the operator's command.
 
     hcnav demo [--port-base N] [--out DIR]       the main job: height_constrained over Zenoh, result, plots
-    hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback
+    hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback (logs, state for ps/down)
+    hcnav ps [--port-base N] [--json]            what `up` started: pid, state, uptime, RSS, loop rates
+    hcnav down [--port-base N]                   stop what `up` started, from any terminal
+    hcnav logs HOST [-f] [-n N]                  a host's log as `up` wrote it
     hcnav topics [--duration S] [--json]         live topics: rate, size, latency p50/p99, hosts
-    hcnav echo TOPIC [--count N]                 print decoded messages of a topic
+    hcnav topics --hz TOPIC | --bw TOPIC         a topic's rate or bandwidth over a sliding window
+    hcnav echo TOPIC [--count N] [--once] [--field a.b]  print decoded messages (or one field) of a topic
     hcnav goal X Y [--yaw RAD]                   send a navigation goal
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
     hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
@@ -80,16 +84,38 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    p = sub.add_parser("topics", help="list live topics with rate, size and latency")
-    _bus_args(p)
-    p.add_argument("--duration", type=float, default=3.0, help="listening time in seconds (default 3)")
+    p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
+    p = sub.add_parser("ps", help="the processes `hcnav up` started: pid, state, uptime, RSS, rates")
+    p.add_argument("--port-base", type=int, default=None, help="only this hcnav up (default: every one)")
+    p.add_argument("--robot-id", default="cassie", help="robot id in the key expressions (default cassie)")
+    p.add_argument("--listen", type=float, default=1.5,
+                   help="seconds to listen for the hosts' health reports (0: do not ask the bus)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p = sub.add_parser("down", help="stop the processes `hcnav up` started")
+    p.add_argument("--port-base", type=int, default=None, help="only this hcnav up (default: every one)")
+    p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait before SIGKILL (default 5)")
+    p = sub.add_parser("logs", help="a host's log as `hcnav up` wrote it")
+    p.add_argument("host", help="robot_host, perception_host or planning_host")
+    p.add_argument("--port-base", type=int, default=None, help="which hcnav up, when several run")
+    p.add_argument("-f", "--follow", action="store_true", help="keep printing what the host writes")
+    p.add_argument("-n", "--lines", type=int, default=50, help="last N lines first (default 50)")
+    p = sub.add_parser("topics", help="list live topics with rate, size and latency; or one topic's --hz/--bw")
+    _bus_args(p)
+    p.add_argument("--duration", type=float, default=None,
+                   help="listening time in seconds (default 3 for the list; until Ctrl-C with --hz/--bw)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--hz", metavar="TOPIC", default=None, help="this topic's rate over a sliding window, every second")
+    p.add_argument("--bw", metavar="TOPIC", default=None, help="this topic's bandwidth over a sliding window")
+    p.add_argument("--window", type=float, default=10.0, help="sliding window for --hz/--bw in seconds (default 10)")
+    p.add_argument("--host", default="*", help="for per-host topics (health): which host")
     p = sub.add_parser("echo", help="print decoded messages of a topic")
     _bus_args(p)
     p.add_argument("topic", help=f"topic name, one of: {', '.join(sorted(m.TOPICS))}")
     p.add_argument("--count", type=int, default=None, help="stop after N messages")
     p.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
     p.add_argument("--host", default="*", help="for per-host topics (health): which host")
+    p.add_argument("--once", action="store_true", help="print one message and exit (as --count 1)")
+    p.add_argument("--field", default=None, help="print only this field: a dotted path, e.g. position_m.0")
     p = sub.add_parser("goal", help="send a navigation goal (world frame, metres)")
     _bus_args(p)
     p.add_argument("x", type=float)
@@ -110,13 +136,30 @@ def main(argv: list[str] | None = None) -> int:
         return demo_main(args.port_base, args.out, args.rtf)
     if args.verb == "up":
         from hcnav.up import up_main
-        return up_main(args.port_base, args.robot, args.duration)
+        return up_main(args.port_base, args.robot, args.duration, args.quiet)
+    if args.verb in ("ps", "down", "logs"):
+        from hcnav import ops as procs
+        try:
+            if args.verb == "ps":
+                return procs.ps_main(args.port_base, args.robot_id, args.listen, args.json)
+            if args.verb == "down":
+                return procs.down_main(args.port_base, args.timeout)
+            return procs.logs_main(args.host, args.port_base, args.follow, args.lines)
+        except procs.OpsError as exc:
+            print(f"hcnav {args.verb}: {exc}", file=sys.stderr)
+            return 1
     from hcnav import operator_tools as ops
     if args.verb == "topics":
-        return ops.topics_main(args.robot_id, args.duration, args.port_base, args.config, args.json)
+        if args.hz and args.bw:
+            parser.error("choose one of --hz and --bw")
+        if args.hz or args.bw:
+            return ops.hz_main(args.robot_id, args.hz or args.bw, args.window, args.duration, bool(args.bw),
+                               args.host, args.port_base, args.config, args.json)
+        return ops.topics_main(args.robot_id, 3.0 if args.duration is None else args.duration, args.port_base,
+                               args.config, args.json)
     if args.verb == "echo":
-        return ops.echo_main(args.robot_id, args.topic, args.count, args.host, args.port_base,
-                             args.config, args.timeout)
+        return ops.echo_main(args.robot_id, args.topic, 1 if args.once else args.count, args.host, args.port_base,
+                             args.config, args.timeout, args.field)
     if args.verb == "goal":
         return ops.goal_main(args.robot_id, args.x, args.y, args.yaw, args.port_base, args.config)
     parser.error(f"unknown verb {args.verb}")

@@ -1,11 +1,14 @@
-"""Operator verbs that talk to a running robot over Zenoh: ``topics``, ``echo``, ``goal``."""
+"""Operator verbs that talk to a running robot over Zenoh: ``topics`` (with ``--hz``/``--bw``), ``echo``,
+``goal`` (``docs/operating.md``)."""
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,12 +138,40 @@ def _summarise(value: object) -> object:
     return m.to_jsonable(value)
 
 
+class FieldError(KeyError):
+    """A ``--field`` path that names nothing in the message."""
+
+
+def field_value(body: object, path: str) -> object:
+    """The value at a dotted path into a message body: ``position_m.0``, ``rates_hz.reactive``."""
+    value = body
+    for part in path.split("."):
+        if hasattr(value, "__dataclass_fields__") and part in value.__dataclass_fields__:
+            value = getattr(value, part)
+        elif isinstance(value, dict) and part in value:
+            value = value[part]
+        elif isinstance(value, (np.ndarray, list, tuple)) and part.lstrip("-").isdigit():
+            try:
+                value = value[int(part)]
+            except IndexError:
+                raise FieldError(f"{path}: index {part} out of range (length {len(value)})") from None
+        else:
+            have = (list(value.__dataclass_fields__) if hasattr(value, "__dataclass_fields__")
+                    else list(value) if isinstance(value, dict) else [])
+            raise FieldError(f"{path}: no field {part!r}" + (f" (fields: {', '.join(have)})" if have else ""))
+    return value
+
+
 def echo_main(robot: str, topic_name: str, count: int | None, host: str, port_base: int | None,
-              config: str | None, timeout_s: float | None) -> int:
+              config: str | None, timeout_s: float | None, field_path: str | None = None) -> int:
     try:
         topic = m.topic(topic_name)
     except KeyError as exc:
         print(exc.args[0], file=sys.stderr)
+        return 2
+    if field_path is not None and field_path.split(".")[0] not in topic.message.__dataclass_fields__:
+        print(f"hcnav echo: {topic_name} ({topic.message.__name__}) has no field {field_path.split('.')[0]!r}; "
+              f"fields: {', '.join(topic.message.__dataclass_fields__)}", file=sys.stderr)
         return 2
     session = operator_session(port_base, config)
     done = threading.Event()
@@ -152,10 +183,17 @@ def echo_main(robot: str, topic_name: str, count: int | None, host: str, port_ba
         except m.DecodeError as exc:
             print(f"# malformed message on {sample.key_expr}: {exc}", flush=True)
             return
-        body = {k: _summarise(v) for k, v in m.codec.fields_of(env.body).items()}
         head = env.header
-        print(json.dumps({"key": str(sample.key_expr), "stamp_s": head.stamp_s, "seq": head.seq,
-                          "source": head.source, "msg": body}), flush=True)
+        if field_path is not None:
+            try:
+                print(json.dumps(_summarise(field_value(env.body, field_path))), flush=True)
+            except FieldError as exc:
+                print(f"# {exc.args[0]}", flush=True)
+                return
+        else:
+            body = {k: _summarise(v) for k, v in m.codec.fields_of(env.body).items()}
+            print(json.dumps({"key": str(sample.key_expr), "stamp_s": head.stamp_s, "seq": head.seq,
+                              "source": head.source, "msg": body}), flush=True)
         seen[0] += 1
         if count is not None and seen[0] >= count:
             done.set()
@@ -168,6 +206,73 @@ def echo_main(robot: str, topic_name: str, count: int | None, host: str, port_ba
     sub.undeclare()
     session.close()
     return 0 if count is None or seen[0] >= count else 1
+
+
+def rate_window(arrivals: "deque[tuple[float, int]]", now_s: float, window_s: float) -> dict:
+    """Rate and bandwidth over the arrivals ``(time_s, bytes)`` of the last ``window_s``."""
+    while arrivals and arrivals[0][0] < now_s - window_s:
+        arrivals.popleft()
+    times = np.array([t for t, _ in arrivals])
+    sizes = np.array([b for _, b in arrivals], dtype=float)
+    out = {"count": int(times.size), "rate_hz": 0.0, "period_min_s": None, "period_max_s": None,
+           "period_std_s": None, "bandwidth_Bps": 0.0, "mean_bytes": float(sizes.mean()) if sizes.size else 0.0}
+    if times.size >= 2:
+        periods = np.diff(times)
+        span = times[-1] - times[0]
+        out.update(rate_hz=(times.size - 1) / span if span > 0 else math.inf,
+                   period_min_s=float(periods.min()), period_max_s=float(periods.max()),
+                   period_std_s=float(periods.std()), bandwidth_Bps=float(sizes[1:].sum() / span) if span > 0 else 0.0)
+    return out
+
+
+def hz_main(robot: str, topic_name: str, window_s: float, duration_s: float | None, bandwidth: bool,
+            host: str, port_base: int | None, config: str | None, as_json: bool = False) -> int:
+    """``hcnav topics --hz TOPIC`` / ``--bw TOPIC``: a line a second over a sliding window, until
+    Ctrl-C or ``duration_s``."""
+    try:
+        topic = m.topic(topic_name)
+    except KeyError as exc:
+        print(exc.args[0], file=sys.stderr)
+        return 2
+    if not (window_s > 0 and math.isfinite(window_s)):
+        print(f"hcnav topics: --window must be > 0 s, got {window_s}", file=sys.stderr)
+        return 2
+    session = operator_session(port_base, config)
+    arrivals: deque[tuple[float, int]] = deque(maxlen=100_000)
+    lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        now = time.monotonic()
+        with lock:
+            arrivals.append((now, len(sample.payload)))
+
+    sub = session.declare_subscriber(topic.key(robot, host=host), on_sample)
+    started = time.monotonic()
+    heard = False
+    try:
+        while duration_s is None or time.monotonic() - started < duration_s:
+            time.sleep(min(1.0, max(0.05, (duration_s or 1.0) - (time.monotonic() - started))))
+            with lock:
+                stats = rate_window(arrivals, time.monotonic(), window_s)
+            heard |= stats["count"] > 0
+            if as_json:
+                print(json.dumps({"topic": topic_name, "window_s": window_s, **stats}), flush=True)
+            elif stats["count"] < 2:
+                print(f"{topic_name}: no messages in the last {window_s:.0f} s" if not stats["count"]
+                      else f"{topic_name}: 1 message in the last {window_s:.0f} s", flush=True)
+            elif bandwidth:
+                print(f"{topic_name}: {stats['bandwidth_Bps'] / 1e3:.1f} KB/s, mean {stats['mean_bytes']:.0f} B, "
+                      f"{stats['rate_hz']:.1f} Hz over {stats['count']} messages", flush=True)
+            else:
+                print(f"{topic_name}: {stats['rate_hz']:.2f} Hz  period min {stats['period_min_s'] * 1e3:.1f} "
+                      f"max {stats['period_max_s'] * 1e3:.1f} std {stats['period_std_s'] * 1e3:.2f} ms "
+                      f"(window {stats['count']} messages)", flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sub.undeclare()
+        session.close()
+    return 0 if heard else 1
 
 
 def goal_main(robot: str, x: float, y: float, yaw: float | None, port_base: int | None,

@@ -1,4 +1,11 @@
-"""``hcnav up``: start the three host daemons as separate processes; Ctrl-C stops them all."""
+"""``hcnav up``: start the three host daemons as separate processes; Ctrl-C (or ``hcnav down`` from
+another terminal) stops them all.
+
+Each host writes to its own log file, ``<state dir>/up-<port base>/logs/<host>.log``; ``up`` shows
+those logs on its terminal (each line behind its host's name) unless ``--quiet``, and records the
+processes in ``state.json`` beside them for ``hcnav ps``, ``hcnav logs`` and ``hcnav down``
+(``hcnav/ops.py``).
+"""
 
 from __future__ import annotations
 
@@ -27,7 +34,7 @@ def start_hosts(port_base: int, log_dir: Path | None = None,
         out = None
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
-            out = open(log_dir / f"{host}.log", "w")
+            out = open(log_dir / f"{host}.log", "a")
         procs[host] = subprocess.Popen(host_command(host, port_base, (extra_args or {}).get(host)),
                                        stdout=out, stderr=subprocess.STDOUT if out else None)
     return procs
@@ -48,14 +55,59 @@ def stop_hosts(procs: dict[str, subprocess.Popen], timeout_s: float = 3.0) -> di
     return codes
 
 
-def up_main(port_base: int, robot_backend: str, duration_s: float | None) -> int:
+class _LogTail:
+    """Prints what the hosts append to their log files, each line behind its host's name."""
+
+    def __init__(self, logs: dict[str, Path]) -> None:
+        self._files = {host: open(path, "rb") for host, path in logs.items()}
+        for f in self._files.values():
+            f.seek(0, os.SEEK_END)
+        self._partial = {host: b"" for host in logs}
+
+    def pump(self) -> None:
+        for host, f in self._files.items():
+            chunk = f.read()
+            if not chunk:
+                continue
+            *lines, self._partial[host] = (self._partial[host] + chunk).split(b"\n")
+            for line in lines:
+                sys.stdout.write(f"[{host}] {line.decode(errors='replace')}\n")
+            sys.stdout.flush()
+
+    def close(self) -> None:
+        self.pump()
+        for f in self._files.values():
+            f.close()
+
+
+def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False) -> int:
+    from hcnav.ops import OpsError, UpState, claim, describe, run_dir
+
     if robot_backend != "sim" and not robot_backend.startswith("udp:"):
         print(f"hcnav up: robot backend {robot_backend!r}: use sim or udp:HOST:PORT", file=sys.stderr)
         return 2
+    try:
+        claim(port_base)
+    except OpsError as exc:
+        print(f"hcnav up: {exc}", file=sys.stderr)
+        return 1
+    log_dir = run_dir(port_base) / "logs"
     ports = {h: port_base + p - 7447 for h, p in LOOPBACK_PORTS.items()}
     print(f"starting {', '.join(HOST_ORDER)} on loopback ports {ports}, robot backend {robot_backend} "
-          "(Ctrl-C stops all)", flush=True)
-    procs = start_hosts(port_base, extra_args={"robot_host": ["--robot", robot_backend]})
+          f"(Ctrl-C or `hcnav down --port-base {port_base}` stops all; logs in {log_dir})", flush=True)
+    extra = {"robot_host": ["--robot", robot_backend]}
+    procs = start_hosts(port_base, log_dir, extra_args=extra)
+    logs = {host: log_dir / f"{host}.log" for host in HOST_ORDER}
+    try:
+        state = UpState(port_base, describe(os.getpid(), sys.argv),
+                        {h: describe(p.pid, host_command(h, port_base, extra.get(h)), str(logs[h]))
+                         for h, p in procs.items()}, time.time())
+        state.write()
+    except OpsError as exc:
+        print(f"hcnav up: {exc}; stopping the others", file=sys.stderr)
+        stop_hosts(procs)
+        return 1
+    tail = None if quiet else _LogTail(logs)
     stopping = [False]
 
     def on_signal(_signum: int, _frame: object) -> None:
@@ -72,11 +124,16 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None) -> int
                 stopping[0] = True
         if duration_s is not None and time.monotonic() - started >= duration_s:
             break
+        if tail is not None:
+            tail.pump()
         time.sleep(0.1)
     codes = stop_hosts(procs)
+    if tail is not None:
+        tail.close()
+    (run_dir(port_base) / "state.json").unlink(missing_ok=True)
     if failed:
-        print(f"hcnav up: {failed} exited with code {procs[failed].returncode}; stopped the others",
-              file=sys.stderr)
+        print(f"hcnav up: {failed} exited with code {procs[failed].returncode}; stopped the others "
+              f"(its log: {logs[failed]})", file=sys.stderr)
     print("stopped: " + ", ".join(f"{h} exit {c}" for h, c in codes.items()), flush=True)
     return 1 if failed else 0
 
