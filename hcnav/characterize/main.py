@@ -137,6 +137,46 @@ def _spec_task(spec: TrialSpec) -> TrialResult:
     return _CACHE.run(spec)
 
 
+class ClusterError(RuntimeError):
+    """The Ray cluster asked for cannot be used (not installed, unreachable)."""
+
+
+def trial_pool(workers: int, cache: Path, cluster: str | None):
+    """A ``multiprocessing.Pool``-like pool of ``workers`` trial processes: local (spawned), or
+    Ray actors on a cluster (``ray.util.multiprocessing.Pool``, the same API). Every trial is
+    deterministic and the results are gathered in a fixed order, so both give the same files.
+
+    With a cluster, each worker keeps its own trial cache under ``cache`` on the machine it runs
+    on: on a local Ray that is this machine's cache (resumable as with local processes); across
+    machines, point ``--cache`` at a shared folder to resume from trials run elsewhere."""
+    if cluster is None:
+        return mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(str(cache),))
+    try:
+        import ray
+        from ray.util.multiprocessing import Pool as RayPool
+    except ImportError as exc:
+        raise ClusterError(f"--cluster needs Ray: pip install 'hcnav[cluster]' ({exc})") from exc
+    try:
+        if cluster == "auto":
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            # the hcnav sources travel with the job; the cluster's machines need hcnav's dependencies
+            ray.init(address=cluster, log_to_driver=False, runtime_env={
+                "working_dir": str(REPO), "excludes": [".git", ".venv", "out", ".cache", "*.png", "*.mcap"]})
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise ClusterError(f"cannot use the Ray cluster {cluster}: {exc}") from exc
+    return RayPool(processes=workers, initializer=_worker_init, initargs=(str(cache),))
+
+
+def _raising(results):
+    """The pool's results, raising a task's error where a pool hands it back as a value (Ray's
+    ``PoolTaskError``) instead of raising it."""
+    for result in results:
+        if isinstance(result, BaseException):
+            raise RuntimeError(f"a characterization trial failed in its worker: {result}") from result
+        yield result
+
+
 def _progress(total: int, label: str):
     from tqdm import tqdm
 
@@ -149,15 +189,15 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     tasks = [(slope, plan, k, h, s.trial_s) for h in s.heights_m for k in range(s.n_rays)]
     borders, tested = {}, []
     bar = _progress(len(tasks), f"slope {slope:+.0f} feasible set")
-    for k, h, r, t in pool.imap_unordered(_ray_task, tasks):
+    for k, h, r, t in _raising(pool.imap_unordered(_ray_task, tasks)):
         borders[(k, h)] = r
         tested.extend(t)
         bar.update()
     bar.close()
     nominal = (0.3, 0.0, 0.9)
     yaw = {}
-    for sign, rate, t in pool.imap_unordered(_yaw_task, [(slope, +1, nominal, s.yaw_tol_degps, s.trial_s),
-                                                         (slope, -1, nominal, s.yaw_tol_degps, s.trial_s)]):
+    for sign, rate, t in _raising(pool.imap_unordered(_yaw_task, [(slope, +1, nominal, s.yaw_tol_degps, s.trial_s),
+                                                         (slope, -1, nominal, s.yaw_tol_degps, s.trial_s)])):
         yaw[sign] = rate
     tested_unique = {(round(a, 6), round(b, 6), round(c, 6)): f for a, b, c, f in tested}
     tested_list = [(*k, f) for k, f in sorted(tested_unique.items())]
@@ -171,7 +211,7 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
                  for c in verify_cmds]
         bar = _progress(len(specs), f"slope {slope:+.0f} verification {round_ + 1}")
         verified = []
-        for res in pool.imap(_spec_task, specs):
+        for res in _raising(pool.imap(_spec_task, specs)):
             verified.append(res)
             bar.update()
         bar.close()
@@ -207,7 +247,10 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
         "wall_time_s": time.monotonic() - started,
     }
     tag = f"{round(slope):+03d}"
-    (out / f"characterization_{tag}.json").write_text(json.dumps(record, indent=1))
+    # The files hold only what the trials determine (the same bytes for the same trials, whichever
+    # pool ran them); how long it took is printed, not written.
+    (out / f"characterization_{tag}.json").write_text(
+        json.dumps({k: v for k, v in record.items() if k != "wall_time_s"}, indent=1))
     _write_closed_loop(record, out / f"closed_loop_{tag}.json")
     try:
         from hcnav.characterize.plots import plot_feasible_set, plot_foot_placement
@@ -245,6 +288,14 @@ def _validate_rollouts(verified: list[TrialResult], vslip, feet, horizon_s: floa
             "final_m_median": float(np.median(final)), "final_m_max": float(np.max(final))}
 
 
+def _run_date() -> datetime:
+    """Now, or ``$SOURCE_DATE_EPOCH`` (the reproducible-builds convention) when set."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is not None and epoch.isdigit():
+        return datetime.fromtimestamp(int(epoch), timezone.utc)
+    return datetime.now(timezone.utc)
+
+
 def _write_closed_loop(record: dict, path: Path) -> None:
     from closed_loop_data import ClosedLoopData, Provenance, save_closed_loop_data
 
@@ -255,7 +306,7 @@ def _write_closed_loop(record: dict, path: Path) -> None:
         m_kg=record["vslip"]["m_kg"], l0_m=record["vslip"]["l0_m"],
         K_coeffs=np.array(record["vslip"]["K_coeffs"]),
         provenance=Provenance(tool_version=TOOL_VERSION, seed=record["seed"],
-                              date_utc=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                              date_utc=_run_date().strftime("%Y-%m-%dT%H:%M:%SZ"),
                               commands_tested=record["commands_tested"],
                               commands_feasible=record["commands_feasible"],
                               note=("quick run: coarse grid, short trials; not for planning"
@@ -275,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="output folder (default closed_loop_data/data, or out/characterize-quick with --quick)")
     parser.add_argument("--cache", default=None, help="trial cache folder (default .cache/characterize)")
     parser.add_argument("--rays", type=int, default=None, help="rays per height (default 8; quick 4)")
+    parser.add_argument("--cluster", default=None, metavar="ADDRESS",
+                        help="run the trials on a Ray cluster: ray://HOST:PORT (a running cluster's client "
+                             "address) or auto (a local Ray started by this command); default: local processes")
     args = parser.parse_args(argv)
     try:
         slopes = [float(v) for v in args.slopes.split(",") if v.strip()]
@@ -282,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--slopes wants numbers, got {args.slopes!r}")
     if args.workers < 1:
         parser.error("--workers must be >= 1")
+    if args.cluster is not None and args.cluster != "auto" and not args.cluster.startswith("ray://"):
+        parser.error(f"--cluster wants ray://HOST:PORT or auto, got {args.cluster!r}")
     settings = Settings.quick() if args.quick else Settings.full()
     if args.rays is not None:
         settings = dataclasses.replace(settings, n_rays=args.rays)
@@ -292,8 +348,12 @@ def main(argv: list[str] | None = None) -> int:
 
     mass = DEFAULT_GEOMETRY.total_mass_kg
     started = time.monotonic()
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers, initializer=_worker_init, initargs=(str(cache),)) as pool:
+    try:
+        pool = trial_pool(args.workers, cache, args.cluster)
+    except ClusterError as exc:
+        print(f"hcnav characterize: {exc}", file=sys.stderr)
+        return 2
+    with pool:
         for slope in slopes:
             rec = characterize_slope(slope, settings, pool, args.seed, out, mass)
             sub = rec["X_cfeas"]
@@ -304,9 +364,17 @@ def main(argv: list[str] | None = None) -> int:
                   f"{rec['yaw_rate_range_degps']} deg/s; foot-placement R^2 "
                   f"{[round(r, 3) for r in rec['foot_placement']['r2']]}; vSLIP rollout "
                   f"{rec['vslip_rollout_error_2s']}; {rec['wall_time_s']:.0f} s", flush=True)
+    if args.cluster is not None:
+        import ray
+
+        ray.shutdown()
     print(f"wrote {out} in {time.monotonic() - started:.0f} s")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the module's own copy, not __main__'s: the pool pickles the task functions by module
+    # name, and a Ray worker has no __main__ to find them in.
+    from hcnav.characterize.main import main as _main
+
+    sys.exit(_main())

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -108,12 +109,23 @@ def test_vslip_fit_recovers_a_known_spring():
     assert np.allclose(fit.K(ls), k_of(ls), rtol=0.03)
 
 
-def test_quick_pipeline_end_to_end(tmp_path):
-    out, cache = tmp_path / "out", tmp_path / "cache"
-    proc = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--workers", "2",
-                           "--out", str(out), "--cache", str(cache)], capture_output=True, text=True,
-                          timeout=900)
+def _quick(out, cache, *extra):
+    env = {**os.environ, "SOURCE_DATE_EPOCH": "1800000000"}  # the files' provenance date, fixed
+    return subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--workers", "2",
+                           "--out", str(out), "--cache", str(cache), *extra], capture_output=True, text=True,
+                          timeout=900, env=env)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("quick")
+    proc = _quick(root / "out", root / "cache")
     assert proc.returncode == 0, proc.stderr[-3000:]
+    return root / "out", root / "cache"
+
+
+def test_quick_pipeline_end_to_end(quick_run):
+    out, cache = quick_run
     data = load_closed_loop_data(out / "closed_loop_+00.json", expected_slope_deg=0.0)
     record = json.loads((out / "characterization_+00.json").read_text())
     tested = np.array(record["tested"], dtype=float)
@@ -122,8 +134,23 @@ def test_quick_pipeline_end_to_end(tmp_path):
     assert record["verification_all_passed"]
     assert (out / "feasible_set_+00.png").stat().st_size > 10_000
     assert (out / "foot_placement_+00.png").stat().st_size > 10_000
-    again = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--workers", "1",
-                            "--out", str(out), "--cache", str(cache)], capture_output=True, text=True,
-                           timeout=900)
+    again = _quick(out, cache)  # every trial from the cache: the same files
     assert again.returncode == 0
     assert json.loads((out / "characterization_+00.json").read_text())["tested"] == record["tested"]
+
+
+def test_a_local_ray_cluster_gives_the_same_files_as_local_processes(quick_run, tmp_path):
+    pytest.importorskip("ray")
+    local_out, _ = quick_run
+    proc = _quick(tmp_path / "out", tmp_path / "cache", "--cluster", "auto")  # its own cache: every trial re-run
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    local = sorted(p.name for p in local_out.iterdir())
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == local
+    for name in local:
+        assert (tmp_path / "out" / name).read_bytes() == (local_out / name).read_bytes(), name
+
+
+def test_a_bad_cluster_address_is_refused():
+    proc = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--cluster", "10.0.0.1:1"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "ray://HOST:PORT or auto" in proc.stderr
