@@ -1,9 +1,18 @@
-"""Shared test fixtures: free loopback ports and a loopback Zenoh config per test."""
+"""Shared test set-up: seeded property tests, free loopback ports per test."""
 
+import os
 import random
 import socket
 
 import pytest
+from hypothesis import settings
+
+# Property tests are seeded: the same examples on every run and machine (the "hcnav" profile);
+# HCNAV_HYPOTHESIS=explore draws fresh examples (random seed, printed on a failure) to hunt for
+# new ones. Per-test @settings (example counts) add to the profile.
+settings.register_profile("hcnav", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile("explore" if os.environ.get("HCNAV_HYPOTHESIS") == "explore" else "hcnav")
 
 
 def _free(port: int) -> bool:
