@@ -3,6 +3,7 @@
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -59,11 +60,19 @@ def test_mutated_valid_messages_on_every_topic(runtime, data):
     assert _handler_errors(runtime) == {h: {} for h in runtime.contexts}
 
 
+def _dropped(rt) -> int:
+    return sum(v for c in rt.contexts.values() for k, v in c.stats.counters.items() if k.startswith("dropped_malformed"))
+
+
 def test_hosts_still_run_after_the_fuzzing(runtime):
+    # fuzzes on its own (seeded), so it holds whatever ran before it, in any order
+    rng = np.random.default_rng(7)
+    dropped_before = _dropped(runtime)
+    for topic in _subscribed(runtime):
+        runtime.inject(topic, rng.integers(0, 256, size=64, dtype=np.uint8).tobytes())
     before = {h: dict(c.stats.counters) for h, c in runtime.contexts.items()}
     runtime.run(runtime.clock.now() + 1.0)
     assert runtime.contexts["robot_host"].stats.counters["tx/state/robot"] > before["robot_host"].get("tx/state/robot", 0)
     assert not runtime.nodes[0].sim.monitor.fallen
-    dropped = sum(v for c in runtime.contexts.values() for k, v in c.stats.counters.items()
-                  if k.startswith("dropped_malformed"))
-    assert dropped > 0
+    assert _dropped(runtime) >= dropped_before + len(_subscribed(runtime))
+    assert _handler_errors(runtime) == {h: {} for h in runtime.contexts}
