@@ -7,7 +7,8 @@
 The world is ``ClosedLoopSim``'s (biped spec + ``worlds.add_world``, robot at the scenario's
 start pose, mid-step of its first stance); its ``MujocoBackend`` produces the sensor packets.
 A controller connects by sending hello motor packets (``NO_SENSOR_SEQ``); the simulator answers
-the address they come from.
+the address they come from, if that is its configured peer (``--peer HOST[:PORT]``, default
+127.0.0.1): a datagram from any other address, hello or not, is counted ``foreign`` and dropped.
 
 - lockstep (deterministic, for tests): it publishes a sensor packet and advances one physics step
   when the motor packet answering it arrives, so the in-process loop is reproduced bit for bit.
@@ -74,6 +75,11 @@ class UdpSimConfig:
     monitor_every_steps: int = 4
     bind_host: str = "127.0.0.1"
     port: int = 0                          # 0: any free port (see UdpRobotSim.address)
+    # The controller this robot answers: packets from any other host are counted ``foreign`` and
+    # dropped, hellos included. ``peer_port`` None accepts any port of that host (a restarted
+    # controller may come back on a new port; its hello is then taken as the new peer).
+    peer_host: str = "127.0.0.1"
+    peer_port: int | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -92,6 +98,10 @@ class UdpSimConfig:
                              f"got {self.monitor_every_steps!r}")
         if not (isinstance(self.port, int) and 0 <= self.port < 65536):
             raise ValueError(f"UdpSimConfig.port must be in 0..65535, got {self.port!r}")
+        if not (isinstance(self.peer_host, str) and self.peer_host):
+            raise ValueError(f"UdpSimConfig.peer_host must be a host name or address, got {self.peer_host!r}")
+        if self.peer_port is not None and not (isinstance(self.peer_port, int) and 0 < self.peer_port < 65536):
+            raise ValueError(f"UdpSimConfig.peer_port must be in 1..65535 or None, got {self.peer_port!r}")
 
 
 @dataclass
@@ -137,6 +147,7 @@ class UdpRobotSim:
         self.on_step: Callable[[int, mujoco.MjData], None] | None = None
         self.rtt_s: list[float] = []
         self._kd = np.array(tuple(config.damping_kd_nm_s_per_rad) * 2)
+        self._peer_ip = socket.getaddrinfo(config.peer_host, None, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0]
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((config.bind_host, config.port))
         self._sock.setblocking(False)
@@ -255,6 +266,9 @@ class UdpRobotSim:
         except PacketError as exc:
             c.malformed += 1
             c.malformed_by_reason[exc.reason] = c.malformed_by_reason.get(exc.reason, 0) + 1
+            return None
+        if addr[0] != self._peer_ip or (self.config.peer_port is not None and addr[1] != self.config.peer_port):
+            c.foreign += 1  # only the configured controller may connect or drive
             return None
         if packet.sensor_seq == NO_SENSOR_SEQ:
             c.hellos += 1
@@ -386,6 +400,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 description=__doc__.split("\n")[0])
     p.add_argument("--port", type=int, required=True, help="UDP port (0: any free port)")
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on")
+    p.add_argument("--peer", default="127.0.0.1",
+                   help="the controller's HOST or HOST:PORT; datagrams from anywhere else are dropped")
     p.add_argument("--world", type=Path, default=None, help="scenario TOML (default: flat)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep")
@@ -402,8 +418,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         scenario = worlds.load_scenario(args.world) if args.world else None
+        peer_host, _, peer_port = args.peer.partition(":")
+        if peer_port and not peer_port.isdigit():
+            raise ValueError(f"--peer wants HOST or HOST:PORT, got {args.peer!r}")
         config = UdpSimConfig(mode=args.mode, motor_timeout_s=args.motor_timeout_ms / 1e3,
-                              bind_host=args.bind, port=args.port)
+                              bind_host=args.bind, port=args.port, peer_host=peer_host,
+                              peer_port=int(peer_port) if peer_port else None)
         sim = UdpRobotSim(config, scenario)
     except (ValueError, OSError) as exc:
         print(f"udp_sim: {exc}", file=sys.stderr)

@@ -75,6 +75,40 @@ def test_hello_gets_the_start_state_of_the_in_process_simulator(lockstep):
     assert sim.counters.steps == 0
 
 
+def test_only_the_configured_peer_may_connect():
+    sim = UdpRobotSim(UdpSimConfig(mode="lockstep", bind_host="0.0.0.0", peer_host="127.0.0.1"))
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.2", 0))  # another loopback address: not the configured controller
+    stranger.settimeout(0.3)
+    ctl = Controller(("127.0.0.1", sim.address[1]))
+    try:
+        hello = pack_motor(MotorPacket(0, NO_SENSOR_SEQ, MotorMode.DAMPING, np.zeros(8)))
+        for _ in range(3):
+            stranger.sendto(hello, ("127.0.0.1", sim.address[1]))
+        with pytest.raises(socket.timeout):
+            stranger.recv(2048)  # no answer to a stranger's hello
+        assert sim.counters.foreign == 3 and sim.counters.hellos == 0 and sim.peer is None
+        ctl.send(NO_SENSOR_SEQ, mode=MotorMode.DAMPING)
+        assert ctl.recv().seq == 0  # the configured peer connects
+        assert sim.peer == ctl.sock.getsockname()
+        stranger.sendto(pack_motor(MotorPacket(1, 0, MotorMode.TORQUE, np.full(8, 50.0))), ("127.0.0.1", sim.address[1]))
+        time.sleep(0.2)
+        assert sim.counters.foreign == 4 and sim.counters.steps == 0  # nor may it drive the motors
+    finally:
+        sim.stop()
+        thread.join(timeout=2.0)
+        sim.close()
+        stranger.close()
+        ctl.sock.close()
+
+
+def test_a_bad_peer_is_refused_at_start():
+    with pytest.raises(ValueError, match="peer_port"):
+        UdpSimConfig(peer_port=70000)
+
+
 def test_each_answered_packet_advances_one_step_and_the_rest_are_rejected(lockstep):
     sim, ctl = lockstep
     ctl.send(NO_SENSOR_SEQ, mode=MotorMode.DAMPING)
