@@ -15,7 +15,7 @@ RELIABILITIES = ("reliable", "best_effort")
 PRIORITIES = ("real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low",
               "background")
 CONGESTIONS = ("drop", "block")
-HOSTS = ("robot_host", "perception_host", "planning_host", "operator")
+HOSTS = ("robot_host", "perception_host", "planning_host", "operator", "ros2_gateway")
 
 
 @dataclass(frozen=True)

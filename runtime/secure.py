@@ -10,7 +10,7 @@ other end of each link, with everything not listed denied:
 | put ``control/cmd``, ``nav/global_path``, ``nav/local_plan``, ``nav/reactive_plan`` | planning_host |
 | put ``state/*``, ``sensors/*``, ``clock`` | robot_host |
 | put ``map/grid``, ``map/voxels`` | perception_host |
-| put ``nav/goal`` | operator |
+| put ``nav/goal`` | operator, ros2_gateway (ROS 2 goals, :data:`EXTRA_PUBLISHERS`) |
 | put ``events``, ``health/<own name>``, liveliness token ``alive/<own name>`` | every host |
 | subscribe to a topic | the hosts in :data:`SUBSCRIBERS` (who reads each topic, `docs/design.md` §1 and `docs/wire.md`; the operator monitors all) |
 
@@ -44,22 +44,25 @@ TLS_PATH_KEYS = ("root_ca_certificate", "listen_private_key", "listen_certificat
                  "connect_private_key", "connect_certificate")
 
 # Who subscribes to each topic (docs/design.md §1; the operator's monitors subscribe to everything).
+# ros2_gateway (optional) reads what it maps to ROS 2 (ros2_gateway.mapping.ROUTES).
 SUBSCRIBERS: dict[str, tuple[str, ...]] = {
-    "sensors/depth": ("perception_host",),
-    "state/odom": ("perception_host", "planning_host"),
+    "sensors/depth": ("perception_host", "ros2_gateway"),
+    "state/odom": ("perception_host", "planning_host", "ros2_gateway"),
     "state/robot": ("planning_host",),
-    "map/grid": ("planning_host",),
+    "map/grid": ("planning_host", "ros2_gateway"),
     "map/voxels": (),  # for the viewers and the recorder (the operator's monitor)
     "nav/goal": ("planning_host",),
-    "nav/global_path": (),
-    "nav/local_plan": (),
+    "nav/global_path": ("ros2_gateway",),
+    "nav/local_plan": ("ros2_gateway",),
     "nav/reactive_plan": (),
-    "control/cmd": ("robot_host",),
-    "clock": ("robot_host", "perception_host", "planning_host"),
+    "control/cmd": ("robot_host", "ros2_gateway"),
+    "clock": ("robot_host", "perception_host", "planning_host", "ros2_gateway"),
     "events": ("robot_host", "perception_host", "planning_host"),
     "health": ("robot_host", "perception_host", "planning_host"),
 }
 MONITOR = "operator"
+# Put rights beyond the topic table's publisher: the ROS 2 gateway forwards ROS 2 goals.
+EXTRA_PUBLISHERS: dict[str, tuple[str, ...]] = {"nav/goal": ("ros2_gateway",)}
 
 
 def _check_host(host: str) -> None:
@@ -80,7 +83,8 @@ def _check_table() -> None:
 def publish_keys(host: str, robot: str = ROBOT_WILDCARD) -> list[str]:
     """Key expressions ``host`` may put on: its topics, ``any`` topics, per-host keys under its name."""
     _check_host(host)
-    return [t.key(robot, host=host) for t in TOPICS.values() if t.publisher in (host, "any")]
+    return [t.key(robot, host=host) for t in TOPICS.values()
+            if t.publisher in (host, "any") or host in EXTRA_PUBLISHERS.get(t.name, ())]
 
 
 def subscribe_keys(host: str, robot: str = ROBOT_WILDCARD) -> list[str]:

@@ -7,7 +7,7 @@
 #   ca.pem                      the CA certificate (every host needs it)
 #   ca.key                      the CA private key (keep it off the robot; needed only to sign)
 #   <host>.pem, <host>.key      one certificate and key per host: robot_host, perception_host,
-#                               planning_host, operator; CN = the host name
+#                               planning_host, operator, ros2_gateway; CN = the host name
 # A host's subjectAltName lists its addresses (IP or DNS name), by default 127.0.0.1 and localhost.
 # Give the lab addresses as arguments (robot_host=10.10.0.1) or in HCNAV_ADDR_<HOST>
 # (HCNAV_ADDR_ROBOT_HOST=10.10.0.1); arguments win. HCNAV_CERT_DAYS sets the host certificates'
@@ -21,7 +21,7 @@ umask 077
 die() { echo "make_certs: $*" >&2; exit 2; }
 command -v openssl >/dev/null || die "openssl not found (Debian/Ubuntu: apt-get install openssl)"
 
-HOSTS=(robot_host perception_host planning_host operator)
+HOSTS=(robot_host perception_host planning_host operator ros2_gateway)
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
 DAYS="${HCNAV_CERT_DAYS:-365}"
 RENEW_S=$((30 * 86400))

@@ -40,7 +40,7 @@ def _put_in(acl: dict, host: str) -> list[str]:
     ("hcnav/*/clock", {"robot_host"}),
     ("hcnav/*/map/grid", {"perception_host"}),
     ("hcnav/*/map/voxels", {"perception_host"}),
-    ("hcnav/*/nav/goal", {"operator"}),
+    ("hcnav/*/nav/goal", {"operator", "ros2_gateway"}),
     ("hcnav/*/events", set(HOSTS)),
 ])
 def test_each_key_may_be_put_only_by_its_owner(key, owners):

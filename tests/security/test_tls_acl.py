@@ -23,7 +23,6 @@ from hcnav.operator_tools import alive_hosts
 from runtime.secure import SUBSCRIBERS, secure_loopback_config, tls_section
 from runtime.zenoh_runtime import declare_publisher, open_session, put, run_node
 from messages.samples import sample_messages
-from messages.topics import HOSTS
 
 pytestmark = pytest.mark.serial
 
@@ -236,7 +235,7 @@ def test_secure_hosts_carry_the_topic_table_and_nothing_more(deployment):
                   "planning_host": s["planning_host"], "operator": s["operator"]}
     monitor = SeqSink(s["operator"], f"hcnav/{ROBOT}/**")
     sinks = {(name, host): SeqSink(session_of[host], m.topic(name).key(ROBOT, host="*"))
-             for name in m.TOPICS for host in HOSTS if host != "operator"}
+             for name in m.TOPICS for host in session_of if host != "operator"}
     try:
         time.sleep(SETTLE_S)
         sent = {}
