@@ -1,7 +1,8 @@
 """``hcnav``: the operator's command.
 
     hcnav demo [--port-base N] [--out DIR]       the main job: height_constrained over Zenoh, result, plots
-    hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback (logs, state for ps/down)
+    hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback (logs, state for ps/down;
+                                                 --ros2: and the ROS 2 gateway)
     hcnav ps [--port-base N] [--json]            what `up` started: pid, state, uptime, RSS, loop rates
     hcnav down [--port-base N]                   stop what `up` started, from any terminal
     hcnav logs HOST [-f] [-n N]                  a host's log as `up` wrote it
@@ -16,6 +17,7 @@
     hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
     hcnav record [--out FILE.mcap]               record every topic to MCAP (Foxglove-readable)
     hcnav replay FILE.mcap [--rate R]            publish a recording back with its timing
+    hcnav export-ros2 IN.mcap OUT.mcap           a recording as a rosbag2 MCAP (ROS 2 CDR; docs/ros2.md)
     hcnav view [--port 8765]                     live view server for Foxglove (or --snapshot ... --png)
 
 Topic names are those of the topic table (``hcnav topics`` lists keys; names are e.g.
@@ -68,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate("hcnav.run.eval", argv[1:])
     if argv and argv[0] == "characterize":
         return _delegate("hcnav.characterize.main", argv[1:])
+    if argv and argv[0] == "export-ros2":
+        return _delegate_fn("hcnav.export_ros2", "export_main", argv[1:])
     for verb, module in (("record", "hcnav.record"), ("replay", "hcnav.replay"), ("view", "hcnav.live_view")):
         if argv and argv[0] == verb:
             return _delegate_fn(module, {"record": "record_main", "replay": "replay_main", "view": "live_main"}[verb],
@@ -85,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
+    p.add_argument("--ros2", action="store_true",
+                   help="also start the ROS 2 gateway (its ROS 2 side on port base + 3; docs/ros2.md)")
     p = sub.add_parser("ps", help="the processes `hcnav up` started: pid, state, uptime, RSS, rates")
     p.add_argument("--port-base", type=int, default=None, help="only this hcnav up (default: every one)")
     p.add_argument("--robot-id", default="cassie", help="robot id in the key expressions (default cassie)")
@@ -95,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port-base", type=int, default=None, help="only this hcnav up (default: every one)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait before SIGKILL (default 5)")
     p = sub.add_parser("logs", help="a host's log as `hcnav up` wrote it")
-    p.add_argument("host", help="robot_host, perception_host or planning_host")
+    p.add_argument("host", help="robot_host, perception_host or planning_host (or ros2_gateway after up --ros2)")
     p.add_argument("--port-base", type=int, default=None, help="which hcnav up, when several run")
     p.add_argument("-f", "--follow", action="store_true", help="keep printing what the host writes")
     p.add_argument("-n", "--lines", type=int, default=50, help="last N lines first (default 50)")
@@ -128,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("record", help="record topics to MCAP (see hcnav record --help)")
     sub.add_parser("replay", help="publish an MCAP recording back onto Zenoh (see hcnav replay --help)")
     sub.add_parser("view", help="live 3D view for Foxglove, or a PNG snapshot of a recording (see --help)")
+    sub.add_parser("export-ros2", help="convert a recording to a rosbag2 MCAP for ROS 2 (see --help)")
     sub.add_parser("characterize", help="measure feasible commands, X_cfeas, heuristics, vSLIP (see --help)")
     args = parser.parse_args(argv)
 
@@ -136,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         return demo_main(args.port_base, args.out, args.rtf)
     if args.verb == "up":
         from hcnav.up import up_main
-        return up_main(args.port_base, args.robot, args.duration, args.quiet)
+        return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2)
     if args.verb in ("ps", "down", "logs"):
         from hcnav import ops as procs
         try:

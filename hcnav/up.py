@@ -1,5 +1,5 @@
-"""``hcnav up``: start the three host daemons as separate processes; Ctrl-C (or ``hcnav down`` from
-another terminal) stops them all.
+"""``hcnav up``: start the three host daemons as separate processes (``--ros2``: and the ROS 2
+gateway, docs/ros2.md); Ctrl-C (or ``hcnav down`` from another terminal) stops them all.
 
 Each host writes to its own log file, ``<state dir>/up-<port base>/logs/<host>.log``; ``up`` shows
 those logs on its terminal (each line behind its host's name) unless ``--quiet``, and records the
@@ -19,6 +19,7 @@ from pathlib import Path
 from runtime.config import LOOPBACK_PORTS, default_config_path, loopback_endpoints
 
 HOST_ORDER = ("robot_host", "perception_host", "planning_host")
+ROS2_PORT_OFFSET = 3  # the ROS 2 gateway's ROS 2 side (hcnav up --ros2)
 
 
 def host_command(host: str, port_base: int, extra: list[str] | None = None) -> list[str]:
@@ -27,10 +28,16 @@ def host_command(host: str, port_base: int, extra: list[str] | None = None) -> l
             "--listen", ",".join(listen), "--connect", ",".join(connect), *(extra or [])]
 
 
+def ros2_gateway_args(port_base: int) -> list[str]:
+    """The gateway's ROS 2 side listens on port_base + 3 (7450 by default), beside the three hosts."""
+    return ["--ros2-listen", f"tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET}"]
+
+
 def start_hosts(port_base: int, log_dir: Path | None = None,
-                extra_args: dict[str, list[str]] | None = None) -> dict[str, subprocess.Popen]:
+                extra_args: dict[str, list[str]] | None = None,
+                hosts: tuple[str, ...] = HOST_ORDER) -> dict[str, subprocess.Popen]:
     procs = {}
-    for host in HOST_ORDER:
+    for host in hosts:
         out = None
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -80,7 +87,8 @@ class _LogTail:
             f.close()
 
 
-def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False) -> int:
+def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False,
+            ros2: bool = False) -> int:
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
     if robot_backend != "sim" and not robot_backend.startswith("udp:"):
@@ -93,11 +101,15 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
         return 1
     log_dir = run_dir(port_base) / "logs"
     ports = {h: port_base + p - 7447 for h, p in LOOPBACK_PORTS.items()}
-    print(f"starting {', '.join(HOST_ORDER)} on loopback ports {ports}, robot backend {robot_backend} "
+    hosts = HOST_ORDER + (("ros2_gateway",) if ros2 else ())
+    print(f"starting {', '.join(hosts)} on loopback ports {ports}, robot backend {robot_backend} "
           f"(Ctrl-C or `hcnav down --port-base {port_base}` stops all; logs in {log_dir})", flush=True)
-    extra = {"robot_host": ["--robot", robot_backend]}
-    procs = start_hosts(port_base, log_dir, extra_args=extra)
-    logs = {host: log_dir / f"{host}.log" for host in HOST_ORDER}
+    if ros2:
+        print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
+              "(docs/ros2.md)", flush=True)
+    extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
+    procs = start_hosts(port_base, log_dir, extra_args=extra, hosts=hosts)
+    logs = {host: log_dir / f"{host}.log" for host in hosts}
     try:
         state = UpState(port_base, describe(os.getpid(), sys.argv),
                         {h: describe(p.pid, host_command(h, port_base, extra.get(h)), str(logs[h]))
