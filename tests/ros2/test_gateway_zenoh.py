@@ -5,15 +5,9 @@ Own ports, multicast scouting off. The test plays the hcnav hosts on one session
 connects to it) and a ROS 2 machine on another (it connects to the gateway's ROS 2 side)."""
 
 import itertools
-import json
 import math
-import os
 import signal
-import subprocess
-import sys
-import threading
 import time
-from pathlib import Path
 
 import pytest
 import zenoh
@@ -21,70 +15,26 @@ import zenoh
 import messages as m
 from messages.samples import sample_messages
 from ros2_gateway import rmw_zenoh as rz
-from ros2_gateway.msgdefs import TYPES
+from tests.ros2.gateway_helpers import REPO, Collector, plain_session, start_gateway, stop
+from tests.ros2.gateway_helpers import wait_for as _wait
 
 pytestmark = pytest.mark.serial
 
-REPO = Path(__file__).resolve().parents[2]
 SAMPLES = sample_messages()
 STAMP0 = 1_765_000_000.0
-
-
-def _session(listen: list[str], connect: list[str]) -> zenoh.Session:
-    conf = {"mode": "peer", "listen": {"endpoints": listen}, "connect": {"endpoints": connect},
-            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
-    return zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
-
-
-class Collector:
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.samples: dict[str, list] = {}
-
-    def __call__(self, sample: zenoh.Sample) -> None:
-        att = sample.attachment
-        with self.lock:
-            self.samples.setdefault(str(sample.key_expr), []).append(
-                (sample.payload.to_bytes(), None if att is None else att.to_bytes(), sample.kind))
-
-    def keys(self) -> set[str]:
-        with self.lock:
-            return set(self.samples)
-
-    def get(self, key: str) -> list:
-        with self.lock:
-            return list(self.samples.get(key, []))
-
-
-def _wait(predicate, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
 
 
 @pytest.fixture
 def gateway(port_base):
     hcnav_ep, ros_ep = f"tcp/127.0.0.1:{port_base}", f"tcp/127.0.0.1:{port_base + 1}"
-    hosts = _session([hcnav_ep], [])
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ros2_gateway", "--config", str(REPO / "deploy/loopback/ros2_gateway.json5"),
-         "--listen", "", "--connect", hcnav_ep, "--ros2-listen", ros_ep, "--domain-id", "3"],
-        cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    ros = _session([], [ros_ep])
+    hosts = plain_session([hcnav_ep], [])
+    proc = start_gateway(REPO / "deploy/loopback/ros2_gateway.json5", "--listen", "", "--connect", hcnav_ep,
+                         "--ros2-listen", ros_ep, "--domain-id", "3")
+    ros = plain_session([], [ros_ep])
     try:
         yield hosts, ros, proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop(proc)
         ros.close()
         hosts.close()
 

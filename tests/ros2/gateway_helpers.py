@@ -1,0 +1,68 @@
+"""Helpers of the gateway's Zenoh tests: plain loopback sessions, a sample collector, the daemon."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def plain_session(listen: list[str], connect: list[str]) -> zenoh.Session:
+    conf = {"mode": "peer", "listen": {"endpoints": listen}, "connect": {"endpoints": connect},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
+    return zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+
+
+class Collector:
+    """Every sample of a subscription: key -> [(payload, attachment, kind)]."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.samples: dict[str, list] = {}
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        att = sample.attachment
+        with self.lock:
+            self.samples.setdefault(str(sample.key_expr), []).append(
+                (sample.payload.to_bytes(), None if att is None else att.to_bytes(), sample.kind))
+
+    def keys(self) -> set[str]:
+        with self.lock:
+            return set(self.samples)
+
+    def get(self, key: str) -> list:
+        with self.lock:
+            return list(self.samples.get(key, []))
+
+
+def wait_for(predicate, timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+def start_gateway(config: Path, *args: str, env: dict | None = None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "ros2_gateway", "--config", str(config), *args], cwd=REPO,
+                            env=dict(os.environ, PYTHONPATH=str(REPO), **(env or {})),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+def stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    return proc.returncode
