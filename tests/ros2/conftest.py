@@ -2,12 +2,9 @@
 grid_map_msgs types, registered from the schema text the gateway writes into recordings."""
 
 import pytest
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # a test dependency (pyproject)
 
-pytest.importorskip("rosbags")
-
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
-
-from ros2_gateway.msgdefs import TYPES  # noqa: E402
+from ros2_gateway.msgdefs import TYPES
 
 GRID_MAP_TYPES = ("grid_map_msgs/msg/GridMapInfo", "grid_map_msgs/msg/GridMap")
 
