@@ -66,3 +66,15 @@ def stop(proc: subprocess.Popen) -> int:
         proc.kill()
         proc.wait()
     return proc.returncode
+
+
+def pose_stamped_cdr(store, frame: str = "odom", x: float = 3.0, y: float = -1.0,
+                     q: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)) -> bytes:
+    """A geometry_msgs/PoseStamped (orientation x, y, z, w) as rosbags encodes it."""
+    t = store.types
+    msg = t["geometry_msgs/msg/PoseStamped"](
+        header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=5, nanosec=0), frame_id=frame),
+        pose=t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+    return store.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped").tobytes()

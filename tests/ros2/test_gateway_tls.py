@@ -14,7 +14,8 @@ from messages.samples import sample_messages
 from ros2_gateway import rmw_zenoh as rz
 from runtime.secure import secure_config_path, secure_loopback_config, tls_section
 from runtime.zenoh_runtime import open_session
-from tests.ros2.gateway_helpers import REPO, Collector, plain_session, start_gateway, stop, wait_for
+from tests.ros2.gateway_helpers import (REPO, Collector, plain_session, pose_stamped_cdr, start_gateway, stop,
+                                        wait_for)
 
 pytestmark = pytest.mark.serial
 
@@ -66,12 +67,7 @@ def test_gateway_over_tls_reads_odometry_forwards_goals_and_cannot_command(port_
         assert odom.pose.pose.position.y == SAMPLES["hcnav.Odometry"].position_m[1]
 
         goal_pub = ros.declare_publisher(rz.topic_key(0, "/goal_pose", "geometry_msgs/msg/PoseStamped"))
-        t = store.types
-        goal = t["geometry_msgs/msg/PoseStamped"](
-            header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="odom"),
-            pose=t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=4.0, y=0.5, z=0.0),
-                                             orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
-        payload = store.serialize_cdr(goal, "geometry_msgs/msg/PoseStamped").tobytes()
+        payload = pose_stamped_cdr(store, "odom", 4.0, 0.5)
         assert wait_for(lambda: (goal_pub.put(payload), bool(goals.get("hcnav/cassie/nav/goal")))[1])
         assert m.decode(goals.get("hcnav/cassie/nav/goal")[0][0], m.Goal).body.x_m == 4.0
 

@@ -15,7 +15,7 @@ import zenoh
 import messages as m
 from messages.samples import sample_messages
 from ros2_gateway import rmw_zenoh as rz
-from tests.ros2.gateway_helpers import REPO, Collector, plain_session, start_gateway, stop
+from tests.ros2.gateway_helpers import REPO, Collector, plain_session, pose_stamped_cdr, start_gateway, stop
 from tests.ros2.gateway_helpers import wait_for as _wait
 
 pytestmark = pytest.mark.serial
@@ -94,16 +94,8 @@ def test_daemon_publishes_on_rmw_zenoh_keys_and_forwards_goals(gateway, store):
         assert "/%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/" in goal_sub
 
         # a goal from ROS 2 (RViz's 2D Goal Pose), then one in the wrong frame
-        t = store.types
         def pose_stamped(frame: str, x: float, y: float, yaw: float) -> bytes:
-            msg = t["geometry_msgs/msg/PoseStamped"](
-                header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0),
-                                                frame_id=frame),
-                pose=t["geometry_msgs/msg/Pose"](
-                    position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-                    orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2),
-                                                                  w=math.cos(yaw / 2))))
-            return store.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped").tobytes()
+            return pose_stamped_cdr(store, frame, x, y, (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))
 
         goal_key = rz.topic_key(3, "/goal_pose", "geometry_msgs/msg/PoseStamped")
         goal_pub = ros.declare_publisher(goal_key)

@@ -11,6 +11,7 @@ from messages.samples import sample_messages
 from ros2_gateway import cdr
 from ros2_gateway.mapping import (Frames, GoalRejected, MappingError, goal_from_ros, quat_matrix,
                                   ros_time, to_ros)
+from tests.ros2.gateway_helpers import pose_stamped_cdr
 
 SAMPLES = sample_messages()
 STAMP_S = 1_765_000_123.25
@@ -190,14 +191,7 @@ def test_stamps_round_and_refuse_int32_overflow():
 
 def _pose_stamped(store, frame="odom", x=3.0, y=-1.0, q=(0.0, 0.0, math.sin(0.4), math.cos(0.4))):
     """A PoseStamped encoded by rosbags, decoded by the gateway."""
-    types = store.types
-    P = types["geometry_msgs/msg/PoseStamped"]
-    msg = P(header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=5, nanosec=0),
-                                                frame_id=frame),
-            pose=types["geometry_msgs/msg/Pose"](
-                position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-                orientation=types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
-    return cdr.deserialize("geometry_msgs/msg/PoseStamped", store.serialize_cdr(msg, P.__msgtype__).tobytes())
+    return cdr.deserialize("geometry_msgs/msg/PoseStamped", pose_stamped_cdr(store, frame, x, y, q))
 
 
 def test_goal_from_pose_stamped(store):

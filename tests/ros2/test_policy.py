@@ -42,3 +42,13 @@ def test_shipped_configs_load(layout):
 def test_bad_params_are_refused(raw, match):
     with pytest.raises(ValueError, match=match):
         GatewayParams.from_dict(raw)
+
+
+def test_hcnav_up_ros2_command():
+    from hcnav.up import host_command, ros2_gateway_args
+
+    cmd = host_command("ros2_gateway", 31000, ros2_gateway_args(31000))
+    assert cmd[1:5] == ["-m", "ros2_gateway", "--config", str(DEPLOY_DIR / "loopback" / "ros2_gateway.json5")]
+    opts = dict(zip(cmd[5::2], cmd[6::2]))
+    assert opts == {"--listen": "", "--ros2-listen": "tcp/127.0.0.1:31003",
+                    "--connect": "tcp/127.0.0.1:31000,tcp/127.0.0.1:31001,tcp/127.0.0.1:31002"}
