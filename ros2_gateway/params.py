@@ -8,11 +8,12 @@ hcnav, so no ROS 2 node can reach an hcnav key; what crosses is what this gatewa
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 from dataclasses import dataclass, field, fields
 
 from ros2_gateway import rmw_zenoh as rz
 from ros2_gateway.mapping import SOURCES, Frames
+from runtime.config import zenoh_with_endpoints
 
 
 def _default_ros2_zenoh() -> dict:
@@ -68,10 +69,4 @@ class GatewayParams:
         return GatewayParams(**values)
 
     def with_ros2_endpoints(self, listen: list[str] | None, connect: list[str] | None) -> "GatewayParams":
-        zenoh = copy.deepcopy(self.ros2_zenoh)
-        if listen is not None:
-            zenoh.setdefault("listen", {})["endpoints"] = listen
-        if connect is not None:
-            zenoh.setdefault("connect", {})["endpoints"] = connect
-        return GatewayParams(self.domain_id, self.namespace, self.node_name, self.frames, self.forward,
-                             self.accept_goals, self.goal_rate_hz, zenoh)
+        return dataclasses.replace(self, ros2_zenoh=zenoh_with_endpoints(self.ros2_zenoh, listen, connect))

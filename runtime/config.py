@@ -50,12 +50,18 @@ class HostConfig:
             raise ConfigError(f"{self.source}: hcnav.clock {self.clock!r} is not one of {CLOCKS}")
 
     def with_endpoints(self, listen: list[str] | None, connect: list[str] | None) -> "HostConfig":
-        zenoh = copy.deepcopy(self.zenoh)
-        if listen is not None:
-            zenoh.setdefault("listen", {})["endpoints"] = listen
-        if connect is not None:
-            zenoh.setdefault("connect", {})["endpoints"] = connect
+        zenoh = zenoh_with_endpoints(self.zenoh, listen, connect)
         return HostConfig(self.host, self.robot, self.clock, zenoh, self.params, self.source)
+
+
+def zenoh_with_endpoints(zenoh: dict, listen: list[str] | None, connect: list[str] | None) -> dict:
+    """A copy of a Zenoh config with its listen/connect endpoints replaced (None: kept)."""
+    out = copy.deepcopy(zenoh)
+    if listen is not None:
+        out.setdefault("listen", {})["endpoints"] = listen
+    if connect is not None:
+        out.setdefault("connect", {})["endpoints"] = connect
+    return out
 
 
 def load_host_config(path: str | Path) -> HostConfig:
