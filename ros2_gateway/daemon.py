@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+
+import zenoh
 
 from ros2_gateway.node import Ros2GatewayNode
 from ros2_gateway.params import GatewayParams
@@ -34,6 +37,10 @@ def make_node(config: HostConfig, args: argparse.Namespace) -> Ros2GatewayNode:
         params = dataclasses.replace(params, domain_id=args.domain_id)
     if args.no_goals:
         params = dataclasses.replace(params, accept_goals=False)
+    try:
+        zenoh.Config.from_json5(json.dumps(params.ros2_zenoh))
+    except Exception as exc:  # zenoh reports a bad config as its own error type
+        raise ValueError(f"params.ros2_zenoh is not a valid Zenoh config: {exc}") from None
     return Ros2GatewayNode(params)
 
 

@@ -7,8 +7,9 @@ goal subscription (what ``ros2 node list`` and ``ros2 topic list`` read), and pu
 rmw_zenoh's keys with rmw_zenoh's attachment.
 
 Goals: a ``geometry_msgs/PoseStamped`` on ``goal_pose`` (RViz's "2D Goal Pose") is queued by the
-Zenoh thread and handed to hcnav on the node's thread at ``goal_rate_hz``; one that is not in the
-world frame, not finite or out of range is refused with a ``goal_rejected`` event. The subscription
+Zenoh thread; the node's thread hands the newest valid one to hcnav at ``goal_rate_hz``; one that is
+not in the world frame, not finite or out of range is refused with a ``goal_rejected`` event (at most
+one a second). The subscription
 takes any type hash of that type name (Humble's rmw_zenoh writes none), since the layout is the same.
 """
 
@@ -31,6 +32,7 @@ from runtime.node import Context, Node
 from runtime.zenoh_runtime import open_session
 
 MAX_PENDING_GOALS = 16
+REJECT_EVENT_PERIOD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,7 @@ class Ros2GatewayNode(Node):
         self._declared: list = []
         self._goals: queue.Queue[bytes] = queue.Queue(maxsize=MAX_PENDING_GOALS)
         self._goal_pub = None
+        self._last_reject_event_s = -float("inf")
 
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
@@ -148,23 +151,29 @@ class Ros2GatewayNode(Node):
         except queue.Full:
             pass  # a flood of goals: the first ones wait, the rest are dropped
 
-    def _forward_goals(self, _now_s: float) -> None:
+    def _forward_goals(self, now_s: float) -> None:
+        """Hand the newest valid goal received since the last tick to hcnav (so a ROS 2 node that
+        publishes goals fast cannot make the planner restart more than ``goal_rate_hz`` times a
+        second); refusals are counted, with at most one ``goal_rejected`` event a second."""
         assert self.ctx is not None and self._goal_pub is not None
+        newest = None
         while True:
             try:
                 data = self._goals.get_nowait()
             except queue.Empty:
-                return
+                break
             try:
-                goal = self._goal(data)
+                newest = self._goal(data)
             except GoalRejected as exc:
                 self.ctx.stats.count("ros2_goals_rejected")
-                self.ctx.event(m.EventKind.GOAL_REJECTED, m.Severity.WARNING, f"ROS 2 goal refused: {exc}")
                 self.ctx._log_limited("ros2/goal", "ROS 2 goal refused: %s", exc)
-                continue
-            self._goal_pub.put(goal)
+                if now_s - self._last_reject_event_s >= REJECT_EVENT_PERIOD_S:
+                    self._last_reject_event_s = now_s
+                    self.ctx.event(m.EventKind.GOAL_REJECTED, m.Severity.WARNING, f"ROS 2 goal refused: {exc}")
+        if newest is not None:
+            self._goal_pub.put(newest)
             self.ctx.stats.count("ros2_goals_forwarded")
-            self.ctx.log.info("ROS 2 goal forwarded: x %.2f y %.2f yaw %s", goal.x_m, goal.y_m, goal.yaw_rad)
+            self.ctx.log.info("ROS 2 goal forwarded: x %.2f y %.2f yaw %s", newest.x_m, newest.y_m, newest.yaw_rad)
 
     def _goal(self, data: bytes) -> m.Goal:
         try:
