@@ -8,6 +8,7 @@ Names are relative, resolved against the gateway's namespace. Frames come from :
 | state/odom | odom | nav_msgs/msg/Odometry | world -> base |
 | state/odom | tf | tf2_msgs/msg/TFMessage | world -> base |
 | sensors/depth | depth/image | sensor_msgs/msg/Image (32FC1, metres, NaN = no return) | camera |
+| sensors/depth | depth/camera_info | sensor_msgs/msg/CameraInfo (pinhole, no distortion) | camera |
 | sensors/depth | tf | tf2_msgs/msg/TFMessage | world -> camera |
 | map/grid | map | nav_msgs/msg/OccupancyGrid | world |
 | map/grid | grid_map | grid_map_msgs/msg/GridMap | world |
@@ -81,6 +82,7 @@ ROUTES: tuple[Route, ...] = (
     Route("state/odom", "odom", "nav_msgs/msg/Odometry", "world -> base"),
     Route("state/odom", "tf", "tf2_msgs/msg/TFMessage", "world -> base"),
     Route("sensors/depth", "depth/image", "sensor_msgs/msg/Image", "camera"),
+    Route("sensors/depth", "depth/camera_info", "sensor_msgs/msg/CameraInfo", "camera"),
     Route("sensors/depth", "tf", "tf2_msgs/msg/TFMessage", "world -> camera"),
     Route("map/grid", "map", "nav_msgs/msg/OccupancyGrid", "world"),
     Route("map/grid", "grid_map", "grid_map_msgs/msg/GridMap", "world"),
@@ -192,9 +194,15 @@ def depth_image_m(depth_m: np.ndarray) -> np.ndarray:
 def _depth(msg: m.DepthFrame, stamp_s: float, f: Frames) -> dict:
     h, w = msg.depth_m.shape
     t = msg.T_world_camera
+    fx, fy, cx, cy = msg.fx_px, msg.fy_px, msg.cx_px, msg.cy_px
     return {
         "depth/image": {"header": header(stamp_s, f.camera), "height": h, "width": w, "encoding": "32FC1",
                         "is_bigendian": 0, "step": 4 * w, "data": depth_image_m(msg.depth_m).tobytes()},
+        "depth/camera_info": {  # the simulated (and rectified real) depth image is an ideal pinhole
+            "header": header(stamp_s, f.camera), "height": h, "width": w, "distortion_model": "plumb_bob",
+            "d": np.zeros(5), "k": np.array([fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]), "r": np.eye(3).reshape(-1),
+            "p": np.array([fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]), "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}},
         "tf": {"transforms": [transform(stamp_s, f.world, f.camera, t[:3, 3], matrix_quat(t[:3, :3]))]},
     }
 

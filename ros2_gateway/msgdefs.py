@@ -206,6 +206,12 @@ _DEFS: dict[str, list[tuple[str, str]]] = {
     "sensor_msgs/msg/Image": [("header", "std_msgs/msg/Header"), ("height", "uint32"), ("width", "uint32"),
                               ("encoding", "string"), ("is_bigendian", "uint8"), ("step", "uint32"),
                               ("data", "uint8[]")],
+    "sensor_msgs/msg/RegionOfInterest": [("x_offset", "uint32"), ("y_offset", "uint32"), ("height", "uint32"),
+                                         ("width", "uint32"), ("do_rectify", "bool")],
+    "sensor_msgs/msg/CameraInfo": [("header", "std_msgs/msg/Header"), ("height", "uint32"), ("width", "uint32"),
+                                   ("distortion_model", "string"), ("d", "float64[]"), ("k", "float64[9]"),
+                                   ("r", "float64[9]"), ("p", "float64[12]"), ("binning_x", "uint32"),
+                                   ("binning_y", "uint32"), ("roi", "sensor_msgs/msg/RegionOfInterest")],
     "rosgraph_msgs/msg/Clock": [("clock", "builtin_interfaces/msg/Time")],
     # grid_map_msgs as in ANYbotics/grid_map's ROS 2 branches (humble, jazzy, rolling)
     "grid_map_msgs/msg/GridMapInfo": [("resolution", "float64"), ("length_x", "float64"),

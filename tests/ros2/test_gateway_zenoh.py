@@ -83,7 +83,7 @@ def test_daemon_publishes_on_rmw_zenoh_keys_and_forwards_goals(gateway, store):
         session_id = parts[2]
         ident = rz.NodeIdentity(3, session_id, "hcnav_gateway")
         pubs = {k.split("/")[9]: k for k in keys if "/MP/" in k}
-        assert {"%odom", "%tf", "%map", "%grid_map", "%plan", "%local_plan", "%depth%image", "%walking_cmd",
+        assert {"%odom", "%tf", "%map", "%grid_map", "%plan", "%local_plan", "%depth%image", "%depth%camera_info", "%walking_cmd",
                 "%walking_height", "%clock"} == set(pubs)
         odom_token = pubs["%odom"]
         entity_id = int(odom_token.split("/")[4])

@@ -80,6 +80,18 @@ def test_depth_image_and_camera_tf(store):
     valid = msg.depth_m > 0
     np.testing.assert_array_equal(depth[valid], msg.depth_m[valid])
     assert np.isnan(depth[~valid]).all() and (~valid).sum() == 1  # REP 118: NaN = no return
+    info = out["depth/camera_info"]
+    _stamp(info.header, frame="camera_depth_optical_frame")
+    assert (info.height, info.width, info.distortion_model) == (h, w, "plumb_bob")
+    k = info.k.reshape(3, 3)
+    np.testing.assert_array_equal(k, [[msg.fx_px, 0, msg.cx_px], [0, msg.fy_px, msg.cy_px], [0, 0, 1]])
+    np.testing.assert_array_equal(info.p.reshape(3, 4)[:, :3], k)
+    assert not info.d.any() and not info.p[3::4].any() and (info.r == np.eye(3).reshape(-1)).all()
+    # the camera model puts a world point seen by the camera at the pixel the depth frame has it at
+    v, u = 5, 9
+    z = float(msg.depth_m[v, u])
+    ray = np.array([(u - msg.cx_px) / msg.fx_px * z, (v - msg.cy_px) / msg.fy_px * z, z])
+    np.testing.assert_allclose((k @ ray)[:2] / z, [u, v])
     (tf,) = out["tf"].transforms
     assert tf.child_frame_id == "camera_depth_optical_frame"
     _vec(tf.transform.translation, msg.T_world_camera[:3, 3])
