@@ -1,23 +1,8 @@
 """hcnav wire messages -> ROS 2 messages (as CDR-ready dicts), and ROS 2 goals -> ``nav/goal``.
 
-The mapping table (``docs/ros2.md`` prints it): each hcnav topic gives one or more ROS 2 topics.
-Names are relative, resolved against the gateway's namespace. Frames come from :class:`Frames`.
-
-| hcnav topic | ROS 2 topic | type | frame (-> child) |
-|---|---|---|---|
-| state/odom | odom | nav_msgs/msg/Odometry | world -> base |
-| state/odom | tf | tf2_msgs/msg/TFMessage | world -> base |
-| sensors/depth | depth/image | sensor_msgs/msg/Image (32FC1, metres, NaN = no return) | camera |
-| sensors/depth | depth/camera_info | sensor_msgs/msg/CameraInfo (pinhole, no distortion) | camera |
-| sensors/depth | tf | tf2_msgs/msg/TFMessage | world -> camera |
-| map/grid | map | nav_msgs/msg/OccupancyGrid | world |
-| map/grid | grid_map | grid_map_msgs/msg/GridMap | world |
-| nav/global_path | plan | nav_msgs/msg/Path | world |
-| nav/local_plan | local_plan | nav_msgs/msg/Path | world |
-| control/cmd | walking_cmd | geometry_msgs/msg/TwistStamped | heading |
-| control/cmd | walking_height | geometry_msgs/msg/PointStamped | heading |
-| clock | clock | rosgraph_msgs/msg/Clock | - |
-| (ROS 2 -> hcnav) goal_pose | nav/goal | geometry_msgs/msg/PoseStamped | world |
+The mapping is :data:`ROUTES`: each hcnav topic gives one or more ROS 2 topics (``docs/ros2.md``
+prints it as a table, and a test holds the two equal). Names are relative, resolved against the
+gateway's namespace; frames come from :class:`Frames`. ROS 2 goals arrive on :data:`GOAL_TOPIC`.
 
 Conventions: stamps are the hcnav header stamp (UNIX time, or simulation time under the sim clock,
 then ``clock`` carries it); quaternions are (x, y, z, w) on the ROS side, (w, x, y, z) in hcnav.

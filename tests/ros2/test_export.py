@@ -121,3 +121,17 @@ def test_cli_export_with_namespace(recording, tmp_path, capsys):
         assert {c.topic for c in reader.connections} == {"/cassie/" + t for t in ros_topics()}
     assert cli_main(["export-ros2", str(tmp_path / "missing.mcap"), str(tmp_path / "x.mcap")]) == 2
     assert cli_main(["export-ros2", str(path), str(path)]) == 2
+
+
+def test_the_documented_table_is_the_mapping():
+    """docs/ros2.md's mapping table lists exactly ROUTES (and the goal topic), type for type."""
+    from ros2_gateway.mapping import GOAL_TOPIC, GOAL_TYPE
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "ros2.md").read_text()
+    rows = set()
+    for line in doc.splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[2].split("`")[0].strip().count("/") == 2:
+            rows.add((cells[0].split("`")[0].strip(), cells[1], cells[2].split("`")[0].strip(" ,")))
+    expected = {(r.source, r.topic, r.type_name) for r in ROUTES} | {("nav/goal", GOAL_TOPIC, GOAL_TYPE)}
+    assert rows == expected
