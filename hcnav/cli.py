@@ -10,6 +10,8 @@
     hcnav topics --hz TOPIC | --bw TOPIC         a topic's rate or bandwidth over a sliding window
     hcnav echo TOPIC [--count N] [--once] [--field a.b]  print decoded messages (or one field) of a topic
     hcnav goal X Y [--yaw RAD]                   send a navigation goal
+    hcnav param get|set|dump HOST [KEY [VALUE]]  a running host's parameters (set: live keys, validated)
+    hcnav params dump HOST                       a parameter file: every key with its default, documented
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
     hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
     hcnav walk ...                               run the biped closed loop at a fixed command
@@ -127,6 +129,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("x", type=float)
     p.add_argument("y", type=float)
     p.add_argument("--yaw", type=float, default=None, help="goal heading in radians (optional)")
+    p = sub.add_parser("param", help="read or change a running host's parameters")
+    _bus_args(p)
+    p.add_argument("op", choices=["get", "set", "dump"])
+    p.add_argument("host", help="robot_host, perception_host or planning_host")
+    p.add_argument("key", nargs="?", default=None, help="parameter, dotted in a section: mapper.voxel_size_m")
+    p.add_argument("value", nargs="?", default=None, help="new value as JSON: 0.8, true, '\"zero\"'")
+    p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the host's reply (default 5)")
+    p = sub.add_parser("params", help="parameter files: params dump HOST > FILE.json5 (every default)")
+    p.add_argument("op", choices=["dump"])
+    p.add_argument("host", help="robot_host, perception_host or planning_host")
     sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
     sub.add_parser("run", help="run a scenario end to end (see hcnav run --help)")
@@ -155,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
         except procs.OpsError as exc:
             print(f"hcnav {args.verb}: {exc}", file=sys.stderr)
             return 1
+    if args.verb in ("param", "params"):
+        from hcnav import params_tool
+        if args.verb == "params":
+            return params_tool.params_dump_main(args.host)
+        return params_tool.param_main(args.op, args.host, args.key, args.value, args.robot_id, args.port_base,
+                                      args.config, args.timeout)
     from hcnav import operator_tools as ops
     if args.verb == "topics":
         if args.hz and args.bw:

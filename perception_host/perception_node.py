@@ -68,6 +68,8 @@ def voxels_message(voxels: OccupiedVoxels, depth_stamp_s: float | None) -> m.Map
 
 class PerceptionNode(Node):
     host = "perception_host"
+    live_params = frozenset({"voxel_max_count"})  # read by every map/voxels tick
+    param_sections = {"mapper": PerceptionConfig}
 
     def __init__(self, params: PerceptionHostParams = PerceptionHostParams()) -> None:
         self.params = params

@@ -199,6 +199,8 @@ def _plan_arrays(plan: Plan) -> dict:
 
 class PlanningNode(Node):
     host = "planning_host"
+    live_params = frozenset({"goal_tolerance_m", "stale_odom_s", "stale_map_s", "local_goal_ahead_m",
+                             "slope_hysteresis_deg", "initial_velocity"})  # read by every cycle
 
     def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
         self.params = params

@@ -83,6 +83,8 @@ class RobotSimNode(Node):
     """The simulated robot: MuJoCo biped, controller, command gate, cameras, monitors."""
 
     host = "robot_host"
+    live_params = frozenset()  # rates, cameras, gate and world are all built at start-up
+    param_sections = {"depth_camera": DepthCameraConfig, "tracking_camera": TrackingCameraConfig, "gate": GateConfig}
 
     def __init__(self, params: RobotHostParams = RobotHostParams(), threaded: bool = False) -> None:
         self.params = params

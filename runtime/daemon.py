@@ -17,6 +17,7 @@ from typing import Callable
 
 from runtime.config import ConfigError, HostConfig, default_config_path, load_host_config
 from runtime.node import Node
+from runtime.params import with_params_file
 from runtime.secure import with_certificates
 from runtime.zenoh_runtime import run_node
 
@@ -65,6 +66,8 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
     parser.add_argument("--connect", help="comma-separated Zenoh endpoints to connect to (overrides file)")
     parser.add_argument("--clock", choices=["wall", "sim"], default=None,
                         help="override the config's clock: wall (real time) or sim (follow the clock topic)")
+    parser.add_argument("--params", default=None, metavar="FILE",
+                        help="parameter file (JSON5, `hcnav params dump HOST`), merged over the config's params")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     if add_arguments is not None:
         add_arguments(parser)
@@ -87,9 +90,11 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
             raise ConfigError(f"{config.source}: hcnav.host is {config.host!r}, this daemon is {host!r}")
         if args.clock is not None:
             config = dataclasses.replace(config, clock=args.clock)
+        if args.params is not None:
+            config = with_params_file(config, args.params)
         config = with_certificates(config)  # ${HCNAV_CERT_DIR} in TLS configs; plain configs unchanged
         node = _build(lambda: make_node(config, args), stop, log)
-    except (ConfigError, ValueError) as exc:
+    except (ConfigError, ValueError, TypeError) as exc:  # TypeError: a section's unknown key
         print(f"{host}: configuration error: {exc}", file=sys.stderr)
         return 2
     if stop.is_set():

@@ -26,6 +26,7 @@ from typing import Callable, Iterable, NamedTuple
 
 from runtime.clock import ManualClock
 from runtime.node import Context, Node, Publisher, _Subscription
+from runtime.params import ParamService
 from runtime.rate import Periodic
 
 
@@ -152,6 +153,18 @@ class InProcessRuntime:
             for host in self.contexts:
                 other._host_change(host, True)
         self._drain()
+
+    def param(self, host: str, request: dict) -> dict:
+        """A parameter request to a running host (``runtime.params``), answered between ticks as the
+        Zenoh runtime does: ``{"op": "get"|"dump"|"set", "key": ..., "value": ...}`` -> reply."""
+        node = next((n for n in self.nodes if n.host == host and host in self.contexts), None)
+        service = None if node is None else ParamService.for_node(node, self.contexts[host])
+        if service is None:
+            return {"ok": False, "host": host, "error": f"no host {host!r} with parameters is running "
+                    f"(running: {sorted(self.contexts)})"}
+        reply = service.handle(request)
+        self._drain()
+        return reply
 
     def kill(self, host: str) -> None:
         """Remove a host mid-run (fault tests): its tasks stop, its peers see it go."""

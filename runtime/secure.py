@@ -13,6 +13,7 @@ other end of each link, with everything not listed denied:
 | put ``nav/goal`` | operator, ros2_gateway (ROS 2 goals, :data:`EXTRA_PUBLISHERS`) |
 | put ``events``, ``health/<own name>``, liveliness token ``alive/<own name>`` | every host |
 | subscribe to a topic | the hosts in :data:`SUBSCRIBERS` (who reads each topic, `docs/design.md` §1 and `docs/wire.md`; the operator monitors all) |
+| query ``param/<host>`` (read and set parameters, ``runtime.params``) | operator only; each host declares and answers its own |
 
 Publishing rights come from the topic table (``messages.topics``, field ``publisher``); a topic added
 there without a :data:`SUBSCRIBERS` entry is an error here. Rules name key expressions with ``*`` for
@@ -34,6 +35,7 @@ from pathlib import Path
 
 from runtime.config import DEPLOY_DIR, ConfigError, HostConfig, load_host_config, loopback_endpoints
 from messages.topics import HOSTS, TOPICS, alive_key
+from runtime.params import param_key
 
 CERT_DIR_ENV = "HCNAV_CERT_DIR"
 CERT_DIR_PLACEHOLDER = "${HCNAV_CERT_DIR}"
@@ -106,7 +108,10 @@ def access_control(robot: str = ROBOT_WILDCARD) -> dict:
              # Telling a certified peer what we subscribe to is harmless; what it may then send us
              # is decided by its put rights below.
              {"id": "subscriptions_out", "messages": ["declare_subscriber"], "flows": ["egress"],
-              "permission": "allow", "key_exprs": [f"hcnav/{robot}/**"]}]
+              "permission": "allow", "key_exprs": [f"hcnav/{robot}/**"]},
+             # Announcing our parameter queryable is harmless too: only the operator may query it.
+             {"id": "param/queryables_out", "messages": ["declare_queryable"], "flows": ["egress"],
+              "permission": "allow", "key_exprs": [param_key(robot, "*")]}]
     subjects, policies = [], []
     for host in HOSTS:
         pubs, subs = publish_keys(host, robot), subscribe_keys(host, robot)
@@ -116,7 +121,14 @@ def access_control(robot: str = ROBOT_WILDCARD) -> dict:
             ("put_out", "put", "egress", subs),
             ("token_in", "liveliness_token", "ingress", [alive_key(robot, host)]),
         ]
-        ids = ["liveliness", "liveliness/tokens_out", "subscriptions_out"]
+        if host == MONITOR:  # the operator queries every host's parameters and receives the replies
+            own += [("param_query_in", "query", "ingress", [param_key(robot, "*")]),
+                    ("param_reply_out", "reply", "egress", [param_key(robot, "*")])]
+        else:  # a host declares its own parameter queryable and answers on it; we may query it
+            own += [("param_queryable_in", "declare_queryable", "ingress", [param_key(robot, host)]),
+                    ("param_reply_in", "reply", "ingress", [param_key(robot, host)]),
+                    ("param_query_out", "query", "egress", [param_key(robot, host)])]
+        ids = ["liveliness", "liveliness/tokens_out", "subscriptions_out", "param/queryables_out"]
         for suffix, message, flow, keys in own:
             if keys:
                 rules.append({"id": f"{host}/{suffix}", "messages": [message], "flows": [flow],

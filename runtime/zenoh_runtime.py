@@ -23,6 +23,7 @@ import messages as m
 from runtime.clock import Clock, SimClock, WallClock
 from runtime.config import HostConfig
 from runtime.node import Context, Node, Publisher, _Subscription
+from runtime.params import ParamService, answer_query, param_key
 
 _RELIABILITY = {"reliable": zenoh.Reliability.RELIABLE, "best_effort": zenoh.Reliability.BEST_EFFORT}
 _PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
@@ -131,6 +132,17 @@ class ZenohContext(Context):
 
         self._zsubs.append(self._session.declare_subscriber(key, on_clock))
 
+    def call_soon(self, fn) -> None:
+        """Run ``fn()`` on the node's thread between two periodic tasks (from any thread)."""
+        self._inbox.put(("call", fn))
+
+    def declare_params(self, node: Node) -> None:
+        """Answer parameter queries (``runtime.params``) on the node's thread."""
+        service = ParamService.for_node(node, self)
+        if service is not None:
+            self._zsubs.append(self._session.declare_queryable(
+                param_key(self.robot, self.host), lambda query: self.call_soon(lambda: answer_query(query, service))))
+
     # the node thread
     def process_inbox(self, timeout_s: float) -> None:
         try:
@@ -147,6 +159,8 @@ class ZenohContext(Context):
                 self._deliver(*item)
             elif kind == "host":
                 self._host_change(*item)
+            elif kind == "call":
+                item()
             try:
                 kind, item = self._inbox.get_nowait()
             except queue.Empty:
@@ -179,6 +193,7 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
 
         ctx.install_faults(ReceiverFaults.from_env())
         node.setup(ctx)
+        ctx.declare_params(node)
         ctx.declare_liveliness()
         if ready is not None:
             ready.set()
