@@ -64,15 +64,19 @@ def zenoh_with_endpoints(zenoh: dict, listen: list[str] | None, connect: list[st
     return out
 
 
-def load_host_config(path: str | Path) -> HostConfig:
+def read_json5(path: str | Path) -> Any:
+    """A JSON5 file's content; ConfigError naming the file when it cannot be read or parsed."""
     path = Path(path)
     try:
-        raw = json5.loads(path.read_text())
+        return json5.loads(path.read_text())
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     except ValueError as exc:
         raise ConfigError(f"{path}: not valid JSON5 ({exc})") from None
-    return parse_host_config(raw, source=str(path))
+
+
+def load_host_config(path: str | Path) -> HostConfig:
+    return parse_host_config(read_json5(path), source=str(path))
 
 
 def parse_host_config(raw: Any, source: str = "<memory>") -> HostConfig:

@@ -51,9 +51,8 @@ import tokenize
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-import json5
-
 import messages as m
+from runtime.config import ConfigError, read_json5
 
 PARAM_KEY = "hcnav/{robot}/param/{host}"
 OPS = ("get", "dump", "set")
@@ -295,11 +294,9 @@ def load_params_file(path: str | Path) -> dict:
     """A parameter file (JSON5 object); non-finite numbers are refused, naming the key."""
     path = Path(path)
     try:
-        raw = json5.loads(path.read_text())
-    except OSError as exc:
-        raise ParamError(f"{path}: cannot read ({exc.strerror})") from None
-    except ValueError as exc:
-        raise ParamError(f"{path}: not valid JSON5 ({exc})") from None
+        raw = read_json5(path)
+    except ConfigError as exc:
+        raise ParamError(str(exc)) from None
     if not isinstance(raw, dict):
         raise ParamError(f"{path}: a parameter file is one object, got {type(raw).__name__}")
     try:
