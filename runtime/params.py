@@ -240,6 +240,10 @@ class ParamService:
             return {"ok": True, "host": self.tree.host, **self._handle(request)}
         except ParamError as exc:
             return {"ok": False, "host": self.tree.host, "error": str(exc)}
+        except Exception as exc:  # a bug here must not take the host down; the operator hears of it
+            if self.ctx is not None:
+                self.ctx.log.exception("parameter request %r failed", request)
+            return {"ok": False, "host": self.tree.host, "error": f"internal error: {exc!r}"}
 
     def handle_bytes(self, payload: bytes) -> bytes:
         try:
