@@ -14,6 +14,7 @@ HOST_PARAMS = {
     "robot_host": ("robot_host.robot_node", "RobotHostParams", "RobotSimNode"),
     "perception_host": ("perception_host.perception_node", "PerceptionHostParams", "PerceptionNode"),
     "planning_host": ("planning_host.planning_node", "PlanningHostParams", "PlanningNode"),
+    "ros2_gateway": ("ros2_gateway.node", "GatewayParams", "Ros2GatewayNode"),  # optional (hcnav up --ros2)
 }
 
 
