@@ -14,7 +14,7 @@ ellipsoid); there are no meshes.
 | timestep | 0.5 ms | Cassie's 2 kHz low-level loop |
 | shin (knee) spring | 1500 N m/rad, 0.1 N m s/rad, +-20 deg | published |
 | heel spring | 1250 N m/rad | published |
-| motors | 4.5 / 4.5 / 12.2 / 12.2 / 0.9 N m, gears 25 / 25 / 16 / 16 / 50 | roll / yaw / pitch / knee / foot |
+| motors | 4.5 / 4.5 / 12.2 / 12.2 / 0.9 N m, gear 25 / 25 / 16 / 16 / 50 | roll/yaw/pitch/knee/foot |
 | no-load speed | 2900 / 2900 / 1300 / 1300 / 5500 rpm at the motor | published |
 
 Angles in the tables are degrees, as published; the spec is built in radians.  The spec contains
@@ -102,13 +102,15 @@ LEFT_LEG = (
                (0.24719, 0.0, 0.0), 0.1567,
                (3.754e-06, 0.004487, 0.004488, -3.74e-08, -1.61e-08, 0.0),
                J(kind="ball", damping_nms_per_rad=0.01)),
-    LinkParams("knee", "hip_pitch", (0.12, 0.0, 0.0045), (0.70711, -0.70711, 0, 0.70711, 0.70711, 0),
+    LinkParams("knee", "hip_pitch", (0.12, 0.0, 0.0045),
+               (0.70711, -0.70711, 0, 0.70711, 0.70711, 0),
                (0.023, 0.03207, -0.002181), 0.7578,
                (0.001376, 0.0010335, 0.0021637, -0.00039744, -4.085e-05, -5.374e-05),
                J(range_deg=(-164.0, -37.0), ref_deg=-45.0, damping_nms_per_rad=1.0,
                  armature_kgm2=0.09344)),
     LinkParams("knee_spring", "knee", (0.06068, 0.08241, 0.0), None,
-               (0.0836, 0.0034, 0.0), 0.186, (5.215e-05, 0.00041205, 0.0003669, 6.87e-06, 0.0, 0.0)),
+               (0.0836, 0.0034, 0.0), 0.186,
+               (5.215e-05, 0.00041205, 0.0003669, 6.87e-06, 0.0, 0.0)),
     LinkParams("shin", "knee", (0.06068, 0.04741, 0.0), None,
                (0.18338, 0.001169, 0.0002123), 0.577,
                (0.00035939, 0.014728, 0.014707, -0.00020981, 2.266e-05, -1.2e-07),
@@ -133,7 +135,8 @@ LEFT_LEG = (
                (2.6941e-05, 4.9621e-05, 6.3362e-05, -2.1e-09, -3.9623e-06, -1.09e-08),
                J(range_deg=(-140.0, -30.0), damping_nms_per_rad=1.0)),
     LinkParams("plantar_rod", "foot_crank", (0.055, 0.0, -0.00791), None,
-               (0.17792, 0.0, 0.0), 0.1186, (2.779e-06, 0.001774, 0.001775, -2.34e-08, -8.1e-09, 0.0),
+               (0.17792, 0.0, 0.0), 0.1186,
+               (2.779e-06, 0.001774, 0.001775, -2.34e-08, -8.1e-09, 0.0),
                J()),
     LinkParams("foot", "tarsus", (0.408, -0.04, 0.0), None,
                (0.00474, 0.02748, -0.00014), 0.1498,
@@ -188,7 +191,8 @@ def _mirror(link: LinkParams, parent_axis: int) -> LinkParams:
     """The right leg's link: reflect the parent frame (``parent_axis``) and the body frame.
 
     A frame R maps to M_parent R M_body: the body's x and y axes are reflected in the parent's
-    mirror axis (and the body's own mirror axis reverses); positions and COM flip one coordinate, inertia products involving it change sign,
+    mirror axis (and the body's own mirror axis reverses); positions and COM flip one coordinate,
+    inertia products involving it change sign,
     and a hinge about z turns the other way unless z is the mirror axis.
     """
     xyaxes = None
@@ -272,9 +276,8 @@ def _add_link(parent: mujoco.MjsBody, side: str, link: LinkParams) -> mujoco.Mjs
                       group=cc.ROBOT_GEOM_GROUP, rgba=ROBOT_RGBA)
     if link.link == "foot":
         k = cc.LEG_SIDES.index(side)
-        flip = 1 if side == "right" else None
         toe, heel = FOOT_TOE_M, FOOT_HEEL_M
-        if flip is not None:
+        if side == "right":
             toe, heel = _flip(toe, link.mirror_axis), _flip(heel, link.mirror_axis)
         body.add_site(name=cc.TOE_SITES[k], pos=toe, size=(0.005, 0, 0), group=cc.ROBOT_GEOM_GROUP)
         body.add_site(name=cc.HEEL_SITES[k], pos=heel, size=(0.005, 0, 0),
@@ -341,7 +344,8 @@ def build_cassie_spec(timestep_s: float = TIMESTEP_S) -> mujoco.MjSpec:
 
 def _add_sensors(spec: mujoco.MjSpec) -> None:
     s = mujoco.mjtSensor
-    act, joint, site = mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE
+    obj = mujoco.mjtObj
+    act, joint, site = obj.mjOBJ_ACTUATOR, obj.mjOBJ_JOINT, obj.mjOBJ_SITE
     encoder_joints = tuple(f"{cc.PREFIX}{side}_{kind}" for side in cc.LEG_SIDES
                            for kind in cc.ENCODER_KINDS)
     for name, target in zip(cc.SENSOR_MOTOR_POS, cc.ACTUATOR_NAMES):
@@ -352,7 +356,8 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
         spec.add_sensor(name=name, type=s.mjSENS_ACTUATORVEL, objtype=act, objname=target)
     for name, target in zip(cc.SENSOR_JOINT_VEL, encoder_joints):
         spec.add_sensor(name=name, type=s.mjSENS_JOINTVEL, objtype=joint, objname=target)
-    for name, kind in ((cc.SENSOR_IMU_QUAT, s.mjSENS_FRAMEQUAT), (cc.SENSOR_IMU_GYRO, s.mjSENS_GYRO),
+    for name, kind in ((cc.SENSOR_IMU_QUAT, s.mjSENS_FRAMEQUAT),
+                       (cc.SENSOR_IMU_GYRO, s.mjSENS_GYRO),
                        (cc.SENSOR_IMU_ACCEL, s.mjSENS_ACCELEROMETER),
                        (cc.SENSOR_IMU_MAG, s.mjSENS_MAGNETOMETER)):
         spec.add_sensor(name=name, type=kind, objtype=site, objname=cc.IMU_SITE)

@@ -19,7 +19,8 @@ last counter it received from the other side, looped back so the sender can meas
 (``SequenceTracker``).
 
 ``pack_*`` / ``unpack_*`` raise ``CassiePacketError`` for a wrong length, a missing or unknown
-field, an array of the wrong length, a non-finite float or an integer out of range, naming the field.
+field, an array of the wrong length, a non-finite float or an integer out of range, naming the
+field.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ _SCALARS = {
 
 @dataclass(frozen=True)
 class Field:
-    """One named field: a scalar wire type (``_SCALARS``) or a nested ``Layout``, ``count`` times."""
+    """A named field: a scalar wire type (``_SCALARS``) or a nested ``Layout``, ``count`` times."""
 
     name: str
     kind: "str | Layout"

@@ -1,4 +1,4 @@
-"""The Cassie model: agreement with the published model's figures, index names, standing on ground."""
+"""The Cassie model: the published model's figures, the index names, standing on the ground."""
 
 from __future__ import annotations
 
@@ -146,7 +146,8 @@ def _foot_contacts(model, data) -> set[str]:
 
 
 def _springs_deg(data) -> np.ndarray:
-    return np.degrees([data.qpos[cc.qpos_index(s, k)] for s in cc.LEG_SIDES for k in cc.SPRING_KINDS])
+    return np.degrees([data.qpos[cc.qpos_index(side, kind)]
+                       for side in cc.LEG_SIDES for kind in cc.SPRING_KINDS])
 
 
 def _rod_residual_m(data) -> float:
