@@ -190,3 +190,17 @@ def test_holding_the_motors_keeps_it_standing_on_its_springs():
     shin = np.array(shin)
     assert np.all(shin < -0.5) and np.all(shin > -10.0)   # compressed, within its +-20 deg
     assert not any(w.number for w in data.warning)
+
+
+def test_loads_into_a_simworld_world():
+    from simworld import worlds
+
+    spec = cm.build_cassie_spec()
+    worlds.add_world(spec, worlds.flat_scenario())
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    for _ in range(200):
+        mujoco.mj_step(model, data)
+    assert _foot_contacts(model, data) == set(cc.FOOT_GEOMS)
+    assert data.qpos[2] > 0.9
