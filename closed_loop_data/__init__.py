@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 __all__ = ["SCHEMA", "VERSION", "ClosedLoopData", "ClosedLoopDataError", "Provenance",
-           "closed_loop_data_path", "load_closed_loop_data", "parse_closed_loop_data",
+           "choose_slope", "closed_loop_data_path", "load_closed_loop_data", "parse_closed_loop_data",
            "save_closed_loop_data"]
 
 SCHEMA = "hcnav.closed_loop_data"
@@ -264,3 +264,33 @@ def measured_slopes(data_dir: Path = DATA_DIR) -> list[float]:
     """The slopes (deg, ascending) that have a conventionally named file in ``data_dir``."""
     found = (re.fullmatch(r"closed_loop_([+-]\d+)\.json", p.name) for p in Path(data_dir).glob("closed_loop_*.json"))
     return sorted(float(m.group(1)) for m in found if m)
+
+
+def choose_slope(available_deg, measured_deg: float, current_deg: float | None = None,
+                 hysteresis_deg: float = 0.0) -> float:
+    """The measured slope (one of ``available_deg``) whose closed-loop data fits a robot on ground
+    of slope ``measured_deg``: the nearest one (ties: the flatter). With ``current_deg`` (the slope
+    in use) it changes only once the measurement is ``hysteresis_deg`` nearer the new slope than
+    the current one, so a measurement hovering at the midpoint does not flip the choice each cycle.
+
+    Both the planning host (which data it plans on) and the robot host's command gate (which
+    X_cfeas it keeps commands in) use this rule. Raises ``ValueError`` for an empty ``available_deg``
+    or a non-finite number; a non-finite measurement keeps ``current_deg`` when there is one.
+    """
+    slopes = [float(s) for s in available_deg]
+    if not slopes or not all(math.isfinite(s) for s in slopes):
+        raise ValueError(f"available_deg must be finite slopes, at least one, got {available_deg!r}")
+    if not (math.isfinite(hysteresis_deg) and hysteresis_deg >= 0.0):
+        raise ValueError(f"hysteresis_deg must be >= 0, got {hysteresis_deg!r}")
+    if current_deg is not None and not math.isfinite(current_deg):
+        raise ValueError(f"current_deg must be finite, got {current_deg!r}")
+    if not math.isfinite(measured_deg):
+        if current_deg is not None:
+            return float(current_deg)
+        raise ValueError(f"measured_deg must be finite, got {measured_deg!r}")
+    nearest = min(slopes, key=lambda s: (abs(s - measured_deg), abs(s)))
+    if current_deg is None or nearest == current_deg:
+        return nearest
+    if abs(measured_deg - nearest) + hysteresis_deg < abs(measured_deg - current_deg):
+        return nearest
+    return float(current_deg)

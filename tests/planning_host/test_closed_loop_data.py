@@ -128,3 +128,21 @@ def test_conventional_file_names():
     assert closed_loop_data_path(0.0).name == "closed_loop_+00.json"
     assert closed_loop_data_path(10.0).name == "closed_loop_+10.json"
     assert closed_loop_data_path(-10.0).name == "closed_loop_-10.json"
+
+
+def test_choose_slope_picks_the_nearest_with_hysteresis():
+    from closed_loop_data import choose_slope
+
+    slopes = [-10.0, 0.0, 10.0]
+    assert choose_slope(slopes, 4.0) == 0.0 and choose_slope(slopes, 6.0) == 10.0
+    assert choose_slope(slopes, 5.0) == 0.0 and choose_slope(slopes, -5.0) == 0.0  # ties: the flatter
+    current, chosen = 0.0, []
+    for measured in (0.0, 4.5, 5.5, 7.5, 6.0, 4.0, 2.5, -7.0):
+        current = choose_slope(slopes, measured, current, hysteresis_deg=2.0)
+        chosen.append(current)
+    # 5.5 is nearer +10 but not by 2 deg; 4.0 is nearer 0 but not by 2 deg
+    assert chosen == [0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 0.0, -10.0]
+    assert choose_slope(slopes, float("nan"), 10.0, 2.0) == 10.0  # no measurement: keep the set
+    for bad in (([], 0.0), ([0.0], float("nan")), ([float("inf")], 0.0)):
+        with pytest.raises(ValueError):
+            choose_slope(*bad)
