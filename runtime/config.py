@@ -15,6 +15,7 @@ endpoints of the file (tests and ``hcnav up --port-base`` use that to pick their
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -130,3 +131,28 @@ def from_dict_strict(cls, raw: dict, label: str):
     if unknown:
         raise ValueError(f"{label}: unknown key {sorted(unknown)[0]!r} (known: {sorted(known)})")
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float))
+
+
+def require_positive(obj: Any, names: tuple[str, ...] | list[str], label: str | None = None) -> None:
+    """Raise ``ValueError`` for the first of the fields ``names`` of ``obj`` that is not a finite
+    number > 0; the message names ``label`` (default: the class name), the field and the value."""
+    owner = label or type(obj).__name__
+    for name in names:
+        value = getattr(obj, name)
+        if not (_is_number(value) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
+
+
+def require_finite(obj: Any, names: tuple[str, ...] | list[str], label: str | None = None) -> None:
+    """Raise ``ValueError`` for the first of the fields ``names`` of ``obj`` that is not a finite
+    number (a tuple field: every element); the message names the field and the value."""
+    owner = label or type(obj).__name__
+    for name in names:
+        value = getattr(obj, name)
+        values = value if isinstance(value, tuple) else (value,)
+        if not all(_is_number(v) and math.isfinite(v) for v in values):
+            raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
