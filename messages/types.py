@@ -11,6 +11,7 @@ import enum
 
 import numpy as np
 
+from messages import limits
 from messages.schema import ANY, array, choice, f64, flag, i64, message, num_map, str_list, text
 
 
@@ -245,16 +246,17 @@ class ReactivePlan:
 
 @message("hcnav.WalkCommand", 1)
 class WalkCommand:
-    """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (docs/design.md §3).
+    """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (docs/design.md §3): the one
+    command type of hcnav, on the wire and inside the robot host (gate output, controller input).
 
-    Ranges here are the wire's sanity limits; the robot host's safety filter projects every
-    command into X_cfeas before it reaches the controller.
+    Ranges here are the wire's sanity limits (``messages.limits``); the robot host's command gate
+    projects every command into X_cfeas ∩ box before it reaches the controller.
     """
 
-    vx_mps: float = f64(-3.0, 3.0)
-    vy_mps: float = f64(-2.0, 2.0)
-    qz_m: float = f64(0.3, 1.3)
-    yaw_rate_radps: float = f64(-3.0, 3.0)
+    vx_mps: float = f64(limits.WIRE_VX_MPS.lo, limits.WIRE_VX_MPS.hi)
+    vy_mps: float = f64(limits.WIRE_VY_MPS.lo, limits.WIRE_VY_MPS.hi)
+    qz_m: float = f64(limits.WIRE_Q_Z_M.lo, limits.WIRE_Q_Z_M.hi)
+    yaw_rate_radps: float = f64(limits.WIRE_YAW_RATE_RADPS.lo, limits.WIRE_YAW_RATE_RADPS.hi)
     depth_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # depth frame behind this command
 
     def as_array(self) -> np.ndarray:

@@ -54,6 +54,7 @@ import math
 
 import numpy as np
 
+from messages import limits
 from planning_host.vslip import NU, NX
 
 __all__ = ["OcpConfig", "OcpProblem", "OcpWeights", "PARK_DISTANCE_M", "local_ocp_config", "reactive_ocp_config"]
@@ -109,8 +110,10 @@ class OcpConfig:
     r_robot_m: float = 0.5
     s_obs_m: float = 0.05
     s_h_m: float = 0.03
-    x_lower: tuple[float, ...] = (-_INF, -_INF, 0.6, -_INF, -1.5, -1.5, -1.0, -_INF)
-    x_upper: tuple[float, ...] = (_INF, _INF, 1.05, _INF, 1.5, 1.5, 1.0, _INF)
+    # q_z: never below the command box's lowest height (the gate would raise the robot back to it),
+    # up to the controller's highest (a measured start above the box stays a feasible node 0)
+    x_lower: tuple[float, ...] = (-_INF, -_INF, limits.BOX_Q_Z_M.lo, -_INF, -1.5, -1.5, -1.0, -_INF)
+    x_upper: tuple[float, ...] = (_INF, _INF, limits.CONTROLLER_Q_Z_M.hi, _INF, 1.5, 1.5, 1.0, _INF)
     u_lower: tuple[float, ...] = (-100.0, -100.0, -100.0, -20.0)
     u_upper: tuple[float, ...] = (100.0, 100.0, 100.0, 20.0)
     weights: OcpWeights = OcpWeights()

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay
 
+from messages import limits
+
 
 @dataclass(frozen=True)
 class SweepPlan:
@@ -31,8 +33,9 @@ class SweepPlan:
     def __post_init__(self) -> None:
         if self.n_rays < 4:
             raise ValueError(f"n_rays must be >= 4, got {self.n_rays}")
-        if not self.heights_m or any(not 0.5 <= h <= 1.05 for h in self.heights_m):
-            raise ValueError(f"heights must lie in [0.5, 1.05] m, got {self.heights_m}")
+        if not self.heights_m or not all(limits.CONTROLLER_Q_Z_M.contains(h) for h in self.heights_m):
+            raise ValueError(f"heights must lie in the controller's {list(limits.CONTROLLER_Q_Z_M.as_tuple())} m, "
+                             f"got {self.heights_m}")
         if not 0 < self.tol <= 0.5:
             raise ValueError(f"tol must be in (0, 0.5], got {self.tol}")
 
