@@ -24,7 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "controller.json"
@@ -38,7 +38,7 @@ def _percentiles_us(samples_ns: np.ndarray) -> dict[str, float]:
 
 def run(seconds: float) -> dict:
     sim = ClosedLoopSim()
-    sim.set_command(WalkCommand(0.5, 0.0, 0.9))
+    sim.set_command(WalkCommand(0.5, 0.0, 0.9, 0.0))
     sim.run(2.0)
     n = int(round(seconds / sim.model.opt.timestep))
     backend, controller = sim.backend, sim.controller

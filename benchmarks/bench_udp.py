@@ -31,7 +31,7 @@ import numpy as np
 
 from robot_host.closed_loop import run_controller
 from robot_host.controller import WalkingController
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.udp_bridge import UdpBridgeBackend, UdpBridgeConfig
 
 LOOPBACK = UdpBridgeConfig(local_host="127.0.0.1")
@@ -67,7 +67,7 @@ def realtime_case(name: str, seconds: float, tmp: Path) -> dict:
     with UdpBridgeBackend(("127.0.0.1", port), 0, LOOPBACK) as bridge:
         bridge.connect(timeout_s=10.0)
         if name == "controller":
-            cmd = WalkCommand(0.0, 0.0, 1.0)
+            cmd = WalkCommand(0.0, 0.0, 1.0, 0.0)
             run_controller(bridge, WalkingController(), lambda t: cmd, seconds,
                            lambda tick, r, tau: arrivals.append(bridge.last_rx_s))
         else:
@@ -89,7 +89,7 @@ def lockstep_rate(seconds: float, tmp: Path) -> dict:
     bridge_config = UdpBridgeConfig(local_host="127.0.0.1", link_timeout_s=1.0)
     with UdpBridgeBackend(("127.0.0.1", port), 0, bridge_config) as bridge:
         bridge.connect(timeout_s=10.0)
-        cmd = WalkCommand(0.3, 0.0, 1.0)
+        cmd = WalkCommand(0.3, 0.0, 1.0, 0.0)
         result = run_controller(bridge, WalkingController(), lambda t: cmd, seconds)
     sim = _stop_sim(proc, stats_file)
     return {"simulated_s": result.robot_time_s, "wall_s": result.wall_time_s,

@@ -35,6 +35,7 @@ import numpy as np
 
 from robot_host import biped_constants as bc
 from robot_host.leg_kinematics import inverse_kinematics
+from runtime.config import require_positive
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,7 @@ class BipedGeometry:
                         and value[0] < value[1]):
                     raise ValueError(f"BipedGeometry.{name} must be (low, high), got {value!r}")
                 continue
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"BipedGeometry.{name} must be a positive number, got {value!r}")
+            require_positive(self, (name,))
 
     @property
     def total_mass_kg(self) -> float:

@@ -17,6 +17,7 @@ from collections import deque
 
 import messages as m
 from runtime.node import Context, Node
+from robot_host.closed_loop import ControlLoop
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.controller import WalkingController
 from robot_host.controller_config import ControllerConfig
@@ -34,7 +35,7 @@ class RobotBridgeNode(Node):
             link = UdpBridgeConfig(link.link_timeout_s, link.control_period_s, link.late_after_s, "127.0.0.1")
         self.link_config = link
         self.controller = WalkingController(config=ControllerConfig())
-        h0 = self.controller.command.q_z_m
+        h0 = self.controller.command.qz_m
         self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate or {}), h0), h0)
         self.state_rate_hz = state_rate_hz
         self._events: deque[LinkEvent] = deque(maxlen=1000)
@@ -63,17 +64,15 @@ class RobotBridgeNode(Node):
     def _loop(self) -> None:
         backend = self.backend
         try:
-            reading = backend.connect(timeout_s=5.0)
+            backend.connect(timeout_s=5.0)
         except LinkTimeout as exc:
             self.error = f"no robot at {self.robot_addr}: {exc}"
             self._events.append(LinkEvent("link_lost", 0.0, self.error))
             return
+        loop = ControlLoop(backend, self.controller,
+                           lambda r: self.commands.tick(r.stamp_s, self.controller.last_state))
         while not self._stop.is_set():
-            reading = backend.read_sensors()
-            self.controller.set_command(self.commands.tick(reading.stamp_s, self.ctx.clock.now(),
-                                                           self.controller.last_state))
-            backend.write_torques(self.controller.tick(reading))
-            backend.step()
+            loop.tick()
 
     def _publish_state(self, now_s: float) -> None:
         if self.controller.last_state is None:

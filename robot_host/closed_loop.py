@@ -1,14 +1,17 @@
-"""The controller loop on any ``Backend``: the same code drives the in-process simulator and the
-UDP bridge to a robot (or to ``udp_sim``).
+"""The robot's control loop on any ``Backend``: one tick = read the sensors, pick the command,
+``controller.tick`` (the controller owns its ``StateEstimator``), write the torques,
+``backend.step()``.
 
-One tick, as in ``ClosedLoopSim.step``: read the sensors, update the command, ``controller.tick``
-(the controller owns its ``StateEstimator``), write the torques, ``backend.step()``.  The command
-comes from ``command_fn(t_s)`` with ``t_s`` the robot time since the first reading of the run (a
-``CommandSchedule.command_at`` fits).  The loop runs ``duration_s / control_period_s`` ticks; on a
-backend that drives the timing (the UDP bridge) each tick lasts one sensor packet.
+``ControlLoop`` is the one loop every robot-host path runs: the simulator (``ClosedLoopSim``,
+and through it the characterization and the simulated robot node), the UDP bridge to a robot
+(``RobotBridgeNode``) and ``run_controller`` (a fixed-length run on any backend, e.g. the UDP
+bridge to ``udp_sim``). What differs between them is only where the command comes from
+(``command_for(reading)``: a schedule, the command gate, nothing) and what the caller watches
+(``on_written(reading, tau_nm)``, after the torques are written and before the step). On a backend
+that drives the timing (the UDP bridge) each tick lasts one sensor packet.
 
-Ground truth is not this loop's business: ``on_tick(tick, reading, tau_nm)`` lets a caller
-watch, and the result lists the controller's touchdowns with the tick at which each happened.
+Ground truth is not this loop's business: ``run_controller`` lists the controller's touchdowns
+with the tick at which each happened, and callers that need truth watch through ``on_tick``.
 """
 
 from __future__ import annotations
@@ -20,9 +23,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from messages import WalkCommand
+from robot_host import biped_constants as bc
 from robot_host.backend import Backend, SensorReading
 from robot_host.controller import TouchdownRecord, WalkingController
-from robot_host.controller_config import WalkCommand
+
+# reading -> the command for this tick, or None to keep the controller's present one
+CommandSource = Callable[[SensorReading], WalkCommand | None]
+
+
+class ControlLoop:
+    """One robot's control loop: call ``tick()`` once per control period."""
+
+    def __init__(self, backend: Backend, controller: WalkingController,
+                 command_for: CommandSource | None = None) -> None:
+        self.backend = backend
+        self.controller = controller
+        self.command_for = command_for
+        self.motors_on = True  # False: every torque written is zero (motor power cut)
+        self._zero_tau = np.zeros(bc.N_JOINTS)
+
+    def tick(self, on_written: Callable[[SensorReading, np.ndarray], None] | None = None) -> SensorReading:
+        """One control period; returns the sensor reading it acted on."""
+        backend, controller = self.backend, self.controller
+        reading = backend.read_sensors()
+        if self.command_for is not None:
+            command = self.command_for(reading)
+            if command is not None and command is not controller.command:
+                controller.set_command(command)
+        tau = controller.tick(reading)
+        backend.write_torques(tau if self.motors_on else self._zero_tau)
+        if on_written is not None:
+            on_written(reading, tau)
+        backend.step()
+        return reading
 
 
 @dataclass(frozen=True)
@@ -39,7 +73,9 @@ def run_controller(backend: Backend, controller: WalkingController,
                    command_fn: Callable[[float], WalkCommand], duration_s: float,
                    on_tick: Callable[[int, SensorReading, np.ndarray], None] | None = None,
                    ) -> LoopResult:
-    """Run ``controller`` on ``backend`` for ``duration_s`` of control periods."""
+    """Run ``controller`` on ``backend`` for ``duration_s`` of control periods; the command comes
+    from ``command_fn(t_s)``, ``t_s`` the robot time since the run's first reading (a
+    ``CommandSchedule.command_at`` fits)."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be > 0, got {duration_s!r}")
     n_ticks = round(duration_s / controller.config.control_period_s)
@@ -48,21 +84,15 @@ def run_controller(backend: Backend, controller: WalkingController,
     first_touchdown = len(controller.touchdowns)
     td_ticks: list[int] = []
     t0_s = backend.read_sensors().stamp_s
+    loop = ControlLoop(backend, controller, lambda reading: command_fn(reading.stamp_s - t0_s))
     wall0_s = time.perf_counter()
     reading = None
     for tick in range(n_ticks):
-        reading = backend.read_sensors()
-        cmd = command_fn(reading.stamp_s - t0_s)
-        if cmd is not controller.command:
-            controller.set_command(cmd)
         steps_before = controller.steps_taken
-        tau = controller.tick(reading)
+        watch = None if on_tick is None else (lambda r, tau, tick=tick: on_tick(tick, r, tau))
+        reading = loop.tick(watch)
         if controller.steps_taken != steps_before:
             td_ticks.append(tick)
-        backend.write_torques(tau)
-        if on_tick is not None:
-            on_tick(tick, reading, tau)
-        backend.step()
     return LoopResult(ticks=n_ticks, robot_time_s=float(reading.stamp_s - t0_s),
                       wall_time_s=time.perf_counter() - wall0_s,
                       steps_taken=controller.steps_taken,

@@ -10,16 +10,20 @@ sees it:
    §III-C);
 3. X_cfeas: the gait parameter p = [vx, vy, q_z] is replaced by its projection onto X_cfeas ∩ box
    (``feasible_set.py``; Euclidean with the height weighted by ``height_weight``, so an infeasible
-   command is slowed down rather than raised), the set measured on the slope nearest to the
-   estimated ground slope; a command whose box-clipped p lies outside X_cfeas is counted as ``projected``.
+   command is slowed down rather than raised), the set of the measured slope that
+   ``closed_loop_data.choose_slope`` picks from the estimated ground slope (the planning host's
+   rule: nearest, with hysteresis); a command whose box-clipped p lies outside X_cfeas is counted
+   as ``projected``.
    With ``feasible_set = "none"`` p is only clipped into the box;
-4. rate limiting (m/s^2, m/s, rad/s^2), so a jump never reaches the legs. p moves along the
-   straight segment towards its target, as fast as the slowest component's limit allows, so
-   every output between two points of the convex set X_cfeas ∩ box is itself inside it; the yaw
-   rate is limited on its own;
-5. watchdog: with no valid command for ``watchdog_s`` the target decelerates to stepping in place
-   at the current walking height (never rising into a ceiling; projected onto X_cfeas as well) and
-   the gate reports it once.
+4. watchdog: with no valid command for ``watchdog_s`` the target becomes stepping in place at the
+   current walking height (never rising into a ceiling; projected onto X_cfeas as well) and the
+   gate reports it once.
+
+The gate does not rate-limit: the controller's target update is the command path's one rate
+limiter. It moves p along the straight segment from its present target to the gate's output, so
+with both ends in the convex set X_cfeas ∩ box every target in between is in it too (two
+limiters in series, each limiting its own components, would leave the set:
+``tests/safety/test_command_path.py``).
 """
 
 from __future__ import annotations
@@ -30,8 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from closed_loop_data import DATA_DIR
-from runtime.config import from_dict_strict
-from robot_host.feasible_set import FeasibleSets, load_feasible_sets
+from messages import limits
+from runtime.config import from_dict_strict, require_positive
+from robot_host.feasible_set import FeasibleSets, Polytope, load_feasible_sets
 
 # The closed-loop data folder shared with the planning host (package ``closed_loop_data``).
 DEFAULT_FEASIBLE_SET = str(DATA_DIR)
@@ -39,18 +44,19 @@ DEFAULT_FEASIBLE_SET = str(DATA_DIR)
 
 @dataclass(frozen=True)
 class GateConfig:
-    vx_range_mps: tuple[float, float] = (-0.6, 1.2)
-    vy_range_mps: tuple[float, float] = (-0.5, 0.5)
-    q_z_range_m: tuple[float, float] = (0.65, 1.0)
-    yaw_rate_max_radps: float = math.radians(20.0)
-    accel_max_mps2: float = 1.0
-    height_rate_max_mps: float = 0.3
-    yaw_accel_max_radps2: float = 1.0
+    # the command box (``messages.limits``: the envelope hcnav walks in)
+    vx_range_mps: tuple[float, float] = limits.BOX_VX_MPS.as_tuple()
+    vy_range_mps: tuple[float, float] = limits.BOX_VY_MPS.as_tuple()
+    q_z_range_m: tuple[float, float] = limits.BOX_Q_Z_M.as_tuple()
+    yaw_rate_max_radps: float = limits.BOX_YAW_RATE_RADPS.hi
     watchdog_s: float = 0.3
     # a closed_loop_<slope>.json file, a folder of them (one set per slope), or "none" (box only)
     feasible_set: str = DEFAULT_FEASIBLE_SET
     # w of the projection metric ||(dvx, dvy, w dq_z)||: > 1 slows down rather than rising (feasible_set.py)
     height_weight: float = 30.0
+    # which slope's set (closed_loop_data.choose_slope): switch once the estimated ground slope is this
+    # much nearer the new slope than the current one (the planning host's slope_hysteresis_deg default)
+    slope_hysteresis_deg: float = 2.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.feasible_set, str) or not self.feasible_set:
@@ -59,11 +65,9 @@ class GateConfig:
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ValueError(f"GateConfig.{name} must be a finite (lo, hi) with lo < hi, got {(lo, hi)!r}")
-        for name in ("yaw_rate_max_radps", "accel_max_mps2", "height_rate_max_mps",
-                     "yaw_accel_max_radps2", "watchdog_s", "height_weight"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"GateConfig.{name} must be positive, got {value!r}")
+        require_positive(self, ("yaw_rate_max_radps", "watchdog_s", "height_weight"))
+        if not (math.isfinite(self.slope_hysteresis_deg) and self.slope_hysteresis_deg >= 0):
+            raise ValueError(f"GateConfig.slope_hysteresis_deg must be >= 0, got {self.slope_hysteresis_deg!r}")
 
     @staticmethod
     def from_dict(raw: dict) -> "GateConfig":
@@ -87,39 +91,42 @@ class CommandGate:
         self._lows = np.array([cfg.vx_range_mps[0], cfg.vy_range_mps[0], cfg.q_z_range_m[0], -cfg.yaw_rate_max_radps])
         self._highs = np.array([cfg.vx_range_mps[1], cfg.vy_range_mps[1], cfg.q_z_range_m[1], cfg.yaw_rate_max_radps])
         self.feasible_sets: FeasibleSets | None = None
+        self.slope_deg: float | None = None  # the slope whose X_cfeas is in use
         if cfg.feasible_set.lower() != "none":
             self.feasible_sets = load_feasible_sets(cfg.feasible_set, self._lows[:3], self._highs[:3],
                                                     cfg.height_weight)
-        self._slope_deg = 0.0
+            self.slope_deg = self.feasible_sets.choose(0.0)
         self._target = np.array([0.0, 0.0, initial_height_m, 0.0])
-        self._out = self._target.copy()
         self._last_valid_s: float | None = None
-        self._last_s: float | None = None
+
+    def polytope(self) -> Polytope | None:
+        """X_cfeas ∩ box of the slope in use (None with ``feasible_set = "none"``)."""
+        return None if self.feasible_sets is None else self.feasible_sets.polytope(self.slope_deg)
 
     def _feasible(self, p: np.ndarray) -> np.ndarray:
         """p = [vx, vy, q_z] moved onto X_cfeas ∩ box (onto the box alone without a feasible set)."""
-        if self.feasible_sets is None:
-            return np.clip(p, self._lows[:3], self._highs[:3])
-        return self.feasible_sets.nearest(self._slope_deg).project(p)
+        polytope = self.polytope()
+        return np.clip(p, self._lows[:3], self._highs[:3]) if polytope is None else polytope.project(p)
 
     def offer(self, command: np.ndarray, now_s: float, ground_slope_deg: float = 0.0) -> bool:
         """A command [vx, vy, q_z, yaw_rate]; returns False (and counts it) when refused.
 
         ``ground_slope_deg``: the estimated slope of the ground along the heading (+ uphill), which
-        picks the X_cfeas measured on the nearest slope."""
+        picks the X_cfeas (``closed_loop_data.choose_slope``, with ``slope_hysteresis_deg``)."""
         c = np.asarray(command, dtype=float)
         if c.shape != (4,) or not np.all(np.isfinite(c)):
             self.rejected += 1
             return False
-        if math.isfinite(ground_slope_deg):
-            self._slope_deg = float(ground_slope_deg)
+        if self.feasible_sets is not None and math.isfinite(ground_slope_deg):
+            self.slope_deg = self.feasible_sets.choose(float(ground_slope_deg), self.slope_deg,
+                                                       self.config.slope_hysteresis_deg)
         boxed = np.clip(c, self._lows, self._highs)
         if not np.array_equal(boxed, c):
             self.clipped += 1
-        if self.feasible_sets is None:
+        polytope = self.polytope()
+        if polytope is None:
             p = boxed[:3]
         else:
-            polytope = self.feasible_sets.nearest(self._slope_deg)
             if not polytope.contains(boxed[:3]):
                 self.projected += 1
             p = polytope.project(c[:3])  # = boxed[:3] when that is in X_cfeas
@@ -129,7 +136,7 @@ class CommandGate:
         return True
 
     def output(self, now_s: float, current_height_m: float) -> tuple[np.ndarray, bool]:
-        """The rate-limited command for this tick, and whether the watchdog tripped just now."""
+        """The command for this tick (a new array), and whether the watchdog tripped just now."""
         cfg = self.config
         tripped = False
         if not self.watchdog_active and (self._last_valid_s is None or now_s - self._last_valid_s > cfg.watchdog_s):
@@ -137,17 +144,6 @@ class CommandGate:
             self.watchdog_trips += 1
             tripped = True
             low, high = cfg.q_z_range_m
-            stand = np.array([0.0, 0.0, min(max(current_height_m, low), high, self._out[2])])
+            stand = np.array([0.0, 0.0, min(max(current_height_m, low), high, self._target[2])])
             self._target = np.append(self._feasible(stand), 0.0)
-        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
-        self._last_s = now_s
-        step = np.array([cfg.accel_max_mps2, cfg.accel_max_mps2, cfg.height_rate_max_mps,
-                         cfg.yaw_accel_max_radps2]) * dt
-        delta = self._target - self._out
-        moving = np.abs(delta[:3]) > step[:3]
-        scale = float(np.min(step[:3][moving] / np.abs(delta[:3][moving]))) if moving.any() else 1.0
-        out = self._out.copy()
-        out[:3] += scale * delta[:3]
-        out[3] += float(np.clip(delta[3], -step[3], step[3]))
-        self._out = out
-        return self._out.copy(), tripped
+        return self._target.copy(), tripped

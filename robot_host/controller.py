@@ -3,8 +3,11 @@
 It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, rad/s) with fixed
 0.4 s steps and instant support transfer, from ``EstimatedState`` only:
 
-1. Internal targets follow the command through rate limits (acceleration, height rate, yaw
-   acceleration), so command changes give smooth gait changes.
+1. Internal targets follow the command through the command path's one rate limiter: the gait
+   parameter p = [vx, vy, q_z] moves along the straight segment towards the command, as fast as
+   the slowest component's limit (acceleration, height rate) allows, so every target between two
+   points of the convex set X_cfeas lies in it (the command gate has projected each command into
+   it); the yaw rate follows its acceleration limit on its own.
 2. Stance leg: a ground force through the CoM, F = F_z [x / z, y / z, 1] with
    F_z = m g + K_z (q_z* - q_z) + D_z (dq_z* - dq_z), is produced by tau = -J' F (J: foot
    Jacobian of the virtual leg); this sets the virtual leg length.  The stance hip roll and
@@ -39,13 +42,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from messages import WalkCommand, limits
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
-from robot_host.controller_config import ControllerConfig, WalkCommand
+from robot_host.controller_config import ControllerConfig
 from robot_host.estimator import EstimatedState, StateEstimator, rot_apply_t
 from robot_host.hlip import HlipStepper, nominal_steps
 from robot_host.leg_kinematics import inverse_kinematics
+from runtime.config import require_finite
 
 GRAVITY_MPS2 = 9.81
 
@@ -74,6 +79,28 @@ class TouchdownRecord:
 def _clamp(value: float, bound: float) -> float:
     """value limited to [-bound, bound] (bound >= 0)."""
     return bound if value > bound else (-bound if value < -bound else value)
+
+
+def check_command(command: WalkCommand) -> WalkCommand:
+    """``command`` if the controller can follow it; ValueError (naming the field) for a non-finite
+    component or a height outside ``messages.limits.CONTROLLER_Q_Z_M``."""
+    if not isinstance(command, WalkCommand):
+        raise ValueError(f"command must be a messages.WalkCommand, got {command!r}")
+    require_finite(command, ("vx_mps", "vy_mps", "qz_m", "yaw_rate_radps"), "WalkCommand")
+    if not limits.CONTROLLER_Q_Z_M.contains(command.qz_m):
+        raise ValueError(f"WalkCommand.qz_m {command.qz_m!r} m is outside the controller's heights "
+                         f"{limits.CONTROLLER_Q_Z_M.as_tuple()} m")
+    return command
+
+
+def segment_step_scale(delta: tuple[float, ...], max_step: tuple[float, ...]) -> float:
+    """The fraction of ``delta`` to move this tick: the largest s <= 1 with |s delta_i| <= max_step_i
+    for every component, so the point moves along the straight segment to its target."""
+    scale = 1.0
+    for d, step in zip(delta, max_step):
+        if abs(d) > step:
+            scale = min(scale, step / abs(d))
+    return scale
 
 
 def _smooth(s: float) -> float:
@@ -123,9 +150,8 @@ class WalkingController:
         self._vel_bias = [0.0, 0.0]
 
     def set_command(self, command: WalkCommand) -> None:
-        if not isinstance(command, WalkCommand):
-            raise ValueError(f"command must be a WalkCommand, got {command!r}")
-        self.command = command
+        """The command to track (``check_command``: ValueError for one it cannot follow)."""
+        self.command = check_command(command)
 
     @property
     def targets(self) -> tuple[float, float, float, float]:
@@ -180,13 +206,19 @@ class WalkingController:
     # -- internals -------------------------------------------------------------------------------
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
-        self._vx += _clamp(cmd.vx_mps - self._vx, cfg.accel_limit_mps2 * dt)
-        self._vy += _clamp(cmd.vy_mps - self._vy, cfg.accel_limit_mps2 * dt)
+        vx, vy, z = self._vx, self._vy, self._z_target
+        scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z),
+                                   (cfg.accel_limit_mps2 * dt, cfg.accel_limit_mps2 * dt,
+                                    cfg.height_rate_limit_mps * dt))
+        if scale >= 1.0:
+            self._vx, self._vy, self._z_target = cmd.vx_mps, cmd.vy_mps, cmd.qz_m
+        else:
+            self._vx = vx + scale * (cmd.vx_mps - vx)
+            self._vy = vy + scale * (cmd.vy_mps - vy)
+            self._z_target = z + scale * (cmd.qz_m - z)
+        self._z_rate = (self._z_target - z) / dt if dt > 0 else 0.0
         self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate,
                                  cfg.yaw_accel_limit_radps2 * dt)
-        step_z = _clamp(cmd.q_z_m - self._z_target, cfg.height_rate_limit_mps * dt)
-        self._z_target += step_z
-        self._z_rate = step_z / dt if dt > 0 else 0.0
         err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
         self._yaw_target = est.yaw_rad + _clamp(err, cfg.yaw_error_limit_rad)
 
@@ -293,7 +325,7 @@ class WalkingController:
             leg_angle_rad=math.atan2(dx, -dz), abduction_rad=math.atan2(dy, -dz),
             foot_rel_pelvis_m=foot,
             vx_mps=self._vel_sum[0] / n, vy_mps=self._vel_sum[1] / n, q_z_m=est.q_z_m,
-            command=(cmd.vx_mps, cmd.vy_mps, cmd.q_z_m, cmd.yaw_rate_radps)))
+            command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
         self._vel_sum = [0.0, 0.0]
         self._vel_count = 0
 

@@ -1,45 +1,18 @@
-"""Walking command and controller configuration (validated frozen dataclasses).
+"""Configuration of the walking controller (a validated frozen dataclass).
 
-WalkCommand is the paper's c = [vx, vy, q_z, yaw_rate] (§III-C), heading frame:
+The command it tracks is the wire's ``messages.WalkCommand`` c = [vx, vy, qz, yaw_rate] (heading
+frame; m/s, m/s, m, rad/s); its height limits are in ``messages.limits``.
 
-| field | unit | meaning |
-|---|---|---|
-| vx_mps | m/s | sagittal velocity |
-| vy_mps | m/s | lateral velocity (left positive) |
-| q_z_m | m | walking height (pelvis above ground) |
-| yaw_rate_radps | rad/s | turning rate (left positive) |
+The three rate limits (``accel_limit_mps2`` for vx and vy, ``height_rate_limit_mps``,
+``yaw_accel_limit_radps2``) are the command path's only rate limiter (``WalkingController``
+moves [vx, vy, q_z] along the straight segment to the command at these rates).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
-
-def _finite(obj, name: str) -> float:
-    value = getattr(obj, name)
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{type(obj).__name__}.{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True, slots=True)
-class WalkCommand:
-    """c = [vx, vy, q_z, yaw_rate] in the heading frame (SI units, rad/s)."""
-
-    vx_mps: float
-    vy_mps: float
-    q_z_m: float
-    yaw_rate_radps: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            _finite(self, f.name)
-        if not 0.5 <= self.q_z_m <= 1.05:
-            raise ValueError(f"WalkCommand.q_z_m must be in [0.5, 1.05] m, got {self.q_z_m!r}")
-
-    def as_tuple(self) -> tuple[float, float, float, float]:
-        return (self.vx_mps, self.vy_mps, self.q_z_m, self.yaw_rate_radps)
+from runtime.config import require_finite, require_positive
 
 
 @dataclass(frozen=True)
@@ -75,17 +48,9 @@ class ControllerConfig:
     swing_kd: tuple[float, float, float, float] = (15.0, 5.0, 15.0, 10.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            values = value if isinstance(value, tuple) else (value,)
-            for v in values:
-                if not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ValueError(f"ControllerConfig.{f.name} must be finite, got {value!r}")
-        for name in ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
-                     "accel_limit_mps2", "height_rate_limit_mps"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"ControllerConfig.{name} must be > 0, "
-                                 f"got {getattr(self, name)!r}")
+        require_finite(self, [f.name for f in fields(self)])
+        require_positive(self, ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
+                                "accel_limit_mps2", "height_rate_limit_mps", "yaw_accel_limit_radps2"))
         ratio = self.step_time_s / self.control_period_s
         if abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"step_time_s {self.step_time_s!r} is not a whole number of control "

@@ -33,30 +33,26 @@ well under a millisecond.
 | B       | the command gate's box for [vx, vy, q_z]          | m/s, m/s, m |
 | w       | weight of q_z in the projection metric            | (m/s)/m     |
 
-The files are the planners' ``closed_loop_data/data/closed_loop_<slope>.json``
-(``docs/closed_loop_data.md``). The robot host does not import planning_host (another computer):
-this module reads only the fields it needs (``schema``, ``version``, ``slope_deg``,
-``X_cfeas.p_cfeas``) and checks them; the planner validates the rest of the file.
+The sets come from the closed-loop data files the planners plan on
+(``closed_loop_data/data/closed_loop_<slope>.json``, ``docs/closed_loop_data.md``), read and
+validated by the shared package ``closed_loop_data`` (the same loader, file naming and slope
+choice as the planning host), so both hosts hold the same X_cfeas.
 """
 
 from __future__ import annotations
 
-import json
-import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-__all__ = ["FeasibleSetError", "FeasibleSets", "Polytope", "load_feasible_sets", "read_p_cfeas"]
+from closed_loop_data import (ClosedLoopDataError, choose_slope, closed_loop_data_path, load_closed_loop_data,
+                              measured_slopes)
 
-SCHEMA = "hcnav.closed_loop_data"
-VERSION = 1
-FILE_PATTERN = re.compile(r"^closed_loop_([+-]\d{2})\.json$")
+__all__ = ["FeasibleSetError", "FeasibleSets", "Polytope", "load_feasible_sets"]
+
 INSIDE_TOL = 1e-9
 
 
@@ -128,47 +124,13 @@ def _box_halfspaces(lows: np.ndarray, highs: np.ndarray) -> np.ndarray:
     return np.vstack([np.column_stack([eye, -highs]), np.column_stack([-eye, lows])])
 
 
-def read_p_cfeas(path: str | Path) -> tuple[float, np.ndarray]:
-    """(slope_deg, p_cfeas) of one closed-loop data file, checked; raises :class:`FeasibleSetError`."""
+def _p_cfeas(path: Path, expected_slope_deg: float | None) -> tuple[float, np.ndarray]:
+    """(slope_deg, p_cfeas) of one closed-loop data file, validated by the shared loader."""
     try:
-        doc: Any = json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=lambda c: math.nan)
-    except OSError as exc:
-        raise FeasibleSetError(path, "<file>", f"cannot read it ({exc.strerror or exc})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FeasibleSetError(path, "<file>", f"not valid JSON ({exc})") from None
-    if not isinstance(doc, dict):
-        raise FeasibleSetError(path, "<root>", "must be a JSON object")
-    if doc.get("schema") != SCHEMA:
-        raise FeasibleSetError(path, "schema", f"expected {SCHEMA!r}, got {doc.get('schema')!r}")
-    if isinstance(doc.get("version"), bool) or doc.get("version") != VERSION:
-        raise FeasibleSetError(path, "version", f"expected {VERSION}, got {doc.get('version')!r}")
-    slope = doc.get("slope_deg")
-    if isinstance(slope, bool) or not isinstance(slope, (int, float)) or not math.isfinite(slope) or abs(slope) > 45:
-        raise FeasibleSetError(path, "slope_deg", f"must be a finite angle within +-45 deg, got {slope!r}")
-    section = doc.get("X_cfeas")
-    if not isinstance(section, dict) or "p_cfeas" not in section:
-        raise FeasibleSetError(path, "X_cfeas.p_cfeas", "missing")
-    field = "X_cfeas.p_cfeas"
-    try:
-        p = np.array(section["p_cfeas"], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise FeasibleSetError(path, field, "not a numeric K x 3 array") from None
-    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 4:
-        raise FeasibleSetError(path, field, f"shape {p.shape}, expected K x 3 with K >= 4")
-    if not np.all(np.isfinite(p)):
-        raise FeasibleSetError(path, field, "holds non-finite values")
-    if np.any(p[:, 2] <= 0.0) or np.any(p[:, 2] > 2.0):
-        raise FeasibleSetError(path, field, "walking heights q_z must lie in (0, 2] m")
-    try:
-        hull = ConvexHull(p)
-    except QhullError:
-        raise FeasibleSetError(path, field, "vertices are degenerate (coplanar or repeated)") from None
-    if hull.volume < 1e-6:
-        raise FeasibleSetError(path, field, f"hull volume {hull.volume:.3g} is degenerate")
-    qz_mid = 0.5 * (p[:, 2].min() + p[:, 2].max())
-    if np.any(hull.equations[:, 2] * qz_mid + hull.equations[:, 3] > INSIDE_TOL):
-        raise FeasibleSetError(path, field, f"does not contain standing in place [0, 0, {qz_mid:.3f}]")
-    return float(slope), p
+        data = load_closed_loop_data(path, expected_slope_deg)
+    except ClosedLoopDataError as exc:
+        raise FeasibleSetError(path, exc.field, str(exc).removeprefix(f"{exc.field}: ")) from None
+    return data.slope_deg, np.array(data.p_cfeas)
 
 
 @dataclass(frozen=True)
@@ -179,11 +141,15 @@ class FeasibleSets:
     polytopes: tuple[Polytope, ...]
     paths: tuple[str, ...]
 
-    def nearest(self, slope_deg: float) -> Polytope:
-        """The set measured on the slope nearest to ``slope_deg`` (ties: the flatter one)."""
-        i = min(range(len(self.slopes_deg)),
-                key=lambda k: (abs(self.slopes_deg[k] - slope_deg), abs(self.slopes_deg[k])))
-        return self.polytopes[i]
+    def choose(self, measured_slope_deg: float, current_slope_deg: float | None = None,
+               hysteresis_deg: float = 0.0) -> float:
+        """The slope whose set to use on ground of ``measured_slope_deg``: the planning host's rule
+        (``closed_loop_data.choose_slope``: nearest, ties to the flatter, with hysteresis)."""
+        return choose_slope(self.slopes_deg, measured_slope_deg, current_slope_deg, hysteresis_deg)
+
+    def polytope(self, slope_deg: float) -> Polytope:
+        """The set measured on ``slope_deg`` (one of ``slopes_deg``)."""
+        return self.polytopes[self.slopes_deg.index(slope_deg)]
 
 
 def load_feasible_sets(source: str | Path, lows: np.ndarray, highs: np.ndarray,
@@ -192,26 +158,29 @@ def load_feasible_sets(source: str | Path, lows: np.ndarray, highs: np.ndarray,
 
     ``lows``/``highs`` bound [vx, vy, q_z]; ``height_weight`` is w of the projection metric.
     Raises :class:`FeasibleSetError` when the source is missing, holds no data file, a file is
-    malformed, its name disagrees with its ``slope_deg``, or its X_cfeas does not overlap the box."""
+    malformed (``closed_loop_data.load_closed_loop_data``), its name disagrees with its
+    ``slope_deg``, or its X_cfeas does not overlap the box."""
     source = Path(source)
     if source.is_dir():
-        files = sorted(f for f in source.iterdir() if FILE_PATTERN.match(f.name))
-        if not files:
+        slopes = measured_slopes(source)
+        if not slopes:
             raise FeasibleSetError(source, "<folder>", "holds no closed_loop_<slope>.json file")
+        files: list[tuple[Path, float | None]] = [(closed_loop_data_path(s, source), s) for s in slopes]
+        for f, _ in files:
+            if not f.exists():
+                raise FeasibleSetError(f, "<file>", "a closed-loop data file must be named closed_loop_<+NN>.json "
+                                       "(sign and two digits)")
     elif source.exists():
-        files = [source]
+        files = [(source, None)]
     else:
         raise FeasibleSetError(source, "<file>", "no such file or folder")
     box = _box_halfspaces(np.asarray(lows, dtype=np.float64), np.asarray(highs, dtype=np.float64))
-    slopes, polytopes = [], []
-    for f in files:
-        slope, p = read_p_cfeas(f)
-        named = FILE_PATTERN.match(f.name)
-        if named and source.is_dir() and abs(int(named.group(1)) - slope) > 0.5:
-            raise FeasibleSetError(f, "slope_deg", f"{slope} deg disagrees with the file name")
+    slopes_read, polytopes = [], []
+    for f, expected in files:
+        slope, p = _p_cfeas(f, expected)
         try:
             polytopes.append(Polytope(np.vstack([ConvexHull(p).equations, box]), (1.0, 1.0, height_weight)))
         except (ValueError, QhullError) as exc:
             raise FeasibleSetError(f, "X_cfeas.p_cfeas", f"does not overlap the command box ({exc})") from None
-        slopes.append(slope)
-    return FeasibleSets(tuple(slopes), tuple(polytopes), tuple(str(f) for f in files))
+        slopes_read.append(slope)
+    return FeasibleSets(tuple(slopes_read), tuple(polytopes), tuple(str(f) for f, _ in files))

@@ -1,9 +1,9 @@
 """What every robot host node shares, simulated or real: the command path and the state report.
 
 ``CommandPath`` takes wire commands as a latest value (from the node thread), and on each control
-tick (from the 2 kHz thread) passes the newest through the command gate (safety filter, rate
-limits, watchdog) to a controller command. ``state_message`` builds ``state/robot`` from the
-controller's estimate.
+tick (from the 2 kHz thread) passes the newest through the command gate (safety filter, X_cfeas,
+watchdog) to the controller's command, which the controller follows through its rate limiter.
+``state_message`` builds ``state/robot`` from the controller's estimate and targets.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import messages as m
 from robot_host import biped_constants as bc
 from robot_host.command_gate import CommandGate
 from robot_host.controller import WalkingController
-from robot_host.controller_config import WalkCommand
 from robot_host.estimator import EstimatedState
+from runtime.stats import RecentSamples
 
 
 class CommandPath:
@@ -27,9 +27,10 @@ class CommandPath:
         self.gate = gate
         self._lock = threading.Lock()
         self._pending: tuple[np.ndarray, float | None, float] | None = None
-        self.applied = np.array([0.0, 0.0, initial_height_m, 0.0])
+        self.applied = np.array([0.0, 0.0, initial_height_m, 0.0])  # the gate's latest output
         self.depth_stamp_s: float | None = None
-        self.latency_s: list[float] = []  # wall time from a command's arrival to the tick that applied it
+        # wall time from a command's arrival to the tick that applied it (the last 2000 commands)
+        self.latency_s = RecentSamples(2000)
         self.watchdog_tripped = False  # set by the control tick, cleared by whoever reports it
 
     def offer(self, msg: m.WalkCommand, head: m.Header) -> None:
@@ -37,8 +38,8 @@ class CommandPath:
         with self._lock:
             self._pending = (msg.as_array(), msg.depth_stamp_s, time.time())
 
-    def tick(self, t_s: float, now_s: float, est: EstimatedState | None) -> WalkCommand:
-        """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time).
+    def tick(self, t_s: float, est: EstimatedState | None) -> m.WalkCommand:
+        """Control thread: the command for this tick (``t_s`` robot time).
 
         ``est`` is the controller's latest estimate (None before the first tick): its walking
         height feeds the watchdog, its ground slope along the heading picks the gate's X_cfeas."""
@@ -50,12 +51,11 @@ class CommandPath:
             slope_deg = heading_slope_deg(est) if est is not None else 0.0
             if self.gate.offer(command, t_s, slope_deg):
                 self.depth_stamp_s = depth_stamp
-                if len(self.latency_s) < 100_000:
-                    self.latency_s.append(max(0.0, time.time() - arrived_wall_s))
+                self.latency_s.add(max(0.0, time.time() - arrived_wall_s))
         out, tripped = self.gate.output(t_s, height_m)
         self.watchdog_tripped |= tripped
         self.applied = out
-        return WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
+        return m.WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
 
 
 def heading_slope_deg(est: EstimatedState) -> float:
@@ -85,7 +85,7 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
         yaw_rad=yaw, yaw_rate_radps=min(max(yaw_rate, -100.0), 100.0),
         gait_phase=min(max(controller.phase, 0.0), 1.0),
         stance_leg=m.StanceLeg.LEFT if controller.stance_leg == bc.LEFT else m.StanceLeg.RIGHT,
-        mode=mode, fallen=fallen, last_cmd=np.clip(path.applied, -10, 10),
+        mode=mode, fallen=fallen, last_cmd=np.clip(np.array(controller.targets), -10, 10),
         ground_slope_deg=min(max(slope_deg, -60.0), 60.0))
 
 
@@ -93,8 +93,8 @@ def report_latency(ctx, path: CommandPath) -> None:
     """Command-to-actuation latency into the host's health counters, in microseconds: the network
     part (publisher's send time -> arrival, Zenoh runtime only) and the hand-off part (arrival ->
     the 2 kHz tick that applied it), wall clock."""
-    if path.latency_s:
-        lat = np.asarray(path.latency_s[-2000:]) * 1e6
+    if len(path.latency_s):
+        lat = path.latency_s.values() * 1e6
         ctx.stats.counters["cmd_handoff_us_p50"] = int(np.percentile(lat, 50))
         ctx.stats.counters["cmd_handoff_us_p99"] = int(np.percentile(lat, 99))
     net = getattr(ctx, "latency", None)

@@ -34,6 +34,7 @@ from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
 from robot_host.sim import ClosedLoopSim
 from runtime.config import from_dict_strict
+from runtime.stats import RecentSamples
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -98,9 +99,10 @@ class RobotSimNode(Node):
                 st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
         self.sim = ClosedLoopSim(self.scenario)
         self.model, self.data = self.sim.model, self.sim.data
-        self.commands = CommandPath(CommandGate(GateConfig.from_dict(params.gate), self.sim.controller.command.q_z_m),
-                                    self.sim.controller.command.q_z_m)
+        h0 = self.sim.controller.command.qz_m
+        self.commands = CommandPath(CommandGate(GateConfig.from_dict(params.gate), h0), h0)
         self.gate = self.commands.gate
+        self.sim.set_command_source(self._command_for)
         self.depth_cam = DepthCamera(self.model, DepthCameraConfig(**params.depth_camera))
         self.tracker = TrackingCamera(self.model, TrackingCameraConfig(**params.tracking_camera))
         self._render_data = mujoco.MjData(self.model)
@@ -109,7 +111,8 @@ class RobotSimNode(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.deadline_misses = 0
-        self.loop_periods_s: list[float] = []
+        self.loop_periods_s = RecentSamples(4000)  # wall time between control steps (threaded loop)
+        self._events_calls = 0
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
@@ -145,10 +148,13 @@ class RobotSimNode(Node):
         return self.commands.applied
 
     # -- the 2 kHz step ---------------------------------------------------------------------------
+    def _command_for(self, reading) -> m.WalkCommand | None:
+        """The simulator's command source: every tick through the command gate; a fallen robot keeps
+        its last command."""
+        command = self.commands.tick(float(self.data.time), self.sim.controller.last_state)
+        return None if self.sim.monitor.fallen else command
+
     def _control_step(self, now_s: float) -> None:
-        command = self.commands.tick(float(self.data.time), now_s, self.sim.controller.last_state)
-        if not self.sim.monitor.fallen:
-            self.sim.controller.set_command(command)
         with self._lock:  # the node thread copies the state for the cameras under this lock
             self.sim.step(1)
 
@@ -178,8 +184,7 @@ class RobotSimNode(Node):
                     if slack < -0.25:  # far behind (machine overloaded): re-anchor, do not sprint
                         wall0, sim0 = time.perf_counter(), sim_t
             now = time.perf_counter()
-            if len(self.loop_periods_s) < 200_000:
-                self.loop_periods_s.append(now - last)
+            self.loop_periods_s.add(now - last)
             last = now
             self._control_step(sim_t if sim_clock is not None else ctx.clock.now())
             if sim_clock is not None:
@@ -220,12 +225,13 @@ class RobotSimNode(Node):
         report_latency(self.ctx, self.commands)
         counters = self.ctx.stats.counters
         counters["deadline_misses"] = self.deadline_misses
-        if self.loop_periods_s and len(self.loop_periods_s) % 10 < 2:
-            periods = np.asarray(self.loop_periods_s[-4000:]) * 1e6
+        self._events_calls += 1
+        if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms
+            periods = self.loop_periods_s.values() * 1e6
             counters["loop_period_us_p50"] = int(np.percentile(periods, 50))
             counters["loop_period_us_p99"] = int(np.percentile(periods, 99))
             counters["loop_period_us_max"] = int(periods.max())
-            counters["loop_ticks"] = len(self.loop_periods_s)
+            counters["loop_ticks"] = self.loop_periods_s.count
         events = self.sim.monitor.events
         while self._events_seen < len(events):
             ev = events[self._events_seen]

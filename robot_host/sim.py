@@ -2,9 +2,9 @@
 
 ``ClosedLoopSim`` builds the MuJoCo model (``build_biped_spec`` + ``worlds.add_world``), starts the
 robot standing at the scenario's start pose, at mid-step of its first stance, and runs the
-controller every physics step.  The controller sees only ``SensorReading`` from the backend;
-ground truth is used only by the monitors and by the summary (what a motion-capture system
-would measure on a real robot).
+controller every physics step (``closed_loop.ControlLoop``, the loop the UDP bridge runs too).
+The controller sees only ``SensorReading`` from the backend; ground truth is used only by the
+monitors and by the summary (what a motion-capture system would measure on a real robot).
 
 Summary figures (``WalkSummary``) are averaged over the window [average_from_s, end] (up to the
 fall, if the robot fell):
@@ -22,14 +22,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from messages import WalkCommand
 from robot_host import biped_constants as bc
-from simworld import worlds
 from robot_host.backend import MujocoBackend
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry, build_biped_spec, standing_qpos
-from robot_host.controller import WalkingController
-from robot_host.controller_config import ControllerConfig, WalkCommand
+from robot_host.closed_loop import CommandSource, ControlLoop
+from robot_host.controller import WalkingController, check_command
+from robot_host.controller_config import ControllerConfig
 from robot_host.hlip import lip_lambda
 from robot_host.monitors import MonitorEvent, SafetyMonitor
+from simworld import worlds
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,8 @@ class CommandSchedule:
         if any(not math.isfinite(t) or t < 0 for t in times) or times != sorted(times):
             raise ValueError(f"CommandSchedule start times must be finite, >= 0 and sorted, "
                              f"got {times!r}")
+        for _, command in self.entries:
+            check_command(command)
 
     def command_at(self, t_s: float) -> WalkCommand:
         current = self.entries[0][1]
@@ -68,9 +72,9 @@ class CommandSchedule:
             if unknown:
                 raise ValueError(f"{path}: schedule[{i}] has unknown keys {sorted(unknown)}")
             try:
-                cmd = WalkCommand(float(item["vx_mps"]), float(item.get("vy_mps", 0.0)),
-                                  float(item["q_z_m"]),
-                                  math.radians(float(item.get("yaw_rate_degps", 0.0))))
+                cmd = check_command(WalkCommand(float(item["vx_mps"]), float(item.get("vy_mps", 0.0)),
+                                                float(item["q_z_m"]),
+                                                math.radians(float(item.get("yaw_rate_degps", 0.0)))))
                 entries.append((float(item["t_s"]), cmd))
             except (KeyError, TypeError, ValueError) as exc:
                 raise ValueError(f"{path}: schedule[{i}]: {exc}") from exc
@@ -118,11 +122,9 @@ class ClosedLoopSim:
         self.controller = WalkingController(geometry, controller_config)
         self.monitor = SafetyMonitor(self.model, ground_height_fn=self._ground_height)
         self._monitor_every = monitor_every_steps
-        self._schedule: CommandSchedule | None = None
-        self._motors_on = True
-        self._zero_tau = np.zeros(bc.N_JOINTS)
         self._pelvis_id = self.model.body(bc.PELVIS_BODY).id
         self._place_robot(controller_config)
+        self.loop = ControlLoop(self.backend, self.controller)
         self._acc = np.zeros(5)   # vx, vy, yaw rate, height, samples
         self._averaging = False
         self._acc_from_s = 0.0
@@ -148,29 +150,27 @@ class ClosedLoopSim:
 
     # -- commands --------------------------------------------------------------------------------
     def set_command(self, command: WalkCommand) -> None:
-        self._schedule = None
+        self.loop.command_for = None
         self.controller.set_command(command)
 
     def set_schedule(self, schedule: CommandSchedule) -> None:
-        self._schedule = schedule
         self.controller.set_command(schedule.command_at(self.data.time))
+        self.loop.command_for = lambda reading: schedule.command_at(self.data.time)
+
+    def set_command_source(self, command_for: CommandSource) -> None:
+        """Take each tick's command from ``command_for(reading)`` (None keeps the present one)."""
+        self.loop.command_for = command_for
 
     def motors_off(self) -> None:
         """Cut motor power: from now on every torque is zero."""
-        self._motors_on = False
+        self.loop.motors_on = False
 
     # -- stepping --------------------------------------------------------------------------------
     def step(self, n_steps: int = 1) -> None:
-        backend, controller, data = self.backend, self.controller, self.data
+        loop, data = self.loop, self.data
         every = self._monitor_every
         for _ in range(n_steps):
-            if self._schedule is not None:
-                cmd = self._schedule.command_at(data.time)
-                if cmd is not controller.command:
-                    controller.set_command(cmd)
-            tau = controller.tick(backend.read_sensors())
-            backend.write_torques(tau if self._motors_on else self._zero_tau)
-            backend.step()
+            loop.tick()
             self.steps_run += 1
             if self.steps_run % every == 0:
                 self.monitor.check(data)
@@ -220,4 +220,4 @@ class ClosedLoopSim:
             mean_vx_mps=float(self._acc[0] / n), mean_vy_mps=float(self._acc[1] / n),
             mean_yaw_rate_radps=float(self._acc[2] / n), mean_height_m=float(self._acc[3] / n),
             steps=self.controller.steps_taken, fell=mon.fallen, fall_time_s=mon.fall_time_s,
-            events=tuple(mon.events), command=self.controller.command.as_tuple())
+            events=tuple(mon.events), command=tuple(float(v) for v in self.controller.command.as_array()))

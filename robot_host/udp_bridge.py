@@ -45,6 +45,7 @@ from robot_host.backend import SensorReading
 from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, MotorMode,
                                     MotorPacket, PacketError, pack_motor, seq_delta,
                                     unpack_sensor)
+from runtime.config import require_positive
 
 _RECV_BYTES = 2048
 
@@ -61,10 +62,7 @@ class UdpBridgeConfig:
     local_host: str = "0.0.0.0"
 
     def __post_init__(self) -> None:
-        for name in ("link_timeout_s", "control_period_s", "late_after_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"UdpBridgeConfig.{name} must be > 0, got {value!r}")
+        require_positive(self, ("link_timeout_s", "control_period_s", "late_after_s"))
         if self.link_timeout_s < self.control_period_s:
             raise ValueError(f"link_timeout_s {self.link_timeout_s!r} is shorter than one control "
                              f"period {self.control_period_s!r}")

@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from simworld import worlds
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule, WalkSummary
 
 

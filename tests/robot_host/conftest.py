@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim, WalkSummary
 
 

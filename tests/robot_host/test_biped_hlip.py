@@ -6,7 +6,9 @@ import math
 
 import pytest
 
-from robot_host.controller_config import ControllerConfig, WalkCommand
+from messages import WalkCommand
+from robot_host.controller import check_command
+from robot_host.controller_config import ControllerConfig
 from robot_host.hlip import (HlipStepper, deadbeat_gain, hlip_step, lip_lambda, lip_predict,
                              nominal_steps, orbit_pre_impact)
 
@@ -48,10 +50,10 @@ def test_deadbeat_controller_reaches_the_orbit_in_two_steps():
 def test_bad_inputs_are_rejected():
     with pytest.raises(ValueError, match="-1"):
         lip_lambda(-1.0)
-    with pytest.raises(ValueError, match="q_z_m"):
-        WalkCommand(0.0, 0.0, 2.0)
+    with pytest.raises(ValueError, match="qz_m"):
+        check_command(WalkCommand(0.0, 0.0, 2.0, 0.0))
     with pytest.raises(ValueError, match="vx_mps"):
-        WalkCommand(float("nan"), 0.0, 1.0)
+        check_command(WalkCommand(float("nan"), 0.0, 1.0, 0.0))
     with pytest.raises(ValueError, match="whole number"):
         ControllerConfig(step_time_s=0.40025)
 

@@ -11,7 +11,7 @@ import numpy as np
 from robot_host import biped_constants as bc
 from simworld import worlds
 from robot_host.biped_model import build_biped_spec, standing_qpos
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.monitors import SafetyMonitor
 from robot_host.sim import ClosedLoopSim
 
@@ -20,7 +20,7 @@ OVERHANG = Path(__file__).resolve().parents[2] / "scenarios" / "test" / "overhan
 
 def test_fall_is_detected_when_the_motors_are_switched_off():
     sim = ClosedLoopSim()
-    sim.set_command(WalkCommand(0.0, 0.0, 1.0))
+    sim.set_command(WalkCommand(0.0, 0.0, 1.0, 0.0))
     standing = sim.run(2.0)
     assert not standing.fell
     sim.motors_off()
@@ -34,7 +34,7 @@ def test_fall_is_detected_when_the_motors_are_switched_off():
 
 def test_collision_with_an_overhang_is_detected_walking_tall():
     sim = ClosedLoopSim(worlds.load_scenario(OVERHANG))
-    sim.set_command(WalkCommand(0.5, 0.0, 1.0))
+    sim.set_command(WalkCommand(0.5, 0.0, 1.0, 0.0))
     s = sim.run(8.0)
     hits = [e for e in s.events if e.kind == "collision"]
     assert hits, s.events
@@ -46,7 +46,7 @@ def test_collision_with_an_overhang_is_detected_walking_tall():
 
 def test_no_collision_when_crouched_under_the_overhang():
     sim = ClosedLoopSim(worlds.load_scenario(OVERHANG))
-    sim.set_command(WalkCommand(0.5, 0.0, 0.7))
+    sim.set_command(WalkCommand(0.5, 0.0, 0.7, 0.0))
     s = sim.run(10.0)
     assert not s.fell and not s.events
     assert sim.data.xpos[sim.model.body(bc.PELVIS_BODY).id][0] > 3.0   # walked through

@@ -9,7 +9,7 @@ import pytest
 
 from robot_host import biped_constants as bc
 from simworld import worlds
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 
 COMMANDS = [
@@ -39,8 +39,8 @@ def test_walks_30_s_and_tracks_the_command(walk_at, vx, vy, q_z, yaw_rate_degps)
 def test_crouches_from_1_0_to_0_7_while_walking():
     sim = ClosedLoopSim()
     sim.set_schedule(CommandSchedule((
-        (0.0, WalkCommand(0.3, 0.0, 1.0)),
-        (5.0, WalkCommand(0.3, 0.0, 0.7)),
+        (0.0, WalkCommand(0.3, 0.0, 1.0, 0.0)),
+        (5.0, WalkCommand(0.3, 0.0, 0.7, 0.0)),
     )))
     early = sim.run(5.0, average_from_s=3.0)
     assert not early.fell and abs(early.mean_height_m - 1.0) <= 0.03
@@ -52,7 +52,7 @@ def test_crouches_from_1_0_to_0_7_while_walking():
 
 def test_touchdown_records_for_foot_placement_fits():
     sim = ClosedLoopSim()
-    sim.set_command(WalkCommand(0.6, 0.0, 0.9))
+    sim.set_command(WalkCommand(0.6, 0.0, 0.9, 0.0))
     sim.run(8.0)
     records = sim.controller.touchdowns
     assert len(records) == sim.controller.steps_taken == 20
@@ -69,11 +69,11 @@ def test_touchdown_records_for_foot_placement_fits():
 def test_command_changes_are_smooth_and_keep_the_robot_up():
     sim = ClosedLoopSim()
     sim.set_schedule(CommandSchedule((
-        (0.0, WalkCommand(0.6, 0.0, 0.9)),
-        (3.0, WalkCommand(0.0, 0.3, 0.9)),
+        (0.0, WalkCommand(0.6, 0.0, 0.9, 0.0)),
+        (3.0, WalkCommand(0.0, 0.3, 0.9, 0.0)),
         (6.0, WalkCommand(-0.4, 0.0, 0.85, math.radians(20.0))),
         (9.0, WalkCommand(0.8, 0.0, 1.0, math.radians(-15.0))),
-        (12.0, WalkCommand(0.2, 0.0, 0.65)),
+        (12.0, WalkCommand(0.2, 0.0, 0.65, 0.0)),
     )))
     cfg = sim.controller.config
     previous = sim.controller.targets
@@ -100,7 +100,7 @@ def test_walks_up_and_down_10_degree_slopes():
         ground=worlds.Ground("profile", ((1.5, 0.0), (5.5, rise), (7.5, rise), (11.5, 0.0))),
         map_extent=worlds.MapExtent((-1.5, 15.0), (-2.5, 2.5)))
     sim = ClosedLoopSim(scenario)
-    sim.set_command(WalkCommand(0.6, 0.0, 0.85))
+    sim.set_command(WalkCommand(0.6, 0.0, 0.85, 0.0))
     s = sim.run(22.0, average_from_s=2.0)
     assert not s.fell, s.events
     assert sim.data.xpos[sim.model.body(bc.PELVIS_BODY).id][0] > 11.5    # past the decline
@@ -122,7 +122,7 @@ def test_tracks_a_command_that_changes_at_10_hz_like_the_planner():
     for k in range(250):                      # 25 s, a new command every 0.1 s
         t = 0.1 * k
         sim.set_command(WalkCommand(0.4 + 0.2 * math.sin(2 * math.pi * t / 6.0),
-                                    0.1 * math.sin(2 * math.pi * t / 8.0), 0.9))
+                                    0.1 * math.sin(2 * math.pi * t / 8.0), 0.9, 0.0))
         sim.step(200)
         if t >= 5.0:
             vx_true.append(float(sim.data.qvel[0]))

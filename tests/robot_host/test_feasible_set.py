@@ -9,10 +9,10 @@ import pytest
 from scipy.optimize import minimize
 
 import messages as m
-from closed_loop_data import DATA_DIR
+from closed_loop_data import DATA_DIR, load_closed_loop_data
 from runtime.inproc import InProcessRuntime
 from robot_host.command_gate import DEFAULT_FEASIBLE_SET, CommandGate, GateConfig
-from robot_host.feasible_set import FeasibleSetError, load_feasible_sets, read_p_cfeas
+from robot_host.feasible_set import FeasibleSetError, load_feasible_sets
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 
 DATA = DATA_DIR / "closed_loop_+00.json"
@@ -34,12 +34,13 @@ def _hull_contains(p_cfeas, x, tol=1e-9):
 def test_default_config_finds_the_repository_data_file():
     gate = CommandGate()
     assert Path(DEFAULT_FEASIBLE_SET).resolve() == DATA.parent
-    assert gate.feasible_sets is not None and gate.feasible_sets.slopes_deg[0] == 0.0
+    assert gate.feasible_sets is not None and 0.0 in gate.feasible_sets.slopes_deg
+    assert gate.slope_deg == 0.0  # flat ground until the estimator says otherwise
     assert str(DATA) in gate.feasible_sets.paths
 
 
 def test_polytope_is_x_cfeas_cut_by_the_box(polytope):
-    _, p = read_p_cfeas(DATA)
+    p = load_closed_loop_data(DATA).p_cfeas
     for v in polytope.vertices:
         assert _hull_contains(p, v) and np.all(v >= BOX_LO - 1e-9) and np.all(v <= BOX_HI + 1e-9)
     assert p[:, 0].max() > BOX_HI[0]  # the measured set reaches past the box: the cut is real
@@ -113,7 +114,7 @@ def _hold(gate, command, t0_s, duration_s):
 
 def test_gate_output_for_an_out_of_set_command_converges_inside_and_stays_inside():
     gate = CommandGate(GateConfig(feasible_set=str(DATA)), initial_height_m=1.0)
-    _, p = read_p_cfeas(DATA)
+    p = load_closed_loop_data(DATA).p_cfeas
     assert _hold(gate, [1.1, 0.0, 0.95, 0.0], 0.0, 2.0)[-1][:3] == pytest.approx([1.1, 0.0, 0.95])
     assert gate.projected == 0
     # from fast and tall to crouched: outside X_cfeas (max vx at 0.65 m is about 0.26 m/s), q_z below the box
@@ -177,11 +178,11 @@ def test_set_of_the_nearest_slope_is_used(tmp_path):
     (_doc(schema="other"), "schema"),
     (_doc(version=2), "version"),
     (_doc(slope_deg="flat"), "slope_deg"),
-    (_doc(X_cfeas={}), "X_cfeas.p_cfeas"),
+    (_doc(X_cfeas={}), "X_cfeas"),
     (_doc(X_cfeas={"p_cfeas": [[0.0, 0.0, 0.9]] * 3}), "X_cfeas.p_cfeas"),
     (_doc(X_cfeas={"p_cfeas": [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]}), "X_cfeas.p_cfeas"),
-    ('{"schema": "hcnav.closed_loop_data", "version": 1, "slope_deg": 0, '
-     '"X_cfeas": {"p_cfeas": [[NaN, 0, 0.7], [1, 0, 0.7], [0, 1, 0.7], [0, 0, 1.0]]}}', "X_cfeas.p_cfeas"),
+    (json.dumps(_doc(X_cfeas={"p_cfeas": [[math.nan, 0, 0.7], [1, 0, 0.7], [0, 1, 0.7], [0, 0, 1.0]]})),
+     "X_cfeas.p_cfeas"),
     (_doc(X_cfeas={"p_cfeas": [[0, 0, 0.7], [1, 0, 0.7], [0, 1, 0.7], [1, 1, 0.7]]}), "X_cfeas.p_cfeas"),
     (_doc(X_cfeas={"p_cfeas": [[0.2, 0, 0.7], [1, 0, 0.7], [0.2, 1, 0.7], [0.5, 0.3, 1.0]]}), "X_cfeas.p_cfeas"),
 ])
@@ -199,7 +200,7 @@ def test_loader_rejects_missing_sources_and_mislabelled_or_disjoint_sets(tmp_pat
     with pytest.raises(FeasibleSetError, match="holds no closed_loop"):
         CommandGate(GateConfig(feasible_set=str(tmp_path)))
     _write(tmp_path / "closed_loop_+10.json", _doc())  # says 0 deg
-    with pytest.raises(FeasibleSetError, match="slope_deg.*disagrees"):
+    with pytest.raises(FeasibleSetError, match="slope_deg.*expected 10"):
         CommandGate(GateConfig(feasible_set=str(tmp_path)))
     with pytest.raises(FeasibleSetError, match="does not overlap the command box"):
         CommandGate(GateConfig(feasible_set=str(DATA), q_z_range_m=(1.2, 1.4)))
@@ -219,5 +220,5 @@ def test_robot_node_refuses_a_broken_set_and_reports_projected_commands_in_healt
     rt.run(1.5)
     assert robot.gate.projected == 1 and robot.gate.clipped == 0
     assert rt.contexts["robot_host"].stats.counters["cmd_projected"] == 1
-    _, p = read_p_cfeas(DATA)
+    p = load_closed_loop_data(DATA).p_cfeas
     assert _hull_contains(p, robot.applied_cmd[:3])

@@ -10,7 +10,11 @@ import messages as m
 from runtime.inproc import InProcessRuntime
 from runtime.node import Node
 from robot_host.command_gate import CommandGate, GateConfig
+from robot_host.controller_config import ControllerConfig
+from robot_host.robot_io import CommandPath
 from robot_host.robot_node import RobotHostParams, RobotSimNode
+from robot_host.udp_bridge import UdpBridgeConfig
+from runtime.stats import RecentSamples
 
 
 class Commander(Node):
@@ -97,14 +101,43 @@ def test_bad_commands_never_reach_the_controller():
     assert np.all(np.isfinite(robot.applied_cmd))
 
 
-def test_gate_rate_limits_and_refuses_non_finite():
-    gate = CommandGate(GateConfig(accel_max_mps2=1.0, feasible_set="none"), initial_height_m=1.0)
+def test_gate_refuses_non_finite_and_leaves_rate_limiting_to_the_controller():
+    gate = CommandGate(GateConfig(feasible_set="none"), initial_height_m=1.0)
     assert not gate.offer(np.array([math.nan, 0, 1, 0]), 0.0)
     assert gate.rejected == 1
     assert gate.offer(np.array([1.0, 0.0, 0.7, 0.0]), 0.0)
     gate.output(0.0, 1.0)
     out, _ = gate.output(0.1, 1.0)
-    assert out[0] == pytest.approx(0.1)  # 1 m/s^2 for 0.1 s
-    assert out[2] == pytest.approx(1.0 - 0.03)  # 0.3 m/s for 0.1 s
+    # the controller's limiter ramps it (tests/safety/test_command_path.py)
+    np.testing.assert_array_equal(out, [1.0, 0.0, 0.7, 0.0])
     with pytest.raises(ValueError, match="unknown key"):
         GateConfig.from_dict({"speed": 1})
+
+
+def test_command_statistics_stay_bounded_and_keep_following_the_recent_past():
+    path = CommandPath(CommandGate(GateConfig(feasible_set="none")), 1.0)
+    head = m.Header("hcnav.WalkCommand", 1, 0.0, 0, "planning_host")
+    for k in range(5000):
+        path.offer(m.WalkCommand(0.1, 0.0, 0.9, 0.0), head)
+        path.tick(k * 0.0005, None)
+    assert len(path.latency_s) == 2000 and path.latency_s.count == 5000
+    samples = RecentSamples(3)
+    for v in (5.0, 1.0, 2.0, 3.0):
+        samples.add(v)
+    np.testing.assert_array_equal(samples.values(), [1.0, 2.0, 3.0])  # the oldest fell out
+    assert samples.count == 4 and samples.percentile(50) == 2.0
+    assert math.isnan(RecentSamples(2).percentile(50))
+    with pytest.raises(ValueError, match="capacity"):
+        RecentSamples(0)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: GateConfig(watchdog_s=0.0), "GateConfig.watchdog_s"),
+    (lambda: GateConfig(height_weight=math.inf), "GateConfig.height_weight"),
+    (lambda: ControllerConfig(accel_limit_mps2=math.nan), "ControllerConfig.accel_limit_mps2"),
+    (lambda: ControllerConfig(height_rate_limit_mps=-0.1), "ControllerConfig.height_rate_limit_mps"),
+    (lambda: UdpBridgeConfig(late_after_s=True), "UdpBridgeConfig.late_after_s"),
+])
+def test_parameters_that_must_be_finite_and_positive_are_refused_by_name(make, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.") + " must be"):
+        make()

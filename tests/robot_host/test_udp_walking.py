@@ -19,7 +19,7 @@ from robot_host import biped_constants as bc
 from robot_host.biped_model import DEFAULT_GEOMETRY
 from robot_host.closed_loop import run_controller
 from robot_host.controller import WalkingController
-from robot_host.controller_config import WalkCommand
+from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 from robot_host.udp_bridge import UdpBridgeBackend, UdpBridgeConfig
 from robot_host.udp_packets import STATUS_DAMPING, STATUS_FALLEN, STATUS_MOTOR_TIMEOUT
@@ -29,9 +29,9 @@ LOOPBACK = UdpBridgeConfig(local_host="127.0.0.1")
 # may take longer than the 10 ms link timeout, which would (correctly) stop the walk in damping.
 LOCKSTEP = UdpBridgeConfig(local_host="127.0.0.1", link_timeout_s=1.0)
 SCHEDULE = CommandSchedule((
-    (0.0, WalkCommand(0.3, 0.0, 1.0)),
+    (0.0, WalkCommand(0.3, 0.0, 1.0, 0.0)),
     (2.0, WalkCommand(0.6, 0.0, 1.0, math.radians(10.0))),
-    (4.0, WalkCommand(0.2, 0.15, 0.95)),
+    (4.0, WalkCommand(0.2, 0.15, 0.95, 0.0)),
 ))
 DURATION_S = 5.0
 
@@ -124,7 +124,7 @@ def test_cutting_the_link_damps_the_motors_within_20_ms():
         with UdpBridgeBackend(("127.0.0.1", port), 0, LOOPBACK) as bridge:
             bridge.connect(timeout_s=10.0)
             controller = WalkingController()
-            cmd = WalkCommand(0.3, 0.0, 1.0)
+            cmd = WalkCommand(0.3, 0.0, 1.0, 0.0)
             run_controller(bridge, controller, lambda t: cmd, 0.5)
             os.kill(proc.pid, signal.SIGSTOP)              # the robot falls silent
             cut_s = time.monotonic()
@@ -159,7 +159,7 @@ def test_realtime_sim_damps_by_itself_when_the_controller_stops():
     with udp_sim("--realtime") as (proc, port):
         with UdpBridgeBackend(("127.0.0.1", port), 0, LOOPBACK) as bridge:
             bridge.connect(timeout_s=10.0)
-            cmd = WalkCommand(0.0, 0.0, 1.0)
+            cmd = WalkCommand(0.0, 0.0, 1.0, 0.0)
             result = run_controller(bridge, WalkingController(), lambda t: cmd, 0.3)
             assert result.robot_time_s > 0.25
             assert not bridge.robot_status & STATUS_MOTOR_TIMEOUT
