@@ -21,7 +21,7 @@ from robot_host.closed_loop import ControlLoop
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.controller import WalkingController
 from robot_host.controller_config import ControllerConfig
-from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
+from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
 from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_udp_target
 
 
@@ -70,7 +70,7 @@ class RobotBridgeNode(Node):
             self._events.append(LinkEvent("link_lost", 0.0, self.error))
             return
         loop = ControlLoop(backend, self.controller,
-                           lambda r: self.commands.tick(r.stamp_s, self.controller.last_state))
+                           lambda r: gated_command(self.commands, self.controller, r.stamp_s))
         while not self._stop.is_set():
             loop.tick()
 

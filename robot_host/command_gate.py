@@ -20,9 +20,10 @@ sees it:
    gate reports it once.
 
 The gate does not rate-limit: the controller's target update is the command path's one rate
-limiter. It moves p along the straight segment from its present target to the gate's output, so
-with both ends in the convex set X_cfeas ∩ box every target in between is in it too (two
-limiters in series, each limiting its own components, would leave the set:
+limiter. The gate hands it X_cfeas ∩ box (``region``); where limiting each axis on its own would
+leave that convex set, the limiter moves p along the straight segment from its present target to
+the gate's output, both ends in the set, so every target in between is in it too (two limiters in
+series, the second limiting each axis on its own regardless, left the set:
 ``tests/safety/test_command_path.py``).
 """
 
@@ -102,6 +103,13 @@ class CommandGate:
     def polytope(self) -> Polytope | None:
         """X_cfeas ∩ box of the slope in use (None with ``feasible_set = "none"``)."""
         return None if self.feasible_sets is None else self.feasible_sets.polytope(self.slope_deg)
+
+    def region(self) -> np.ndarray | None:
+        """Half-spaces [n, d] (n . p + d <= 0) of X_cfeas ∩ box in use, for the controller's rate
+        limiter (``WalkingController.feasible_region``); None without a feasible set (the box is
+        axis-aligned: limiting each axis on its own cannot leave it)."""
+        polytope = self.polytope()
+        return None if polytope is None else polytope.equations
 
     def _feasible(self, p: np.ndarray) -> np.ndarray:
         """p = [vx, vy, q_z] moved onto X_cfeas ∩ box (onto the box alone without a feasible set)."""

@@ -3,11 +3,13 @@
 It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, rad/s) with fixed
 0.4 s steps and instant support transfer, from ``EstimatedState`` only:
 
-1. Internal targets follow the command through the command path's one rate limiter: the gait
-   parameter p = [vx, vy, q_z] moves along the straight segment towards the command, as fast as
-   the slowest component's limit (acceleration, height rate) allows, so every target between two
-   points of the convex set X_cfeas lies in it (the command gate has projected each command into
-   it); the yaw rate follows its acceleration limit on its own.
+1. Internal targets follow the command through the command path's one rate limiter: each of
+   vx, vy, q_z moves towards the command at its own limit (acceleration, height rate), unless
+   that step would leave ``feasible_region`` (the command gate's convex X_cfeas ∩ box); then the
+   gait parameter p = [vx, vy, q_z] moves along the straight segment towards the command, as
+   fast as the slowest component's limit allows. The present target and the command (projected
+   by the gate) both lie in the convex region, so every target in between does too. The yaw
+   rate follows its acceleration limit on its own.
 2. Stance leg: a ground force through the CoM, F = F_z [x / z, y / z, 1] with
    F_z = m g + K_z (q_z* - q_z) + D_z (dq_z* - dq_z), is produced by tau = -J' F (J: foot
    Jacobian of the virtual leg); this sets the virtual leg length.  The stance hip roll and
@@ -53,6 +55,7 @@ from robot_host.leg_kinematics import inverse_kinematics
 from runtime.config import require_finite
 
 GRAVITY_MPS2 = 9.81
+REGION_TOL = 1e-9  # as ``feasible_set.INSIDE_TOL``
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +122,9 @@ class WalkingController:
         self.touchdowns: list[TouchdownRecord] = []
         self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
         self.last_state: EstimatedState | None = None
+        # half-spaces n . p + d <= 0 (rows [n, d]) of the convex set the targets p = [vx, vy, q_z]
+        # must stay in (the command gate's X_cfeas ∩ box), or None
+        self.feasible_region: np.ndarray | None = None
         self._a = geometry.segment_length_m
         self._rho = geometry.foot_radius_m
         self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
@@ -207,16 +213,20 @@ class WalkingController:
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
         vx, vy, z = self._vx, self._vy, self._z_target
-        scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z),
-                                   (cfg.accel_limit_mps2 * dt, cfg.accel_limit_mps2 * dt,
-                                    cfg.height_rate_limit_mps * dt))
-        if scale >= 1.0:
-            self._vx, self._vy, self._z_target = cmd.vx_mps, cmd.vy_mps, cmd.qz_m
-        else:
-            self._vx = vx + scale * (cmd.vx_mps - vx)
-            self._vy = vy + scale * (cmd.vy_mps - vy)
-            self._z_target = z + scale * (cmd.qz_m - z)
-        self._z_rate = (self._z_target - z) / dt if dt > 0 else 0.0
+        dv, dz_max = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
+        step_z = _clamp(cmd.qz_m - z, dz_max)
+        new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
+        region = self.feasible_region
+        if region is not None and not bool(np.all(region[:, :3] @ new + region[:, 3] <= REGION_TOL)):
+            # each axis on its own would leave the region: along the straight segment instead
+            scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z), (dv, dv, dz_max))
+            if scale >= 1.0:
+                new = (cmd.vx_mps, cmd.vy_mps, cmd.qz_m)
+            else:
+                new = (vx + scale * (cmd.vx_mps - vx), vy + scale * (cmd.vy_mps - vy), z + scale * (cmd.qz_m - z))
+            step_z = new[2] - z
+        self._vx, self._vy, self._z_target = new
+        self._z_rate = step_z / dt if dt > 0 else 0.0
         self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate,
                                  cfg.yaw_accel_limit_radps2 * dt)
         err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)

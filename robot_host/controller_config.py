@@ -4,8 +4,8 @@ The command it tracks is the wire's ``messages.WalkCommand`` c = [vx, vy, qz, ya
 frame; m/s, m/s, m, rad/s); its height limits are in ``messages.limits``.
 
 The three rate limits (``accel_limit_mps2`` for vx and vy, ``height_rate_limit_mps``,
-``yaw_accel_limit_radps2``) are the command path's only rate limiter (``WalkingController``
-moves [vx, vy, q_z] along the straight segment to the command at these rates).
+``yaw_accel_limit_radps2``) are the command path's only rate limiter (``WalkingController``:
+each axis on its own, along the straight segment where that would leave the gate's X_cfeas).
 """
 
 from __future__ import annotations

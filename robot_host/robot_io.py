@@ -58,6 +58,14 @@ class CommandPath:
         return m.WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
 
 
+def gated_command(path: CommandPath, controller: WalkingController, t_s: float) -> m.WalkCommand:
+    """This tick's command through the gate, and the gate's X_cfeas ∩ box handed to the
+    controller's rate limiter (``WalkingController.feasible_region``)."""
+    command = path.tick(t_s, controller.last_state)
+    controller.feasible_region = path.gate.region()
+    return command
+
+
 def heading_slope_deg(est: EstimatedState) -> float:
     """The estimator's ground slope along the heading, degrees (+ uphill)."""
     return math.degrees(math.atan(est.ground_slope[0]))

@@ -31,7 +31,7 @@ from robot_host import biped_constants as bc
 from simworld import worlds
 from simworld.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.robot_io import CommandPath, report_latency, report_watchdog, state_message
+from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
 from robot_host.sim import ClosedLoopSim
 from runtime.config import from_dict_strict
 from runtime.stats import RecentSamples
@@ -151,7 +151,7 @@ class RobotSimNode(Node):
     def _command_for(self, reading) -> m.WalkCommand | None:
         """The simulator's command source: every tick through the command gate; a fallen robot keeps
         its last command."""
-        command = self.commands.tick(float(self.data.time), self.sim.controller.last_state)
+        command = gated_command(self.commands, self.sim.controller, float(self.data.time))
         return None if self.sim.monitor.fallen else command
 
     def _control_step(self, now_s: float) -> None:

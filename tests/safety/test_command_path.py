@@ -10,7 +10,7 @@ import pytest
 import messages as m
 from closed_loop_data import DATA_DIR, load_closed_loop_data
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.robot_io import CommandPath
+from robot_host.robot_io import CommandPath, gated_command
 from robot_host.sim import ClosedLoopSim
 
 TOL = 1e-9
@@ -29,8 +29,8 @@ class Drive:
         h0 = self.sim.controller.command.qz_m
         self.path = CommandPath(CommandGate(gate_config, h0), h0)
         self.polytope = self.path.gate.polytope()
-        self.sim.set_command_source(lambda reading: self.path.tick(float(self.sim.data.time),
-                                                                   self.sim.controller.last_state))
+        self.sim.set_command_source(
+            lambda reading: gated_command(self.path, self.sim.controller, float(self.sim.data.time)))
         self.targets: list[tuple[float, float, float, float]] = []
         self._command: m.WalkCommand | None = None
 
