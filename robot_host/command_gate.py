@@ -109,7 +109,7 @@ class CommandGate:
         limiter (``WalkingController.feasible_region``); None without a feasible set (the box is
         axis-aligned: limiting each axis on its own cannot leave it)."""
         polytope = self.polytope()
-        return None if polytope is None else polytope.equations
+        return None if polytope is None else polytope.faces
 
     def _feasible(self, p: np.ndarray) -> np.ndarray:
         """p = [vx, vy, q_z] moved onto X_cfeas ∩ box (onto the box alone without a feasible set)."""

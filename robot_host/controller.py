@@ -122,9 +122,8 @@ class WalkingController:
         self.touchdowns: list[TouchdownRecord] = []
         self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
         self.last_state: EstimatedState | None = None
-        # half-spaces n . p + d <= 0 (rows [n, d]) of the convex set the targets p = [vx, vy, q_z]
-        # must stay in (the command gate's X_cfeas ∩ box), or None
-        self.feasible_region: np.ndarray | None = None
+        self._region: np.ndarray | None = None
+        self._region_rows: tuple[tuple[float, float, float, float], ...] = ()
         self._a = geometry.segment_length_m
         self._rho = geometry.foot_radius_m
         self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
@@ -158,6 +157,28 @@ class WalkingController:
     def set_command(self, command: WalkCommand) -> None:
         """The command to track (``check_command``: ValueError for one it cannot follow)."""
         self.command = check_command(command)
+
+    @property
+    def feasible_region(self) -> np.ndarray | None:
+        """Half-spaces n . p + d <= 0 (rows [n_vx, n_vy, n_qz, d]) of the convex set the targets
+        p = [vx, vy, q_z] must stay in (the command gate's X_cfeas ∩ box), or None."""
+        return self._region
+
+    @feasible_region.setter
+    def feasible_region(self, halfspaces: np.ndarray | None) -> None:
+        if halfspaces is self._region:
+            return
+        rows = () if halfspaces is None else tuple(tuple(float(v) for v in row) for row in halfspaces)
+        if any(len(row) != 4 for row in rows):
+            raise ValueError("feasible_region must be rows [n_vx, n_vy, n_qz, d]")
+        self._region, self._region_rows = halfspaces, rows
+
+    def _in_region(self, p: tuple[float, float, float]) -> bool:
+        a, b, c = p
+        for nx, ny, nz, d in self._region_rows:
+            if nx * a + ny * b + nz * c + d > REGION_TOL:
+                return False
+        return True
 
     @property
     def targets(self) -> tuple[float, float, float, float]:
@@ -216,8 +237,9 @@ class WalkingController:
         dv, dz_max = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
         step_z = _clamp(cmd.qz_m - z, dz_max)
         new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
-        region = self.feasible_region
-        if region is not None and not bool(np.all(region[:, :3] @ new + region[:, 3] <= REGION_TOL)):
+        # (a step that arrives at the command, or stays, is in the region: no check needed)
+        if (self._region is not None and new != (cmd.vx_mps, cmd.vy_mps, cmd.qz_m) and new != (vx, vy, z)
+                and not self._in_region(new)):
             # each axis on its own would leave the region: along the straight segment instead
             scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z), (dv, dv, dz_max))
             if scale >= 1.0:

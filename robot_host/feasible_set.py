@@ -84,6 +84,8 @@ class Polytope:
         hull = ConvexHull(vertices)
         self.vertices = vertices[hull.vertices]
         self.equations = hull.equations  # unit outward normals n and offsets d: n x + d <= 0 inside
+        # one row per face (qhull gives one per triangle, coplanar ones repeated)
+        self.faces = np.unique(np.round(hull.equations, 12), axis=0)
         self.volume = float(hull.volume)
         # the boundary in scaled coordinates W x, where the weighted projection is Euclidean
         scaled = ConvexHull(vertices * self.weights)

@@ -109,3 +109,15 @@ def test_random_command_sequences_keep_every_applied_target_in_x_cfeas(slope):
     moved = np.ptp(np.array(drive.targets)[:, :3], axis=0)
     assert moved[0] > 0.2 and moved[2] > 0.05  # the targets really travelled through the set
     assert drive.outside() == []
+
+
+def test_inside_the_set_each_axis_keeps_its_own_rate():
+    """Where limiting each axis on its own stays in X_cfeas, the limiter does so: vy reaches 0.2 m/s
+    after 0.4 s while vx is still ramping to 0.5 m/s (the straight line would give vy 0.08)."""
+    drive = Drive(GateConfig(feasible_set=str(FLAT)))
+    drive.command(0.5, 0.2, 1.0)
+    drive.run(1.2)
+    at_0_4 = drive.targets[round(0.4 / 0.0005)]
+    assert at_0_4[1] == pytest.approx(0.2, abs=1e-3) and at_0_4[0] == pytest.approx(0.2, abs=1e-3)
+    assert drive.targets[-1][:3] == pytest.approx((0.5, 0.2, 1.0), abs=1e-9)
+    assert drive.outside() == []
