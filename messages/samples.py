@@ -52,7 +52,7 @@ def sample_messages(depth_shape: tuple[int, int] = (12, 16)) -> dict[str, object
             status=t.PlanStatus.OK, t_s=np.linspace(10.0, 10.5, 7), states=states,
             inputs=np.zeros((7, 4)), target=states[-1], solve_time_s=0.012, solver="ipopt"),
         "hcnav.WalkCommand": t.WalkCommand(vx_mps=0.3, vy_mps=-0.1, qz_m=0.9, yaw_rate_radps=0.1,
-                                           depth_stamp_s=12.5),
+                                           depth_stamp_s=12.5, state_stamp_s=13.05),
         "hcnav.Clock": t.Clock(sim_time_s=12.5, real_time_factor=0.8),
         "hcnav.Event": t.Event(kind=t.EventKind.COLLISION, severity=t.Severity.ERROR,
                                detail="sensor head touched arch slab", event_time_s=3.25,

@@ -243,12 +243,14 @@ class ReactivePlan:
     check = LocalPlan.check
 
 
-@message("hcnav.WalkCommand", 1)
+@message("hcnav.WalkCommand", 2)
 class WalkCommand:
     """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (docs/design.md §3).
 
     Ranges here are the wire's sanity limits; the robot host's safety filter projects every
-    command into X_cfeas before it reaches the controller.
+    command into X_cfeas before it reaches the controller. ``state_stamp_s`` is the stamp of the
+    state estimate (odometry) the command was planned from: the robot host reports the age of each
+    command it applies as its own time then minus this stamp.
     """
 
     vx_mps: float = f64(-3.0, 3.0)
@@ -256,6 +258,7 @@ class WalkCommand:
     qz_m: float = f64(0.3, 1.3)
     yaw_rate_radps: float = f64(-3.0, 3.0)
     depth_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # depth frame behind this command
+    state_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # state estimate it was planned from
 
     def as_array(self) -> np.ndarray:
         return np.array([self.vx_mps, self.vy_mps, self.qz_m, self.yaw_rate_radps])

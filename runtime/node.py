@@ -66,11 +66,14 @@ class Publisher:
         self.seq = 0
 
     def put(self, msg: Any, stamp_s: float | None = None) -> None:
-        stamp = self._ctx.clock.now() if stamp_s is None else stamp_s
-        data = m.encode(msg, stamp_s=stamp, seq=self.seq, source=self._ctx.host)
+        ctx = self._ctx
+        stamp = ctx._stamp_s() if stamp_s is None else stamp_s
+        data = m.encode(msg, stamp_s=stamp, seq=self.seq, source=ctx.host)
         self.seq += 1
-        self._ctx.stats.count(f"tx/{self.topic.name}")
-        self._ctx._send(self, data)
+        ctx.stats.count(f"tx/{self.topic.name}")
+        if ctx.tracer is not None:
+            ctx.tracer.publish(self.topic.name, self.seq - 1, stamp, ctx._track)
+        ctx._send(self, data)
 
 
 class Stats:
@@ -113,6 +116,8 @@ class Context:
         self.faults = None  # runtime.faults.ReceiverFaults, for fault-injection runs
         self._delayed: list[tuple[float, int, str, bytes]] = []
         self._delay_seq = itertools.count()
+        self.tracer = None  # runtime.trace.Tracer while hops are traced (enable_tracing)
+        self._track = "node"  # the task or subscription running now (the trace's thread)
         if health_rate_hz:
             self._health_pub = self.publisher("health")
             self.periodic("health", health_rate_hz, self._publish_health)
@@ -161,6 +166,15 @@ class Context:
         when = self.clock.now() if event_time_s is None else event_time_s
         self.publisher("events").put(m.Event(kind, severity, detail[:1024], when, tuple(geoms)))
 
+    def enable_tracing(self, tracer) -> None:
+        """Record this host's message hops into ``tracer`` (``runtime.trace.Tracer``) from now on."""
+        self.tracer = tracer
+
+    def trace_mark(self, name: str, **args: Any) -> None:
+        """An instant of the node's own (e.g. a command applied) in the trace; free when not tracing."""
+        if self.tracer is not None:
+            self.tracer.mark(name, args)
+
     # --- shared delivery path ------------------------------------------------------------
     def install_faults(self, faults) -> None:
         """Drop or delay arriving messages (``runtime.faults.ReceiverFaults``) from now on."""
@@ -203,6 +217,13 @@ class Context:
         latest = sub.latest
         latest.msg, latest.header, latest.received_s = env.body, head, self.clock.now()
         latest.count += 1
+        tracer = self.tracer
+        if tracer is not None:
+            t0 = tracer.receive(topic_name, head.source, head.seq)
+        if not sub.handlers:
+            return
+        outer, self._track = self._track, f"rx {topic_name}"
+        job = self._job_begin("handler", topic_name)
         for handler in sub.handlers:
             try:
                 handler(env.body, head)
@@ -210,6 +231,11 @@ class Context:
                 self.stats.count(f"handler_errors/{topic_name}")
                 self._log_limited(f"handler/{topic_name}", "handler for %s failed", topic_name,
                                   exc_info=True)
+        if tracer is not None:
+            tracer.span("handler", self._track, topic_name, t0, tracer.now(),
+                        {"topic": topic_name, "source": head.source, "seq": head.seq})
+        self._job_end(job)
+        self._track = outer
 
     def _host_change(self, host: str, alive: bool) -> None:
         if host == self.host:
@@ -227,6 +253,11 @@ class Context:
                 self._log_limited("handler/liveliness", "liveliness handler failed", exc_info=True)
 
     def _run_periodic(self, task: Periodic) -> None:
+        tracer = self.tracer if self.tracer is not None and self.tracer.traces_task(task.rate_hz) else None
+        if tracer is not None:
+            t0 = tracer.now()
+        outer, self._track = self._track, task.name
+        job = self._job_begin("task", task.name)
         started = time.perf_counter()
         try:
             task.callback(self.clock.now())
@@ -234,7 +265,23 @@ class Context:
             self.stats.count(f"task_errors/{task.name}")
             self._log_limited(f"task/{task.name}", "periodic task %s failed", task.name, exc_info=True)
         task.busy_s += time.perf_counter() - started
-        task.finish(self.clock.now())
+        if tracer is not None:
+            tracer.span("task", task.name, task.name, t0, tracer.now(), {"tick": task.ticks})
+        task.finish(self._job_end(job))
+        self._track = outer
+
+    # --- compute time (the in-process runtime's latency-faithful mode overrides these) ------
+    def _stamp_s(self) -> float:
+        """The stamp of a message published now."""
+        return self.clock.now()
+
+    def _job_begin(self, kind: str, name: str) -> Any:
+        """A task tick (``kind`` "task") or a subscription's handlers ("handler") start."""
+        return None
+
+    def _job_end(self, job: Any) -> float:
+        """...and end; returns the time the host is done with it."""
+        return self.clock.now()
 
     def _publish_health(self, now_s: float) -> None:
         assert self._health_pub is not None
