@@ -1,6 +1,6 @@
 """``hcnav``: the operator's command.
 
-    hcnav demo [--port-base N] [--out DIR]       the main job: height_constrained over Zenoh, result, plots
+    hcnav demo [--port-base N] [--out DIR] [--rtf R] [--trace]  the main job: height_constrained over Zenoh
     hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback (logs, state for ps/down;
                                                  --ros2: and the ROS 2 gateway)
     hcnav ps [--port-base N] [--json]            what `up` started: pid, state, uptime, RSS, loop rates
@@ -84,8 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("demo", help="the main job: the height-constrained scenario over Zenoh, result and plots")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--out", default=None, help="output folder (default out/demo)")
-    p.add_argument("--rtf", type=float, default=0.3,
-                   help="requested real-time factor (default 0.3: three hosts and the simulation share 2 cores)")
+    p.add_argument("--rtf", type=float, default=1.0,
+                   help="requested real-time factor (default 1.0, real time; lower it to slow the run down "
+                        "when the machine cannot keep up)")
+    p.add_argument("--trace", action="store_true", help="also write trace.json and waterfall.png (docs/run.md)")
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
@@ -93,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
     p.add_argument("--ros2", action="store_true",
                    help="also start the ROS 2 gateway (its ROS 2 side on port base + 3; docs/ros2.md)")
+    p.add_argument("--trace", nargs="?", const="out/up-trace", default=None, metavar="DIR",
+                   help="trace every host's message hops; on stop write DIR/trace.json and DIR/waterfall.png "
+                        "(default DIR out/up-trace)")
     p = sub.add_parser("ps", help="the processes `hcnav up` started: pid, state, uptime, RSS, rates")
     p.add_argument("--port-base", type=int, default=None, help="only this hcnav up (default: every one)")
     p.add_argument("--robot-id", default="cassie", help="robot id in the key expressions (default cassie)")
@@ -152,10 +157,10 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.verb == "demo":
         from hcnav.demo import demo_main
-        return demo_main(args.port_base, args.out, args.rtf)
+        return demo_main(args.port_base, args.out, args.rtf, args.trace)
     if args.verb == "up":
         from hcnav.up import up_main
-        return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2)
+        return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2, trace_dir=args.trace)
     if args.verb in ("ps", "down", "logs"):
         from hcnav import ops as procs
         try:

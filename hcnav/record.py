@@ -100,6 +100,12 @@ class McapRecorder:
         self._runtime = runtime
         runtime.taps.append(self.on_message)
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A file metadata record (``hcnav.compute_delay``: the in-process run's compute budgets)."""
+        with self._lock:
+            if not self.closed:
+                self._writer.add_metadata(name, data)
+
     # --- writing --------------------------------------------------------------------------
     def on_message(self, topic_name: str, data: bytes, key: str | None = None,
                    receive_s: float | None = None) -> None:

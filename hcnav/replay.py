@@ -20,6 +20,8 @@ replay into fresh hosts (or hosts that have not seen those sources since the rec
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 import signal
 import struct
 import sys
@@ -38,6 +40,7 @@ from runtime.inproc import InProcessRuntime, StepKey
 from hcnav.record import RAW_PREFIX, STEP_PREFIX, parse_topics
 
 
+log = logging.getLogger("hcnav.replay")
 NOT_REPLAYED_BY_DEFAULT = ("control/cmd",)  # old walking commands must never reach a robot unasked
 _UNREADABLE = (McapError, EOFError, struct.error)  # what the mcap reader raises on a broken file
 
@@ -163,6 +166,13 @@ def replay_into(runtime: InProcessRuntime, path: str | Path, topics: list[str] |
     tick's time a tick later than it did live; message-driven nodes reproduce exactly either way.
     """
     stepped = read_steps(path, topics) if start_s is None else None
+    recorded_delay = recording_info(path, "hcnav.compute_delay").get("json")
+    if recorded_delay is not None:
+        mine = None if runtime.compute_delay is None else runtime.compute_delay.describe()
+        if json.loads(recorded_delay) != mine:
+            log.warning("%s was recorded with compute delays %s, this runtime has %s: the replayed hosts "
+                        "will not reproduce the recorded outputs (give the runtime the same ComputeDelay)",
+                        path, recorded_delay, json.dumps(mine))
     if stepped:
         runtime.rank_hosts({host: int(rank) for host, rank in recording_info(path, "hcnav.inproc").items()})
         for rec in stepped:

@@ -35,7 +35,7 @@ def ros2_gateway_args(port_base: int) -> list[str]:
 
 def start_hosts(port_base: int, log_dir: Path | None = None,
                 extra_args: dict[str, list[str]] | None = None,
-                hosts: tuple[str, ...] = HOST_ORDER) -> dict[str, subprocess.Popen]:
+                hosts: tuple[str, ...] = HOST_ORDER, env: dict | None = None) -> dict[str, subprocess.Popen]:
     procs = {}
     for host in hosts:
         out = None
@@ -43,7 +43,7 @@ def start_hosts(port_base: int, log_dir: Path | None = None,
             log_dir.mkdir(parents=True, exist_ok=True)
             out = open(log_dir / f"{host}.log", "a")
         procs[host] = subprocess.Popen(host_command(host, port_base, (extra_args or {}).get(host)),
-                                       stdout=out, stderr=subprocess.STDOUT if out else None)
+                                       stdout=out, stderr=subprocess.STDOUT if out else None, env=env)
     return procs
 
 
@@ -88,7 +88,9 @@ class _LogTail:
 
 
 def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False,
-            ros2: bool = False) -> int:
+            ros2: bool = False, trace_dir: str | None = None) -> int:
+    """``trace_dir``: every host traces its message hops (``runtime.trace``, wall clock) and writes
+    them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them."""
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
     if robot_backend != "sim" and not robot_backend.startswith("udp:"):
@@ -108,7 +110,15 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
         print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
               "(docs/ros2.md)", flush=True)
     extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
-    procs = start_hosts(port_base, log_dir, extra_args=extra, hosts=hosts)
+    env = None
+    if trace_dir is not None:
+        from runtime.trace import TRACE_ENV
+
+        Path(trace_dir).mkdir(parents=True, exist_ok=True)
+        for old in Path(trace_dir).glob("*.hops.json"):
+            old.unlink()
+        env = {**os.environ, TRACE_ENV: str(Path(trace_dir).resolve())}
+    procs = start_hosts(port_base, log_dir, extra_args=extra, hosts=hosts, env=env)
     logs = {host: log_dir / f"{host}.log" for host in hosts}
     try:
         state = UpState(port_base, describe(os.getpid(), sys.argv),
@@ -147,6 +157,12 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
         print(f"hcnav up: {failed} exited with code {procs[failed].returncode}; stopped the others "
               f"(its log: {logs[failed]})", file=sys.stderr)
     print("stopped: " + ", ".join(f"{h} exit {c}" for h, c in codes.items()), flush=True)
+    if trace_dir is not None:
+        from hcnav.run.waterfall import write_trace_from_dir
+
+        info = write_trace_from_dir(Path(trace_dir), Path(trace_dir))
+        print(f"trace: {info.get('trace', info.get('error'))}; waterfall: {info.get('waterfall')} "
+              f"({info.get('chains', 0)} command chains)", flush=True)
     return 1 if failed else 0
 
 

@@ -35,6 +35,7 @@ from closed_loop_data import (DATA_DIR, ClosedLoopDataError, closed_loop_data_pa
                               measured_slopes)
 from planning_host.grid import GridMapData, OutsideMap
 from planning_host.local_goal import local_goal
+from planning_host.latency import predict_state
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
@@ -113,6 +114,12 @@ class PlanningHostParams:
     # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
     # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
     local_map_rear_m: float = 0.5
+    # Latency compensation (planning_host/latency.py): each planner plans from the state predicted
+    # for when its command will act, the odometry's stamp + its age + the lead below (its solve
+    # budget plus transport, the budgets of the latency-faithful in-process runs, docs/run.md).
+    latency_compensation: bool = True
+    local_lead_s: float = 0.162
+    reactive_lead_s: float = 0.022
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
@@ -121,6 +128,13 @@ class PlanningHostParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
+        for name in ("local_lead_s", "reactive_lead_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 2.0):
+                raise ValueError(f"planning_host params: {name} must be in [0, 2] s, got {v!r}")
+        if not isinstance(self.latency_compensation, bool):
+            raise ValueError(f"planning_host params: latency_compensation must be true or false, "
+                             f"got {self.latency_compensation!r}")
         if not isinstance(self.slope_switching, bool):
             raise ValueError(f"planning_host params: slope_switching must be true or false, got {self.slope_switching!r}")
         if not (isinstance(self.view_half_angle_deg, (int, float)) and 0.0 <= self.view_half_angle_deg < 90.0):
@@ -309,7 +323,7 @@ class PlanningNode(Node):
             self.ctx.event(kind, severity, detail)
         self.ctx.log.info("planning outcome: %s (%s)", outcome.value, detail)
 
-    def _x_init(self, xy: np.ndarray, yaw: float, now_s: float) -> np.ndarray:
+    def _x_init(self, xy: np.ndarray, yaw: float, now_s: float, lead_s: float = 0.0) -> np.ndarray:
         x0 = initial_condition(xy, yaw, self.reactive_plan, now_s, self._height_now())
         if self.params.initial_velocity == "measured":
             odom = self.odom_in.get()
@@ -318,6 +332,10 @@ class PlanningNode(Node):
         elif self.params.initial_velocity == "zero":
             x0[4:6] = 0.0
             x0[7] = 0.0
+        if self.params.latency_compensation and lead_s > 0.0:
+            act_s = now_s + lead_s
+            x0 = predict_state(x0, self.reactive_plan, min(self.odom_in.header.stamp_s, act_s), act_s,
+                               self.params.reactive_lead_s)
         return x0
 
     def _pose(self) -> tuple[np.ndarray, float] | None:
@@ -391,7 +409,7 @@ class PlanningNode(Node):
         self._publish_path(m.PathStatus.OK, goal_local, cost)
         lmap = extract_local_map(grid, xy, goal_local, yaw, LocalMapConfig(
             length_m=2.75 + self.params.local_map_rear_m, rear_m=self.params.local_map_rear_m))
-        x0 = self._x_init(xy, yaw, now_s)
+        x0 = self._x_init(xy, yaw, now_s, self.params.local_lead_s)
         try:
             plan = self.local.plan(x0, goal_local, lmap, now_s)
         except SolverFailed as exc:
@@ -428,7 +446,7 @@ class PlanningNode(Node):
         if pose is None:
             return
         xy, yaw = pose
-        x0 = self._x_init(xy, yaw, now_s)
+        x0 = self._x_init(xy, yaw, now_s, self.params.reactive_lead_s)
         try:
             plan = self.reactive.plan(x0, self.local_plan, self._lmap, now_s)
             self.solve_times_s["reactive"].append(plan.solve_time_s)
@@ -456,6 +474,7 @@ class PlanningNode(Node):
         vx, vy, qz, wz = (float(v) for v in c)
         msg = m.WalkCommand(vx_mps=min(max(vx, -3.0), 3.0), vy_mps=min(max(vy, -2.0), 2.0),
                             qz_m=min(max(qz, 0.3), 1.3), yaw_rate_radps=min(max(wz, -3.0), 3.0),
-                            depth_stamp_s=self._grid_depth_stamp)
+                            depth_stamp_s=self._grid_depth_stamp,
+                            state_stamp_s=None if self.odom_in.header is None else self.odom_in.header.stamp_s)
         self.commands.append((now_s, msg.as_array(), valid))
         self.pub_cmd.put(msg)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
+from typing import Callable
 
 import numpy as np
 
@@ -26,16 +28,21 @@ class CommandPath:
     def __init__(self, gate: CommandGate, initial_height_m: float) -> None:
         self.gate = gate
         self._lock = threading.Lock()
-        self._pending: tuple[np.ndarray, float | None, float] | None = None
+        self._pending: tuple[np.ndarray, float | None, float, float | None, int] | None = None
         self.applied = np.array([0.0, 0.0, initial_height_m, 0.0])
         self.depth_stamp_s: float | None = None
         self.latency_s: list[float] = []  # wall time from a command's arrival to the tick that applied it
+        # Age of each applied command: clock time at the tick that applied it minus the stamp of
+        # the state it was planned from (WalkCommand.state_stamp_s); the newest AGE_WINDOW only.
+        self.ages_s: deque[float] = deque(maxlen=AGE_WINDOW)
+        self.aged = 0  # commands with a state stamp applied so far
+        self.on_applied: Callable[[int, float], None] | None = None  # (seq, now_s): tracing hook
         self.watchdog_tripped = False  # set by the control tick, cleared by whoever reports it
 
     def offer(self, msg: m.WalkCommand, head: m.Header) -> None:
         """Node thread: keep the newest command."""
         with self._lock:
-            self._pending = (msg.as_array(), msg.depth_stamp_s, time.time())
+            self._pending = (msg.as_array(), msg.depth_stamp_s, time.time(), msg.state_stamp_s, head.seq)
 
     def tick(self, t_s: float, now_s: float, est: EstimatedState | None) -> WalkCommand:
         """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time).
@@ -46,16 +53,24 @@ class CommandPath:
         with self._lock:
             pending, self._pending = self._pending, None
         if pending is not None:
-            command, depth_stamp, arrived_wall_s = pending
+            command, depth_stamp, arrived_wall_s, state_stamp, seq = pending
             slope_deg = heading_slope_deg(est) if est is not None else 0.0
             if self.gate.offer(command, t_s, slope_deg):
                 self.depth_stamp_s = depth_stamp
                 if len(self.latency_s) < 100_000:
                     self.latency_s.append(max(0.0, time.time() - arrived_wall_s))
+                if state_stamp is not None:
+                    self.ages_s.append(now_s - state_stamp)
+                    self.aged += 1
+                if self.on_applied is not None:
+                    self.on_applied(seq, now_s)
         out, tripped = self.gate.output(t_s, height_m)
         self.watchdog_tripped |= tripped
         self.applied = out
         return WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
+
+
+AGE_WINDOW = 2000  # applied commands whose age the health report covers (200 s at 10 Hz)
 
 
 def heading_slope_deg(est: EstimatedState) -> float:
@@ -92,7 +107,9 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
 def report_latency(ctx, path: CommandPath) -> None:
     """Command-to-actuation latency into the host's health counters, in microseconds: the network
     part (publisher's send time -> arrival, Zenoh runtime only) and the hand-off part (arrival ->
-    the 2 kHz tick that applied it), wall clock."""
+    the 2 kHz tick that applied it), wall clock; and the command age (the applying tick's clock
+    time minus the stamp of the state the command was planned from, p50/p99/max over the newest
+    ``AGE_WINDOW`` applied commands, ``cmd_age_count`` of them in all)."""
     if path.latency_s:
         lat = np.asarray(path.latency_s[-2000:]) * 1e6
         ctx.stats.counters["cmd_handoff_us_p50"] = int(np.percentile(lat, 50))
@@ -102,6 +119,12 @@ def report_latency(ctx, path: CommandPath) -> None:
         lat = np.asarray(net.samples["control/cmd"]) * 1e6
         ctx.stats.counters["cmd_network_us_p50"] = int(np.percentile(lat, 50))
         ctx.stats.counters["cmd_network_us_p99"] = int(np.percentile(lat, 99))
+    if path.ages_s:
+        age = np.asarray(path.ages_s) * 1e6
+        ctx.stats.counters["cmd_age_us_p50"] = int(np.percentile(age, 50))
+        ctx.stats.counters["cmd_age_us_p99"] = int(np.percentile(age, 99))
+        ctx.stats.counters["cmd_age_us_max"] = int(age.max())
+        ctx.stats.counters["cmd_age_count"] = path.aged
     ctx.stats.counters["cmd_rejected"] = path.gate.rejected
     ctx.stats.counters["cmd_clipped"] = path.gate.clipped
     ctx.stats.counters["cmd_projected"] = path.gate.projected

@@ -120,6 +120,8 @@ class RobotSimNode(Node):
         self.pub_depth = ctx.publisher("sensors/depth")
         self.pub_clock = ctx.publisher("clock")
         ctx.subscribe("control/cmd", self.commands.offer)
+        if ctx.tracer is not None:  # the command's last hop: applied at the 2 kHz tick
+            self.commands.on_applied = lambda seq, now_s: ctx.trace_mark("applied", topic="control/cmd", seq=seq)
         ctx.periodic("state", p.state_rate_hz, self._publish_state)
         ctx.periodic("odom", p.odom_rate_hz, self._publish_odom)
         ctx.periodic("depth", p.depth_rate_hz, self._publish_depth)
@@ -220,6 +222,7 @@ class RobotSimNode(Node):
         report_latency(self.ctx, self.commands)
         counters = self.ctx.stats.counters
         counters["deadline_misses"] = self.deadline_misses
+        counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
         if self.loop_periods_s and len(self.loop_periods_s) % 10 < 2:
             periods = np.asarray(self.loop_periods_s[-4000:]) * 1e6
             counters["loop_period_us_p50"] = int(np.percentile(periods, 50))

@@ -25,6 +25,8 @@ thread does on the robot's computer:
   latest-only topic only the newest, as over Zenoh) and are handled when it is free, then the ticks
   it missed run, late; a task whose budget exceeds its period runs at the slower rate, its skipped
   deadlines counted as overruns (``Periodic.finish``);
+- a task's tick that publishes nothing is free with fixed budgets (it returned early: no goal yet,
+  nothing observed yet); handlers always cost their budget;
 - the end of a run is a step of its own in the tick order, ``StepKey(t + b, t, host, rank)`` (rank
   of the task, or -1 - the index of the topic among the host's subscriptions for handlers), so a
   run with fixed budgets is as deterministic as one without, and its recording replays exactly
@@ -204,6 +206,8 @@ class InProcContext(Context):
         if job is None:
             return self.clock.now()
         self._job = None
+        if job.kind == "task" and job.budget_s is not None and not job.outbox:
+            return self.clock.now()  # a tick that published nothing returned early: free
         job.end_s = job.now_s()
         self._busy = job
         self._runtime._hold(self, job)

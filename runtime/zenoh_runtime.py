@@ -10,6 +10,7 @@ receivers measure publish-to-receive latency whatever clock the stamps use.
 from __future__ import annotations
 
 import json
+import os
 import queue
 import struct
 import threading
@@ -24,6 +25,7 @@ from runtime.clock import Clock, SimClock, WallClock
 from runtime.config import HostConfig
 from runtime.node import Context, Node, Publisher, _Subscription
 from runtime.params import ParamService, answer_query, param_key
+from runtime.trace import TRACE_ENV, Tracer
 
 _RELIABILITY = {"reliable": zenoh.Reliability.RELIABLE, "best_effort": zenoh.Reliability.BEST_EFFORT}
 _PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
@@ -181,11 +183,17 @@ def make_clock(config: HostConfig) -> Clock:
 
 
 def run_node(node: Node, config: HostConfig, stop: threading.Event,
-             ready: threading.Event | None = None) -> ZenohContext:
-    """Run ``node`` on a fresh session until ``stop`` is set; undeclare and close on the way out."""
+             ready: threading.Event | None = None, trace_dir: str | None = None) -> ZenohContext:
+    """Run ``node`` on a fresh session until ``stop`` is set; undeclare and close on the way out.
+
+    With ``trace_dir`` (default: the ``HCNAV_TRACE`` environment variable) the host's message hops
+    are traced on the wall clock and written to ``<trace_dir>/<host>.hops.json`` when it stops."""
     session = open_session(config.zenoh)
     clock = make_clock(config)
     ctx = ZenohContext(session, config.host, config.robot, clock)
+    trace_dir = trace_dir if trace_dir is not None else os.environ.get(TRACE_ENV) or None
+    if trace_dir:
+        ctx.enable_tracing(Tracer(config.host, time.time))
     try:
         if isinstance(clock, SimClock) and not getattr(node, "clock_source", False):
             ctx.follow_sim_clock(clock)
@@ -213,4 +221,6 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
         finally:
             ctx.undeclare_all()
             session.close()
+            if ctx.tracer is not None:
+                ctx.tracer.write(trace_dir)
     return ctx

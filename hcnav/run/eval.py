@@ -4,7 +4,9 @@
                [--workers 2] [--out out/eval]
 
 Each run is ``hcnav run SCENARIO --inproc --seed N`` in its own process (``--workers`` at a time);
-seed 0 is the nominal start, others perturb it. The summary table (Markdown and JSON) gives per
+seed 0 is the nominal start, others perturb it. Runs are latency-faithful (the planners and the map
+cost their compute budgets of simulated time, docs/run.md); ``--no-compute-delay`` runs plain
+lockstep. The summary table (Markdown and JSON) gives per
 scenario and planner variant: runs, successes, falls, collisions, time to goal (mean), minimum
 ground and ceiling clearance (over the runs), and local/reactive solve times (p50 of the runs'
 p50, max of their p99). Finished runs are reused (delete their folder to run again).
@@ -26,12 +28,13 @@ PAPER_SCENARIOS = ("sim_validation", "maze_2d", "height_constrained", "multiple_
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _run(scenario: str, seed: int, feasible: bool, out: Path, data_dir: str | None) -> dict:
+def _run(scenario: str, seed: int, feasible: bool, out: Path, data_dir: str | None,
+         compute_delay: bool = True) -> dict:
     folder = out / f"{scenario}-s{seed}{'' if feasible else '-nofs'}"
     result_path = folder / "result.json"
     if not result_path.exists():
         cmd = [sys.executable, "-m", "hcnav.run.main", scenario, "--inproc", "--seed", str(seed),
-               "--out", str(folder), "--no-record"]
+               "--out", str(folder), "--no-record"] + ([] if compute_delay else ["--no-compute-delay"])
         if not feasible:
             cmd.append("--no-feasible-set")
         if data_dir:
@@ -106,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(REPO / "out" / "eval"))
     parser.add_argument("--data-dir", default=None)
+    parser.add_argument("--no-compute-delay", action="store_true",
+                        help="plain lockstep: computing costs no simulated time (default: the compute budgets)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     results = []
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = [pool.submit(_run, s, seed, fs, out, args.data_dir) for s, seed, fs in jobs]
+        futures = [pool.submit(_run, s, seed, fs, out, args.data_dir, not args.no_compute_delay)
+                   for s, seed, fs in jobs]
         for i, fut in enumerate(futures, 1):
             r = fut.result()
             results.append(r)

@@ -1,11 +1,15 @@
 """``hcnav run SCENARIO_OR_FILE``: a scenario end to end, with a result, plots and a message log.
 
     hcnav run height_constrained [--inproc] [--seed N] [--no-feasible-set] [--rtf R] [--out DIR]
-              [--fault SPEC ...] [--time-limit S]
+              [--fault SPEC ...] [--time-limit S] [--trace]
+              [--no-compute-delay | --measured-compute-delay] [--compute-budget HOST/NAME=S ...]
 
 By default robot_host, perception_host and planning_host run as three processes over Zenoh on
 loopback, on the simulation clock owned by the robot host (``--rtf``: real-time factor, 0 = as fast
-as possible). ``--inproc`` runs the same hosts in one process in lockstep. The output folder gets
+as possible). ``--inproc`` runs the same hosts in one process in lockstep, latency-faithful: the
+planners and the map cost their compute budgets of simulated time (``runner.COMPUTE_BUDGETS_S``;
+``--no-compute-delay`` for plain lockstep). ``--trace`` adds ``trace.json`` and ``waterfall.png``
+(docs/run.md). The output folder gets
 ``result.json``, ``speeds_height.png`` (planned vs actual speeds and walking height with the
 admissible height, paper Figs. 8-11), ``topdown.png`` (map, global path, local plans, trajectory,
 Fig. 7) and ``messages.mcap`` (every message; open it in Foxglove or replay it with ``hcnav replay``).
@@ -89,10 +93,28 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
                                   "reactive_fallbacks": sum(s == "fallback" for s in log.reactive_status)},
         "message_rates_hz": {k: (log.counts[k] - 1) / span[k] for k in sorted(log.counts) if log.counts[k] > 1},
         "pipeline_latency_depth_to_command_s": percentiles(latency),
+        **robot_figures(run_info.get("host_counters", {}).get("robot_host") or log.health.get("robot_host", {}),
+                        run_info.get("mode")),
         "events": [{"t_s": e.event_time_s, "kind": e.kind.value, "detail": e.detail, "geoms": list(e.geoms)}
                    for _, e in log.events],
         **run_info,
     }
+
+
+def robot_figures(counters: dict, mode: str | None) -> dict:
+    """``command_age_s`` and ``robot_loop`` from the robot host's health counters."""
+    age = None
+    if counters.get("cmd_age_count"):
+        age = {"count": int(counters["cmd_age_count"]),
+               **{k: counters[f"cmd_age_us_{k}"] * 1e-6 for k in ("p50", "p99", "max")}}
+    ticks = counters.get("control_ticks")
+    threaded = mode != "inproc"  # in-process the loop is lockstep: no deadlines to miss
+    misses = counters.get("deadline_misses") if threaded else None
+    loop = {"ticks": ticks, "deadline_misses": misses,
+            "deadline_miss_share": misses / ticks if misses is not None and ticks else None,
+            **{f"period_us_{k}": counters.get(f"loop_period_us_{k}") if threaded else None
+               for k in ("p50", "p99", "max")}}
+    return {"command_age_s": age, "robot_loop": loop}
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -121,6 +143,15 @@ def main(argv: list[str] | None = None) -> int:
                         help="override a planning_host parameter (e.g. r_robot_m=0.4, initial_velocity=measured)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="end the run S simulation seconds after the goal (default: the scenario's limit)")
+    parser.add_argument("--no-compute-delay", action="store_true",
+                        help="--inproc: computing costs no simulated time (plain lockstep; replays of older recordings)")
+    parser.add_argument("--measured-compute-delay", action="store_true",
+                        help="--inproc: delay by the measured compute time instead of the budgets (not deterministic)")
+    parser.add_argument("--compute-budget", action="append", default=[], metavar="HOST/NAME=S",
+                        help="--inproc: set one compute budget, e.g. planning_host/global=0.05 or "
+                             "perception_host/sensors/depth=0.01 (see docs/run.md)")
+    parser.add_argument("--trace", action="store_true",
+                        help="write trace.json (Chrome/Perfetto) and waterfall.png: every message's hops")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="inject a fault (repeatable): kill:HOST@T, restart:HOST@T, pause:HOST@T+D, "
                              "drop:TOPIC=P, delay:TOPIC=S, drift:R (see docs/faults.md)")
@@ -138,7 +169,20 @@ def main(argv: list[str] | None = None) -> int:
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
                       use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
                       data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault),
-                      planning_overrides=tuple(_override(kv) for kv in args.planner))
+                      planning_overrides=tuple(_override(kv) for kv in args.planner),
+                      compute_delay="off" if args.no_compute_delay else (
+                          "measured" if args.measured_compute_delay else "budget"),
+                      compute_budgets=tuple(args.compute_budget), trace=args.trace)
+    if args.no_compute_delay and (args.measured_compute_delay or args.compute_budget):
+        print("hcnav run: --no-compute-delay contradicts --measured-compute-delay / --compute-budget", file=sys.stderr)
+        return 2
+    from hcnav.run.runner import compute_delay
+
+    try:
+        compute_delay(opts)
+    except ValueError as exc:
+        print(f"hcnav run: {exc}", file=sys.stderr)
+        return 2
     from runtime.faults import FaultError, parse_faults
 
     try:
@@ -152,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sup = Supervisor(scenario.goal_xy_m, time_limit_s)
     mode = "in one process" if args.inproc else "as three processes over Zenoh"
+    if args.inproc:
+        mode += {"off": " (no compute delay)", "measured": " (measured compute delay)",
+                 "budget": " (compute budgets)"}[opts.compute_delay]
     print(f"hcnav run: {scenario.name} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "
           f"goal {scenario.goal_xy_m}, limit {time_limit_s:.0f} s", flush=True)
     started = time.monotonic()
@@ -170,7 +217,9 @@ def main(argv: list[str] | None = None) -> int:
           f"min clearance ground {result['min_ground_clearance_m']}, ceiling {result['min_ceiling_clearance_m']}; "
           f"real-time factor {result['real_time_factor']:.2f}; {time.monotonic() - started:.0f} s wall", flush=True)
     print(f"result: {out / 'result.json'}\nplots: {out / 'speeds_height.png'}, {out / 'topdown.png'}"
-          + (f"\nmessages: {out / 'messages.mcap'}" if opts.record else ""))
+          + (f"\nmessages: {out / 'messages.mcap'}" if opts.record else "")
+          + (f"\ntrace: {out / 'trace.json'} (chrome://tracing, ui.perfetto.dev), {out / 'waterfall.png'}"
+             if opts.trace else ""))
     return 0 if result["success"] else 1
 
 

@@ -38,6 +38,37 @@ class RunOptions:
     record: bool = True
     faults: tuple[str, ...] = ()
     planning_overrides: tuple = ()  # (key, value) pairs for planning_host params (experiments)
+    compute_delay: str = "budget"  # in-process: "budget" (COMPUTE_BUDGETS_S), "measured" or "off"
+    compute_budgets: tuple[str, ...] = ()  # HOST/TASK=S or HOST/TOPIC=S over the table
+    trace: bool = False  # write trace.json and waterfall.png (runtime.trace)
+
+
+# Compute budgets of the latency-faithful in-process runs (runtime.inproc.ComputeDelay), seconds per
+# run, from the measured compute times of this code on the 2-core development machine (docs/run.md
+# gives the figures behind each): a periodic task (host, task) or a subscription's handlers
+# (host, topic) keep their host busy this long, and what they publish goes out at the end.
+COMPUTE_BUDGETS_S = {
+    ("planning_host", "global"): 0.16,  # A* + local plan (N = 36)
+    ("planning_host", "reactive"): 0.02,  # reactive plan (N = 6) and the command
+    ("perception_host", "map"): 0.06,  # 2.5D grid from the voxel map
+    ("perception_host", "voxels"): 0.01,  # map/voxels export for the viewers
+    ("perception_host", "sensors/depth"): 0.012,  # one depth frame into the voxel map
+}
+
+
+def compute_delay(opts: RunOptions):
+    """The ``ComputeDelay`` of an in-process run (None with ``compute_delay="off"``)."""
+    from runtime.inproc import ComputeDelay
+
+    if opts.compute_delay not in ("budget", "measured", "off"):
+        raise ValueError(f"compute_delay must be budget, measured or off, got {opts.compute_delay!r}")
+    if opts.compute_delay == "off":
+        return None
+    import messages as m
+
+    table = ComputeDelay({k: v for k, v in COMPUTE_BUDGETS_S.items() if k[1] not in m.TOPICS},
+                         {k: v for k, v in COMPUTE_BUDGETS_S.items() if k[1] in m.TOPICS})
+    return ComputeDelay.from_specs(opts.compute_budgets, measured=opts.compute_delay == "measured", base=table)
 
 
 def start_offset(seed: int) -> tuple[float, float, float]:
@@ -101,8 +132,9 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     from runtime.faults import ReceiverFaults, parse_faults
 
     params = host_params(opts, scenario)
+    delay = compute_delay(opts)
     runtime = InProcessRuntime([_node(h, params) for h in ("robot_host", "perception_host", "planning_host")]
-                               + [supervisor])
+                               + [supervisor], compute_delay=delay, trace=opts.trace)
     plan = parse_faults(list(opts.faults), opts.seed)
 
     def install_faults(ctx) -> None:
@@ -121,6 +153,7 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
 
         recorder = McapRecorder(str(opts.out / "messages.mcap"))
         recorder.attach(runtime)  # with the tick of each message: exact in-process replay
+        recorder.add_metadata("hcnav.compute_delay", {"json": json.dumps(None if delay is None else delay.describe())})
     started = time.monotonic()
     limit = supervisor.send_goal_at_s + supervisor.time_limit_s + 5.0
     next_report = 5.0
@@ -149,10 +182,16 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             recorder.close()
         runtime.close()
     wall = time.monotonic() - started
-    return {"mode": "inproc", "sim_time_s": runtime.clock.now(), "wall_time_s": wall,
+    info = {"mode": "inproc", "sim_time_s": runtime.clock.now(), "wall_time_s": wall,
             "real_time_factor": runtime.clock.now() / wall if wall > 0 else None,
+            "compute_delay": None if delay is None else delay.describe(),
             "host_counters": {h: dict(c.stats.counters) for h, c in runtime.contexts.items()},
             "applied_faults": applied}
+    if opts.trace:
+        from hcnav.run.waterfall import write_trace
+
+        info["trace"] = write_trace(opts.out, {h: list(t.events) for h, t in runtime.tracers.items()}, "sim")
+    return info
 
 
 def _progress(supervisor: Supervisor, sim_s: float, wall_s: float) -> None:
@@ -186,8 +225,15 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
 
     from runtime.faults import ENV, parse_faults
 
+    from runtime.trace import TRACE_ENV
+
     plan = parse_faults(list(opts.faults), opts.seed)
     env = {**os.environ, ENV: plan.to_env()} if (plan.drop or plan.delay) else None
+    trace_dir = opts.out / "trace"
+    if opts.trace:
+        for old in trace_dir.glob("*.hops.json"):
+            old.unlink()
+        env = {**(env or os.environ), TRACE_ENV: str(trace_dir)}
     procs = {}
 
     def launch(host: str) -> subprocess.Popen:
@@ -208,7 +254,8 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     listen, connect = loopback_endpoints("operator", opts.port_base)
     op_cfg = HostConfig("operator", op.robot, "sim", op.with_endpoints(listen, connect).zenoh, {}, "run")
     stop = threading.Event()
-    thread = threading.Thread(target=run_node, args=(supervisor, op_cfg, stop), daemon=True)
+    thread = threading.Thread(target=run_node, args=(supervisor, op_cfg, stop),
+                              kwargs={"trace_dir": str(trace_dir) if opts.trace else None}, daemon=True)
     started = time.monotonic()
     thread.start()
     next_report = time.monotonic() + 10.0
@@ -257,6 +304,11 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     wall = time.monotonic() - started
     if failed:
         raise RuntimeError(failed)
-    return {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
+    info = {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
             "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes,
             "applied_faults": applied}
+    if opts.trace:
+        from hcnav.run.waterfall import write_trace_from_dir
+
+        info["trace"] = write_trace_from_dir(opts.out, trace_dir)
+    return info

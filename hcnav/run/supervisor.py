@@ -37,6 +37,7 @@ class RunLog:
     grid: m.MapGrid | None = None
     events: list = field(default_factory=list)  # (t, Event)
     counts: dict = field(default_factory=dict)
+    health: dict = field(default_factory=dict)  # host -> counters of its newest health report
     first_stamp: dict = field(default_factory=dict)
     last_stamp: dict = field(default_factory=dict)
 
@@ -67,6 +68,7 @@ class Supervisor(Node):
                               ("control/cmd", self._on_cmd), ("nav/local_plan", self._on_local),
                               ("nav/reactive_plan", self._on_reactive), ("nav/global_path", self._on_path),
                               ("map/grid", self._on_grid), ("events", self._on_event),
+                              ("health", self._on_health),
                               ("sensors/depth", None), ("clock", None)):
             ctx.subscribe(name, self._counted(name, handler))
         ctx.periodic("supervise", 10.0, self._tick)
@@ -144,6 +146,9 @@ class Supervisor(Node):
         if msg.waypoints_xy_m.shape[0]:
             self.log.path = np.array(msg.waypoints_xy_m)
         self.log.local_goals.append([head.stamp_s, *msg.local_goal_xy_m])
+
+    def _on_health(self, msg: m.Health, head: m.Header) -> None:
+        self.log.health[msg.host] = dict(msg.counters)
 
     def _on_grid(self, msg: m.MapGrid, head: m.Header) -> None:
         self.log.grid = msg

@@ -47,3 +47,10 @@ def test_scenario_in_process(tmp_path, scenario):
     proc, result, out = _run(tmp_path, scenario, "--inproc", "--no-record")
     _assert_success(proc, result, out)
     assert result["mode"] == "inproc"
+    # latency-faithful by default: the planners cost their budgets, the robot saw old commands
+    assert result["compute_delay"]["tasks_s"]["planning_host/reactive"] == 0.02
+    age = result["command_age_s"]
+    assert age["count"] > 100 and 0.02 <= age["p50"] <= age["p99"] <= age["max"] < 0.06, age
+    loop = result["robot_loop"]
+    assert loop["ticks"] == pytest.approx(result["sim_time_s"] * 2000, rel=0.01)
+    assert loop["deadline_miss_share"] is None  # lockstep: no deadlines

@@ -338,3 +338,56 @@ def test_replaying_the_planning_inputs_into_a_fresh_planning_host_reproduces_its
     plan_times = {e.t_s for e in live.log if e.topic == "nav/local_plan"}
     map_steps = [s for s in read_steps(path, ["map/grid"]) if s.clock_s in plan_times]
     assert map_steps and all(s.step.host_rank < live.host_ranks["planning_host"] for s in map_steps)
+
+
+@pytest.fixture(scope="module")
+def delayed_hosts_run(tmp_path_factory):
+    """The same 2.6 s with the compute budgets of ``hcnav run --inproc`` (latency-faithful mode)."""
+    from perception_host.perception_node import PerceptionHostParams, PerceptionNode
+    from robot_host.robot_node import RobotHostParams, RobotSimNode, resolve_scenario
+
+    from hcnav.run.runner import RunOptions, compute_delay, host_params
+    from hcnav.run.supervisor import Supervisor
+
+    scenario = resolve_scenario(str(SCENARIO))
+    path = tmp_path_factory.mktemp("delayed") / "run.mcap"
+    opts = RunOptions(scenario=str(SCENARIO), out=path.parent, inproc=True)
+    params = host_params(opts, scenario)
+    robot = params["robot_host"]
+    delay = compute_delay(opts)
+    live = InProcessRuntime([
+        RobotSimNode(RobotHostParams.from_dict({**robot, "start_offset": tuple(robot["start_offset"])})),
+        PerceptionNode(PerceptionHostParams.from_dict(params["perception_host"])),
+        _planning_node(params),
+        Supervisor(scenario.goal_xy_m, time_limit_s=60.0, send_goal_at_s=0.5)], compute_delay=delay)
+    with McapRecorder(path) as recorder:
+        recorder.attach(live)
+        recorder.add_metadata("hcnav.compute_delay", {"json": json.dumps(delay.describe())})
+        live.run(2.6)
+    live.close()
+    return path, live, params, delay
+
+
+def test_a_latency_faithful_run_replays_into_a_planner_with_the_same_budgets_byte_for_byte(delayed_hosts_run, caplog):
+    path, live, params, delay = delayed_hosts_run
+    commands = _commands(live)
+    assert len(commands) >= 10
+    # each reactive plan left its budget after its tick: on the 10 Hz grid, or late after the 1 Hz
+    # global run that kept the host busy
+    react, glob = delay.tasks[("planning_host", "reactive")], delay.tasks[("planning_host", "global")]
+    plans = [e.t_s for e in live.log if e.topic == "nav/reactive_plan"]
+
+    def on_grid(t, period):
+        return abs(t / period - round(t / period)) < 1e-6
+
+    assert plans and all(on_grid(t - react, 0.1) or on_grid(t - react - glob, 1.0) for t in plans), plans
+    replay = InProcessRuntime([_planning_node(params)], compute_delay=delay)
+    replay_into(replay, path, topics=PLANNING_INPUTS)
+    replay.run(2.6)
+    replay.close()
+    assert _commands(replay) == commands and "compute delays" not in caplog.text
+    plain = InProcessRuntime([_planning_node(params)])  # without the budgets it is another run
+    replay_into(plain, path, topics=PLANNING_INPUTS)
+    plain.run(2.6)
+    plain.close()
+    assert _commands(plain) != commands and "compute delays" in caplog.text
