@@ -57,14 +57,20 @@ class _Index:
             elif kind == "mark":
                 self.marks.append(e)
         self.starts = {track: [s[1] for s in spans] for track, spans in self.spans.items()}
+        self.pub_times = {key: [e[1] for e in pubs] for key, pubs in self.pubs_by_track.items()}
         self.recv_t = {topic: [r[1] for r in rs] for topic, rs in self.recv_by_topic.items()}
 
     def span_at(self, track: str, t: float) -> tuple | None:
-        """The span of ``track`` that contains ``t`` (the newest started at or before it)."""
+        """The span of ``track`` that made a publish at ``t``: the one containing ``t``; of two that
+        touch at ``t``, the one ending there (a run's outputs leave at its end, never at the start
+        of a run that lasts)."""
         i = bisect.bisect_right(self.starts.get(track, []), t) - 1
         if i < 0:
             return None
-        span = self.spans[track][i]
+        spans = self.spans[track]
+        if i > 0 and spans[i][1] == t and spans[i][2] > t and spans[i - 1][2] >= t - 1e-12:
+            i -= 1
+        span = spans[i]
         return span if span[1] <= t <= span[2] + 1e-12 else None
 
     def first_span_after(self, track: str, t: float, strict: bool = False) -> tuple | None:
@@ -87,11 +93,11 @@ class _Index:
         return self.recv_by_topic[topic][i] if i >= 0 else None
 
     def pub_in(self, span: tuple, topic: str) -> tuple | None:
-        """The ``topic`` publish made by ``span`` (on its track, within its time)."""
-        for e in self.pubs_by_track.get((span[3], topic), []):
-            if span[1] - 1e-12 <= e[1] <= span[2] + 1e-12:
-                return e
-        return None
+        """The ``topic`` publish made by ``span``: on its track, the last within its time (a run
+        ending where this one starts published at its start)."""
+        pubs = self.pubs_by_track.get((span[3], topic), [])
+        i = bisect.bisect_right(self.pub_times.get((span[3], topic), []), span[2] + 1e-12) - 1
+        return pubs[i] if i >= 0 and pubs[i][1] >= span[1] - 1e-12 else None
 
 
 def chains(hops: dict[str, list[tuple]]) -> list[dict]:
