@@ -170,7 +170,7 @@ def plot_waterfall(summary: dict, path: Path, title: str) -> None:
 
     fig, ax = plt.subplots(figsize=(10, 4.2))
     if summary.get("count"):
-        left = 0.0
+        left, right = 0.0, 0.0
         colors = plt.cm.viridis(np.linspace(0.1, 0.9, len(STAGES)))
         for i, stage in enumerate(STAGES):
             s = summary["stages"][stage]
@@ -178,11 +178,12 @@ def plot_waterfall(summary: dict, path: Path, title: str) -> None:
             ax.plot([left + s["p50"], left + s["p99"]], [i, i], color="k", lw=1.0)  # p50..p99 whisker
             ax.text(left + s["mean"] + 3, i, f"{s['mean']:.0f} ms ({100 * (s['share'] or 0):.0f} %)",
                     va="center", fontsize=8)
+            right = max(right, left + s["p99"])
             left += s["mean"]
         tot = summary["total_ms"]
         title += (f"\n{summary['count']} applied commands: depth frame -> applied p50 {tot['p50']:.0f} ms, "
                   f"p99 {tot['p99']:.0f} ms (bars: mean, whisker: stage p50..p99)")
-        ax.set_xlim(0, max(left * 1.25, 1.0))
+        ax.set_xlim(0, max(left * 1.25, right * 1.05, 1.0))
     else:
         ax.text(0.5, 0.5, "no complete chain in the trace", transform=ax.transAxes, ha="center")
     ax.set_yticks(range(len(STAGES)))
