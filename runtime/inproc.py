@@ -157,7 +157,7 @@ class InProcContext(Context):
         self._running: Periodic | None = None
         super().__init__(host, runtime.robot, runtime.clock, runtime.health_rate_hz)
         if runtime.trace:
-            self.enable_tracing(Tracer(host, self._stamp_s, runtime.trace_max_events))
+            self.enable_tracing(Tracer(host, self._trace_now, runtime.trace_max_events))
 
     def _declare_publisher(self, pub: Publisher) -> None:
         pass
@@ -180,6 +180,14 @@ class InProcContext(Context):
     def _stamp_s(self) -> float:
         job = self._job
         return self.clock.now() if job is None else job.now_s()
+
+    def _trace_now(self) -> float:
+        """The trace's clock: the simulated time, in a budgeted run its end (its start for a tick
+        that has published nothing, which stays free)."""
+        job = self._job
+        if job is None or (job.kind == "task" and job.budget_s is not None and not job.outbox):
+            return self.clock.now()
+        return job.now_s()
 
     def _run_periodic(self, task: Periodic) -> None:
         self._running = task

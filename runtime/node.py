@@ -71,9 +71,9 @@ class Publisher:
         data = m.encode(msg, stamp_s=stamp, seq=self.seq, source=ctx.host)
         self.seq += 1
         ctx.stats.count(f"tx/{self.topic.name}")
+        ctx._send(self, data)
         if ctx.tracer is not None:
             ctx.tracer.publish(self.topic.name, self.seq - 1, stamp, ctx._track)
-        ctx._send(self, data)
 
 
 class Stats:

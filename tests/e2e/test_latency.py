@@ -41,8 +41,9 @@ def test_trace_file_is_chrome_trace_json_with_every_host_and_hop_kind(traced_run
     hosts = {e["args"]["name"] for e in events if e["ph"] == "M" and e["name"] == "process_name"}
     assert hosts == {"robot_host", "perception_host", "planning_host", "operator"}
     assert {"publish", "receive", "task", "handler", "mark"} <= {e.get("cat") for e in events}
-    local = [e for e in events if e["ph"] == "X" and e["name"] == "global"]
-    assert local and all(e["dur"] == pytest.approx(160_000) for e in local)  # the budget, us
+    local = [e["dur"] for e in events if e["ph"] == "X" and e["name"] == "global"]
+    # the budget (us) when it planned; free while it had no goal yet
+    assert local.count(160_000) >= 3 and set(local) <= {0.0, 160_000}
 
 
 def test_waterfall_has_every_stage_and_the_budgets_show_in_them(traced_run):

@@ -207,3 +207,27 @@ def test_trace_holds_every_hop_kind_per_host_tracks_and_nested_spans(tmp_path):
 def test_without_tracing_nothing_is_recorded():
     rt, _, _ = _run(None, until=0.5)
     assert rt.tracers == {} and all(ctx.tracer is None for ctx in rt.contexts.values())
+
+
+def test_a_tick_that_publishes_nothing_is_free_and_its_span_says_so():
+    class Idle(Node):
+        host = "planning_host"
+
+        def setup(self, ctx):
+            self.ticks = []
+            pub = ctx.publisher("control/cmd")
+
+            def tick(now):
+                self.ticks.append(now)
+                if len(self.ticks) % 2 == 0:  # every other tick has something to say
+                    pub.put(m.WalkCommand(0.0, 0.0, 0.9, 0.0))
+
+            ctx.periodic("plan", 10.0, tick)
+
+    idle = Idle()
+    rt = InProcessRuntime([idle], compute_delay=ComputeDelay(tasks={("planning_host", "plan"): 0.15}), trace=True)
+    rt.run(1.0)
+    # silent ticks cost nothing; a publishing one keeps the host 150 ms: the tick after it is skipped
+    assert idle.ticks[:4] == pytest.approx([0.0, 0.1, 0.3, 0.4])
+    spans = [e for e in rt.tracers["planning_host"].events if e[0] == "task" and e[4] == "plan"]
+    assert [round(e[2] - e[1], 9) for e in spans[:4]] == [0.0, 0.15, 0.0, 0.15]
