@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _run(scenario: str, seed: int, feasible: bool, out: Path, data_dir: str | None,
          compute_delay: bool = True) -> dict:
-    folder = out / f"{scenario}-s{seed}{'' if feasible else '-nofs'}"
+    folder = out / f"{scenario}-s{seed}{'' if feasible else '-nofs'}{'' if compute_delay else '-nodelay'}"
     result_path = folder / "result.json"
     if not result_path.exists():
         cmd = [sys.executable, "-m", "hcnav.run.main", scenario, "--inproc", "--seed", str(seed),

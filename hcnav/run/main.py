@@ -163,9 +163,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hcnav run: {exc}", file=sys.stderr)
         return 2
-    tag = f"{scenario.name}-s{args.seed}" + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "")
+    tag = f"{scenario.name}-s{args.seed}" + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
+        "-nodelay" if args.inproc and args.no_compute_delay else "")
     out = Path(args.out) if args.out else REPO / "out" / f"run-{tag}"
-    out.mkdir(parents=True, exist_ok=True)
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
                       use_feasible_set=not args.no_feasible_set, rtf=args.rtf, port_base=args.port_base,
                       data_dir=args.data_dir, record=not args.no_record, faults=tuple(args.fault),
@@ -183,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hcnav run: {exc}", file=sys.stderr)
         return 2
+    out.mkdir(parents=True, exist_ok=True)
     from runtime.faults import FaultError, parse_faults
 
     try:
