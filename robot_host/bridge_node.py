@@ -47,6 +47,8 @@ class RobotBridgeNode(Node):
         self.ctx = ctx
         self.pub_state = ctx.publisher("state/robot")
         ctx.subscribe("control/cmd", self.commands.offer)
+        if ctx.tracer is not None:  # the command's last hop: applied by the control loop
+            self.commands.on_applied = lambda seq, now_s: ctx.trace_mark("applied", topic="control/cmd", seq=seq)
         ctx.periodic("state", self.state_rate_hz, self._publish_state)
         ctx.periodic("events", 50.0, self._publish_events)
         self.backend = UdpBridgeBackend(self.robot_addr, 0, self.link_config, on_event=self._events.append)
