@@ -112,12 +112,9 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
     env = None
     if trace_dir is not None:
-        from runtime.trace import TRACE_ENV
+        from hcnav.run.waterfall import trace_env
 
-        Path(trace_dir).mkdir(parents=True, exist_ok=True)
-        for old in Path(trace_dir).glob("*.hops.json"):
-            old.unlink()
-        env = {**os.environ, TRACE_ENV: str(Path(trace_dir).resolve())}
+        env = {**os.environ, **trace_env(Path(trace_dir))}
     procs = start_hosts(port_base, log_dir, extra_args=extra, hosts=hosts, env=env)
     logs = {host: log_dir / f"{host}.log" for host in hosts}
     try:

@@ -225,15 +225,13 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
 
     from runtime.faults import ENV, parse_faults
 
-    from runtime.trace import TRACE_ENV
-
     plan = parse_faults(list(opts.faults), opts.seed)
     env = {**os.environ, ENV: plan.to_env()} if (plan.drop or plan.delay) else None
     trace_dir = opts.out / "trace"
     if opts.trace:
-        for old in trace_dir.glob("*.hops.json"):
-            old.unlink()
-        env = {**(env or os.environ), TRACE_ENV: str(trace_dir)}
+        from hcnav.run.waterfall import trace_env
+
+        env = {**(env or os.environ), **trace_env(trace_dir)}
     procs = {}
 
     def launch(host: str) -> subprocess.Popen:

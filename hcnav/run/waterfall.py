@@ -210,6 +210,17 @@ def write_trace(out: Path, hops: dict[str, list[tuple]], clock: str) -> dict:
             "depth_to_applied_ms": summary.get("total_ms")}
 
 
+def trace_env(trace_dir: Path) -> dict[str, str]:
+    """Environment for host daemons that trace into ``trace_dir`` (made empty of older hops)."""
+    from runtime.trace import TRACE_ENV
+
+    trace_dir = Path(trace_dir).resolve()
+    trace_dir.mkdir(parents=True, exist_ok=True)
+    for old in trace_dir.glob("*.hops.json"):
+        old.unlink()
+    return {TRACE_ENV: str(trace_dir)}
+
+
 def write_trace_from_dir(out: Path, trace_dir: Path) -> dict:
     """The same from the ``*.hops.json`` files the hosts wrote over Zenoh (wall clock)."""
     files = sorted(Path(trace_dir).glob("*.hops.json"))
