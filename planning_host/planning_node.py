@@ -118,7 +118,9 @@ class PlanningHostParams:
     # for when its command will act, the odometry's stamp + its age + the lead below (its solve
     # budget plus transport, the budgets of the latency-faithful in-process runs, docs/run.md).
     latency_compensation: bool = True
+    # The local planner's lead, s: its compute budget (0.16 s) plus 2 ms of transport.
     local_lead_s: float = 0.162
+    # The reactive planner's lead, s: its compute budget (0.02 s) plus 2 ms of transport.
     reactive_lead_s: float = 0.022
 
     def __post_init__(self) -> None:
@@ -214,7 +216,8 @@ def _plan_arrays(plan: Plan) -> dict:
 class PlanningNode(Node):
     host = "planning_host"
     live_params = frozenset({"goal_tolerance_m", "stale_odom_s", "stale_map_s", "local_goal_ahead_m",
-                             "slope_hysteresis_deg", "initial_velocity"})  # read by every cycle
+                             "slope_hysteresis_deg", "initial_velocity", "latency_compensation",
+                             "local_lead_s", "reactive_lead_s"})  # read by every cycle
 
     def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
         self.params = params
