@@ -244,13 +244,15 @@ class ReactivePlan:
     check = LocalPlan.check
 
 
-@message("hcnav.WalkCommand", 1)
+@message("hcnav.WalkCommand", 2)
 class WalkCommand:
     """Walking command c = [vx, vy, qz, yaw_rate] in the heading frame (docs/design.md §3): the one
     command type of hcnav, on the wire and inside the robot host (gate output, controller input).
 
     Ranges here are the wire's sanity limits (``messages.limits``); the robot host's command gate
-    projects every command into X_cfeas ∩ box before it reaches the controller.
+    projects every command into X_cfeas ∩ box before it reaches the controller. ``state_stamp_s``
+    is the stamp of the state estimate (odometry) the command was planned from: the robot host
+    reports the age of each command it applies as its own time then minus this stamp.
     """
 
     vx_mps: float = f64(limits.WIRE_VX_MPS.lo, limits.WIRE_VX_MPS.hi)
@@ -258,6 +260,7 @@ class WalkCommand:
     qz_m: float = f64(limits.WIRE_Q_Z_M.lo, limits.WIRE_Q_Z_M.hi)
     yaw_rate_radps: float = f64(limits.WIRE_YAW_RATE_RADPS.lo, limits.WIRE_YAW_RATE_RADPS.hi)
     depth_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # depth frame behind this command
+    state_stamp_s: float | None = f64(-1e9, 1e12, optional=True)  # state estimate it was planned from
 
     def as_array(self) -> np.ndarray:
         return np.array([self.vx_mps, self.vy_mps, self.qz_m, self.yaw_rate_radps])

@@ -123,6 +123,8 @@ class RobotSimNode(Node):
         self.pub_depth = ctx.publisher("sensors/depth")
         self.pub_clock = ctx.publisher("clock")
         ctx.subscribe("control/cmd", self.commands.offer)
+        if ctx.tracer is not None:  # the command's last hop: applied at the 2 kHz tick
+            self.commands.on_applied = lambda seq, now_s: ctx.trace_mark("applied", topic="control/cmd", seq=seq)
         ctx.periodic("state", p.state_rate_hz, self._publish_state)
         ctx.periodic("odom", p.odom_rate_hz, self._publish_odom)
         ctx.periodic("depth", p.depth_rate_hz, self._publish_depth)
@@ -151,7 +153,7 @@ class RobotSimNode(Node):
     def _command_for(self, reading) -> m.WalkCommand | None:
         """The simulator's command source: every tick through the command gate; a fallen robot keeps
         its last command."""
-        command = gated_command(self.commands, self.sim.controller, float(self.data.time))
+        command = gated_command(self.commands, self.sim.controller, float(self.data.time), self.ctx.clock.now())
         return None if self.sim.monitor.fallen else command
 
     def _control_step(self, now_s: float) -> None:
@@ -225,6 +227,7 @@ class RobotSimNode(Node):
         report_latency(self.ctx, self.commands)
         counters = self.ctx.stats.counters
         counters["deadline_misses"] = self.deadline_misses
+        counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
         self._events_calls += 1
         if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms
             periods = self.loop_periods_s.values() * 1e6

@@ -119,7 +119,7 @@ def test_command_statistics_stay_bounded_and_keep_following_the_recent_past():
     head = m.Header("hcnav.WalkCommand", 1, 0.0, 0, "planning_host")
     for k in range(5000):
         path.offer(m.WalkCommand(0.1, 0.0, 0.9, 0.0), head)
-        path.tick(k * 0.0005, None)
+        path.tick(k * 0.0005, k * 0.0005, None)
     assert len(path.latency_s) == 2000 and path.latency_s.count == 5000
     samples = RecentSamples(3)
     for v in (5.0, 1.0, 2.0, 3.0):

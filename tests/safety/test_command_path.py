@@ -30,7 +30,8 @@ class Drive:
         self.path = CommandPath(CommandGate(gate_config, h0), h0)
         self.polytope = self.path.gate.polytope()
         self.sim.set_command_source(
-            lambda reading: gated_command(self.path, self.sim.controller, float(self.sim.data.time)))
+            lambda reading: gated_command(self.path, self.sim.controller, float(self.sim.data.time),
+                                          float(self.sim.data.time)))
         self.targets: list[tuple[float, float, float, float]] = []
         self._command: m.WalkCommand | None = None
 
