@@ -23,6 +23,12 @@ It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, r
    angle and abduction and the gait parameter p = [vx, vy, q_z] of the step just ended
    (foot-placement heuristics, paper §IV-C eq. 5-6).
 
+Two implementations of the same arithmetic: this module (with ``estimator.py``, ``hlip.py`` and
+``leg_kinematics.py``) is the Python reference; ``robot_host/compiled/kernels.py`` compiles estimator and
+controller into one numba call per tick and runs by default (``implementation`` "compiled" or
+"python", default from $HCNAV_2KHZ, else "compiled").  They give the same torques to 1e-9 N m on
+a recorded walk (``tests/robot_host/test_compiled_controller.py``).
+
 Height limits on speed come from the robot, not from a table here: crouched, the knee is bent
 further (l = 2 a cos(kappa/2)), so the thigh is already flexed and the hip flexion limit leaves
 less forward leg angle; long steps then land short and the robot falls (1.0 m/s walks at
@@ -48,6 +54,7 @@ from messages import WalkCommand, limits
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.compiled import resolve_implementation
 from robot_host.controller_config import ControllerConfig
 from robot_host.estimator import EstimatedState, StateEstimator, rot_apply_t
 from robot_host.hlip import HlipStepper, nominal_steps
@@ -112,16 +119,29 @@ def _smooth(s: float) -> float:
 
 
 class WalkingController:
-    """Call ``tick(reading)`` every physics step; it returns the 8 motor torques (N m)."""
+    """Call ``tick(reading)`` every physics step; it returns the 8 motor torques (N m).
+
+    ``implementation``: "compiled" (``kernels.tick``, the default) or "python" (this module);
+    None reads $HCNAV_2KHZ. Raises ``robot_host.compiled.CompiledPathUnavailable`` when the compiled path
+    is asked for and cannot be loaded."""
 
     def __init__(self, geometry: BipedGeometry = DEFAULT_GEOMETRY,
-                 config: ControllerConfig = ControllerConfig()) -> None:
+                 config: ControllerConfig = ControllerConfig(),
+                 implementation: str | None = None) -> None:
         self.geometry = geometry
         self.config = config
-        self.estimator = StateEstimator(geometry)
+        self.implementation = resolve_implementation(implementation)
+        self.estimator = StateEstimator(geometry, implementation=self.implementation)
         self.touchdowns: list[TouchdownRecord] = []
         self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
-        self.last_state: EstimatedState | None = None
+        self._last_state: EstimatedState | None = None
+        self._kernels = k = self.estimator.kernels
+        if k is not None:
+            self._kernel_params = k.make_params(geometry, self.estimator.config, config)
+            self._kernel_state = np.zeros(k.CS_SIZE)   # kernels.CS_* layout
+            self._kernel_td = np.zeros(k.T_SIZE)
+            self._kernel_tau = np.zeros(bc.N_JOINTS)
+            self._state_cache: tuple[float, EstimatedState] | None = None   # (kernels.E_SEQ, state)
         self._region: np.ndarray | None = None
         self._region_rows: tuple[tuple[float, float, float, float], ...] = ()
         self._a = geometry.segment_length_m
@@ -153,10 +173,33 @@ class WalkingController:
         self._vel_sum = [0.0, 0.0]
         self._vel_count = 0
         self._vel_bias = [0.0, 0.0]
+        self._last_state = None
+        if self._kernels is not None:
+            self._kernels.reset_controller_state(self._kernel_state, cfg.initial_height_m, self.stance_leg)
+            self._set_kernel_command(self.command)
+            self._state_cache = None
 
     def set_command(self, command: WalkCommand) -> None:
         """The command to track (``check_command``: ValueError for one it cannot follow)."""
         self.command = check_command(command)
+        if self._kernels is not None:
+            self._set_kernel_command(command)
+
+    @property
+    def last_state(self) -> EstimatedState | None:
+        """The estimate of the last tick (None before the first); safe to read from another thread."""
+        k = self._kernels
+        if k is None:
+            return self._last_state
+        e = self.estimator.kernel_estimate
+        seq = float(e[k.E_SEQ])
+        if seq == 0.0:
+            return None
+        cache = self._state_cache
+        if cache is None or cache[0] != seq:
+            state = k.estimated_state(e)
+            cache = self._state_cache = (seq, state)
+        return cache[1]
 
     @property
     def feasible_region(self) -> np.ndarray | None:
@@ -183,16 +226,28 @@ class WalkingController:
     @property
     def targets(self) -> tuple[float, float, float, float]:
         """Rate-limited internal targets (vx, vy, q_z, yaw_rate)."""
+        k = self._kernels
+        if k is not None:
+            s = self._kernel_state
+            return float(s[k.CS_VX]), float(s[k.CS_VY]), float(s[k.CS_Z_TARGET]), float(s[k.CS_YAW_RATE])
         return self._vx, self._vy, self._z_target, self._yaw_rate
 
     @property
     def phase(self) -> float:
         """Fraction of the current step elapsed, in [0, 1)."""
+        k = self._kernels
+        if k is not None:
+            s = self._kernel_state
+            if math.isnan(s[k.CS_STEP_START]):
+                return 0.0
+            return float(s[k.CS_LAST_STAMP] - s[k.CS_STEP_START]) / self.config.step_time_s
         if self._step_start_s is None or self._last_stamp_s is None:
             return 0.0
         return (self._last_stamp_s - self._step_start_s) / self.config.step_time_s
 
     def tick(self, reading: SensorReading) -> np.ndarray:
+        if self._kernels is not None:
+            return self._tick_compiled(reading)
         cfg = self.config
         t = reading.stamp_s
         period = cfg.step_time_s
@@ -208,7 +263,7 @@ class WalkingController:
             self._step_start_s += period * math.floor((t - self._step_start_s) / period)
             self.steps_taken += 1
         est = self.estimator.update(reading, self.stance_leg)
-        self.last_state = est
+        self._last_state = est
         stance, swing = self.stance_leg, 1 - self.stance_leg
         if switched:
             self._record_touchdown(est)
@@ -231,6 +286,30 @@ class WalkingController:
                          for t, lim in zip(tau, self._limits)])
 
     # -- internals -------------------------------------------------------------------------------
+    def _set_kernel_command(self, command: WalkCommand) -> None:
+        s, i = self._kernel_state, self._kernels.CS_CMD
+        s[i], s[i + 1], s[i + 2], s[i + 3] = command.vx_mps, command.vy_mps, command.qz_m, command.yaw_rate_radps
+
+    def _tick_compiled(self, reading: SensorReading) -> np.ndarray:
+        """One ``kernels.tick`` call; Python work only at a stance change (the touchdown record)."""
+        est, tau = self.estimator, self._kernel_tau
+        switched = self._kernels.tick(
+            reading.stamp_s, reading.imu_quat_wxyz, reading.gyro_radps, reading.accel_mps2,
+            reading.joint_pos_rad, reading.joint_vel_radps, reading.motor_torque_nm,
+            est.kernel_state, self._kernel_state, self._kernel_params, est.kernel_estimate,
+            self._kernel_td, tau)
+        if switched:
+            self.stance_leg = 1 - self.stance_leg
+            self.steps_taken += 1
+            k, td, cmd = self._kernels, self._kernel_td.tolist(), self.command
+            self.touchdowns.append(TouchdownRecord(
+                stamp_s=reading.stamp_s, stance_leg=self.stance_leg, leg_length_m=td[k.T_LENGTH],
+                leg_angle_rad=td[k.T_ANGLE], abduction_rad=td[k.T_ABDUCTION],
+                foot_rel_pelvis_m=tuple(td[k.T_FOOT:k.T_FOOT + 3]), vx_mps=td[k.T_VX],
+                vy_mps=td[k.T_VY], q_z_m=td[k.T_QZ],
+                command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
+        return tau.copy()
+
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
         vx, vy, z = self._vx, self._vy, self._z_target

@@ -16,6 +16,11 @@
   reports each leg's axial load F = -tau_knee / (a sin(kappa/2)) (N, positive when pushing),
   from which touchdown and lift-off can be seen.
 
+Two implementations of the same arithmetic: this module is the Python reference, and
+``robot_host/compiled/kernels.py`` the compiled one (numba) that runs by default; ``implementation``
+("compiled" or "python", default from the environment variable ``HCNAV_2KHZ``, else "compiled")
+picks one.
+
 | symbol | meaning | unit |
 |---|---|---|
 | R | pelvis orientation, world <- pelvis | - |
@@ -31,13 +36,15 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.compiled import load_kernels, resolve_implementation
 from robot_host.leg_kinematics import Vec3, foot_jacobian, foot_position
 
 GRAVITY_MPS2 = 9.81
-
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -105,14 +112,25 @@ def rot_apply_t(rot: tuple[float, ...], v: Vec3) -> Vec3:
 
 
 class StateEstimator:
-    """Stateful estimator; call ``update`` once per controller tick."""
+    """Stateful estimator; call ``update`` once per controller tick.
+
+    ``implementation``: "compiled" (``kernels.estimate``) or "python" (this module); None reads
+    $HCNAV_2KHZ. Raises CompiledPathUnavailable when the compiled path cannot be loaded."""
 
     def __init__(self, geometry: BipedGeometry = DEFAULT_GEOMETRY,
-                 config: EstimatorConfig = EstimatorConfig()) -> None:
+                 config: EstimatorConfig = EstimatorConfig(),
+                 implementation: str | None = None) -> None:
         self.geometry = geometry
         self.config = config
+        self.implementation = resolve_implementation(implementation)
         self._a = geometry.segment_length_m
         self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
+        self.kernels = load_kernels(self.implementation)
+        if self.kernels is not None:
+            k = self.kernels
+            self.kernel_params = k.make_params(geometry, config)
+            self.kernel_state = np.zeros(k.ES_SIZE)   # filter state, kernels.ES_* layout
+            self.kernel_estimate = np.zeros(k.E_SIZE)  # latest estimate, kernels.E_* layout
         self.reset()
 
     def reset(self) -> None:
@@ -120,6 +138,9 @@ class StateEstimator:
         self._last_stamp_s: float | None = None
         self._last_stance: int | None = None
         self._slope = (0.0, 0.0)
+        if self.kernels is not None:
+            self.kernels.reset_estimator_state(self.kernel_state)
+            self.kernel_estimate[:] = 0.0
 
     def _update_ground_slope(self, new_foot: Vec3, old_foot: Vec3) -> None:
         """Normalised LMS on the foothold step: dz = g_x dx + g_y dy (world axes)."""
@@ -140,6 +161,12 @@ class StateEstimator:
     def update(self, reading: SensorReading, stance_leg: int) -> EstimatedState:
         if stance_leg not in (bc.LEFT, bc.RIGHT):
             raise ValueError(f"stance_leg must be 0 (left) or 1 (right), got {stance_leg!r}")
+        k = self.kernels
+        if k is not None:
+            k.estimate(reading.stamp_s, reading.imu_quat_wxyz, reading.gyro_radps, reading.accel_mps2,
+                       reading.joint_pos_rad, reading.joint_vel_radps, reading.motor_torque_nm,
+                       stance_leg, self.kernel_state, self.kernel_params, self.kernel_estimate)
+            return k.estimated_state(self.kernel_estimate)
         qw, qx, qy, qz = reading.imu_quat_wxyz.tolist()
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         rot = quat_to_rot(qw / norm, qx / norm, qy / norm, qz / norm)

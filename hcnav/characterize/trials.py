@@ -29,7 +29,8 @@ TRIAL_CODE_VERSION = 1  # bump when the trial procedure changes: cached outcomes
 # The closed loop itself: a cached outcome is valid only for the code that produced it.
 CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
     "biped_model.py", "biped_constants.py", "backend.py", "estimator.py", "hlip.py", "controller.py",
-    "controller_config.py", "leg_kinematics.py", "closed_loop.py", "sim.py", "monitors.py")) + ("simworld/worlds.py", "simworld/scenario.py")
+    "controller_config.py", "leg_kinematics.py", "closed_loop.py", "sim.py", "monitors.py",
+    "compiled/kernels.py")) + ("simworld/worlds.py", "simworld/scenario.py")
 
 
 @lru_cache(maxsize=1)

@@ -1,0 +1,169 @@
+"""The compiled 2 kHz path against the Python reference, on the ticks of a recorded walk.
+
+The recording (``tests/robot_host/data/walk_ticks.npz``, ``robot_host.compiled.recording``) holds
+the sensor readings, commands and torques of 2 s of the reference walking onto the 10 deg incline
+of ``slopes``; both implementations replay it from a fresh controller.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robot_host import compiled
+from robot_host.compiled import recording
+from robot_host.controller import WalkingController
+from robot_host.estimator import StateEstimator
+
+REPO = Path(__file__).resolve().parents[2]
+RECORDING = Path(__file__).resolve().parent / "data" / "walk_ticks.npz"
+TOL_NM = 1e-9
+
+
+@pytest.fixture(scope="module")
+def rec() -> recording.TickRecording:
+    return recording.load(RECORDING)
+
+
+@pytest.fixture(scope="module")
+def replays(rec):
+    ref = WalkingController(implementation="python")
+    fast = WalkingController(implementation="compiled")
+    return ref, recording.replay(rec, ref), fast, recording.replay(rec, fast)
+
+
+def test_recording_is_a_real_walk_onto_the_slope(rec, replays):
+    ref, _, _, _ = replays
+    assert len(rec) == 4000
+    assert ref.steps_taken >= 4
+    # the estimator has seen the incline: ground rising along the heading (10 deg at full contact)
+    assert math.degrees(math.atan(ref.last_state.ground_slope[0])) > 2.0
+    # the commands changed twice (speed, heading rate and height)
+    assert len(np.unique(rec.command, axis=0)) == 3
+
+
+def test_reference_reproduces_the_recorded_torques(rec, replays):
+    _, tau_ref, _, _ = replays
+    err = np.max(np.abs(tau_ref - rec.tau_nm))
+    assert err <= TOL_NM, (f"the Python reference no longer gives the recorded torques (max {err:.3g} N m): "
+                           "after a deliberate controller change re-record with "
+                           "python -m robot_host.compiled.recording --out tests/robot_host/data/walk_ticks.npz")
+
+
+def test_compiled_torques_equal_the_reference(replays):
+    _, tau_ref, _, tau_fast = replays
+    assert np.all(np.isfinite(tau_fast))
+    assert np.max(np.abs(tau_fast - tau_ref)) <= TOL_NM
+
+
+def test_compiled_state_equals_the_reference(replays):
+    ref, _, fast, _ = replays
+    assert fast.implementation == "compiled" and ref.implementation == "python"
+    assert (fast.stance_leg, fast.steps_taken) == (ref.stance_leg, ref.steps_taken)
+    assert fast.phase == pytest.approx(ref.phase, abs=1e-12)
+    assert fast.targets == pytest.approx(ref.targets, abs=1e-12)
+    assert len(fast.touchdowns) == len(ref.touchdowns) >= 4
+    for a, b in zip(fast.touchdowns, ref.touchdowns):
+        assert a.stance_leg == b.stance_leg and a.command == b.command
+        assert np.allclose([a.stamp_s, a.leg_length_m, a.leg_angle_rad, a.abduction_rad, *a.foot_rel_pelvis_m,
+                            a.vx_mps, a.vy_mps, a.q_z_m],
+                           [b.stamp_s, b.leg_length_m, b.leg_angle_rad, b.abduction_rad, *b.foot_rel_pelvis_m,
+                            b.vx_mps, b.vy_mps, b.q_z_m], rtol=0, atol=1e-12)
+    sa, sb = fast.last_state, ref.last_state
+    assert type(sa) is type(sb)
+    for name in sb._fields:
+        va, vb = getattr(sa, name), getattr(sb, name)
+        if name == "leg_jac":
+            assert [v is None for v in va] == [v is None for v in vb]
+            va, vb = [c for c in va if c is not None], [c for c in vb if c is not None]
+        assert np.allclose(np.asarray(va, dtype=float), np.asarray(vb, dtype=float), rtol=0, atol=1e-12), name
+
+
+def test_reset_replays_identically(rec, replays):
+    _, _, fast, tau_fast = replays
+    fast.reset()
+    assert fast.steps_taken == 0 and fast.last_state is None and fast.phase == 0.0
+    again = recording.replay(rec, fast)
+    assert np.array_equal(again, tau_fast)
+
+
+def test_compiled_estimator_equals_the_reference(rec, replays):
+    ref_ctl = replays[0]
+    stance_of_tick = np.zeros(len(rec), dtype=int)
+    # the stance sequence of the controller's phase clock: switch at each touchdown stamp
+    switches = [td.stamp_s for td in ref_ctl.touchdowns]
+    leg = 0
+    for i, t in enumerate(rec.stamp_s):
+        while switches and t >= switches[0]:
+            switches.pop(0)
+            leg = 1 - leg
+        stance_of_tick[i] = leg
+    py, fast = StateEstimator(implementation="python"), StateEstimator(implementation="compiled")
+    worst = 0.0
+    for i in range(0, len(rec)):
+        reading = rec.reading(i)
+        a, b = py.update(reading, int(stance_of_tick[i])), fast.update(reading, int(stance_of_tick[i]))
+        worst = max(worst, abs(a.q_z_m - b.q_z_m), max(abs(x - y) for x, y in zip(a.vel_mps, b.vel_mps)),
+                    max(abs(x - y) for x, y in zip(a.ground_slope, b.ground_slope)))
+    assert worst <= 1e-12
+    assert a.ground_slope[0] > 0.03   # the slope was learnt by both
+
+
+def test_default_is_compiled_and_environment_picks_the_reference(monkeypatch):
+    monkeypatch.delenv(compiled.IMPLEMENTATION_ENV, raising=False)
+    assert WalkingController().implementation == "compiled"
+    monkeypatch.setenv(compiled.IMPLEMENTATION_ENV, "python")
+    assert WalkingController().implementation == "python"
+    assert WalkingController(implementation="compiled").implementation == "compiled"
+    monkeypatch.setenv(compiled.IMPLEMENTATION_ENV, "fast")
+    with pytest.raises(ValueError, match="HCNAV_2KHZ"):
+        WalkingController()
+    with pytest.raises(ValueError, match="implementation"):
+        WalkingController(implementation="cython")
+
+
+def test_missing_compiled_module_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "robot_host.compiled.kernels", None)   # import raises ImportError
+    with pytest.raises(compiled.CompiledPathUnavailable, match="HCNAV_2KHZ=python"):
+        WalkingController(implementation="compiled")
+    assert WalkingController(implementation="python").implementation == "python"
+
+
+def test_bad_recording_files_are_refused(tmp_path, rec):
+    with pytest.raises(recording.RecordingError, match="no such recording"):
+        recording.load(tmp_path / "none.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(recording.RecordingError, match="not a tick recording"):
+        recording.load(tmp_path / "junk.npz")
+    bad = recording.TickRecording(rec.stamp_s[:10], {k: v[:10] for k, v in rec.readings.items()},
+                                  rec.command[:10], rec.tau_nm[:9], rec.start_xy_yaw)
+    recording.save(bad, tmp_path / "short.npz")
+    with pytest.raises(recording.RecordingError, match="tau_nm has shape"):
+        recording.load(tmp_path / "short.npz")
+
+
+@pytest.mark.slow
+def test_parallel_processes_compiling_into_one_fresh_cache(tmp_path):
+    """Two processes that find no cache compile at once into the same NUMBA_CACHE_DIR; both run,
+    give the reference torques, and a third process loads the cache they wrote."""
+    code = ("import numpy as np; from robot_host.compiled import recording; "
+            "from robot_host.controller import WalkingController; "
+            f"rec = recording.load({str(RECORDING)!r}); "
+            "tau = recording.replay(rec, WalkingController(implementation='compiled')); "
+            "print(float(np.max(np.abs(tau - rec.tau_nm))))")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(REPO))
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+        assert float(out.strip()) <= TOL_NM
+    assert any((tmp_path / "cache").rglob("*.nbi"))
+    third = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert third.returncode == 0 and float(third.stdout.strip()) <= TOL_NM
