@@ -1,14 +1,20 @@
-"""Benchmark of the 2 kHz loop: controller tick and controller + physics step times.
+"""Benchmark of one 2 kHz tick of the robot host, Python reference against the compiled path.
 
     python benchmarks/bench_controller.py [--seconds 10] [--json benchmarks/results/controller.json]
 
-Walks the biped on flat ground at c = [0.5, 0, 0.9, 0] after a 2 s warm-up and times, per
-physics step, (a) the controller tick alone (estimator + controller on one SensorReading),
-(b) one full loop step: read sensors, controller tick, write torques, mj_step.  Also reports the
-speed of ``ClosedLoopSim.step`` (which adds the fall/collision monitors) relative to real time.
-Wall-clock percentiles include preemption by other processes on a shared machine, so the
-thread CPU time of the step is reported too, with the load average.
-Target (issue 3): p99 of (b) <= 250 us.
+Two simulated robots walk on flat ground at c = [0.5, 0, 0.9, 0] (after a 1 s warm-up), one with
+the Python reference (``implementation="python"``), one with the compiled path (the default), in
+alternating blocks of 0.5 s so both see the same load on a shared machine.  Each tick is the
+robot node's control step: the command path with its gate (a new wire command every 100 ms, as
+the reactive planner sends them), the controller's command, read sensors, estimator + controller,
+write torques (simulated motor drivers), ``mj_step``; the fall monitor (the simulator's judge, every
+4th tick) is timed apart.  Per stage and for the whole tick: p50/p99/mean/max of wall time, and the
+thread CPU time of the whole tick (it excludes time the OS gave to other processes).  On the
+Python path the estimator is timed inside the controller tick; on the compiled path estimator and
+controller are one call.  A third pass replays the recorded walk (``tests/robot_host/data``)
+through both controllers and reports the largest torque difference.
+
+Target (issue 14): estimator + gate + controller + physics step, p99 <= 60 us on one core.
 """
 
 from __future__ import annotations
@@ -24,78 +30,190 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from messages import WalkCommand
+import messages as m
+from robot_host.command_gate import CommandGate, GateConfig
+from robot_host.compiled import recording
+from robot_host.controller import WalkingController
+from robot_host.controller_config import WalkCommand
+from robot_host.robot_io import CommandPath
 from robot_host.sim import ClosedLoopSim
 
-DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "controller.json"
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_JSON = REPO / "benchmarks" / "results" / "controller.json"
+RECORDING = REPO / "tests" / "robot_host" / "data" / "walk_ticks.npz"
+STAGES = ("gate", "estimator", "controller", "read_sensors", "write_torques", "mj_step", "monitor")
+TARGET_P99_US = 60.0
+BLOCK_TICKS = 1000
+COMMAND = (0.5, 0.0, 0.9, 0.0)
 
 
-def _percentiles_us(samples_ns: np.ndarray) -> dict[str, float]:
-    us = samples_ns / 1000.0
+def _stats_us(samples_ns) -> dict[str, float]:
+    us = np.asarray(samples_ns, dtype=float) / 1000.0
     return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)),
             "mean_us": float(us.mean()), "max_us": float(us.max())}
 
 
+class TimedRobot:
+    """One simulated robot with its command path, timed stage by stage."""
+
+    def __init__(self, implementation: str) -> None:
+        self.implementation = implementation
+        self.sim = ClosedLoopSim()
+        self.sim.controller = WalkingController(self.sim.geometry, self.sim.controller.config,
+                                                implementation=implementation)
+        h0 = self.sim.controller.command.q_z_m
+        self.path = CommandPath(CommandGate(GateConfig(), h0, implementation=implementation), h0)
+        self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu")}
+        self._est_ns = 0
+        if implementation == "python":   # time the estimator inside the controller tick
+            est = self.sim.controller.estimator
+            update, clock = est.update, time.perf_counter_ns
+
+            def timed_update(reading, stance_leg):
+                t0 = clock()
+                out = update(reading, stance_leg)
+                self._est_ns += clock() - t0
+                return out
+
+            est.update = timed_update
+        self._msg = m.WalkCommand(*COMMAND)
+        self.ticks = 0
+
+    def offer(self) -> None:
+        self.path.offer(self._msg, None)
+
+    def run(self, n: int, record: bool) -> None:
+        sim, path, ctl, backend = self.sim, self.path, self.sim.controller, self.sim.backend
+        clock, cpu = time.perf_counter_ns, time.thread_time_ns
+        s = self.samples
+        python = self.implementation == "python"
+        for _ in range(n):
+            if self.ticks % 200 == 0:
+                self.offer()
+            self.ticks += 1
+            self._est_ns = 0
+            c0 = cpu()
+            t0 = clock()
+            cmd = path.tick(float(sim.data.time), 0.0, ctl.last_state)
+            ctl.set_command(cmd)
+            t1 = clock()
+            reading = backend.read_sensors()
+            t2 = clock()
+            tau = ctl.tick(reading)
+            t3 = clock()
+            backend.write_torques(tau)
+            t4 = clock()
+            backend.step()
+            t5 = clock()
+            c5 = cpu()
+            if self.ticks % 4 == 0:
+                sim.monitor.check(sim.data)
+                s["monitor"].append(clock() - t5)
+            if not record:
+                continue
+            s["gate"].append(t1 - t0)
+            s["read_sensors"].append(t2 - t1)
+            if python:
+                s["estimator"].append(self._est_ns)
+                s["controller"].append(t3 - t2 - self._est_ns)
+            else:
+                s["controller"].append(t3 - t2)   # estimator + controller, one compiled call
+            s["write_torques"].append(t4 - t3)
+            s["mj_step"].append(t5 - t4)
+            s["tick"].append(t5 - t0)
+            s["tick_cpu"].append(c5 - c0)
+
+    def result(self) -> dict:
+        s = self.samples
+        stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu") and v}
+        if self.implementation != "python":
+            stages["estimator+controller"] = stages.pop("controller")
+        return {"ticks": len(s["tick"]), "stages": stages, "tick": _stats_us(s["tick"]),
+                "tick_thread_cpu": _stats_us(s["tick_cpu"]), "fell": self.sim.monitor.fallen}
+
+
+def replay_difference() -> dict:
+    rec = recording.load(RECORDING)
+    ref = recording.replay(rec, WalkingController(implementation="python"))
+    fast = recording.replay(rec, WalkingController(implementation="compiled"))
+    return {"ticks": len(rec), "max_abs_torque_difference_nm": float(np.max(np.abs(ref - fast)))}
+
+
 def run(seconds: float) -> dict:
-    sim = ClosedLoopSim()
-    sim.set_command(WalkCommand(0.5, 0.0, 0.9, 0.0))
-    sim.run(2.0)
-    n = int(round(seconds / sim.model.opt.timestep))
-    backend, controller = sim.backend, sim.controller
-    tick_ns, step_ns, step_cpu_ns = np.empty(n), np.empty(n), np.empty(n)
-    clock, cpu = time.perf_counter_ns, time.thread_time_ns
-    for i in range(n):
-        c0 = cpu()
-        t0 = clock()
-        reading = backend.read_sensors()
-        t1 = clock()
-        tau = controller.tick(reading)
-        t2 = clock()
-        backend.write_torques(tau)
-        backend.step()
-        t3 = clock()
-        c3 = cpu()
-        tick_ns[i] = t2 - t1
-        step_ns[i] = t3 - t0
-        step_cpu_ns[i] = c3 - c0
-    wall0 = time.perf_counter()
-    sim_t0 = sim.data.time
-    sim.step(n)
-    wall = time.perf_counter() - wall0
+    t0 = time.perf_counter()
+    robots = {impl: TimedRobot(impl) for impl in ("python", "compiled")}
+    startup_s = time.perf_counter() - t0
+    for r in robots.values():
+        r.sim.set_command(WalkCommand(*COMMAND))
+        r.run(2000, record=False)      # 1 s warm-up (and the compiled path's first call)
+    n = int(round(seconds / robots["python"].sim.model.opt.timestep))
+    done = 0
+    while done < n:
+        block = min(BLOCK_TICKS, n - done)
+        for r in robots.values():
+            r.run(block, record=True)
+        done += block
+    res = {impl: r.result() for impl, r in robots.items()}
+    speedup = {k: res["python"]["tick"][k] / res["compiled"]["tick"][k] for k in ("p50_us", "p99_us")}
     return {
-        "command": [0.5, 0.0, 0.9, 0.0],
-        "ticks": n,
-        "controller_tick": _percentiles_us(tick_ns),
-        "controller_plus_physics_step": _percentiles_us(step_ns),
-        "controller_plus_physics_step_thread_cpu": _percentiles_us(step_cpu_ns),
-        "closed_loop_sim_realtime_factor": float((sim.data.time - sim_t0) / wall),
-        "fell": sim.monitor.fallen,
-        "target_p99_us": 250.0,
+        "command": list(COMMAND), "seconds_per_implementation": seconds, "block_ticks": BLOCK_TICKS,
+        "python": res["python"], "compiled": res["compiled"], "tick_speedup": speedup,
+        "target_p99_us": TARGET_P99_US,
+        "target_met_wall": res["compiled"]["tick"]["p99_us"] <= TARGET_P99_US,
+        "target_met_thread_cpu": res["compiled"]["tick_thread_cpu"]["p99_us"] <= TARGET_P99_US,
+        "startup_both_robots_s": startup_s,
+        "replay": replay_difference(),
         "machine": {"python": platform.python_version(), "mujoco": mujoco.__version__,
-                    "cpus": os.cpu_count(), "platform": platform.platform(),
+                    "numba": _numba_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
                     "load_average_1min": os.getloadavg()[0]},
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
+
+
+def _numba_version() -> str | None:
+    try:
+        import numba
+    except ImportError:
+        return None
+    return numba.__version__
+
+
+def _print(result: dict) -> None:
+    py, fast = result["python"], result["compiled"]
+    print(f"{'stage (wall, us)':24s} {'python p50':>10s} {'p99':>8s}   {'compiled p50':>12s} {'p99':>8s}")
+    rows = list(STAGES[:2]) + ["controller"]
+    for name in rows + list(STAGES[3:]):
+        a = py["stages"].get(name)
+        b = fast["stages"].get(name if name != "controller" else "estimator+controller")
+        label = name if name != "controller" else "controller (compiled: +estimator)"
+        fa = f"{a['p50_us']:10.1f} {a['p99_us']:8.1f}" if a else f"{'-':>10s} {'-':>8s}"
+        fb = f"{b['p50_us']:12.1f} {b['p99_us']:8.1f}" if b else f"{'(in controller)':>12s} {'':>8s}"
+        print(f"{label:24s} {fa}   {fb}")
+    for key, label in (("tick", "whole tick (wall)"), ("tick_thread_cpu", "whole tick (thread CPU)")):
+        a, b = py[key], fast[key]
+        print(f"{label:24s} {a['p50_us']:10.1f} {a['p99_us']:8.1f}   {b['p50_us']:12.1f} {b['p99_us']:8.1f}")
+    sp = result["tick_speedup"]
+    print(f"speed-up of the whole tick: p50 x{sp['p50_us']:.1f}, p99 x{sp['p99_us']:.1f}; "
+          f"target p99 <= {result['target_p99_us']:.0f} us: wall "
+          f"{'met' if result['target_met_wall'] else 'NOT met'}, thread CPU "
+          f"{'met' if result['target_met_thread_cpu'] else 'NOT met'}")
+    rp = result["replay"]
+    print(f"recorded walk ({rp['ticks']} ticks): max |tau_compiled - tau_python| = "
+          f"{rp['max_abs_torque_difference_nm']:.3g} N m")
+    print(f"load average (1 min) {result['machine']['load_average_1min']:.2f} on "
+          f"{result['machine']['cpus']} CPUs (shared machine: quote medians)")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds to time")
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per implementation")
     p.add_argument("--json", type=Path, default=DEFAULT_JSON)
     args = p.parse_args(argv)
-    if not args.seconds > 0:
-        print(f"--seconds must be > 0, got {args.seconds!r}", file=sys.stderr)
+    if not 0 < args.seconds <= 600:
+        print(f"--seconds must be in (0, 600], got {args.seconds!r}", file=sys.stderr)
         return 2
     result = run(args.seconds)
-    tick, step = result["controller_tick"], result["controller_plus_physics_step"]
-    print(f"controller tick            p50 {tick['p50_us']:7.1f} us   p99 {tick['p99_us']:7.1f} us")
-    print(f"controller + physics step  p50 {step['p50_us']:7.1f} us   p99 {step['p99_us']:7.1f} us"
-          f"   (target p99 <= {result['target_p99_us']:.0f} us)")
-    cpu = result["controller_plus_physics_step_thread_cpu"]
-    print(f"  same, thread CPU time    p50 {cpu['p50_us']:7.1f} us   p99 {cpu['p99_us']:7.1f} us"
-          "   (excludes time the OS gave to other processes)")
-    print(f"closed-loop sim speed      {result['closed_loop_sim_realtime_factor']:.2f} x real time")
-    print(f"load average (1 min)       {result['machine']['load_average_1min']:.2f} "
-          f"on {result['machine']['cpus']} CPUs")
+    _print(result)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -1,73 +1,138 @@
-"""The robot host's 2 kHz loop in real time while the other two hosts run.
+"""The robot host's 2 kHz loop in real time while the other two hosts run, Python reference against
+the compiled path.
 
-    .venv/bin/python benchmarks/bench_robot_loop.py [--seconds 60] [--out benchmarks/results/robot_loop.json]
+    python benchmarks/bench_robot_loop.py [--seconds 30] [--out benchmarks/results/robot_loop.json]
+                                          [--implementations python compiled]
 
-Starts the three host daemons on loopback (robot on the wall clock, flat world, no goal: the
-robot steps in place, perception maps, the planner idles), reads the robot host's health report
-(loop period p50/p99/max over the last 4000 ticks, deadline misses) and prints it with the
-deadline misses per minute.
+For each implementation in turn (``HCNAV_2KHZ`` in the hosts' environment), starts the three host
+daemons on loopback (robot on the wall clock, flat world, no goal: the robot steps in place,
+perception maps, the planner idles), waits for the robot host's first loop report and 3 s more,
+then listens to the robot host's health
+reports for ``--seconds``: the loop period percentiles (each report covers the last 4000 ticks;
+the figures are the median over the reports of the window, and the largest max), the deadline
+misses (a tick that starts more than one period late) per minute and as a share of the ticks run
+in the window, and the ticks per second.  The implementations run one after the other in one
+invocation, so compare them within one run; the machine is shared, quote medians.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
+import statistics
 import sys
 import threading
 import time
 from pathlib import Path
 
+from hcnav.up import start_hosts, stop_hosts
+from robot_host.compiled import IMPLEMENTATION_ENV, IMPLEMENTATIONS
 from runtime.config import loopback_config
 from runtime.node import Node
-from hcnav.up import start_hosts, stop_hosts
 from runtime.zenoh_runtime import run_node
+
+STARTUP_TIMEOUT_S = 120.0   # for the first health report carrying loop figures
+WARMUP_S = 3.0
 
 
 class HealthWatch(Node):
     host = "operator"
 
     def setup(self, ctx):
-        self.latest = {}
-        ctx.subscribe("health", lambda msg, h: self.latest.__setitem__(msg.host, (time.time(), msg)))
+        self.reports = []   # (wall time, counters) of robot_host
+        self.hosts = set()
+        ctx.subscribe("health", self._on_health)
+
+    def _on_health(self, msg, head):
+        self.hosts.add(msg.host)
+        if msg.host == "robot_host":
+            self.reports.append((time.time(), dict(msg.counters)))
+
+
+def measure(implementation: str, seconds: float, port_base: int) -> dict:
+    env_before = os.environ.get(IMPLEMENTATION_ENV)
+    os.environ[IMPLEMENTATION_ENV] = implementation   # inherited by the host processes
+    try:
+        procs = start_hosts(port_base)
+    finally:
+        if env_before is None:
+            os.environ.pop(IMPLEMENTATION_ENV, None)
+        else:
+            os.environ[IMPLEMENTATION_ENV] = env_before
+    watch, stop = HealthWatch(), threading.Event()
+    thread = threading.Thread(target=run_node, args=(watch, loopback_config("operator", port_base), stop),
+                              daemon=True)
+    thread.start()
+    try:
+        deadline = time.time() + STARTUP_TIMEOUT_S
+        while time.time() < deadline and not any("loop_ticks" in c for _, c in watch.reports):
+            time.sleep(0.2)
+        time.sleep(WARMUP_S)
+        start = len(watch.reports)
+        time.sleep(seconds)
+        window = watch.reports[max(start - 1, 0):]
+    finally:
+        stop.set()
+        thread.join(5)
+        codes = stop_hosts(procs)
+    with_loop = [c for _, c in window if "loop_ticks" in c]
+    if len(window) < 2 or len(with_loop) < 2:
+        return {"error": f"too few health reports from robot_host ({len(window)})", "exit_codes": codes}
+    (t0, c0), (t1, c1) = window[0], window[-1]
+    ticks = with_loop[-1]["loop_ticks"] - with_loop[0]["loop_ticks"]
+    misses = c1.get("deadline_misses", 0) - c0.get("deadline_misses", 0)
+    return {
+        "implementation": implementation,
+        "seconds": t1 - t0,
+        "health_reports": len(window),
+        "loop_period_us": {
+            "p50": statistics.median(c["loop_period_us_p50"] for c in with_loop),
+            "p99": statistics.median(c["loop_period_us_p99"] for c in with_loop),
+            "max": max(c["loop_period_us_max"] for c in with_loop),
+        },
+        "deadline_misses_per_minute": misses / ((t1 - t0) / 60.0),
+        "deadline_miss_share": misses / ticks if ticks > 0 else None,
+        "ticks_per_second": ticks / (t1 - t0),
+        "hosts": sorted(watch.hosts),
+        "exit_codes": codes,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--seconds", type=float, default=30.0, help="measured window per implementation")
     parser.add_argument("--out", default="benchmarks/results/robot_loop.json")
+    parser.add_argument("--implementations", nargs="+", default=list(IMPLEMENTATIONS)[::-1],
+                        choices=IMPLEMENTATIONS)
     args = parser.parse_args(argv)
+    if not 2 <= args.seconds <= 3600:
+        print(f"--seconds must be in [2, 3600], got {args.seconds!r}", file=sys.stderr)
+        return 2
     base = random.Random(1).randrange(30000, 50000)
-    procs = start_hosts(base)
-    watch, stop = HealthWatch(), threading.Event()
-    thread = threading.Thread(target=run_node, args=(watch, loopback_config("operator", base), stop), daemon=True)
-    thread.start()
-    try:
-        time.sleep(8.0)  # start-up
-        first = watch.latest.get("robot_host")
-        time.sleep(args.seconds)
-        last = watch.latest.get("robot_host")
-    finally:
-        stop.set()
-        thread.join(5)
-        stop_hosts(procs)
-    if first is None or last is None:
-        print("no health report from robot_host", file=sys.stderr)
-        return 1
-    c0, c1 = first[1].counters, last[1].counters
-    minutes = (last[0] - first[0]) / 60.0
-    result = {
-        "seconds": last[0] - first[0],
-        "loop_period_us": {k: c1.get(f"loop_period_us_{k}") for k in ("p50", "p99", "max")},
-        "deadline_misses_per_minute": (c1.get("deadline_misses", 0) - c0.get("deadline_misses", 0)) / minutes,
-        "ticks_per_second": (c1.get("loop_ticks", 0) - c0.get("loop_ticks", 0)) / (last[0] - first[0])
-        if c1.get("loop_ticks", 0) < 200_000 else None,
-        "hosts": sorted(watch.latest), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-    }
-    print(json.dumps(result, indent=2))
+    results = {}
+    for i, impl in enumerate(args.implementations):
+        results[impl] = measure(impl, args.seconds, base + 10 * i)
+    print(f"{'implementation':15s} {'period p50':>10s} {'p99':>8s} {'max':>8s} (us)  {'misses/min':>10s} "
+          f"{'miss share':>10s} {'ticks/s':>8s}")
+    failed = False
+    for impl, r in results.items():
+        if "error" in r:
+            print(f"{impl:15s} {r['error']}")
+            failed = True
+            continue
+        p = r["loop_period_us"]
+        print(f"{impl:15s} {p['p50']:10.0f} {p['p99']:8.0f} {p['max']:8.0f}       "
+              f"{r['deadline_misses_per_minute']:10.0f} {100 * r['deadline_miss_share']:9.2f}% "
+              f"{r['ticks_per_second']:8.0f}")
+    load = os.getloadavg()[0]
+    print(f"load average (1 min) {load:.2f} on {os.cpu_count()} CPUs (shared machine: quote medians)")
+    out = {"results": results, "seconds_per_implementation": args.seconds,
+           "load_average_1min": load, "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2))
-    return 0
+    Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -23,3 +23,8 @@ if [ "$(cat .venv/.hcnav-installed 2>/dev/null || true)" != "$want" ]; then
   .venv/bin/python -m pip install -q -e '.[test]'
   echo "$want" > .venv/.hcnav-installed
 fi
+
+# The compiled 2 kHz path: compile (or load from the cache) before any test or host needs it, so a
+# daemon's start-up never includes the first compilation (docs/compiled_2khz.md).
+.venv/bin/python -c 'import robot_host.compiled.kernels' \
+  || { echo "setup: the compiled 2 kHz path does not load (HCNAV_2KHZ=python runs the reference)" >&2; exit 1; }
