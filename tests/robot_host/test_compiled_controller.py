@@ -167,3 +167,49 @@ def test_parallel_processes_compiling_into_one_fresh_cache(tmp_path):
     assert any((tmp_path / "cache").rglob("*.nbi"))
     third = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert third.returncode == 0 and float(third.stdout.strip()) <= TOL_NM
+
+
+def test_closed_loop_walks_are_identical():
+    """The same closed-loop walk (1.5 s, turning) with either controller: the same robot state."""
+    from robot_host.controller_config import WalkCommand
+    from robot_host.sim import ClosedLoopSim
+
+    qpos = {}
+    for impl in ("python", "compiled"):
+        sim = ClosedLoopSim()
+        sim.controller = WalkingController(sim.geometry, sim.controller.config, implementation=impl)
+        sim.set_command(WalkCommand(0.6, 0.05, 0.92, 0.3))
+        summary = sim.run(1.5)
+        assert not summary.fell and summary.steps >= 3
+        qpos[impl] = sim.data.qpos.copy()
+    assert np.max(np.abs(qpos["python"] - qpos["compiled"])) <= 1e-9
+
+
+def test_last_state_read_from_another_thread_is_one_whole_tick(rec):
+    """The node thread reads ``last_state`` while the control thread ticks: every state it gets is
+    the estimate of one tick (its joint angles are that tick's reading)."""
+    import threading
+
+    ctl = WalkingController(implementation="compiled")
+    by_stamp: dict[float, list[np.ndarray]] = {}   # the first two readings share t = 0
+    for i, t in enumerate(rec.stamp_s):
+        by_stamp.setdefault(float(t), []).append(rec.readings["joint_pos_rad"][i])
+    seen, done = [], threading.Event()
+
+    def reader():
+        while not done.is_set():
+            s = ctl.last_state
+            if s is not None:
+                seen.append(s)
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    try:
+        recording.replay(rec, ctl)
+    finally:
+        done.set()
+        thread.join()
+    assert len(seen) > 100
+    for s in seen:
+        q = np.array(s.leg_q[0] + s.leg_q[1])
+        assert any(np.array_equal(q, r) for r in by_stamp[s.stamp_s])
