@@ -32,6 +32,7 @@ Array layouts (all float64; None in the reference is NaN here, a flag is 0.0/1.0
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 
 import numpy as np
 
@@ -652,6 +653,18 @@ def reset_controller_state(cs: np.ndarray, initial_height_m: float, stance_leg: 
     cs[CS_CMD + 2] = initial_height_m
 
 
+def _getter(start: int, n: int):
+    return itemgetter(*range(start, start + n))   # a tuple of v[start:start + n] in one C call
+
+
+_ROT, _GYRO = _getter(E_ROT, 9), _getter(E_GYRO, 3)
+_PELVIS_REL, _VEL, _SLOPE, _LOAD = (_getter(E_PELVIS_REL, 3), _getter(E_VEL, 3), _getter(E_SLOPE, 2),
+                                    _getter(E_LOAD, 2))
+_FEET = (_getter(E_FEET, 3), _getter(E_FEET + 3, 3))
+_Q, _DQ = (_getter(E_Q, 4), _getter(E_Q + 4, 4)), (_getter(E_DQ, 4), _getter(E_DQ + 4, 4))
+_JAC = tuple(_getter(E_JAC + 3 * i, 3) for i in range(4))
+
+
 def estimated_state(e: np.ndarray):
     """The ``EstimatedState`` held in ``e`` (one ``tolist``: a consistent copy even while the
     control thread runs)."""
@@ -659,17 +672,11 @@ def estimated_state(e: np.ndarray):
 
     v = e.tolist()
     stance = int(v[E_STANCE])
-    j = E_JAC
-    cols = (tuple(v[j:j + 3]), tuple(v[j + 3:j + 6]), tuple(v[j + 6:j + 9]), tuple(v[j + 9:j + 12]))
+    cols = (_JAC[0](v), _JAC[1](v), _JAC[2](v), _JAC[3](v))
     return EstimatedState(
-        stamp_s=v[E_STAMP], rot=tuple(v[E_ROT:E_ROT + 9]), roll_rad=v[E_ROLL],
-        pitch_rad=v[E_PITCH], yaw_rad=v[E_YAW], gyro_radps=tuple(v[E_GYRO:E_GYRO + 3]),
-        yaw_rate_radps=v[E_YAW_RATE], stance_leg=stance,
-        pelvis_rel_stance_m=tuple(v[E_PELVIS_REL:E_PELVIS_REL + 3]),
-        vel_mps=tuple(v[E_VEL:E_VEL + 3]), q_z_m=v[E_QZ], q_z_rate_mps=v[E_QZ_RATE],
-        ground_slope=(v[E_SLOPE], v[E_SLOPE + 1]),
-        foot_rel_pelvis_m=(tuple(v[E_FEET:E_FEET + 3]), tuple(v[E_FEET + 3:E_FEET + 6])),
-        leg_q=(tuple(v[E_Q:E_Q + 4]), tuple(v[E_Q + 4:E_Q + 8])),
-        leg_dq=(tuple(v[E_DQ:E_DQ + 4]), tuple(v[E_DQ + 4:E_DQ + 8])),
-        leg_jac=(cols, None) if stance == bc.LEFT else (None, cols),
-        leg_load_n=(v[E_LOAD], v[E_LOAD + 1]))
+        stamp_s=v[E_STAMP], rot=_ROT(v), roll_rad=v[E_ROLL], pitch_rad=v[E_PITCH], yaw_rad=v[E_YAW],
+        gyro_radps=_GYRO(v), yaw_rate_radps=v[E_YAW_RATE], stance_leg=stance,
+        pelvis_rel_stance_m=_PELVIS_REL(v), vel_mps=_VEL(v), q_z_m=v[E_QZ], q_z_rate_mps=v[E_QZ_RATE],
+        ground_slope=_SLOPE(v), foot_rel_pelvis_m=(_FEET[0](v), _FEET[1](v)),
+        leg_q=(_Q[0](v), _Q[1](v)), leg_dq=(_DQ[0](v), _DQ[1](v)),
+        leg_jac=(cols, None) if stance == bc.LEFT else (None, cols), leg_load_n=_LOAD(v))
