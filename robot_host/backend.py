@@ -29,6 +29,7 @@ import numpy as np
 
 from robot_host import biped_constants as bc
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
+from robot_host.compiled import load_kernels
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,10 +74,12 @@ class MujocoBackend:
     The simulated motor drivers saturate each torque at the motor's peak and, while motoring
     (torque and joint velocity of the same sign), on the DC-motor line
     tau_max = stall (1 - |omega| / omega_0), with stall = ratio * peak (``BipedGeometry``).
+    ``implementation`` (``robot_host.compiled``): the drivers' arithmetic compiled
+    (``kernels.motor_drivers``, the default) or in Python.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData,
-                 geometry: BipedGeometry = DEFAULT_GEOMETRY) -> None:
+                 geometry: BipedGeometry = DEFAULT_GEOMETRY, implementation: str | None = None) -> None:
         self.model = model
         self.data = data
         limits = np.array(geometry.torque_limits_nm * 2)
@@ -94,6 +97,13 @@ class MujocoBackend:
         self._pos_idx = _as_slice(pos_adr)
         self._vel_idx = _as_slice(vel_adr)
         self._act_slice = _as_slice([int(model.actuator(n).id) for n in bc.ACTUATOR_NAMES])
+        self._kernels = load_kernels(implementation)
+        if self._kernels is not None:
+            if not (isinstance(self._qvel_idx, slice) and isinstance(self._act_slice, slice)):
+                self._kernels = None   # scattered indices: the Python drivers (never the case for the biped)
+            else:   # views into MjData's fixed buffers, made once
+                self._qvel_view, self._ctrl_view = data.qvel[self._qvel_idx], data.ctrl[self._act_slice]
+                self._peak, self._stall, self._inv_no_load = (np.array(v) for v in zip(*self._motor))
         # mj_step evaluates the sensors before integrating, so after a step the sensor data
         # describe the state at the step's start time; the stamp says so.
         self._sensor_stamp_s = float(data.time)
@@ -112,6 +122,13 @@ class MujocoBackend:
         )
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
+        k = self._kernels
+        if k is not None:
+            tau_arr = np.asarray(tau_nm, dtype=float)
+            if tau_arr.shape != (bc.N_JOINTS,) or not k.motor_drivers(
+                    tau_arr, self._qvel_view, self._peak, self._stall, self._inv_no_load, self._ctrl_view):
+                raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau_nm!r}")
+            return
         tau = np.asarray(tau_nm, dtype=float).tolist()
         if len(tau) != bc.N_JOINTS or not math.isfinite(sum(tau)):
             raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau_nm!r}")

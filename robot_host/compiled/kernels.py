@@ -162,6 +162,7 @@ _OUT = numba.types.Array(_f8, 1, "C")
 _ESTIMATE_SIG = numba.types.void(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _i8, _OUT, _IN, _OUT)
 _TICK_SIG = _b1(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _OUT, _OUT, _IN, _OUT, _OUT, _OUT)
 _GATE_SIG = numba.types.void(_IN, _OUT, _IN, _f8)
+_MOTOR_SIG = _b1(_IN, _IN, _IN, _IN, _IN, numba.types.Array(_f8, 1, "A"))
 
 
 # -- small scalar helpers (same expressions as the reference) ------------------------------------
@@ -597,6 +598,27 @@ def gate_rate_limit(target, out, rates, dt):
     step = rates[3] * dt
     d = target[3] - out[3]
     out[3] += step if d > step else (-step if d < -step else d)
+
+
+# -- simulated motor drivers ----------------------------------------------------------------------
+@numba.njit(_MOTOR_SIG, cache=True, error_model="numpy")
+def motor_drivers(tau, qvel, peak, stall, inv_no_load, ctrl):
+    """MujocoBackend.write_torques: each torque saturated at the motor's peak and, while motoring
+    (torque and joint velocity of the same sign), on the DC-motor line stall (1 - |w| / w0);
+    written into ``ctrl``.  False (and nothing written) if a torque is not finite."""
+    total = 0.0
+    for j in range(tau.shape[0]):
+        total += tau[j]
+    if not math.isfinite(total):
+        return False
+    for j in range(tau.shape[0]):
+        t, w, lim = tau[j], qvel[j], peak[j]
+        if t * w > 0.0:
+            line = stall[j] * (1.0 - (w if w > 0.0 else -w) * inv_no_load[j])
+            if line < lim:
+                lim = line if line > 0.0 else 0.0
+        ctrl[j] = lim if t > lim else (-lim if t < -lim else t)
+    return True
 
 
 # -- the Python side ------------------------------------------------------------------------------
