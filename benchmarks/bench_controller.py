@@ -7,7 +7,7 @@ the Python reference (``implementation="python"``), one with the compiled path (
 alternating blocks of 0.5 s so both see the same load on a shared machine.  Each tick is the
 robot node's control step: the command path with its gate (a new wire command every 100 ms, as
 the reactive planner sends them), the controller's command, read sensors, estimator + controller,
-write torques (simulated motor drivers), ``mj_step``; the fall monitor (the simulator's judge, every
+write torques (simulated motor drivers, compiled on the compiled path too), ``mj_step``; the fall monitor (the simulator's judge, every
 4th tick) is timed apart.  Per stage and for the whole tick: p50/p99/mean/max of wall time, and the
 thread CPU time of the whole tick (it excludes time the OS gave to other processes).  On the
 Python path the estimator is timed inside the controller tick; on the compiled path estimator and
@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 import messages as m
+from robot_host.backend import MujocoBackend
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.compiled import recording
 from robot_host.controller import WalkingController
@@ -61,9 +62,11 @@ class TimedRobot:
         self.sim = ClosedLoopSim()
         self.sim.controller = WalkingController(self.sim.geometry, self.sim.controller.config,
                                                 implementation=implementation)
+        self.sim.backend = MujocoBackend(self.sim.model, self.sim.data, self.sim.geometry,
+                                         implementation=implementation)
         h0 = self.sim.controller.command.q_z_m
         self.path = CommandPath(CommandGate(GateConfig(), h0, implementation=implementation), h0)
-        self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu")}
+        self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu", "arrival")}
         self._est_ns = 0
         if implementation == "python":   # time the estimator inside the controller tick
             est = self.sim.controller.estimator
@@ -88,7 +91,8 @@ class TimedRobot:
         s = self.samples
         python = self.implementation == "python"
         for _ in range(n):
-            if self.ticks % 200 == 0:
+            arrival = self.ticks % 200 == 0
+            if arrival:
                 self.offer()
             self.ticks += 1
             self._est_ns = 0
@@ -122,14 +126,23 @@ class TimedRobot:
             s["mj_step"].append(t5 - t4)
             s["tick"].append(t5 - t0)
             s["tick_cpu"].append(c5 - c0)
+            s["arrival"].append(arrival)
 
     def result(self) -> dict:
         s = self.samples
         stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu") and v}
         if self.implementation != "python":
             stages["estimator+controller"] = stages.pop("controller")
-        return {"ticks": len(s["tick"]), "stages": stages, "tick": _stats_us(s["tick"]),
-                "tick_thread_cpu": _stats_us(s["tick_cpu"]), "fell": self.sim.monitor.fallen}
+        arrival = np.asarray(s["arrival"])
+        tick, cpu = np.asarray(s["tick"]), np.asarray(s["tick_cpu"])
+        return {"ticks": len(tick), "stages": stages, "tick": _stats_us(tick),
+                "tick_thread_cpu": _stats_us(cpu),
+                # the gate projects a new command onto X_cfeas on the tick it arrives (10 Hz here)
+                "tick_without_command_arrival": _stats_us(tick[~arrival]),
+                "tick_with_command_arrival": _stats_us(tick[arrival]),
+                "share_of_ticks_over_target_wall": float(np.mean(tick / 1000.0 > TARGET_P99_US)),
+                "share_of_ticks_over_target_thread_cpu": float(np.mean(cpu / 1000.0 > TARGET_P99_US)),
+                "fell": self.sim.monitor.fallen}
 
 
 def replay_difference() -> dict:
@@ -189,9 +202,15 @@ def _print(result: dict) -> None:
         fa = f"{a['p50_us']:10.1f} {a['p99_us']:8.1f}" if a else f"{'-':>10s} {'-':>8s}"
         fb = f"{b['p50_us']:12.1f} {b['p99_us']:8.1f}" if b else f"{'(in controller)':>12s} {'':>8s}"
         print(f"{label:24s} {fa}   {fb}")
-    for key, label in (("tick", "whole tick (wall)"), ("tick_thread_cpu", "whole tick (thread CPU)")):
+    for key, label in (("tick", "whole tick (wall)"), ("tick_thread_cpu", "whole tick (thread CPU)"),
+                       ("tick_without_command_arrival", "  ticks without a command"),
+                       ("tick_with_command_arrival", "  ticks with a command")):
         a, b = py[key], fast[key]
         print(f"{label:24s} {a['p50_us']:10.1f} {a['p99_us']:8.1f}   {b['p50_us']:12.1f} {b['p99_us']:8.1f}")
+    print(f"share of ticks over {result['target_p99_us']:.0f} us (wall / thread CPU): python "
+          f"{100 * py['share_of_ticks_over_target_wall']:.1f} / {100 * py['share_of_ticks_over_target_thread_cpu']:.1f} %, "
+          f"compiled {100 * fast['share_of_ticks_over_target_wall']:.1f} / "
+          f"{100 * fast['share_of_ticks_over_target_thread_cpu']:.1f} %")
     sp = result["tick_speedup"]
     print(f"speed-up of the whole tick: p50 x{sp['p50_us']:.1f}, p99 x{sp['p99_us']:.1f}; "
           f"target p99 <= {result['target_p99_us']:.0f} us: wall "
