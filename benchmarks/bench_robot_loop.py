@@ -40,9 +40,11 @@ WARMUP_S = 3.0
 class HealthWatch(Node):
     host = "operator"
 
-    def setup(self, ctx):
+    def __init__(self) -> None:
         self.reports = []   # (wall time, counters) of robot_host
         self.hosts = set()
+
+    def setup(self, ctx):
         ctx.subscribe("health", self._on_health)
 
     def _on_health(self, msg, head):
