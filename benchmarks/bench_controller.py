@@ -5,8 +5,8 @@
 Two simulated robots walk on flat ground at c = [0.5, 0, 0.9, 0] (after a 1 s warm-up), one with
 the Python reference (``implementation="python"``), one with the compiled path (the default), in
 alternating blocks of 0.5 s so both see the same load on a shared machine.  Each tick is the
-robot node's control step: the command path with its gate (a new wire command every 100 ms, as
-the reactive planner sends them), the controller's command, read sensors, estimator + controller,
+robot node's control step (``ControlLoop.tick``): read sensors, the command path with its gate (a
+new wire command every 100 ms, as the reactive planner sends them), estimator + controller,
 write torques (simulated motor drivers, compiled on the compiled path too), ``mj_step``; the fall monitor (the simulator's judge, every
 4th tick) is timed apart.  Per stage and for the whole tick: p50/p99/mean/max of wall time, and the
 thread CPU time of the whole tick (it excludes time the OS gave to other processes).  On the
@@ -31,18 +31,16 @@ import mujoco
 import numpy as np
 
 import messages as m
-from robot_host.backend import MujocoBackend
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.compiled import recording
+from robot_host.compiled import default_implementation, recording
 from robot_host.controller import WalkingController
-from robot_host.controller_config import WalkCommand
 from robot_host.robot_io import CommandPath
 from robot_host.sim import ClosedLoopSim
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_JSON = REPO / "benchmarks" / "results" / "controller.json"
 RECORDING = REPO / "tests" / "robot_host" / "data" / "walk_ticks.npz"
-STAGES = ("gate", "estimator", "controller", "read_sensors", "write_torques", "mj_step", "monitor")
+STAGES = ("read_sensors", "gate", "estimator", "controller", "write_torques", "mj_step", "monitor")
 TARGET_P99_US = 60.0
 BLOCK_TICKS = 1000
 COMMAND = (0.5, 0.0, 0.9, 0.0)
@@ -59,13 +57,10 @@ class TimedRobot:
 
     def __init__(self, implementation: str) -> None:
         self.implementation = implementation
-        self.sim = ClosedLoopSim()
-        self.sim.controller = WalkingController(self.sim.geometry, self.sim.controller.config,
-                                                implementation=implementation)
-        self.sim.backend = MujocoBackend(self.sim.model, self.sim.data, self.sim.geometry,
-                                         implementation=implementation)
-        h0 = self.sim.controller.command.q_z_m
-        self.path = CommandPath(CommandGate(GateConfig(), h0, implementation=implementation), h0)
+        with default_implementation(implementation):   # controller and motor drivers
+            self.sim = ClosedLoopSim()
+        h0 = self.sim.controller.command.qz_m
+        self.path = CommandPath(CommandGate(GateConfig(), h0), h0)
         self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu", "arrival")}
         self._est_ns = 0
         if implementation == "python":   # time the estimator inside the controller tick
@@ -98,10 +93,11 @@ class TimedRobot:
             self._est_ns = 0
             c0 = cpu()
             t0 = clock()
-            cmd = path.tick(float(sim.data.time), 0.0, ctl.last_state)
-            ctl.set_command(cmd)
-            t1 = clock()
             reading = backend.read_sensors()
+            t1 = clock()
+            cmd = path.tick(float(sim.data.time), ctl.last_state)   # the robot node's command source
+            if cmd is not ctl.command:
+                ctl.set_command(cmd)
             t2 = clock()
             tau = ctl.tick(reading)
             t3 = clock()
@@ -115,8 +111,8 @@ class TimedRobot:
                 s["monitor"].append(clock() - t5)
             if not record:
                 continue
-            s["gate"].append(t1 - t0)
-            s["read_sensors"].append(t2 - t1)
+            s["read_sensors"].append(t1 - t0)
+            s["gate"].append(t2 - t1)
             if python:
                 s["estimator"].append(self._est_ns)
                 s["controller"].append(t3 - t2 - self._est_ns)
@@ -157,7 +153,7 @@ def run(seconds: float) -> dict:
     robots = {impl: TimedRobot(impl) for impl in ("python", "compiled")}
     startup_s = time.perf_counter() - t0
     for r in robots.values():
-        r.sim.set_command(WalkCommand(*COMMAND))
+        r.sim.set_command(m.WalkCommand(*COMMAND))
         r.run(2000, record=False)      # 1 s warm-up (and the compiled path's first call)
     n = int(round(seconds / robots["python"].sim.model.opt.timestep))
     done = 0
@@ -194,8 +190,7 @@ def _numba_version() -> str | None:
 def _print(result: dict) -> None:
     py, fast = result["python"], result["compiled"]
     print(f"{'stage (wall, us)':24s} {'python p50':>10s} {'p99':>8s}   {'compiled p50':>12s} {'p99':>8s}")
-    rows = list(STAGES[:2]) + ["controller"]
-    for name in rows + list(STAGES[3:]):
+    for name in STAGES:
         a = py["stages"].get(name)
         b = fast["stages"].get(name if name != "controller" else "estimator+controller")
         label = name if name != "controller" else "controller (compiled: +estimator)"

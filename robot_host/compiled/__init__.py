@@ -1,7 +1,7 @@
 """The compiled 2 kHz path and the choice between it and the Python reference.
 
-``kernels.py`` (numba) holds the estimator + controller tick and the command gate's rate limit; the
-Python modules they mirror (``estimator.py``, ``controller.py``, ``command_gate.py``) stay the
+``kernels.py`` (numba) holds the estimator + controller tick and the simulated motor drivers; the
+Python modules they mirror (``estimator.py``, ``controller.py``, ``backend.py``) stay the
 reference they are tested against.  Every class with both paths takes ``implementation``:
 
 | value | meaning |
@@ -16,6 +16,7 @@ This module imports no numba: asking for the compiled path where it cannot load 
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 
@@ -46,3 +47,18 @@ def load_kernels(implementation: str | None = None):
         raise CompiledPathUnavailable(
             f"the compiled 2 kHz path needs robot_host.compiled.kernels, which failed to load ({exc}); "
             f"install numba or run the Python reference with {IMPLEMENTATION_ENV}=python") from exc
+
+
+@contextlib.contextmanager
+def default_implementation(implementation: str):
+    """Within the block, ``implementation=None`` means ``implementation`` ($HCNAV_2KHZ set)."""
+    resolve_implementation(implementation)
+    before = os.environ.get(IMPLEMENTATION_ENV)
+    os.environ[IMPLEMENTATION_ENV] = implementation
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(IMPLEMENTATION_ENV, None)
+        else:
+            os.environ[IMPLEMENTATION_ENV] = before

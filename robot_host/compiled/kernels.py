@@ -1,7 +1,7 @@
-"""The compiled 2 kHz path: estimator + walking controller in one numba call, and the gate's rate limit.
+"""The compiled 2 kHz path: estimator + walking controller in one numba call, and the simulated motor drivers.
 
 The Python modules (``estimator.py``, ``controller.py``, ``hlip.py``, ``leg_kinematics.py``,
-``command_gate.py``) are the reference; this file is the same arithmetic, operation for operation
+``backend.py``) are the reference; this file is the same arithmetic, operation for operation
 and in the same order, written as scalar code on preallocated float64 arrays so that numba
 compiles it to machine code.  ``tests/robot_host/test_compiled_controller.py`` replays a recorded
 walk through both and requires the same torques to 1e-9 N m.
@@ -161,7 +161,6 @@ _IN = numba.types.Array(_f8, 1, "A", readonly=True)
 _OUT = numba.types.Array(_f8, 1, "C")
 _ESTIMATE_SIG = numba.types.void(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _i8, _OUT, _IN, _OUT)
 _TICK_SIG = _b1(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _OUT, _OUT, _IN, _OUT, _OUT, _OUT)
-_GATE_SIG = numba.types.void(_IN, _OUT, _IN, _f8)
 _MOTOR_SIG = _b1(_IN, _IN, _IN, _IN, _IN, numba.types.Array(_f8, 1, "A"))
 
 
@@ -447,14 +446,35 @@ def _record_touchdown(cs, p, e, leg, td):
 
 
 @_jit
+def _segment_step_scale(d0, d1, d2, s0, s1, s2):
+    """controller.segment_step_scale for three components."""
+    scale = 1.0
+    if abs(d0) > s0:
+        scale = min(scale, s0 / abs(d0))
+    if abs(d1) > s1:
+        scale = min(scale, s1 / abs(d1))
+    if abs(d2) > s2:
+        scale = min(scale, s2 / abs(d2))
+    return scale
+
+
+@_jit
 def _update_targets(cs, p, e, dt):
+    """WalkingController._update_targets: p = [vx, vy, q_z] along the straight segment to the
+    command, the yaw rate on its own, the yaw target."""
     cmd = CS_CMD
-    cs[CS_VX] += _clamp(cs[cmd] - cs[CS_VX], p[P_ACCEL] * dt)
-    cs[CS_VY] += _clamp(cs[cmd + 1] - cs[CS_VY], p[P_ACCEL] * dt)
+    vx, vy, z = cs[CS_VX], cs[CS_VY], cs[CS_Z_TARGET]
+    cvx, cvy, cz = cs[cmd], cs[cmd + 1], cs[cmd + 2]
+    scale = _segment_step_scale(cvx - vx, cvy - vy, cz - z, p[P_ACCEL] * dt, p[P_ACCEL] * dt,
+                                p[P_HEIGHT_RATE] * dt)
+    if scale >= 1.0:
+        cs[CS_VX], cs[CS_VY], cs[CS_Z_TARGET] = cvx, cvy, cz
+    else:
+        cs[CS_VX] = vx + scale * (cvx - vx)
+        cs[CS_VY] = vy + scale * (cvy - vy)
+        cs[CS_Z_TARGET] = z + scale * (cz - z)
+    cs[CS_Z_RATE] = (cs[CS_Z_TARGET] - z) / dt if dt > 0 else 0.0
     cs[CS_YAW_RATE] += _clamp(cs[cmd + 3] - cs[CS_YAW_RATE], p[P_YAW_ACCEL] * dt)
-    step_z = _clamp(cs[cmd + 2] - cs[CS_Z_TARGET], p[P_HEIGHT_RATE] * dt)
-    cs[CS_Z_TARGET] += step_z
-    cs[CS_Z_RATE] = step_z / dt if dt > 0 else 0.0
     yaw = e[E_YAW]
     err = _remainder(cs[CS_YAW_TARGET] + cs[CS_YAW_RATE] * dt - yaw, _TWO_PI)
     cs[CS_YAW_TARGET] = yaw + _clamp(err, p[P_YAW_ERR_LIMIT])
@@ -576,28 +596,6 @@ def tick(stamp, quat, gyro, accel, q, dq, tau_meas, es, cs, p, e, td, tau):
         t = tau[j]
         tau[j] = lim if t > lim else (-lim if t < -lim else t)
     return switched
-
-
-# -- command gate ---------------------------------------------------------------------------------
-@numba.njit(_GATE_SIG, cache=True, error_model="numpy")
-def gate_rate_limit(target, out, rates, dt):
-    """CommandGate's step towards ``target``: p = out[:3] moves along the segment as fast as its
-    slowest component's rate allows (rates * dt), the yaw rate out[3] on its own; ``out`` in place."""
-    scale = 1.0
-    moving = False
-    for i in range(3):
-        step = rates[i] * dt
-        delta = abs(target[i] - out[i])
-        if delta > step:
-            ratio = step / delta
-            if not moving or ratio < scale:
-                scale = ratio
-            moving = True
-    for i in range(3):
-        out[i] += scale * (target[i] - out[i])
-    step = rates[3] * dt
-    d = target[3] - out[3]
-    out[3] += step if d > step else (-step if d < -step else d)
 
 
 # -- simulated motor drivers ----------------------------------------------------------------------

@@ -28,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from messages import WalkCommand
 from robot_host.backend import SensorReading
-from robot_host.controller_config import WalkCommand
+from robot_host.compiled import default_implementation
 
 FORMAT = 1
 READING_FIELDS = {"imu_quat_wxyz": 4, "gyro_radps": 3, "accel_mps2": 3, "joint_pos_rad": 8,
@@ -63,40 +64,38 @@ class TickRecording:
 
 def record_walk(scenario_name: str = "slopes", start_offset=(1.0, 0.0, 0.0), seconds: float = 2.0,
                 schedule=DEFAULT_SCHEDULE) -> TickRecording:
-    """Walk ``seconds`` with the Python reference controller and record every tick.
+    """Walk ``seconds`` with the Python reference (controller and motor drivers) in
+    ``ClosedLoopSim``'s control loop and record every tick.
 
     The default walks onto the 10 deg incline of ``slopes`` (start moved 1 m ahead, 0.5 m before
     the incline) changing speed, heading rate and height twice, so the recording covers
     stance changes, step planning, the ground-slope update and the rate limits."""
     from robot_host.robot_node import resolve_scenario
     from robot_host.sim import ClosedLoopSim, CommandSchedule
-    from robot_host.controller import WalkingController
 
     scenario = resolve_scenario(scenario_name)
     dx, dy, dyaw = start_offset
     st = scenario.start
     scenario = dataclasses.replace(scenario, start=dataclasses.replace(
         st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + dyaw))
-    sim = ClosedLoopSim(scenario)
-    sim.controller = WalkingController(sim.geometry, sim.controller.config, implementation="python")
-    plan = CommandSchedule(tuple((t, WalkCommand(*c)) for t, c in schedule))
+    with default_implementation("python"):
+        sim = ClosedLoopSim(scenario)
+    sim.set_schedule(CommandSchedule(tuple((t, WalkCommand(*c)) for t, c in schedule)))
     n = int(round(seconds / sim.model.opt.timestep))
     stamps, commands, taus = np.empty(n), np.empty((n, 4)), np.empty((n, 8))
     fields = {k: np.empty((n, size)) for k, size in READING_FIELDS.items()}
-    t0 = float(sim.data.time)
-    for i in range(n):
-        reading = sim.backend.read_sensors()
-        cmd = plan.command_at(reading.stamp_s - t0)
-        if cmd is not sim.controller.command:
-            sim.controller.set_command(cmd)
-        tau = sim.controller.tick(reading)
-        stamps[i] = reading.stamp_s
+    tick = 0
+
+    def record(reading: SensorReading, tau: np.ndarray) -> None:
+        cmd = sim.controller.command
+        stamps[tick] = reading.stamp_s
         for k in READING_FIELDS:
-            fields[k][i] = getattr(reading, k)
-        commands[i] = cmd.as_tuple()
-        taus[i] = tau
-        sim.backend.write_torques(tau)
-        sim.backend.step()
+            fields[k][tick] = getattr(reading, k)
+        commands[tick] = (cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)
+        taus[tick] = tau
+
+    for tick in range(n):
+        sim.loop.tick(record)
     sim.monitor.check(sim.data)
     if sim.monitor.fallen:
         raise RuntimeError("the recorded walk fell; choose another schedule")

@@ -44,7 +44,9 @@ def test_recording_is_a_real_walk_onto_the_slope(rec, replays):
     assert ref.steps_taken >= 4
     # the estimator has seen the incline: ground rising along the heading (10 deg at full contact)
     assert math.degrees(math.atan(ref.last_state.ground_slope[0])) > 2.0
-    # the commands changed twice (speed, heading rate and height)
+    # the commands changed twice (speed, heading rate and height), and the target followed on the
+    # straight segment at the controller's rates
+    assert ref.targets == pytest.approx(tuple(rec.command[-1]), abs=0.2)
     assert len(np.unique(rec.command, axis=0)) == 3
 
 
@@ -170,14 +172,15 @@ def test_parallel_processes_compiling_into_one_fresh_cache(tmp_path):
 
 
 def test_closed_loop_walks_are_identical():
-    """The same closed-loop walk (1.5 s, turning) with either controller: the same robot state."""
-    from robot_host.controller_config import WalkCommand
+    """The same closed-loop walk (1.5 s, turning) with either implementation: the same robot state."""
+    from messages import WalkCommand
     from robot_host.sim import ClosedLoopSim
 
     qpos = {}
     for impl in ("python", "compiled"):
-        sim = ClosedLoopSim()
-        sim.controller = WalkingController(sim.geometry, sim.controller.config, implementation=impl)
+        with compiled.default_implementation(impl):
+            sim = ClosedLoopSim()
+        assert sim.controller.implementation == impl
         sim.set_command(WalkCommand(0.6, 0.05, 0.92, 0.3))
         summary = sim.run(1.5)
         assert not summary.fell and summary.steps >= 3
