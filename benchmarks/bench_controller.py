@@ -126,7 +126,7 @@ class TimedRobot:
 
     def result(self) -> dict:
         s = self.samples
-        stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu") and v}
+        stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu", "arrival") and v}
         if self.implementation != "python":
             stages["estimator+controller"] = stages.pop("controller")
         arrival = np.asarray(s["arrival"])
