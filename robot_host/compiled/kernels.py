@@ -685,18 +685,20 @@ _Q, _DQ = (_getter(E_Q, 4), _getter(E_Q + 4, 4)), (_getter(E_DQ, 4), _getter(E_D
 _JAC = tuple(_getter(E_JAC + 3 * i, 3) for i in range(4))
 
 
+_J0, _J1, _J2, _J3 = _JAC
+_TUPLE_NEW = tuple.__new__
+
+
 def estimated_state(e: np.ndarray):
     """The ``EstimatedState`` held in ``e`` (one ``tolist``: a consistent copy even while the
-    control thread runs)."""
+    control thread runs; built positionally, in the field order of ``EstimatedState``)."""
     from robot_host.estimator import EstimatedState
 
     v = e.tolist()
     stance = int(v[E_STANCE])
-    cols = (_JAC[0](v), _JAC[1](v), _JAC[2](v), _JAC[3](v))
-    return EstimatedState(
-        stamp_s=v[E_STAMP], rot=_ROT(v), roll_rad=v[E_ROLL], pitch_rad=v[E_PITCH], yaw_rad=v[E_YAW],
-        gyro_radps=_GYRO(v), yaw_rate_radps=v[E_YAW_RATE], stance_leg=stance,
-        pelvis_rel_stance_m=_PELVIS_REL(v), vel_mps=_VEL(v), q_z_m=v[E_QZ], q_z_rate_mps=v[E_QZ_RATE],
-        ground_slope=_SLOPE(v), foot_rel_pelvis_m=(_FEET[0](v), _FEET[1](v)),
-        leg_q=(_Q[0](v), _Q[1](v)), leg_dq=(_DQ[0](v), _DQ[1](v)),
-        leg_jac=(cols, None) if stance == bc.LEFT else (None, cols), leg_load_n=_LOAD(v))
+    cols = (_J0(v), _J1(v), _J2(v), _J3(v))
+    return _TUPLE_NEW(EstimatedState, (
+        v[E_STAMP], _ROT(v), v[E_ROLL], v[E_PITCH], v[E_YAW], _GYRO(v), v[E_YAW_RATE], stance,
+        _PELVIS_REL(v), _VEL(v), v[E_QZ], v[E_QZ_RATE], _SLOPE(v), (_FEET[0](v), _FEET[1](v)),
+        (_Q[0](v), _Q[1](v)), (_DQ[0](v), _DQ[1](v)), (cols, None) if stance == bc.LEFT else (None, cols),
+        _LOAD(v)))
