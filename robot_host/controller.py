@@ -142,6 +142,7 @@ class WalkingController:
             self._kernel_td = np.zeros(k.T_SIZE)
             self._kernel_tau = np.zeros(bc.N_JOINTS)
             self._state_cache: tuple[float, EstimatedState] | None = None   # (kernels.E_SEQ, state)
+            self._kernel_region = np.zeros((0, 4))   # feasible_region as the kernel reads it
         self._region: np.ndarray | None = None
         self._region_rows: tuple[tuple[float, float, float, float], ...] = ()
         self._a = geometry.segment_length_m
@@ -215,6 +216,8 @@ class WalkingController:
         if any(len(row) != 4 for row in rows):
             raise ValueError("feasible_region must be rows [n_vx, n_vy, n_qz, d]")
         self._region, self._region_rows = halfspaces, rows
+        if self._kernels is not None:
+            self._kernel_region = np.array(rows, dtype=float).reshape(-1, 4)
 
     def _in_region(self, p: tuple[float, float, float]) -> bool:
         a, b, c = p
@@ -296,7 +299,7 @@ class WalkingController:
         switched = self._kernels.tick(
             reading.stamp_s, reading.imu_quat_wxyz, reading.gyro_radps, reading.accel_mps2,
             reading.joint_pos_rad, reading.joint_vel_radps, reading.motor_torque_nm,
-            est.kernel_state, self._kernel_state, self._kernel_params, est.kernel_estimate,
+            est.kernel_state, self._kernel_state, self._kernel_params, self._kernel_region, est.kernel_estimate,
             self._kernel_td, tau)
         if switched:
             self.stance_leg = 1 - self.stance_leg

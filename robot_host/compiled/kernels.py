@@ -7,7 +7,7 @@ compiles it to machine code.  ``tests/robot_host/test_compiled_controller.py`` r
 walk through both and requires the same torques to 1e-9 N m.
 
 One tick is one call: ``tick(stamp, quat, gyro, accel, q, dq, tau_meas, est_state, ctl_state,
-params, est, td, tau)`` reads the six sensor arrays of a ``SensorReading``, updates the estimator
+params, region, est, td, tau)`` reads the six sensor arrays of a ``SensorReading``, updates the estimator
 and controller states in place, writes the estimate into ``est`` (layout ``E_*``), the touchdown
 fields into ``td`` (``T_*``, on a stance change) and the torques into ``tau``; it returns whether
 the stance leg changed.  The ``KernelState`` class owns those arrays and translates them to and
@@ -25,6 +25,7 @@ Array layouts (all float64; None in the reference is NaN here, a flag is 0.0/1.0
 | ``est_state`` | ``ES_*`` | velocity filter (world), its validity, last stamp, last stance, ground gradient |
 | ``ctl_state`` | ``CS_*`` | phase clock, stance leg, steps, rate-limited targets, yaw target, swing start, step u, previous swing IK, velocity sums and bias, H-LIP cache, command |
 | ``params`` | ``P_*`` | geometry, controller and estimator constants (``make_params``) |
+| ``region`` | (K, 4) | the rate limiter's half-spaces n . p + d <= 0 (``WalkingController.feasible_region``); K = 0: none |
 | ``est`` | ``E_*`` | the ``EstimatedState`` of the tick (rotation row-major, per-leg feet, stance Jacobian) |
 | ``td`` | ``T_*`` | touchdown: leg length, leg angle, abduction, foot (heading frame), step-mean vx, vy, q_z |
 """
@@ -46,6 +47,7 @@ except ImportError as exc:  # pragma: no cover - exercised only where numba is m
 from robot_host import biped_constants as bc
 
 GRAVITY_MPS2 = 9.81
+REGION_TOL = 1e-9   # controller.REGION_TOL
 _TWO_PI = 2.0 * math.pi
 
 # -- estimator state ------------------------------------------------------------------------------
@@ -160,7 +162,8 @@ _f8, _i8, _b1 = numba.types.float64, numba.types.int64, numba.types.boolean
 _IN = numba.types.Array(_f8, 1, "A", readonly=True)
 _OUT = numba.types.Array(_f8, 1, "C")
 _ESTIMATE_SIG = numba.types.void(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _i8, _OUT, _IN, _OUT)
-_TICK_SIG = _b1(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _OUT, _OUT, _IN, _OUT, _OUT, _OUT)
+_REGION = numba.types.Array(_f8, 2, "A", readonly=True)
+_TICK_SIG = _b1(_f8, _IN, _IN, _IN, _IN, _IN, _IN, _OUT, _OUT, _IN, _REGION, _OUT, _OUT, _OUT)
 _MOTOR_SIG = _b1(_IN, _IN, _IN, _IN, _IN, numba.types.Array(_f8, 1, "A"))
 
 
@@ -459,21 +462,35 @@ def _segment_step_scale(d0, d1, d2, s0, s1, s2):
 
 
 @_jit
-def _update_targets(cs, p, e, dt):
-    """WalkingController._update_targets: p = [vx, vy, q_z] along the straight segment to the
-    command, the yaw rate on its own, the yaw target."""
+def _in_region(region, a, b, c):
+    """WalkingController._in_region: p = (a, b, c) inside every half-space n . p + d <= tol."""
+    for i in range(region.shape[0]):
+        if region[i, 0] * a + region[i, 1] * b + region[i, 2] * c + region[i, 3] > REGION_TOL:
+            return False
+    return True
+
+
+@_jit
+def _update_targets(cs, p, e, region, dt):
+    """WalkingController._update_targets: each of vx, vy, q_z at its own rate unless that step
+    leaves ``region`` (rows [n_vx, n_vy, n_qz, d]; none: no check), then along the straight
+    segment to the command; the yaw rate on its own; the yaw target."""
     cmd = CS_CMD
     vx, vy, z = cs[CS_VX], cs[CS_VY], cs[CS_Z_TARGET]
     cvx, cvy, cz = cs[cmd], cs[cmd + 1], cs[cmd + 2]
-    scale = _segment_step_scale(cvx - vx, cvy - vy, cz - z, p[P_ACCEL] * dt, p[P_ACCEL] * dt,
-                                p[P_HEIGHT_RATE] * dt)
-    if scale >= 1.0:
-        cs[CS_VX], cs[CS_VY], cs[CS_Z_TARGET] = cvx, cvy, cz
-    else:
-        cs[CS_VX] = vx + scale * (cvx - vx)
-        cs[CS_VY] = vy + scale * (cvy - vy)
-        cs[CS_Z_TARGET] = z + scale * (cz - z)
-    cs[CS_Z_RATE] = (cs[CS_Z_TARGET] - z) / dt if dt > 0 else 0.0
+    dv, dz_max = p[P_ACCEL] * dt, p[P_HEIGHT_RATE] * dt
+    step_z = _clamp(cz - z, dz_max)
+    nvx, nvy, nz = vx + _clamp(cvx - vx, dv), vy + _clamp(cvy - vy, dv), z + step_z
+    if (region.shape[0] > 0 and not (nvx == cvx and nvy == cvy and nz == cz)
+            and not (nvx == vx and nvy == vy and nz == z) and not _in_region(region, nvx, nvy, nz)):
+        scale = _segment_step_scale(cvx - vx, cvy - vy, cz - z, dv, dv, dz_max)
+        if scale >= 1.0:
+            nvx, nvy, nz = cvx, cvy, cz
+        else:
+            nvx, nvy, nz = vx + scale * (cvx - vx), vy + scale * (cvy - vy), z + scale * (cz - z)
+        step_z = nz - z
+    cs[CS_VX], cs[CS_VY], cs[CS_Z_TARGET] = nvx, nvy, nz
+    cs[CS_Z_RATE] = step_z / dt if dt > 0 else 0.0
     cs[CS_YAW_RATE] += _clamp(cs[cmd + 3] - cs[CS_YAW_RATE], p[P_YAW_ACCEL] * dt)
     yaw = e[E_YAW]
     err = _remainder(cs[CS_YAW_TARGET] + cs[CS_YAW_RATE] * dt - yaw, _TWO_PI)
@@ -558,7 +575,7 @@ def _swing_torques(cs, p, e, q, dq, leg, t_in_step, tau):
 
 
 @numba.njit(_TICK_SIG, cache=True, error_model="numpy")
-def tick(stamp, quat, gyro, accel, q, dq, tau_meas, es, cs, p, e, td, tau):
+def tick(stamp, quat, gyro, accel, q, dq, tau_meas, es, cs, p, region, e, td, tau):
     """WalkingController.tick on one reading; returns True when the stance leg changed."""
     period = p[P_PERIOD]
     if math.isnan(cs[CS_STEP_START]):
@@ -587,7 +604,7 @@ def tick(stamp, quat, gyro, accel, q, dq, tau_meas, es, cs, p, e, td, tau):
     cs[CS_VEL_SUM] += e[E_VEL]
     cs[CS_VEL_SUM + 1] += e[E_VEL + 1]
     cs[CS_VEL_COUNT] += 1.0
-    _update_targets(cs, p, e, dt)
+    _update_targets(cs, p, e, region, dt)
     t_in_step = stamp - cs[CS_STEP_START]
     _stance_torques(cs, p, e, stance, tau)
     _swing_torques(cs, p, e, q, dq, swing, t_in_step, tau)

@@ -71,6 +71,7 @@ def record_walk(scenario_name: str = "slopes", start_offset=(1.0, 0.0, 0.0), sec
     the incline) changing speed, heading rate and height twice, so the recording covers
     stance changes, step planning, the ground-slope update and the rate limits."""
     from robot_host.robot_node import resolve_scenario
+    from robot_host.command_gate import CommandGate, GateConfig
     from robot_host.sim import ClosedLoopSim, CommandSchedule
 
     scenario = resolve_scenario(scenario_name)
@@ -80,7 +81,16 @@ def record_walk(scenario_name: str = "slopes", start_offset=(1.0, 0.0, 0.0), sec
         st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + dyaw))
     with default_implementation("python"):
         sim = ClosedLoopSim(scenario)
-    sim.set_schedule(CommandSchedule(tuple((t, WalkCommand(*c)) for t, c in schedule)))
+    # the schedule's commands through the command gate (onto the flat X_cfeas ∩ box), and the
+    # gate's region handed to the rate limiter, as on the robot
+    gate = CommandGate(GateConfig(), float(schedule[0][1][2]))
+    entries = []
+    for t, c in schedule:
+        if not gate.offer(np.array(c, dtype=float), 0.0):
+            raise ValueError(f"schedule command {c!r} refused by the gate")
+        entries.append((t, WalkCommand(*(float(v) for v in gate.output(0.0, float(c[2]))[0]))))
+    sim.set_schedule(CommandSchedule(tuple(entries)))
+    sim.controller.feasible_region = gate.region()
     n = int(round(seconds / sim.model.opt.timestep))
     stamps, commands, taus = np.empty(n), np.empty((n, 4)), np.empty((n, 8))
     fields = {k: np.empty((n, size)) for k, size in READING_FIELDS.items()}

@@ -216,3 +216,51 @@ def test_last_state_read_from_another_thread_is_one_whole_tick(rec):
     for s in seen:
         q = np.array(s.leg_q[0] + s.leg_q[1])
         assert any(np.array_equal(q, r) for r in by_stamp[s.stamp_s])
+
+
+def test_compiled_rate_limiter_equals_the_reference_inside_x_cfeas():
+    """The target update alone, on seeded command jumps between points of the flat X_cfeas ∩ box
+    (corner to corner, as the reactive planner may send them): the same targets as the reference,
+    through both of its branches (each axis on its own, and the straight segment when that would
+    leave the region)."""
+    from types import SimpleNamespace
+
+    import messages as m
+    from robot_host.command_gate import CommandGate, GateConfig
+    from robot_host.compiled import kernels as k
+
+    gate = CommandGate(GateConfig(), 1.0)
+    region = gate.region()
+    ref = WalkingController(implementation="python")
+    fast = WalkingController(implementation="compiled")
+    for c in (ref, fast):
+        c.feasible_region = region
+    straight = {"n": 0}
+    in_region = ref._in_region
+
+    def counting(p):
+        inside = in_region(p)
+        straight["n"] += not inside
+        return inside
+
+    ref._in_region = counting
+    rng = np.random.default_rng(5)
+    lows, highs = np.array([-0.6, -0.5, 0.65]), np.array([1.2, 0.5, 1.0])
+    cs, p = fast._kernel_state, fast._kernel_params
+    e = np.zeros(k.E_SIZE)
+    ref._yaw_target, cs[k.CS_YAW_TARGET] = 0.0, 0.0
+    dt = 0.0005
+    for jump in range(40):
+        raw = np.append(rng.uniform(lows, highs), rng.uniform(-0.3, 0.3))
+        assert gate.offer(raw, 0.0)
+        cmd = m.WalkCommand(*(float(v) for v in gate.output(0.0, 1.0)[0]))
+        ref.set_command(cmd)
+        fast.set_command(cmd)
+        for _ in range(int(rng.integers(200, 3000))):
+            yaw = float(rng.uniform(-3.0, 3.0))
+            e[k.E_YAW] = yaw
+            ref._update_targets(dt, SimpleNamespace(yaw_rad=yaw))
+            k._update_targets(cs, p, e, fast._kernel_region, dt)
+            assert fast.targets == pytest.approx(ref.targets, abs=1e-12)
+            assert (cs[k.CS_Z_RATE], cs[k.CS_YAW_TARGET]) == pytest.approx((ref._z_rate, ref._yaw_target), abs=1e-9)
+    assert straight["n"] > 100   # the straight-segment branch ran
