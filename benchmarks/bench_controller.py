@@ -34,7 +34,7 @@ import messages as m
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.compiled import default_implementation, recording
 from robot_host.controller import WalkingController
-from robot_host.robot_io import CommandPath
+from robot_host.robot_io import CommandPath, gated_command
 from robot_host.sim import ClosedLoopSim
 
 REPO = Path(__file__).resolve().parents[1]
@@ -76,9 +76,11 @@ class TimedRobot:
             est.update = timed_update
         self._msg = m.WalkCommand(*COMMAND)
         self.ticks = 0
+        self._seq = 0
 
     def offer(self) -> None:
-        self.path.offer(self._msg, None)
+        self._seq += 1
+        self.path.offer(self._msg, m.Header("hcnav.WalkCommand", 1, 0.0, self._seq, "planning_host"))
 
     def run(self, n: int, record: bool) -> None:
         sim, path, ctl, backend = self.sim, self.path, self.sim.controller, self.sim.backend
@@ -95,7 +97,8 @@ class TimedRobot:
             t0 = clock()
             reading = backend.read_sensors()
             t1 = clock()
-            cmd = path.tick(float(sim.data.time), ctl.last_state)   # the robot node's command source
+            t_s = float(sim.data.time)
+            cmd = gated_command(path, ctl, t_s, t_s)   # the robot node's command source
             if cmd is not ctl.command:
                 ctl.set_command(cmd)
             t2 = clock()
