@@ -1,6 +1,6 @@
 """The planning_host daemon: A*, local and reactive vSLIP planners, over Zenoh.
 
-    python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|fatrop]
+    python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|sqp|fatrop]
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from planning_host.planning_node import PlanningHostParams, PlanningNode
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-feasible-set", action="store_true", help="drop the X_cfeas constraint (ablation)")
-    parser.add_argument("--solver", choices=["ipopt", "fatrop"], default=None)
+    parser.add_argument("--solver", choices=["ipopt", "sqp", "fatrop"], default=None)
     parser.add_argument("--slope-deg", type=float, default=None, help="which closed-loop data set to load")
 
 

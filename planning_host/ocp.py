@@ -106,6 +106,9 @@ class OcpConfig:
     step_duration_s: float
     height_constraint: bool
     use_cfeas: bool = True  # False drops x in X_cfeas (the paper's ablation)
+    # how x in X_cfeas is written: "vertices" (the paper's convex weights lambda over the vertices)
+    # or "facets" (the hull's half-spaces, n . p + c <= delta_cfeas; no lambda)
+    cfeas_form: str = "vertices"
     n_obs_max: int = 8
     r_robot_m: float = 0.5
     s_obs_m: float = 0.05
@@ -138,6 +141,8 @@ class OcpConfig:
                 raise ValueError(f"{lo_name} must be below {hi_name}, got {lo!r} and {hi!r}")
             object.__setattr__(self, lo_name, lo)
             object.__setattr__(self, hi_name, hi)
+        if self.cfeas_form not in ("vertices", "facets"):
+            raise ValueError(f"cfeas_form must be 'vertices' or 'facets', got {self.cfeas_form!r}")
         if not isinstance(self.weights, OcpWeights):
             raise ValueError(f"weights must be OcpWeights, got {type(self.weights).__name__}")
 

@@ -155,6 +155,7 @@ class _Planner:
         self.optimizer = TrajectoryOptimizer(ocp, data, options)
         self.warm_start = warm_start
         self._last: tuple[float, Solution] | None = None
+        self.last_problem: OcpProblem | None = None  # the problem of the last solve (benchmarks record it)
         qz_lo = float(data.p_cfeas[:, 2].min()) if ocp.use_cfeas else -math.inf
         self.lowest_qz_m = max(qz_lo, ocp.x_lower[2])
 
@@ -182,6 +183,7 @@ class _Planner:
     def _solve(self, problem: OcpProblem, stamp_s: float, target: np.ndarray, h_min_m: float,
                warm: bool | None) -> Plan:
         use_warm = self.warm_start if warm is None else warm
+        self.last_problem = problem
         guess = None
         if use_warm and self._last is not None and 0.0 <= stamp_s - self._last[0] < self.ocp.horizon_s:
             guess = self.optimizer.warm_guess(problem, self._last[1], stamp_s - self._last[0])

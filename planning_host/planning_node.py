@@ -40,7 +40,7 @@ from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition)
-from planning_host.trajopt import SolverOptions
+from planning_host.trajopt import SOLVERS, SolverOptions
 from runtime.config import from_dict_strict
 
 
@@ -77,7 +77,7 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    solver: str = "ipopt"
+    solver: str = "ipopt"  # ipopt, sqp (SQP warm starts, IPOPT cold starts and retries) or fatrop
     use_feasible_set: bool = True
     goal_tolerance_m: float = 0.5
     stale_odom_s: float = 0.2
@@ -145,8 +145,8 @@ class PlanningHostParams:
         if self.initial_velocity not in ("feedforward", "measured", "zero"):
             raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
                              f"got {self.initial_velocity!r}")
-        if self.solver not in ("ipopt", "fatrop"):
-            raise ValueError(f"planning_host params: solver must be ipopt or fatrop, got {self.solver!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"planning_host params: solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
 
     @staticmethod
     def from_dict(raw: dict) -> "PlanningHostParams":
@@ -239,6 +239,8 @@ class PlanningNode(Node):
         if self.data_error is not None:
             return
         options = SolverOptions(solver=params.solver)
+        # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
+        local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
         # on a slope must not). A pair's warm start is used only while it is recent.
@@ -246,7 +248,7 @@ class PlanningNode(Node):
             data = limit_to_view(data, params.max_backward_mps, params.view_half_angle_deg,
                                  params.view_lateral_allowance_mps)
             self.planner_sets[slope] = (
-                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options),
+                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), local_options),
                 ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
         self.active_slope_deg = float(params.slope_deg)
         self.path_xy: np.ndarray | None = None

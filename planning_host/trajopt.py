@@ -1,13 +1,13 @@
-"""Transcription of the planners' problem (:mod:`planning_host.ocp`) for IPOPT or fatrop.
+"""Transcription of the planners' problem (:mod:`planning_host.ocp`) for IPOPT, an SQP or fatrop.
 
 The problem is built once per planner as a parametric CasADi SX NLP (SX graphs: the same as
 ``expand: True`` on an MX build) and re-solved with new parameters:
 ``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]), ceiling (1)]``.
-Per node i >= 1 it carries lambda_i (S), delta_cfeas_i, delta_obs_i (n_obs_max); delta_final
-belongs to node N. Two layouts of the same problem:
+Per node i >= 1 it carries lambda_i (S; none with ``cfeas_form = "facets"``), delta_cfeas_i,
+delta_obs_i (n_obs_max); delta_final belongs to node N. Two layouts of the same problem:
 
-``compact`` (IPOPT's default): variables x_i, u_i and the node's multipliers/slacks; the foothold
-of step s is an expression, the heuristic foothold of the state at the step's first node.
+``compact`` (IPOPT's and the SQP's): variables x_i, u_i and the node's multipliers/slacks; the
+foothold of step s is an expression, the heuristic foothold of the state at the step's first node.
 
 ``stagewise`` (what fatrop's ``structure_detection: auto`` needs). Trapezoidal collocation is
 implicit in x_{i+1}, which fatrop's gap-closing form ``s_{k+1} = F(s_k, c_k)`` does not allow,
@@ -27,21 +27,46 @@ Every slack belongs to the stage of the node it relaxes, and each stage's variab
 constraints are declared in order. fatrop accepts this structure; it converges on problems
 without X_cfeas, but on the full problem (X_cfeas + obstacles) it keeps regularizing its
 Riccati recursion and stalls (docs/planners.md), so IPOPT stays the default.
+
+Solvers (``SolverOptions.solver``):
+
+- ``ipopt``: IPOPT with MUMPS; a warm start (a guess with multipliers) uses a second IPOPT
+  instance with ``warm_start_init_point`` and a small initial barrier.
+- ``sqp``: CasADi ``sqpmethod`` with the exact Hessian and the QP solver ``qpsol`` (qrqp by
+  default: OSQP refused the indefinite Hessians, its ``regularize`` convexification made the SQP
+  crawl). It runs only on warm starts; a cold start, and any SQP solve that fails (iteration
+  caps ``sqp_max_iter`` and ``qp_max_iter``), go to IPOPT from the same guess, and the solution
+  says which solved it (``"sqp"``, ``"sqp+ipopt"``, ``"ipopt"``). Only IPOPT's failure raises.
+- ``fatrop`` on the stagewise layout.
+
+Every stopping criterion is an iteration count or a tolerance (OSQP's time-based rho adaption is
+switched off), so the same problem gives the same solution on any machine at any load; only
+``max_wall_time_s`` (off by default) would break that. ``compiled`` replaces CasADi's virtual
+machine by C code generated from the solver's NLP functions and compiled with gcc, cached by the
+code's hash (:func:`compiled_dependencies`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from closed_loop_data import ClosedLoopData
 from planning_host.ocp import OcpConfig, OcpProblem
 from planning_host.vslip import NU, NX, VslipModel, casadi_functions
 
-__all__ = ["Guess", "Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer"]
+__all__ = ["Guess", "QP_SOLVERS", "SOLVERS", "Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer",
+           "cache_dir", "compiled_dependencies"]
 
 _NO_CEILING_M = 10.0
 
@@ -50,30 +75,82 @@ class SolverFailed(RuntimeError):
     """The NLP solver did not converge (infeasible, iteration or time limit, numerical failure)."""
 
 
+SOLVERS = ("ipopt", "sqp", "fatrop")
+QP_SOLVERS = ("osqp", "qrqp", "hpipm")
+
+
 @dataclasses.dataclass(frozen=True)
 class SolverOptions:
-    solver: str = "ipopt"  # "ipopt" (default, as the paper) or "fatrop"
+    solver: str = "ipopt"  # "ipopt" (as the paper), "sqp" (CasADi sqpmethod) or "fatrop"
     max_iter: int = 300
-    tol: float = 1e-5  # IPOPT's overall (scaled) optimality tolerance
+    tol: float = 1e-5  # IPOPT's overall (scaled) optimality tolerance; the SQP's dual tolerance
     constr_viol_tol: float = 1e-6  # absolute tolerance on every constraint (collocation defects)
-    max_wall_time_s: float | None = None
+    max_wall_time_s: float | None = None  # IPOPT only; makes the result depend on the machine's speed
     print_level: int = 0
     layout: str = "auto"  # "compact", "stagewise" (fatrop needs it) or "auto" (by solver)
-    warm_multipliers: bool = True  # IPOPT warm starts also reuse the previous multipliers
+    warm_multipliers: bool = True  # warm starts also reuse the previous multipliers
+    qpsol: str = "qrqp"  # the SQP's QP solver
+    sqp_max_iter: int = 15  # the SQP's iteration cap (it starts near the solution; IPOPT retries)
+    qp_max_iter: int = 100  # the QP solver's iteration cap (qrqp)
+    convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
+    compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
 
     def __post_init__(self) -> None:
         if self.layout not in ("auto", "compact", "stagewise"):
             raise ValueError(f"layout must be 'auto', 'compact' or 'stagewise', got {self.layout!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         if self.solver == "fatrop" and self.layout == "compact":
             raise ValueError("fatrop needs the stagewise layout")
-        if self.solver not in ("ipopt", "fatrop"):
-            raise ValueError(f"solver must be 'ipopt' or 'fatrop', got {self.solver!r}")
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+        if self.qpsol not in QP_SOLVERS:
+            raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
+        if self.convexify not in ("none", "regularize", "eigen-clip", "eigen-reflect"):
+            raise ValueError(f"convexify must be none, regularize, eigen-clip or eigen-reflect, got {self.convexify!r}")
+        for name in ("max_iter", "sqp_max_iter", "qp_max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
         if not (self.tol > 0.0 and self.constr_viol_tol > 0.0):
             raise ValueError(f"tol and constr_viol_tol must be positive, got {self.tol!r}, {self.constr_viol_tol!r}")
         if self.max_wall_time_s is not None and not (self.max_wall_time_s > 0.0):
             raise ValueError(f"max_wall_time_s must be positive, got {self.max_wall_time_s!r}")
+
+
+def cache_dir() -> Path:
+    """Where compiled NLP functions are kept: ``$HCNAV_CASADI_CACHE`` or ``~/.cache/hcnav/casadi``."""
+    env = os.environ.get("HCNAV_CASADI_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "hcnav" / "casadi"
+
+
+def compiled_dependencies(solver: ca.Function) -> str:
+    """The shared library of ``solver``'s NLP functions (objective, constraints and the
+    derivatives this solver uses), generated as C by CasADi and compiled once with gcc.
+
+    The library is named by the SHA-256 of its C source (which holds the problem's constants:
+    X_cfeas, the model, the weights), so a changed problem compiles anew and an unchanged one
+    loads in milliseconds. Raises RuntimeError when gcc is missing or fails."""
+    directory = cache_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=directory) as tmp:
+        cwd = os.getcwd()
+        os.chdir(tmp)  # generate_dependencies writes to a bare file name in the working directory
+        try:
+            solver.generate_dependencies("trajopt_nlp.c")
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, "trajopt_nlp.c").read_bytes()
+        library = directory / f"trajopt_{hashlib.sha256(source).hexdigest()[:20]}.so"
+        if not library.exists():
+            compiler = shutil.which(os.environ.get("CC", "gcc"))
+            if compiler is None:
+                raise RuntimeError("compiled planner functions need gcc (or $CC) on the PATH")
+            built = Path(tmp, "trajopt_nlp.so")
+            proc = subprocess.run([compiler, "-O1", "-fPIC", "-shared", str(Path(tmp, "trajopt_nlp.c")),
+                                   "-o", str(built), "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"gcc failed on the planner's generated code: {proc.stderr[-2000:]}")
+            os.replace(built, library)  # atomic: a concurrent build of the same source is harmless
+    return str(library)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +201,9 @@ class TrajectoryOptimizer:
     def _build(self) -> None:
         cfg, w = self.config, self.config.weights
         n, dt, n_obs = cfg.n_intervals, cfg.dt_s, cfg.n_obs_max
-        n_v = self.p_cfeas.shape[0] if cfg.use_cfeas else 0
+        facets = cfg.use_cfeas and cfg.cfeas_form == "facets"
+        n_v = self.p_cfeas.shape[0] if cfg.use_cfeas and not facets else 0
+        hull = ConvexHull(self.p_cfeas).equations if facets else None  # rows [n (3), c], unit n
         rhs, foothold, gait, leg_sq = (self._fn[k] for k in ("rhs", "foothold", "gait", "leg_sq"))
         l0_sq = self.model.l0_m ** 2
         par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 1)
@@ -158,7 +237,7 @@ class TrajectoryOptimizer:
 
         def node_vars(k: int):
             """Per-node variables of node k >= 1 (X_cfeas weights and slacks)."""
-            lam = var("lam", n_v, 0.0, np.inf) if cfg.use_cfeas else None
+            lam = var("lam", n_v, 0.0, np.inf) if n_v else None
             dc = var("dc", 1, 0.0, np.inf) if cfg.use_cfeas else None
             d_o = var("do", n_obs, 0.0, np.inf) if n_obs else None
             df = var("df", NX, -np.inf, np.inf) if k == n else None
@@ -168,7 +247,11 @@ class TrajectoryOptimizer:
             """Constraints and slack cost of node k >= 1 with state x_n (foothold of its interval)."""
             c = 0
             con(leg_sq(x_n, foot) - l0_sq, -np.inf, 0.0)
-            if cfg.use_cfeas:
+            if facets:
+                # every facet's distance (m or m/s) at most delta_cfeas
+                con(ca.mtimes(ca.DM(hull[:, :3]), gait(x_n)) + ca.DM(hull[:, 3]) - dc, -np.inf, 0.0)
+                c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc
+            elif cfg.use_cfeas:
                 con(gait(x_n) - ca.mtimes(ca.DM(self.p_cfeas.T), lam), 0.0, 0.0)
                 con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
@@ -237,23 +320,54 @@ class TrajectoryOptimizer:
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._n_v = n_v
         opt = self.options
-        if opt.solver == "ipopt":
-            ipopt = {"print_level": opt.print_level, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
-                     "constr_viol_tol": opt.constr_viol_tol}
-            if opt.max_wall_time_s is not None:
-                ipopt["max_wall_time"] = opt.max_wall_time_s
-            opts = {"print_time": False, "ipopt": ipopt}
+        self._solver_warm = None
+        self._sqp = None
+        ipopt = {"print_level": opt.print_level, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
+                 "constr_viol_tol": opt.constr_viol_tol}
+        if opt.max_wall_time_s is not None:
+            ipopt["max_wall_time"] = opt.max_wall_time_s
+        if opt.solver in ("ipopt", "sqp"):
+            # the SQP starts from the previous solution; a cold start (nothing to start from) and
+            # a failed SQP solve go to IPOPT, which converges from anywhere
+            self._solver = self._nlpsol("ipopt", nlp, {"print_time": False, "ipopt": ipopt})
+            if opt.warm_multipliers:
+                # a warm start sits near the solution: start with a small barrier, keep the point
+                warm = dict(ipopt, warm_start_init_point="yes", mu_init=1e-3, warm_start_bound_push=1e-6,
+                            warm_start_mult_bound_push=1e-6, warm_start_slack_bound_push=1e-6)
+                self._solver_warm = self._nlpsol("ipopt", nlp, {"print_time": False, "ipopt": warm})
+            if opt.solver == "sqp":
+                self._sqp = self._nlpsol("sqpmethod", nlp, self._sqp_options())
         else:
             opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
                     "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter,
                                "tol": min(opt.tol, opt.constr_viol_tol)}}
-        self._solver = ca.nlpsol("trajopt", opt.solver, nlp, opts)
-        self._solver_warm = None
-        if opt.solver == "ipopt" and opt.warm_multipliers:
-            # a warm start sits near the solution: start with a small barrier, keep the point
-            warm = dict(ipopt, warm_start_init_point="yes", mu_init=1e-3, warm_start_bound_push=1e-6,
-                        warm_start_mult_bound_push=1e-6, warm_start_slack_bound_push=1e-6)
-            self._solver_warm = ca.nlpsol("trajopt_warm", "ipopt", nlp, {"print_time": False, "ipopt": warm})
+            self._solver = self._nlpsol("fatrop", nlp, opts)
+
+    def _sqp_options(self) -> dict:
+        opt = self.options
+        qp: dict = {"error_on_fail": False}
+        if opt.qpsol == "osqp":
+            # adaptive_rho_interval 0 (OSQP's default) times the factorization to decide when to
+            # adapt rho: the iterates would depend on wall time. A fixed interval keeps them exact.
+            qp["osqp"] = {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polish": True,
+                          "adaptive_rho_interval": 25, "check_termination": 5}
+        elif opt.qpsol == "qrqp":
+            # an iteration cap, not a time limit: a QP whose active set will not settle fails the
+            # SQP (IPOPT retries) after the same work on every machine
+            qp.update(print_iter=False, print_header=False, print_info=False, max_iter=opt.qp_max_iter)
+        elif opt.qpsol == "hpipm":
+            qp["hpipm"] = {"iter_max": 100, "mode": "robust", "warm_start": 1}
+        return {"print_time": False, "qpsol": opt.qpsol, "qpsol_options": qp, "max_iter": opt.sqp_max_iter,
+                "tol_pr": opt.constr_viol_tol, "tol_du": opt.tol, "min_step_size": 1e-12,
+                "convexify_strategy": opt.convexify, "print_header": False, "print_iteration": opt.print_level > 0,
+                "print_status": opt.print_level > 0, "error_on_fail": False}
+
+    def _nlpsol(self, plugin: str, nlp: dict, opts: dict) -> ca.Function:
+        """``nlpsol`` on the SX problem, or, with ``compiled``, on its functions as C built by gcc."""
+        solver = ca.nlpsol("trajopt", plugin, nlp, opts)
+        if not self.options.compiled:
+            return solver
+        return ca.nlpsol("trajopt", plugin, compiled_dependencies(solver), opts)
 
     # ---- parameters and guesses -----------------------------------------------------------
     def parameters(self, problem: OcpProblem) -> np.ndarray:
@@ -281,8 +395,9 @@ class TrajectoryOptimizer:
             if idx["z"]:
                 flat[idx["z"][k]] = xs[k + 1]
                 flat[idx["w"][k]] = us[k + 1]
-            if cfg.use_cfeas:
+            if idx["lam"]:
                 flat[idx["lam"][k]] = lam[k + 1]
+            if idx["dc"]:
                 flat[idx["dc"][k]] = dc[k + 1]
             if cfg.n_obs_max:
                 flat[idx["do"][k]] = d_o[k + 1]
@@ -321,20 +436,32 @@ class TrajectoryOptimizer:
         guess = self.cold_guess(problem) if guess is None else guess
         args = {"x0": guess.flat, "p": self.parameters(problem), "lbx": self._lbx, "ubx": self._ubx,
                 "lbg": self._lbg, "ubg": self._ubg}
-        solver = self._solver
-        if guess.lam_g is not None and self._solver_warm is not None:
-            solver = self._solver_warm
-            args.update(lam_x0=guess.lam_x, lam_g0=guess.lam_g)
         t0 = time.perf_counter()
-        out = solver(**args)
+        out, stats, name, iterations = None, {}, self.options.solver, 0
+        if self._sqp is not None and guess.lam_g is not None:
+            out = self._sqp(**args, lam_x0=guess.lam_x, lam_g0=guess.lam_g)
+            stats = self._sqp.stats()
+            iterations = int(stats.get("iter_count", 0))
+            if not (stats.get("success", False) and np.all(np.isfinite(np.array(out["x"])))):
+                out, name = None, "sqp+ipopt"  # retried by IPOPT from the same guess
+        if out is None:
+            solver = self._solver
+            if guess.lam_g is not None and self._solver_warm is not None:
+                solver = self._solver_warm
+                args.update(lam_x0=guess.lam_x, lam_g0=guess.lam_g)
+            elif self._sqp is not None:
+                name = "ipopt"  # a cold start: nothing for the SQP to start from
+            out = solver(**args)
+            stats = solver.stats()
+            iterations += int(stats.get("iter_count", 0))
         elapsed = time.perf_counter() - t0
-        stats = solver.stats()
         flat = np.array(out["x"]).ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(flat)):
-            raise SolverFailed(f"{self.options.solver}: {stats.get('return_status', 'unknown')} after "
-                               f"{stats.get('iter_count', '?')} iterations, {elapsed * 1e3:.1f} ms")
-        sol = self._unpack(flat, problem.foothold_init_xy, float(out["f"]), int(stats.get("iter_count", -1)), elapsed)
-        return dataclasses.replace(sol, lam_x=np.array(out["lam_x"]).ravel(), lam_g=np.array(out["lam_g"]).ravel())
+            raise SolverFailed(f"{name}: {stats.get('return_status', 'unknown')} after "
+                               f"{iterations} iterations, {elapsed * 1e3:.1f} ms")
+        sol = self._unpack(flat, problem.foothold_init_xy, float(out["f"]), iterations, elapsed)
+        return dataclasses.replace(sol, solver=name, lam_x=np.array(out["lam_x"]).ravel(),
+                                   lam_g=np.array(out["lam_g"]).ravel())
 
     def _unpack(self, flat: np.ndarray, foot0: np.ndarray, cost: float, iterations: int,
                 elapsed: float) -> Solution:
@@ -345,8 +472,9 @@ class TrajectoryOptimizer:
         dc = np.zeros(n + 1)
         d_o = np.zeros((n + 1, cfg.n_obs_max))
         for k in range(n):
-            if cfg.use_cfeas:
+            if idx["lam"]:
                 lam[k + 1] = flat[idx["lam"][k]]
+            if idx["dc"]:
                 dc[k + 1] = flat[idx["dc"][k]][0]
             if cfg.n_obs_max:
                 d_o[k + 1] = flat[idx["do"][k]]

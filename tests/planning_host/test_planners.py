@@ -1,5 +1,6 @@
 """Local and reactive planners: the solutions satisfy every constraint of docs/design.md §5 (paper §V)."""
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -231,3 +232,59 @@ def test_fatrop_option_solves_the_ablation_problem_like_ipopt(data, model):
     fatrop = TrajectoryOptimizer(cfg, data, SolverOptions(solver="fatrop")).solve(problem)
     assert fatrop.solver == "fatrop"
     np.testing.assert_allclose(fatrop.x, ipopt.x, atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def sqp_reactive(data):
+    return ReactivePlanner(data, options=SolverOptions(solver="sqp", qp_max_iter=1000))
+
+
+def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, model, local_plan, reactive_planner,
+                                                                       sqp_reactive):
+    plan, lm = local_plan
+    x0 = initial_condition(plan.states[0, :2], plan.states[0, 3], None, 10.0, walking_height_m=0.95)
+    x0[4] = 0.25
+    first = sqp_reactive.plan(x0, plan, lm, stamp_s=10.0, warm=True)
+    assert first.solver == "ipopt"  # nothing to start from: a cold start goes to IPOPT
+    x1 = initial_condition(first.states[0, :2] + 0.02, first.states[0, 3], first, 10.1)
+    second = sqp_reactive.plan(x1, plan, lm, stamp_s=10.1, warm=True)
+    assert second.solver == "sqp" and second.iterations <= 15
+    _check_constraints(data, model, second, lm, 6, 6)
+    reference = reactive_planner.plan(x1, plan, lm, stamp_s=10.1, warm=False)
+    np.testing.assert_allclose(second.states, reference.states, atol=2e-3)
+
+
+def test_a_failed_sqp_solve_is_retried_by_ipopt_and_a_failed_retry_raises(data, model):
+    problem = _push_problem(model)
+    cfg = local_ocp_config(n_obs_max=0)
+    reference = TrajectoryOptimizer(cfg, data).solve(problem)
+    retried = TrajectoryOptimizer(cfg, data, SolverOptions(solver="sqp", sqp_max_iter=1))
+    previous = retried.solve(problem)  # cold: IPOPT
+    again = retried.solve(problem, retried.warm_guess(problem, previous, 0.25))
+    assert again.solver == "sqp+ipopt"
+    np.testing.assert_allclose(again.x, reference.x, atol=1e-3)
+    hopeless = TrajectoryOptimizer(cfg, data, SolverOptions(solver="sqp", sqp_max_iter=1, max_iter=1))
+    with pytest.raises(SolverFailed, match="sqp\\+ipopt"):
+        hopeless.solve(problem, hopeless.warm_guess(problem, previous, 0.25))
+
+
+def test_solver_options_refuse_unknown_solvers_and_qp_solvers():
+    with pytest.raises(ValueError, match="solver must be"):
+        SolverOptions(solver="snopt")
+    with pytest.raises(ValueError, match="qpsol must be"):
+        SolverOptions(solver="sqp", qpsol="gurobi")
+    with pytest.raises(ValueError, match="sqp_max_iter"):
+        SolverOptions(solver="sqp", sqp_max_iter=0)
+
+
+@pytest.mark.slow
+def test_compiled_functions_give_the_same_plan(data, model, tmp_path, monkeypatch):
+    monkeypatch.setenv("HCNAV_CASADI_CACHE", str(tmp_path))
+    problem = _push_problem(model)
+    cfg = dataclasses.replace(local_ocp_config(n_obs_max=0), n_steps=2)
+    plain = TrajectoryOptimizer(cfg, data).solve(problem)
+    compiled = TrajectoryOptimizer(cfg, data, SolverOptions(compiled=True))
+    assert len(list(tmp_path.glob("trajopt_*.so"))) == 1  # cold and warm IPOPT share the functions
+    np.testing.assert_allclose(compiled.solve(problem).x, plain.x, atol=1e-9)
+    TrajectoryOptimizer(cfg, data, SolverOptions(compiled=True))  # the second build reuses the libraries
+    assert len(list(tmp_path.glob("trajopt_*.so"))) == 1
