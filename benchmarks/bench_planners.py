@@ -1,25 +1,31 @@
-"""Benchmark of the planning host's solvers on a fixed set of saved planning problems.
+"""Benchmark of the planning host's solvers on saved planning problems.
 
-    python benchmarks/bench_planners.py               # solve the saved problems, write results
-    python benchmarks/bench_planners.py --generate    # (re)record the problems first
+    python benchmarks/bench_planners.py                       # default variants, every problem
+    python benchmarks/bench_planners.py --stride 4 --variants ipopt,sqp_qrqp
+    python benchmarks/bench_planners.py --generate            # re-record the crafted-map problems first
 
-Problems (benchmarks/problems/*.json) are recorded from an idealised closed loop on three
-crafted maps: A* at 1 Hz, local planner at 1 Hz, reactive planner at 10 Hz, and a robot that
-follows each reactive plan exactly. Each file is one time-ordered sequence (a reactive problem
-refers to the local plan and local map current at its time), so a warm start means re-solving
-the sequence with each planner warm-started from its previous solution; cold means the paper's
-linear-interpolation guess every time.
+Two kinds of problem files in benchmarks/problems/ (format: docs/planners.md, "Recorded problems"):
 
-Measured: local and reactive solve times (p50, p99, max), iterations and success rates for IPOPT
-(cold, warm) and fatrop on the full problem, and for both solvers on the ablation problem without
-X_cfeas (where fatrop converges); A* on a 20 m and a 100 m map. Times depend on the machine's load,
-which is recorded; iteration counts do not. Results: benchmarks/results/planners.json.
-Closed-loop data: no measured file exists yet, so the labelled test fixture is used.
+- recorded runs (``run_<scenario>_s<seed>.json``, written by benchmarks/record_planner_problems.py
+  from an in-process closed-loop run): the exact problems the planners solved, with the run's
+  OcpConfig and X_cfeas (measured closed-loop data after the view cut);
+- crafted maps (arch, maze, scattered; ``--generate``): an idealised loop (A* at 1 Hz, local planner
+  at 1 Hz, reactive at 10 Hz, a robot that follows each reactive plan exactly) with the labelled
+  test-fixture data; the planners rebuild each problem from the saved local map.
+
+Each file is one time-ordered sequence solved in order, so warm starts chain as in the planning
+node. Per variant (``VARIANTS``), per group (crafted, recorded) and planner: solve-time p50 / p99 /
+max, mean iterations, successes, which solver produced each plan (the SQP hands cold starts and
+failures to IPOPT), the largest state difference to the first variant's plan of the same problem,
+and the largest violation of each constraint family evaluated independently in numpy (collocation
+defect, X_cfeas facets, obstacle l4 margin, ceiling). Also A* on a 20 m and a 100 m map. Times depend
+on the machine's load (recorded); iteration counts do not. Results: benchmarks/results/planners.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -35,10 +41,14 @@ from closed_loop_data import load_closed_loop_data
 from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_goal import local_goal
 from planning_host.local_map import LocalMap, extract_local_map
-from planning_host.ocp import local_ocp_config, reactive_ocp_config
+from planning_host.ocp import OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, fallback_plan, initial_condition)
 from planning_host.trajopt import SolverOptions
+from planning_host.vslip import VslipModel
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import record_planner_problems as rec  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 PROBLEMS = ROOT / "problems"
@@ -149,68 +159,166 @@ def _stats(times: list[float], ok: int, total: int, iters: list[int]) -> dict:
             "max_ms": float(arr.max()), "mean_iterations": float(np.mean(iters)) if iters else math.nan}
 
 
-# (label, solver, warm start, X_cfeas on). fatrop stalls on the full problem (X_cfeas on), so
-# its warm run there is skipped; the ablation problem (X_cfeas off) compares the two solvers
-# where both converge.
-RUNS = (("ipopt_cold", "ipopt", False, True), ("ipopt_warm", "ipopt", True, True),
-        ("fatrop_cold", "fatrop", False, True),
-        ("ipopt_cold_no_cfeas", "ipopt", False, False), ("fatrop_cold_no_cfeas", "fatrop", False, False),
-        ("fatrop_warm_no_cfeas", "fatrop", True, False))
+# label -> (local solver options, reactive solver options, warm start of the local planner, of
+# the reactive planner, OcpConfig overrides). "ipopt" is the planners' default (local cold,
+# reactive warm) and the reference every other variant's solutions are compared with. The SQP
+# runs on the reactive planner only: on the local problem (N = 36) it ran for minutes per solve.
+# fatrop stalls on the full problem (X_cfeas on); the ablation rows compare it with IPOPT where
+# both converge.
+_IPOPT = {"solver": "ipopt"}
+_SQP = {"solver": "sqp", "qpsol": "qrqp", "qp_max_iter": 1000}
+_FATROP = {"solver": "fatrop", "max_iter": 100}
+_NO_CFEAS = {"use_cfeas": False}
+VARIANTS = {
+    "ipopt": (_IPOPT, _IPOPT, False, True, {}),
+    "ipopt_local_warm": (_IPOPT, _IPOPT, True, True, {}),
+    "ipopt_compiled": ({**_IPOPT, "compiled": True}, {**_IPOPT, "compiled": True}, False, True, {}),
+    "ipopt_facets": (_IPOPT, _IPOPT, False, True, {"cfeas_form": "facets"}),
+    "sqp_qrqp": (_IPOPT, _SQP, False, True, {}),
+    "sqp_qrqp_qp100": (_IPOPT, {**_SQP, "qp_max_iter": 100}, False, True, {}),
+    "sqp_qrqp_compiled": (_IPOPT, {**_SQP, "compiled": True}, False, True, {}),
+    "sqp_qrqp_facets": (_IPOPT, _SQP, False, True, {"cfeas_form": "facets"}),
+    "fatrop": (_FATROP, _FATROP, False, False, {}),
+    "ipopt_no_cfeas": (_IPOPT, _IPOPT, False, False, _NO_CFEAS),
+    "fatrop_no_cfeas": (_FATROP, _FATROP, False, False, _NO_CFEAS),
+}
+DEFAULT_VARIANTS = "ipopt,ipopt_local_warm,ipopt_facets,sqp_qrqp"
 
 
-def _planners(data, solver: str, use_cfeas: bool) -> tuple[LocalPlanner, ReactivePlanner]:
-    options = SolverOptions(solver=solver, max_iter=100 if solver == "fatrop" else 300)
-    local_cfg = LocalPlannerConfig(ocp=local_ocp_config(use_cfeas=use_cfeas))
-    reactive_cfg = ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, use_cfeas=use_cfeas))
-    return LocalPlanner(data, local_cfg, options), ReactivePlanner(data, reactive_cfg, options)
+def _violations(plan: Plan, problem: OcpProblem, config, data, model: VslipModel) -> dict:
+    """Largest violation of each constraint family, from an independent numpy evaluation."""
+    dt = float(plan.t_s[1] - plan.t_s[0])
+    xs, us, feet = plan.states, plan.inputs, plan.footholds_xy_m
+    n = xs.shape[0] - 1
+    defect = max(float(np.abs(xs[i + 1] - xs[i] - 0.5 * dt * (model.rhs(xs[i], us[i], feet[i])
+                                                              + model.rhs(xs[i + 1], us[i + 1], feet[i]))).max())
+                 for i in range(n))
+    table = problem.obstacle_table(config)
+    m = problem.obstacles_xy_m.shape[0]
+    obs = 0.0
+    for x_o, y_o, r in table[:m]:
+        margin = ((xs[1:, 0] - x_o) / r) ** 4 + ((xs[1:, 1] - y_o) / r) ** 4
+        obs = max(obs, float(1.0 - margin.min()))
+    cfeas = 0.0
+    if config.use_cfeas:
+        p = model.gait_parameter(xs[1:])
+        eq = data._hull_equations  # facets [normal, offset]: inside when normal . p + offset <= 0
+        cfeas = max(0.0, float((p @ eq[:, :3].T + eq[:, 3]).max()))
+    ceiling = 0.0
+    if problem.ceiling_m is not None and config.height_constraint:
+        ceiling = max(0.0, float(xs[n // 2:, 2].max() - problem.ceiling_m))
+    return {"defect": defect, "obstacle": max(obs, 0.0), "cfeas": cfeas, "ceiling": ceiling,
+            "slack_obs": plan.max_slack_obs, "slack_cfeas": plan.max_slack_cfeas}
 
 
-def run_solvers(solvers: list[str], stride: int = 1) -> dict:
-    data = load_closed_loop_data(DATA)
-    files = [json.loads(p.read_text()) for p in sorted(PROBLEMS.glob("*.json"))]
-    if not files:
-        raise SystemExit("no saved problems: run with --generate first")
-    out: dict = {}
-    for key, solver, warm, use_cfeas in RUNS:
-        if solver not in solvers:
+def _problem_sets(stride: int) -> list[dict]:
+    """Every saved problem file as a time-ordered list of (kind, planner key, stamp, solve)."""
+    sets = []
+    fixture = load_closed_loop_data(DATA)
+    for path in sorted(PROBLEMS.glob("*.json")):
+        doc = json.loads(path.read_text())
+        if doc.get("format") == rec.FORMAT:
+            loaded = rec.load(path)
+            planners = [(p["kind"], p["config"], p["data"]) for p in loaded["planners"]]
+            seq = [(kind, key, stamp, prob) for kind, key, stamp, prob in loaded["problems"]]
+            sets.append({"name": path.stem, "source": "recorded run", "planners": planners, "problems": seq})
             continue
-        times = {"local": [], "reactive": []}
-        iters = {"local": [], "reactive": []}
-        ok = {"local": 0, "reactive": 0}
-        total = {"local": 0, "reactive": 0}
-        lp, rp = _planners(data, solver, use_cfeas)
-        for f in files:
-            lp.reset()
-            rp.reset()
-            seq, plans = f["problems"], [_plan_from(p) for p in f["local_plans"]]
-            n_reactive = 0
-            for prob in seq:
-                kind = prob["kind"]
-                if kind == "reactive":
-                    n_reactive += 1
-                    if (n_reactive - 1) % stride:
-                        continue
-                total[kind] += 1
-                map_json = prob["local_map"] if kind == "local" else seq[prob["local_map"]]["local_map"]
-                x0, lm, stamp = np.array(prob["x_init"]), _map_from(map_json), prob["stamp_s"]
-                t0 = time.perf_counter()
-                try:
-                    if kind == "local":
-                        plan = lp.plan(x0, np.array(prob["local_goal_xy_m"]), lm, stamp, warm=warm)
-                    else:
-                        plan = rp.plan(x0, plans[prob["local_plan"]], lm, stamp, warm=warm)
-                except SolverFailed:
-                    (lp if kind == "local" else rp).reset()
-                    times[kind].append(time.perf_counter() - t0)
+        # crafted maps (idealised loop, fixture data): the planners build each problem
+        seq = []
+        plans = [_plan_from(p) for p in doc["local_plans"]]
+        problems = doc["problems"]
+        for prob in problems:
+            map_json = prob["local_map"] if prob["kind"] == "local" else problems[prob["local_map"]]["local_map"]
+            seq.append((prob["kind"], 0 if prob["kind"] == "local" else 1, prob["stamp_s"],
+                        (np.array(prob["x_init"]), _map_from(map_json),
+                         np.array(prob["local_goal_xy_m"]) if prob["kind"] == "local" else plans[prob["local_plan"]])))
+        sets.append({"name": path.stem, "source": "crafted map, fixture data",
+                     "planners": [("local", None, fixture), ("reactive", None, fixture)], "problems": seq})
+    for s in sets:  # every stride-th reactive problem (warm starts then span stride x 0.1 s)
+        count = {"local": 0, "reactive": 0}
+        kept = []
+        for item in s["problems"]:
+            count[item[0]] += 1
+            if item[0] == "local" or (count["reactive"] - 1) % stride == 0:
+                kept.append(item)
+        s["problems"] = kept
+    return sets
+
+
+def _build(kind: str, config, data, options: SolverOptions, overrides: dict):
+    if kind == "local":
+        cfg = config if config is not None else local_ocp_config()
+        return LocalPlanner(data, LocalPlannerConfig(ocp=dataclasses.replace(cfg, **overrides)), options)
+    cfg = config if config is not None else reactive_ocp_config(n_obs_max=6)
+    return ReactivePlanner(data, ReactivePlannerConfig(ocp=dataclasses.replace(cfg, **overrides)), options)
+
+
+def run_variants(labels: list[str], stride: int = 1) -> dict:
+    sets = _problem_sets(stride)
+    if not sets:
+        raise SystemExit("no saved problems: run with --generate or benchmarks/record_planner_problems.py first")
+    reference: dict = {}  # (set, index) -> states of the first variant's plan
+    out: dict = {}
+    for label in labels:
+        opts_local, opts_reactive, warm_local, warm_reactive, overrides = VARIANTS[label]
+        options = {"local": SolverOptions(**opts_local), "reactive": SolverOptions(**opts_reactive)}
+        use_cfeas = overrides.get("use_cfeas", True)
+        out[label] = {"local_options": opts_local, "reactive_options": opts_reactive, "warm_local": warm_local,
+                      "warm_reactive": warm_reactive, "ocp_overrides": overrides}
+        for group in ("crafted", "recorded"):
+            acc = {k: {"times": [], "iters": [], "ok": 0, "n": 0, "diff": [], "viol": {}, "by_solver": {}}
+                   for k in ("local", "reactive")}
+            for s in sets:
+                if (s["source"] == "recorded run") != (group == "recorded"):
                     continue
-                ok[kind] += 1
-                times[kind].append(plan.solve_time_s)
-                iters[kind].append(plan.iterations)
-        out[key] = {k: _stats(times[k], ok[k], total[k], iters[k]) for k in ("local", "reactive")}
-        for k in ("local", "reactive"):
-            st = out[key][k]
-            print(f"{key:21s} {k:8s} ok {st['success']:3d}/{st['n']:3d}  p50 {st['p50_ms']:7.1f} ms  "
-                  f"p99 {st['p99_ms']:7.1f} ms  max {st['max_ms']:7.1f} ms  iters {st['mean_iterations']:.1f}")
+                t_build = time.perf_counter()
+                planners = [_build(kind, cfg, data, options[kind], overrides) for kind, cfg, data in s["planners"]]
+                t_build = time.perf_counter() - t_build
+                out[label].setdefault("build_s", {})[s["name"]] = t_build
+                for index, (kind, key, stamp, payload) in enumerate(s["problems"]):
+                    planner = planners[key]
+                    warm = warm_local if kind == "local" else warm_reactive
+                    a = acc[kind]
+                    a["n"] += 1
+                    t0 = time.perf_counter()
+                    try:
+                        if isinstance(payload, OcpProblem):
+                            problem = payload
+                            plan = planner._solve(problem, stamp, problem.x_final, 1.0, warm)
+                        else:
+                            x0, lm, third = payload
+                            plan = (planner.plan(x0, third, lm, stamp, warm=warm) if kind == "local"
+                                    else planner.plan(x0, third, lm, stamp, warm=warm))
+                            problem = planner.last_problem
+                    except SolverFailed:
+                        a["times"].append(time.perf_counter() - t0)
+                        continue
+                    a["ok"] += 1
+                    a["times"].append(plan.solve_time_s)
+                    a["iters"].append(plan.iterations)
+                    a["by_solver"][plan.solver] = a["by_solver"].get(plan.solver, 0) + 1
+                    ref_key = (s["name"], index, use_cfeas)
+                    if ref_key not in reference:
+                        reference[ref_key] = plan.states
+                    else:
+                        a["diff"].append(float(np.abs(plan.states - reference[ref_key]).max()))
+                    for name, v in _violations(plan, problem, planner.ocp, planner.data, planner.model).items():
+                        a["viol"][name] = max(a["viol"].get(name, 0.0), v)
+            for kind, a in acc.items():
+                if not a["n"]:
+                    continue
+                st = _stats(a["times"], a["ok"], a["n"], a["iters"])
+                st["max_state_diff_to_reference"] = max(a["diff"]) if a["diff"] else None
+                st["solutions_differing_by_1mm"] = int(np.sum(np.array(a["diff"]) > 1e-3)) if a["diff"] else 0
+                st["max_violation"] = a["viol"]
+                st["solved_by"] = a["by_solver"]
+                out[label][f"{group}_{kind}"] = st
+                diff = st["max_state_diff_to_reference"]
+                print(f"{label:20s} {group:8s} {kind:8s} ok {st['success']:3d}/{st['n']:3d}  p50 {st['p50_ms']:7.1f}  "
+                      f"p99 {st['p99_ms']:7.1f}  max {st['max_ms']:7.1f} ms  iters {st['mean_iterations']:5.1f}  "
+                      f"diff {'-' if diff is None else f'{diff:.1e}'}  defect {a['viol'].get('defect', 0):.0e} "
+                      f"cfeas {a['viol'].get('cfeas', 0):.0e} obs {a['viol'].get('obstacle', 0):.0e} "
+                      f"ceil {a['viol'].get('ceiling', 0):.0e}  {a['by_solver']}", flush=True)
     return out
 
 
@@ -238,23 +346,30 @@ def run_astar() -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generate", action="store_true", help="re-record the saved problems first")
-    ap.add_argument("--solvers", default="ipopt,fatrop", help="comma-separated: ipopt, fatrop")
+    ap.add_argument("--variants", default=DEFAULT_VARIANTS,
+                    help=f"comma-separated, from: {', '.join(VARIANTS)} (first = reference)")
+    ap.add_argument("--out", default=str(RESULTS), help="results JSON (default benchmarks/results/planners.json)")
     ap.add_argument("--stride", type=int, default=1, help="solve every k-th reactive problem (k <= 4)")
     args = ap.parse_args(argv)
     if not 1 <= args.stride <= 4:
         raise SystemExit(f"--stride must be 1..4 (warm starts span at most 0.4 s), got {args.stride}")
+    labels = args.variants.split(",")
+    unknown = [v for v in labels if v not in VARIANTS]
+    if unknown:
+        raise SystemExit(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     if args.generate:
         generate()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     results = {"machine": {"python": sys.version.split()[0], "platform": platform.platform(),
                            "cpu_count": os.cpu_count(), "load_avg_1min_at_start": load},
                "closed_loop_data": str(DATA.relative_to(ROOT.parent)) + " (TEST FIXTURE, not measured)",
-               "targets_ms": {"reactive_p99": 20.0, "local_p99": 250.0},
+               "targets_ms": {"reactive_p99": 5.0, "local_p99": 50.0},
                "reactive_stride": args.stride, "astar": run_astar(),
-               "solvers": run_solvers(args.solvers.split(","), args.stride)}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {RESULTS.relative_to(ROOT.parent)} (1-min load average at start {load:.2f})")
+               "variants": run_variants(labels, args.stride)}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out} (1-min load average at start {load:.2f})")
     return 0
 
 

@@ -91,7 +91,7 @@ class SolverOptions:
     warm_multipliers: bool = True  # warm starts also reuse the previous multipliers
     qpsol: str = "qrqp"  # the SQP's QP solver
     sqp_max_iter: int = 15  # the SQP's iteration cap (it starts near the solution; IPOPT retries)
-    qp_max_iter: int = 100  # the QP solver's iteration cap (qrqp)
+    qp_max_iter: int = 1000  # the QP solver's iteration cap (qrqp; 100 failed a quarter of the warm solves)
     convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
     compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
 

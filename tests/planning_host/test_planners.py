@@ -236,7 +236,7 @@ def test_fatrop_option_solves_the_ablation_problem_like_ipopt(data, model):
 
 @pytest.fixture(scope="module")
 def sqp_reactive(data):
-    return ReactivePlanner(data, options=SolverOptions(solver="sqp", qp_max_iter=1000))
+    return ReactivePlanner(data, options=SolverOptions(solver="sqp"))
 
 
 def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, model, local_plan, reactive_planner,
