@@ -1,11 +1,11 @@
-"""Perception configuration: depth filtering, the 0.1 m voxel map and the 0.5 m 2.5D grid.
+"""Perception configuration: depth filtering, the 0.1 m voxel map and the 0.1 m 2.5D grid.
 
 Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 
 | field | default | meaning |
 |---|---|---|
 | `voxel_size_m` | 0.1 | voxel edge of the 3D map (paper: 0.1 m OctoMap) |
-| `cell_size_m` | 0.5 | cell edge of the 2.5D grid (paper: 0.5 m); a whole number of voxels |
+| `cell_size_m` | 0.1 | cell edge of the 2.5D grid: one voxel, so doorways keep their width (the paper's 0.5 m still works, e.g. for figures); a whole number of voxels |
 | `extent_m` | 20.0 | side of the square map (paper: about 20 m); a whole number of cells |
 | `z_min_m`, `z_max_m` | -1.0, 3.0 | world-z band the voxel map stores (absolute heights) |
 | `min_depth_m`, `max_depth_m` | 0.3, 6.0 | valid camera depth (optical z), RealSense D435-like |
@@ -18,12 +18,14 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |
-| `underside_reach_m` | 1.5 | a surface not seen from below takes the lowest underside seen from below within this distance |
+| `overhang_min_m` | 0.6 | a surface not seen from below takes the nearest underside seen from below of the same overhang (connected columns at walkable heights: admissible at least this) |
+| `overhang_close_m` | 0.2 | holes of nothing overhead inside an overhang, up to twice this wide, take the lowest overhang height around (0 = off) |
+| `gap_fill_m` | 0.2 | non-obstacle runs of at most this width between obstacle cells (row, column, diagonal) become obstacles; 0 = off |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
 | `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
 | `explored_fraction` | 0.5 | share of a cell's walking band (ground to 1.0 m) that must be observed |
-| `explored_head_fraction` | 0.8 | share of its head band (1.0 to 1.25 m) that must be observed |
+| `explored_head_fraction` | 0.9 | share of its head band (1.0 to 1.25 m) that must be observed |
 | `terrain_profile` | ((0, 0),) | piecewise-linear ground height along world x, flat beyond the ends |
 
 Occupancy by hit ratio: each frame counts one hit for every voxel holding one of its returns and
@@ -66,7 +68,7 @@ def _whole_multiple(value: float, unit: float) -> bool:
 @dataclasses.dataclass(frozen=True)
 class PerceptionConfig:
     voxel_size_m: float = 0.1
-    cell_size_m: float = 0.5
+    cell_size_m: float = 0.1
     extent_m: float = 20.0
     z_min_m: float = -1.0
     z_max_m: float = 3.0
@@ -98,7 +100,9 @@ class PerceptionConfig:
 
     ground_threshold_m: float = 0.15
     underside_gap_m: float = 0.05
-    underside_reach_m: float = 1.5
+    overhang_min_m: float = 0.6
+    gap_fill_m: float = 0.2
+    overhang_close_m: float = 0.2
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
     free_from_m: float = 1.0
@@ -116,7 +120,7 @@ class PerceptionConfig:
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
                      "depth_noise_k_per_m", "edge_spill_band_m",
                      "hit_push_m", "ground_threshold_m", "obstacle_below_m",
-                     "underside_gap_m", "underside_reach_m"):
+                     "underside_gap_m", "overhang_min_m", "gap_fill_m", "overhang_close_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")

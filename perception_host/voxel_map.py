@@ -85,6 +85,43 @@ class VoxelMap:
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
 
+    def occupied_indices(self) -> NDArray[np.int64]:
+        """Flat (row-major) indices of the occupied voxels, ascending (a new array)."""
+        cfg = self.config
+        flat_hits = self._hits.reshape(-1)
+        candidates = np.flatnonzero(flat_hits >= cfg.min_hit_frames)
+        hits = flat_hits[candidates]
+        keep = hits >= cfg.occupied_ratio * (hits + self._misses.reshape(-1)[candidates])
+        return candidates[keep]
+
+    def hit_ratio_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """hits / (hits + misses) of the voxels at these flat indices (0 where never counted)."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        total = hits + self._misses.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, hits / total, 0.0).astype(np.float32)
+
+    def surface_xy_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """(N, 2) mean x, y of the returns of these voxels, as offsets from the map corner;
+        NaN where none."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self._xy_sum_m.reshape(-1, 2)[flat_indices] / hits[:, None]
+        return np.where(hits[:, None] > 0, mean, np.nan).astype(np.float32)
+
+    def observed_below(self) -> NDArray[np.unsignedinteger]:
+        """(ny, nx, nz + 1): entry [iy, ix, k] counts the observed voxels of column (iy, ix) with
+        iz < k (cumulative along z, so a band's count is a difference of two entries)."""
+        ny, nx, nz = self.shape
+        dtype = np.uint8 if nz < 256 else np.uint16
+        out = np.zeros((ny, nx, nz + 1), dtype=dtype)
+        np.cumsum(self._observed, axis=2, dtype=dtype, out=out[:, :, 1:])
+        return out
+
+    def free_bins_at(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.uint8]:
+        """(N, nz) free-space layer bits (see `free_bins`) of the columns (rows[i], cols[i])."""
+        return self._free_bins[rows, cols]
+
     def free_bins(self) -> NDArray[np.uint8]:
         """Per voxel, bit b set when a free-ray sample fell in its height layer b (module
         docstring); a new array."""
@@ -249,8 +286,9 @@ class VoxelMap:
     def _origin_for_centre(self, centre_xy_m) -> tuple[float, float]:
         cell = self.config.cell_size_m
         half = self.config.extent_m / 2
-        return (math.floor((centre_xy_m[0] - half) / cell + 0.5) * cell,
-                math.floor((centre_xy_m[1] - half) / cell + 0.5) * cell)
+        # rounded to the nanometre so that -14 cells of 0.1 m read -1.4, not -1.4000000000000001
+        return (round(math.floor((centre_xy_m[0] - half) / cell + 0.5) * cell, 9),
+                round(math.floor((centre_xy_m[1] - half) / cell + 0.5) * cell, 9))
 
     def _recentre_if_needed(self, camera_world_m: NDArray) -> None:
         cfg = self.config
