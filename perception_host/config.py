@@ -13,7 +13,8 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `no_return_max_fraction` | 0.5 | above this share of blank pixels, no ray without return is trusted |
 | `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
-| `outlier_method` | "statistical" | Open3D outlier removal: "statistical", "radius" or "none" |
+| `outlier_method` | "image" | outlier removal: "image" (isolated pixels, below), Open3D's "statistical" or "radius" on the cloud, or "none" |
+| `outlier_pixel_neighbors`, `outlier_depth_tol_m` | 2, 0.05 | "image": a return needs this many of its 8 neighbour pixels within tol + 3 k d^2 of its depth |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
@@ -22,7 +23,8 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `overhang_close_m` | 0.2 | holes of nothing overhead inside an overhang, up to twice this wide, take the lowest overhang height around (0 = off) |
 | `gap_fill_m` | 0.2 | non-obstacle runs of at most this width between obstacle cells (row, column, diagonal) become obstacles; 0 = off |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
-| `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
+| `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height 0.65 m + the planner's 0.05 m ceiling margin) |
+| `class_tolerance_m` | 0.01 | measurement tolerance of that threshold: obstacle below `obstacle_below_m` - this |
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
 | `explored_fraction` | 0.5 | share of a cell's walking band (ground to 1.0 m) that must be observed |
 | `explored_head_fraction` | 0.9 | share of its head band (1.0 to 1.25 m) that must be observed |
@@ -57,7 +59,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-OUTLIER_METHODS = ("statistical", "radius", "none")
+OUTLIER_METHODS = ("image", "statistical", "radius", "none")
 
 
 def _whole_multiple(value: float, unit: float) -> bool:
@@ -82,11 +84,13 @@ class PerceptionConfig:
     no_return_near_m: float = 0.6
     no_return_guard_px: int = 3
     downsample_voxel_m: float = 0.05
-    outlier_method: str = "statistical"
+    outlier_method: str = "image"
     outlier_neighbors: int = 6
     outlier_std_ratio: float = 2.5
     outlier_radius_m: float = 0.15
     outlier_min_points: int = 4
+    outlier_pixel_neighbors: int = 2
+    outlier_depth_tol_m: float = 0.05
 
     max_free_rays: int = 4000
     free_stop_before_hit_m: float = 0.03
@@ -105,6 +109,7 @@ class PerceptionConfig:
     overhang_close_m: float = 0.2
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
+    class_tolerance_m: float = 0.01
     free_from_m: float = 1.0
     explored_fraction: float = 0.5
     explored_head_fraction: float = 0.9
@@ -118,8 +123,8 @@ class PerceptionConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
-                     "depth_noise_k_per_m", "edge_spill_band_m",
-                     "hit_push_m", "ground_threshold_m", "obstacle_below_m",
+                     "depth_noise_k_per_m", "edge_spill_band_m", "outlier_depth_tol_m",
+                     "hit_push_m", "ground_threshold_m", "obstacle_below_m", "class_tolerance_m",
                      "underside_gap_m", "overhang_min_m", "gap_fill_m", "overhang_close_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -142,7 +147,7 @@ class PerceptionConfig:
         if self.outlier_method not in OUTLIER_METHODS:
             raise ValueError(f"outlier_method must be one of {OUTLIER_METHODS}, "
                              f"got {self.outlier_method!r}")
-        for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays", "min_hit_frames",
+        for name in ("outlier_neighbors", "outlier_min_points", "outlier_pixel_neighbors", "max_free_rays", "min_hit_frames",
                      "count_cap", "no_return_guard_px"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):

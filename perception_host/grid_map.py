@@ -27,7 +27,8 @@ below its lowest overhead surface was mostly (more than 1 - `explored_fraction`)
 counts as solid from the ground (h = 0): the top of a box seen only from above is not an overhang.
 
 Classes (`messages.CellClass`), in this order of precedence:
-obstacle if h_adm < 0.7; unexplored if less than `explored_fraction` of the cell's robot-height
+obstacle if h_adm < 0.7 - `class_tolerance_m` (1 cm, the measurement's accuracy: a ceiling at
+exactly 0.70 m admissible measures 0.69-0.70 m under depth noise, and must stay passable); unexplored if less than `explored_fraction` of the cell's robot-height
 volume (voxels with centre between the ground threshold and min(1.25 m, h_over) above the local
 ground) has been observed, checked separately below and above 1.0 m; height-constrained if 0.7 <= h_adm < 1.0; free otherwise (h_adm >= 1.0
 or nothing overhead). An unexplored cell still reports the h_adm measured so far.
@@ -98,7 +99,8 @@ def classify(admissible_height_m: NDArray, explored: NDArray[np.bool_],
     classes = np.full(admissible_height_m.shape, CellClass.FREE, dtype=np.uint8)
     classes[admissible_height_m < config.free_from_m] = CellClass.HEIGHT_CONSTRAINED
     classes[~explored] = CellClass.UNEXPLORED
-    classes[admissible_height_m < config.obstacle_below_m] = CellClass.OBSTACLE
+    obstacle_below = config.obstacle_below_m - config.class_tolerance_m
+    classes[admissible_height_m < obstacle_below] = CellClass.OBSTACLE
     return classes
 
 
@@ -121,7 +123,7 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     occupied = voxel_map.occupied_indices()
     occupied = occupied[_not_edge_spill(voxel_map, occupied)]
     iy, ix, _ = np.unravel_index(occupied, voxel_map.shape)
-    height_rel = voxel_map.surface_z_at(occupied) - ground_z_m[ix]
+    height_rel = voxel_map.surface_height_at(occupied)
     overhead = height_rel >= cfg.ground_threshold_m
     h_column = np.full(ny * nx, np.inf)
     np.minimum.at(h_column, iy[overhead] * nx + ix[overhead], height_rel[overhead])

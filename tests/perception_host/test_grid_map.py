@@ -41,9 +41,10 @@ def cells_inside(grid: GridMapData, x_lo, x_hi, y_lo, y_hi):
 
 def test_classify_thresholds_and_precedence():
     cfg = PerceptionConfig()
-    heights = np.array([[0.69, 0.7, 0.99, 1.0, np.inf, 0.3, 0.8]], dtype=np.float32)
-    explored = np.array([[True, True, True, True, True, False, False]])
-    assert classify(heights, explored, cfg).tolist() == [[3, 2, 2, 1, 1, 3, 0]]
+    heights = np.array([[0.68, 0.7, 0.99, 1.0, np.inf, 0.3, 0.8, 0.692, 0.689]], dtype=np.float32)
+    explored = np.array([[True, True, True, True, True, False, False, True, True]])
+    # 0.692: within the 1 cm measurement tolerance of the 0.7 m threshold, still passable
+    assert classify(heights, explored, cfg).tolist() == [[3, 2, 2, 1, 1, 3, 0, 2, 3]]
 
 
 def test_box_yields_obstacle_cells_and_the_floor_is_free():
