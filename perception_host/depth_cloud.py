@@ -119,7 +119,9 @@ def _trusted_no_return(depth: NDArray[np.float32], config: PerceptionConfig) -> 
     near = (depth > 0) & (depth < config.no_return_near_m)
     if np.any(near):
         guard = config.no_return_guard_px
-        near = ndimage.binary_dilation(near, structure=np.ones((2 * guard + 1, 2 * guard + 1)))
+        # dilation by a (2 guard + 1) square, as two 1-D passes
+        near = ndimage.maximum_filter1d(near.view(np.uint8), 2 * guard + 1, axis=0, mode="constant")
+        near = ndimage.maximum_filter1d(near, 2 * guard + 1, axis=1, mode="constant").astype(bool)
         none &= ~near
     return none
 

@@ -1,10 +1,12 @@
-"""The 0.5 m 2.5D admissible-height grid built from the voxel map (paper §VI-B, docs/design.md §6).
+"""The 2.5D admissible-height grid built from the voxel map (paper §VI-B, docs/design.md §6),
+0.1 m cells by default.
 
 Grid convention: `cell_class[row, col]` with row = y index, col = x index; `origin_xy_m` is the
 world xy of cell (0, 0)'s corner (its minimum x and y), so cell (r, c) covers
 x in [x_0 + c r_g, x_0 + (c + 1) r_g), y in [y_0 + r r_g, y_0 + (r + 1) r_g), r_g = `resolution_m`.
 
-Occupied voxels come from `VoxelMap.occupied()`, less edge spill (see `config.py`). Per voxel
+Occupied voxels come from `VoxelMap.underside_indices()` (the occupied voxels and those seen
+from below in at least `min_hit_frames` frames), less edge spill (see `config.py`). Per voxel
 column at world x with terrain height z_g(x) (the known profile, paper §IX (iii)), an
 occupied voxel is ground when its surface height (mean z of its returns) satisfies
 z - z_g(x) < `ground_threshold_m`. For a cell C,
@@ -120,7 +122,7 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     column_x_m = x0 + (np.arange(nx) + 0.5) * cfg.voxel_size_m
     ground_z_m = terrain_height_m(cfg.terrain_profile, column_x_m)  # (nx,)
 
-    occupied = voxel_map.occupied_indices()
+    occupied = voxel_map.underside_indices()
     occupied = occupied[_not_edge_spill(voxel_map, occupied)]
     iy, ix, _ = np.unravel_index(occupied, voxel_map.shape)
     height_rel = voxel_map.surface_height_at(occupied)
@@ -273,15 +275,21 @@ def _close_overhang_holes(cfg: PerceptionConfig, h_column: NDArray) -> NDArray:
     if radius < 1 or not overhang.any():
         return h_column.copy()
     size = 2 * radius + 1
-    closed = ndimage.binary_erosion(ndimage.binary_dilation(overhang, np.ones((size, size), bool)),
-                                    np.ones((size, size), bool), border_value=1)
-    hole = closed & np.isinf(h_column)
+    closed = _square_filter(_square_filter(overhang.view(np.uint8), size, ndimage.maximum_filter1d,
+                                           0), size, ndimage.minimum_filter1d, 1)
+    hole = closed.astype(bool) & np.isinf(h_column)
     out = h_column.copy()
     if hole.any():
-        lowest = ndimage.minimum_filter(np.where(overhang, h_column, np.inf), size=size,
-                                        mode="constant", cval=np.inf)
+        lowest = _square_filter(np.where(overhang, h_column, np.inf), size,
+                                ndimage.minimum_filter1d, np.inf)
         out[hole] = lowest[hole]
     return out
+
+
+def _square_filter(values: NDArray, size: int, filter1d, outside) -> NDArray:
+    """A size x size maximum or minimum filter as two 1-D passes; `outside` beyond the edges."""
+    once = filter1d(values, size, axis=0, mode="constant", cval=outside)
+    return filter1d(once, size, axis=1, mode="constant", cval=outside)
 
 
 def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: NDArray) -> NDArray:
@@ -303,8 +311,8 @@ def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray
     edge (a face on the edge) has a hit ratio more than 1 / `edge_spill_factor` times its own.
     (The second band keeps the sparse returns of a surface that merely crosses the edge, such as
     a box top seen at its far corner.) (A thin wall across the edge, seen from both sides, keeps both faces: each
-    face's returns lie half a voxel from the edge.) With one voxel per cell every voxel face is a
-    cell edge."""
+    face's returns lie half a voxel from the edge.) A voxel hit mostly by rising rays (an
+    underside) is kept. With one voxel per cell every voxel face is a cell edge."""
     cfg = voxel_map.config
     keep = np.ones(occupied.size, dtype=bool)
     if cfg.edge_spill_factor <= 0 or occupied.size == 0:
@@ -315,12 +323,15 @@ def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray
     ratio = voxel_map.hit_ratio_at(occupied)
     mean_xy = voxel_map.surface_xy_at(occupied)  # offsets from the map corner
     iz = position[2]
+    # an underside (mostly hit by rising rays) is never spill: removing it would raise the
+    # ceiling the column reports (on a tilted slab the underside runs along a voxel face)
+    exempt = voxel_map.rising_share_at(occupied) >= 0.5
     for axis, stride, size, coordinate in ((0, nx * nz, ny, 1), (1, nz, nx, 0)):
         index = position[axis]
         for step in (-1, 1):
             edge = index + (step > 0)  # index of the voxel face between this voxel and the next
             across = index + step
-            candidate = (edge % v == 0) & (across >= 0) & (across < size)
+            candidate = (edge % v == 0) & (across >= 0) & (across < size) & ~exempt
             with np.errstate(invalid="ignore"):
                 candidate &= np.abs(mean_xy[:, coordinate] - edge * s) <= cfg.edge_spill_band_m
             if not candidate.any():

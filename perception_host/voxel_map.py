@@ -102,6 +102,21 @@ class VoxelMap:
         keep = hits >= cfg.occupied_ratio * (hits + self._misses.reshape(-1)[candidates])
         return candidates[keep]
 
+    def underside_indices(self) -> NDArray[np.int64]:
+        """Flat indices, ascending, of the occupied voxels and of those hit by rising rays in at
+        least `min_hit_frames` frames whatever their hit ratio: an underside lying just above a
+        voxel's lower face is also crossed by the many rays grazing under it to the underside
+        further on, whose misses can outvote its hits."""
+        rising = np.flatnonzero(self._up_hits.reshape(-1) >= self.config.min_hit_frames)
+        return np.union1d(self.occupied_indices(), rising)
+
+    def rising_share_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """Share of the hit frames of these voxels in which rising rays hit them (0 where none)."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(hits > 0, self._up_hits.reshape(-1)[flat_indices] / hits,
+                            0.0).astype(np.float32)
+
     def hit_ratio_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
         """hits / (hits + misses) of the voxels at these flat indices (0 where never counted)."""
         hits = self._hits.reshape(-1)[flat_indices]
@@ -224,25 +239,25 @@ class VoxelMap:
 
         free_lin, free_layer = self._free_samples(origin, dirs, ranges_m,
                                                   cloud.no_return_dirs_world)
-        flat_bins = self._free_bins.reshape(-1)
-        for bit in range(FREE_BINS_PER_VOXEL):  # one bit per pass: duplicates set the same bit
-            lin = free_lin[free_layer == bit]
-            flat_bins[lin] = flat_bins[lin] | np.uint8(1 << bit)
+        _or_bits(self._free_bins.reshape(-1), free_lin,
+                 np.left_shift(np.uint8(1), free_layer.astype(np.uint8)))
 
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
         missed = free_lin
-        flat_misses[missed] += 1  # duplicates count once (buffered fancy indexing)
+        counts = flat_misses[missed] + 1
+        flat_misses[missed] = counts  # duplicates count once (buffered fancy indexing)
+        over_cap = missed[counts + flat_hits[missed] > cfg.count_cap]
 
-        touched = missed
+        touched = np.zeros(0, dtype=np.int64)
         if hit_lin_in.size:
-            unique_hits, inverse = np.unique(hit_lin_in, return_inverse=True)
+            unique_hits, inverse = _group(hit_lin_in)
             frame_min_z = np.full(unique_hits.size, np.inf)
             np.minimum.at(frame_min_z, inverse, hit_z)
             self._height_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
             rising = dirs[inside, 2] > RISING_DIR_Z
             if rising.any():
-                up_voxels, up_inverse = np.unique(hit_lin_in[rising], return_inverse=True)
+                up_voxels, up_inverse = _group(hit_lin_in[rising])
                 up_min_z = np.full(up_voxels.size, np.inf)
                 np.minimum.at(up_min_z, up_inverse, hit_z[rising])
                 self._up_height_sum_m.reshape(-1)[up_voxels] += up_min_z.astype(np.float32)
@@ -253,8 +268,9 @@ class VoxelMap:
                 frame_mean = np.bincount(inverse, weights=hit_xy[:, axis]) / count
                 flat_xy[unique_hits, axis] += frame_mean.astype(np.float32)
             flat_hits[unique_hits] += 1
-            touched = np.concatenate([missed, unique_hits])
-        full = touched[flat_hits[touched] + flat_misses[touched] > cfg.count_cap]
+            touched = unique_hits
+        full = np.concatenate([over_cap, touched[flat_hits[touched] + flat_misses[touched]
+                                                 > cfg.count_cap]])
         if full.size:
             full = np.unique(full)
             flat_hits[full] *= 0.5
@@ -352,6 +368,29 @@ class VoxelMap:
         self._xy_sum_m = moved
         self._origin_xy_m = new_origin
         self.recentres += 1
+
+
+def _or_bits(flat: NDArray[np.uint8], index: NDArray[np.int64], bits: NDArray[np.uint8]) -> None:
+    """flat[index[i]] |= bits[i] for all i, duplicates included (np.bitwise_or.at, without its
+    per-element cost): a buffered |= keeps one write per voxel, so the samples whose bit did not
+    land are applied again until none is left (a voxel gains a bit each round)."""
+    while index.size:
+        flat[index] = flat[index] | bits
+        missing = (flat[index] & bits) == 0
+        index, bits = index[missing], bits[missing]
+
+
+def _group(values: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(sorted unique values, index of each value's group): np.unique(values, return_inverse=True)
+    by one argsort (a few times faster on a frame's few thousand returns)."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    new_group = np.empty(ordered.size, dtype=bool)
+    new_group[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new_group[1:])
+    inverse = np.empty(values.size, dtype=np.int64)
+    inverse[order] = np.cumsum(new_group) - 1
+    return ordered[new_group], inverse
 
 
 def _shifted(array: NDArray, shift_y: int, shift_x: int) -> NDArray:
