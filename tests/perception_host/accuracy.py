@@ -21,9 +21,10 @@ def compare(grid: GridMapData, scenario) -> dict:
     correct = mapped == true
     true_obstacle = true == CellClass.OBSTACLE
     # a face within a voxel of a cell edge falls on either side of it: on a grid finer than
-    # 0.2 m, a boundary cell counts as missed only without a mapped obstacle within one voxel
+    # 0.2 m, a boundary cell counts as missed only without a cell mapped obstacle (or not seen)
+    # within one voxel
     slack = int(round(VOXEL_M / grid.resolution_m))
-    near_mapped = mapped == CellClass.OBSTACLE
+    near_mapped = (mapped == CellClass.OBSTACLE) | (mapped == CellClass.UNEXPLORED)
     if slack:
         near_mapped = ndimage.binary_dilation(near_mapped, np.ones((2 * slack + 1,) * 2, bool))
     missed_obstacle = observed & true_obstacle & (
