@@ -13,7 +13,7 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `no_return_max_fraction` | 0.5 | above this share of blank pixels, no ray without return is trusted |
 | `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
-| `outlier_method` | "image" | outlier removal: "image" (isolated pixels, below), Open3D's "statistical" or "radius" on the cloud, or "none" |
+| `outlier_method` | "statistical" | outlier removal: Open3D's "statistical" or "radius" on the cloud, "image" (isolated pixels, below: ~10 ms less per frame, but about 4 times the spurious obstacle cells under noise) or "none" |
 | `outlier_pixel_neighbors`, `outlier_depth_tol_m` | 2, 0.05 | "image": a return needs this many of its 8 neighbour pixels within tol + 3 k d^2 of its depth |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
@@ -28,6 +28,7 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
 | `explored_fraction` | 0.5 | share of a cell's walking band (ground to 1.0 m) that must be observed |
 | `explored_head_fraction` | 0.9 | share of its head band (1.0 to 1.25 m) that must be observed |
+| `explored_layer_fraction` | 0.75 | share of the head band's 1.25 cm layers that must have been seen free (a slab inside observed voxels) |
 | `terrain_profile` | ((0, 0),) | piecewise-linear ground height along world x, flat beyond the ends |
 
 Occupancy by hit ratio: each frame counts one hit for every voxel holding one of its returns and
@@ -84,7 +85,7 @@ class PerceptionConfig:
     no_return_near_m: float = 0.6
     no_return_guard_px: int = 3
     downsample_voxel_m: float = 0.05
-    outlier_method: str = "image"
+    outlier_method: str = "statistical"
     outlier_neighbors: int = 6
     outlier_std_ratio: float = 2.5
     outlier_radius_m: float = 0.15
@@ -113,6 +114,7 @@ class PerceptionConfig:
     free_from_m: float = 1.0
     explored_fraction: float = 0.5
     explored_head_fraction: float = 0.9
+    explored_layer_fraction: float = 0.75
     terrain_profile: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
     def __post_init__(self) -> None:
@@ -168,7 +170,7 @@ class PerceptionConfig:
         if self.obstacle_below_m > self.free_from_m:
             raise ValueError(f"obstacle_below_m {self.obstacle_below_m} exceeds free_from_m "
                              f"{self.free_from_m}")
-        for name in ("explored_fraction", "explored_head_fraction"):
+        for name in ("explored_fraction", "explored_head_fraction", "explored_layer_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")

@@ -12,11 +12,11 @@ x right, y down, z forward (docs/ARCHITECTURE.md):
 | c_x, c_y | principal point | px |
 | T_world_camera | camera (optical frame) pose in the world | 4x4 |
 
-Steps: isolated pixels dropped (`outlier_method = "image"`, the default: a return with fewer than
-`outlier_pixel_neighbors` of its 8 neighbours at a similar depth), back-projection (Open3D
+Steps: with `outlier_method = "image"`, isolated pixels dropped (a return with fewer than
+`outlier_pixel_neighbors` of its 8 neighbours at a similar depth); back-projection (Open3D
 `PointCloud.create_from_depth_image`, depth truncated at `max_depth_m`), depths below
-`min_depth_m` dropped, voxel down-sampling (Open3D), or instead of the image filter Open3D's
-statistical or radius outlier removal on the cloud, transform to the world. Pixels with no return (d = 0) or beyond
+`min_depth_m` dropped, voxel down-sampling (Open3D), with "statistical" (the default) or "radius"
+Open3D's outlier removal on the cloud, transform to the world. Pixels with no return (d = 0) or beyond
 `max_depth_m` become unit ray directions in the world: the space along them up to `max_depth_m` was
 seen empty, unless they may hide a surface closer than the minimum range (next to near returns, or
 most of the image blank; see `_trusted_no_return`). Pixels closer than `min_depth_m` carry no

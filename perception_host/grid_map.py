@@ -129,13 +129,18 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     overhead = height_rel >= cfg.ground_threshold_m
     h_column = np.full(ny * nx, np.inf)
     np.minimum.at(h_column, iy[overhead] * nx + ix[overhead], height_rel[overhead])
+    # the lowest overhead surface hit by rays rising against the terrain (seen from below)
+    rising = overhead & (voxel_map.rising_share_at(occupied) > 0)
+    h_rising = np.full(ny * nx, np.inf)
+    np.minimum.at(h_rising, iy[rising] * nx + ix[rising], height_rel[rising])
     bands = _BandCounter(voxel_map, ground_z_m)
-    h_column = _ceiling_at_free_top(voxel_map, ground_z_m, h_column.reshape(ny, nx))
+    h_column = _ceiling_at_free_top(voxel_map, ground_z_m, h_column.reshape(ny, nx),
+                                    h_rising.reshape(ny, nx))
     h_column = _solid_below_unseen(cfg, bands, h_column)
     h_column = _close_overhang_holes(cfg, h_column)
     h_over = h_column if v == 1 else h_column.reshape(n_cells, v, n_cells, v).min(axis=(1, 3))
 
-    explored = _explored(cfg, bands, h_over)
+    explored = _explored(cfg, bands, h_over, voxel_map, ground_z_m)
     # to the millimetre: float32 sums put a ceiling at exactly 0.95 m at 0.94999 m, which would
     # flip a 0.70 m admissible height to an obstacle
     admissible = np.round(h_over - cfg.sensor_stack_m, 3).astype(np.float32)
@@ -207,21 +212,22 @@ def _highest_free_layer_below(voxel_map: VoxelMap, rows: NDArray, cols: NDArray,
 _HIGHEST_BIT = np.array([0] + [int(b).bit_length() - 1 for b in range(1, 256)], dtype=np.int64)
 
 
-def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
-                         h_column: NDArray) -> NDArray:
+def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDArray,
+                         h_rising: NDArray) -> NDArray:
     """Columns whose lowest overhead surface was not seen from below get a safe ceiling.
 
     A surface is seen from below when free space was observed up to within `underside_gap_m` of
-    it (`VoxelMap.free_bins`, 1.25 cm layers). A camera above the plane of a slab's underside sees
+    it (`VoxelMap.free_bins`, 1.25 cm layers) and rays rising against the terrain hit it. A camera above the plane of a slab's underside sees
     the slab's front face and its top, never the underside: such columns report the top, a slab's
     thickness too high (on the 10 deg incline 0.90 m for 0.80 m). Such a column takes
-    min(surface, the underside of the nearest column seen from below of the same overhang), where
+    min(surface, the lowest underside seen from below of the same overhang), where
     an overhang is a connected region (8-neighbours) of columns whose surface is at a walkable
-    height (admissible at least `overhang_min_m`) and only undersides at such heights count: the
-    slab's front edge, seen from below, stands for the underside behind it however deep the slab
-    is. An underside higher than the column's own surface does not count (the column holds
+    height (admissible at least `overhang_min_m`) and only undersides at such heights count, hit
+    by rays rising against the terrain: the slab's front edge, seen from below, stands for the
+    underside behind it however deep the slab is. An underside higher than the column's own surface does not count (the column holds
     something lower). With none, the column takes the top of the free space observed under its
-    surface (0 when none). Returns a new (ny, nx) array."""
+    surface (below it by the terrain's rise across the column and one layer; 0 when none).
+    Returns a new (ny, nx) array."""
     cfg = voxel_map.config
     rows, cols = np.nonzero(np.isfinite(h_column))
     if rows.size == 0:
@@ -230,10 +236,24 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
     surface_m = h_s + ground_z_m[cols]
     top_m = _highest_free_layer_below(voxel_map, rows, cols, surface_m)
     top_rel = top_m - ground_z_m[cols]
-    seen_from_below = top_m >= surface_m - cfg.underside_gap_m
+    # seen from below: free space observed up to within the gap under the surface, and the
+    # surface hit by rays rising against the terrain. Free space alone is not enough: on a slope
+    # the free space just above a slab's tilted top, on the column's downhill side, lies below the
+    # column's mean surface, and on a slab's side outline free space beside it reaches its top
+    seen_from_below = ((top_m >= surface_m - cfg.underside_gap_m)
+                       & (h_rising[rows, cols] <= h_s + cfg.underside_gap_m))
     walkable = h_s - cfg.sensor_stack_m >= cfg.overhang_min_m
     ref = seen_from_below & walkable
-    fallback = np.maximum(top_rel, 0.0)
+    # the fallback: the top of the free space under the surface, leaving out the free space that
+    # can lie above the surface itself within the column (a tilted top on a slope is lower on
+    # the column's downhill side by up to slope x voxel) and one layer
+    x_m = voxel_map.origin_xy_m[0] + (cols + 0.5) * cfg.voxel_size_m
+    half = cfg.voxel_size_m / 2
+    tilt_m = np.abs(terrain_height_m(cfg.terrain_profile, x_m + half)
+                    - terrain_height_m(cfg.terrain_profile, x_m - half))
+    margin_m = tilt_m + cfg.voxel_size_m / FREE_BINS_PER_VOXEL
+    below_m = _highest_free_layer_below(voxel_map, rows, cols, surface_m - margin_m)
+    fallback = np.maximum(below_m - ground_z_m[cols], 0.0)
     out = h_column.copy()
     unseen = ~seen_from_below
     out[rows[unseen], cols[unseen]] = fallback[unseen]
@@ -243,18 +263,14 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray,
     member = np.zeros(h_column.shape, dtype=bool)
     member[rows[walkable], cols[walkable]] = True
     labels, count = ndimage.label(member, structure=np.ones((3, 3), dtype=bool))
-    underside = np.full(h_column.shape, np.inf)
-    underside[rows[ref], cols[ref]] = h_s[ref]
-    # nearest column seen from below (any overhang), and the lowest underside of each overhang
-    _, (near_r, near_c) = ndimage.distance_transform_edt(~np.isfinite(underside),
-                                                         return_indices=True)
+    # the lowest underside seen from below of each overhang (not the nearest: a column on the
+    # overhang's side outline, partly outside it, sees free space beside the slab up to its top
+    # and would pass the slab's top off as an underside)
     lowest = np.full(count + 1, np.inf)
     np.minimum.at(lowest, labels[rows[ref], cols[ref]], h_s[ref])
     pick = unseen & walkable
     r, c = rows[pick], cols[pick]
-    own = labels[r, c]
-    same = labels[near_r[r, c], near_c[r, c]] == own
-    nearby = np.where(same, underside[near_r[r, c], near_c[r, c]], lowest[own])
+    nearby = lowest[labels[r, c]]
     usable = np.isfinite(nearby) & (nearby <= h_s[pick] + cfg.underside_gap_m)
     out[r[usable], c[usable]] = np.minimum(h_s[pick][usable], nearby[usable])
     return out
@@ -383,13 +399,15 @@ def _close_narrow_gaps(admissible: NDArray[np.float32], cfg: PerceptionConfig) -
     return out
 
 
-def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray) -> NDArray[np.bool_]:
+def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray, voxel_map: VoxelMap,
+              ground_z_m: NDArray) -> NDArray[np.bool_]:
     """Cells whose robot-height volume below the lowest overhang was observed well enough.
 
     Two bands are checked separately: the walking band [ground threshold, min(free_from, top))
     needs `explored_fraction` observed, the head band [free_from, top) `explored_head_fraction`,
     top = min(robot height, h_over). The head band is what tells free from height-constrained, so
-    a cell whose floor was seen but whose space at head height was not stays unexplored.
+    a cell whose floor was seen but whose space at head height was not stays unexplored; its
+    1.25 cm free layers must also be seen free (`_head_band_seen_through`).
     """
     n_cells = cfg.cells_per_side
     v = cfg.voxels_per_cell
@@ -404,4 +422,39 @@ def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray) -> ND
             seen = seen.reshape(n_cells, v, n_cells, v).sum(axis=(1, 3))
             volume = volume.reshape(n_cells, v, n_cells, v).sum(axis=(1, 3))
         explored &= (volume == 0) | (seen >= fraction * volume)
-    return explored
+    return explored & _head_band_seen_through(voxel_map, ground_z_m, top, cfg)
+
+
+def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArray,
+                            cfg: PerceptionConfig) -> NDArray[np.bool_]:
+    """Cells whose head band [free_from, top) was seen free in at least `explored_layer_fraction`
+    of its 1.25 cm layers (per voxel column; a 0.5 m cell needs it in most of its columns).
+
+    A voxel is observed once any ray crossed part of it: a slab lying inside two voxels, seen
+    free just below and just above it but never hit (its front face hid it), leaves every voxel
+    of the band observed and nothing overhead, and the column would be free under a 0.80 m
+    arch. Its layers show the slab: 8 of the band's 20 never seen free."""
+    ny, nx, nz = voxel_map.shape
+    s = cfg.voxel_size_m
+    layer_m = s / FREE_BINS_PER_VOXEL
+    v = cfg.voxels_per_cell
+    top_col = np.minimum(np.repeat(np.repeat(top, v, axis=0), v, axis=1) if v > 1 else top,
+                         cfg.robot_height_m)
+    lo_z = ground_z_m[None, :] + cfg.free_from_m  # (1, nx) world z of the band's bottom
+    hi_z = ground_z_m[None, :] + top_col  # (ny, nx)
+    first = np.clip(np.floor((lo_z - cfg.z_min_m) / s).astype(np.int64), 0, nz - 1)
+    span = int(math.ceil((cfg.robot_height_m - cfg.free_from_m) / s)) + 1
+    levels = np.clip(first[..., None] + np.arange(span), 0, nz - 1)  # (1, nx, span)
+    levels = np.broadcast_to(levels, (ny, nx, span))
+    bins = np.take_along_axis(voxel_map.free_bins_view(), levels, axis=2)  # (ny, nx, span)
+    bits = np.unpackbits(bins[..., None], axis=3, bitorder="little").reshape(ny, nx, -1)
+    layer_bottom = (cfg.z_min_m + (levels[..., :, None] * FREE_BINS_PER_VOXEL
+                                   + np.arange(FREE_BINS_PER_VOXEL)) * layer_m).reshape(ny, nx, -1)
+    centre = layer_bottom + layer_m / 2
+    in_band = (centre >= lo_z[..., None]) & (centre < hi_z[..., None])
+    volume = in_band.sum(axis=2)
+    free = (in_band & bits.astype(bool)).sum(axis=2)
+    ok = (volume == 0) | (free >= cfg.explored_layer_fraction * volume)
+    if v > 1:
+        ok = ok.reshape(cfg.cells_per_side, v, cfg.cells_per_side, v).mean(axis=(1, 3)) >= 0.5
+    return ok

@@ -53,8 +53,10 @@ from perception_host.terrain import terrain_height_m
 _GOLDEN = 0.6180339887498949
 FREE_BINS_PER_VOXEL = 8
 RISING_DIR_Z = 0.02
-"""A return whose ray's unit direction has z above this (rising more than about 1 deg) was seen
-from below: only such returns give a voxel's surface where there are any (`surface_height_at`)."""
+"""A return whose ray rises more than this against the terrain under it (d_z - g'(x) d_x, g' the
+profile's slope; about 1 deg) was seen from below: only such returns give a voxel's surface
+where there are any (`surface_height_at`). Against the terrain, not the horizontal: on the 10 deg
+incline a ray rising 5 deg meets the top of a slab parallel to the slope."""
 """Height layers per voxel in the free-space bit mask (`VoxelMap.free_bins`, one uint8 bit each)."""
 
 
@@ -133,13 +135,25 @@ class VoxelMap:
         return np.where(hits[:, None] > 0, mean, np.nan).astype(np.float32)
 
     def observed_below(self) -> NDArray[np.unsignedinteger]:
-        """(ny, nx, nz + 1): entry [iy, ix, k] counts the observed voxels of column (iy, ix) with
-        iz < k (cumulative along z, so a band's count is a difference of two entries)."""
+        """(ny, nx, nz + 1): entry [iy, ix, k] counts the settled observed voxels of column
+        (iy, ix) with iz < k (cumulative along z, so a band's count is a difference of two
+        entries). Settled: observed, and either never hit or occupied; a voxel hit in too few
+        frames to be occupied may be a sparsely sampled underside, so it does not count as seen
+        (a cell whose head band holds one stays unexplored rather than free)."""
         ny, nx, nz = self.shape
+        cfg = self.config
+        unsettled = (self._hits > 0) & ((self._hits < cfg.min_hit_frames) | (
+            self._hits < cfg.occupied_ratio * (self._hits + self._misses)))
         dtype = np.uint8 if nz < 256 else np.uint16
         out = np.zeros((ny, nx, nz + 1), dtype=dtype)
-        np.cumsum(self._observed, axis=2, dtype=dtype, out=out[:, :, 1:])
+        np.cumsum(self._observed & ~unsettled, axis=2, dtype=dtype, out=out[:, :, 1:])
         return out
+
+    def free_bins_view(self) -> NDArray[np.uint8]:
+        """The free-space layer bits (see `free_bins`) without a copy: read only."""
+        view = self._free_bins.view()
+        view.flags.writeable = False
+        return view
 
     def free_bins_at(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.uint8]:
         """(N, nz) free-space layer bits (see `free_bins`) of the columns (rows[i], cols[i])."""
@@ -255,7 +269,11 @@ class VoxelMap:
             frame_min_z = np.full(unique_hits.size, np.inf)
             np.minimum.at(frame_min_z, inverse, hit_z)
             self._height_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
-            rising = dirs[inside, 2] > RISING_DIR_Z
+            # rising relative to the terrain under the return (a ceiling parallel to a slope)
+            x_hit = points[inside, 0]
+            slope = (terrain_height_m(cfg.terrain_profile, x_hit + 0.01)
+                     - terrain_height_m(cfg.terrain_profile, x_hit - 0.01)) / 0.02
+            rising = dirs[inside, 2] - slope * dirs[inside, 0] > RISING_DIR_Z
             if rising.any():
                 up_voxels, up_inverse = _group(hit_lin_in[rising])
                 up_min_z = np.full(up_voxels.size, np.inf)

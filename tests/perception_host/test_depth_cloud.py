@@ -83,7 +83,7 @@ def test_image_filter_drops_flying_pixels_and_keeps_edges_and_thin_posts():
     # the post loses only its two end pixels at the image border (one neighbour each)
     assert np.sum(np.isclose(z, 1.0)) == 28 and np.sum(np.isclose(z, 4.0)) == 300
     assert np.sum(np.isclose(z, 2.0)) == 40 * 30 - 300 - 30 - 2
-    assert PerceptionConfig().outlier_method == "image"  # the default
+    assert PerceptionConfig().outlier_method == "statistical"  # the default (see docs)
 
 
 def test_voxel_downsampling_thins_the_cloud():

@@ -188,3 +188,23 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
     grid = pass_under((0.98,))  # free space seen up to within 2 cm of it: the underside
     assert np.all(grid.cell_class[patch] == CellClass.HEIGHT_CONSTRAINED)
     assert np.all(np.abs(grid.admissible_height_m[patch] - 0.75) < 0.02)
+
+
+@pytest.mark.parametrize("opening_y_m", [(0.25, 1.15), (0.3, 1.2)])  # edges inside / on voxels
+def test_wall_has_no_holes_and_a_doorway_keeps_its_width(opening_y_m):
+    # a 0.1 m wall across the view at x = 3.0-3.1 m with a 0.9 m opening, seen with noise from
+    # up to 3.5 m, obliquely toward its ends: on 0.1 m cells the wall must stay closed and the
+    # opening open
+    lo, hi = opening_y_m
+    wall = [((3.0, -3.0, 0.0), (3.1, lo, 2.0)), ((3.0, hi, 0.0), (3.1, 3.0, 2.0))]
+    grid = sweep(wall, np.arange(-0.5, 2.0, 0.1), noise_std_m=0.01)
+    column = grid.cell_class[cells_inside(grid, 3.0, 3.1, -2.0, 2.5)][:, 0]
+    y = grid.origin_xy_m[1] + (np.arange(grid.shape[0]) + 0.5) * grid.resolution_m
+    y = y[(y > -2.0) & (y < 2.5)]
+    solid = (y < lo - 0.1) | (y > hi + 0.1)
+    assert np.all(column[solid] == CellClass.OBSTACLE), y[solid & (column != CellClass.OBSTACLE)]
+    opening = (y > lo + 0.1) & (y < hi - 0.1)
+    assert np.all(column[opening] == CellClass.FREE), column[opening]
+    # the free run through the wall is the opening, to within a voxel on each side
+    passable = column != CellClass.OBSTACLE
+    assert 0.9 - 0.2 - 1e-9 <= passable.sum() * grid.resolution_m <= 0.9 + 1e-9
