@@ -427,8 +427,9 @@ def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray, voxel
 
 def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArray,
                             cfg: PerceptionConfig) -> NDArray[np.bool_]:
-    """Cells whose head band [free_from, top) was seen free in at least `explored_layer_fraction`
-    of its 1.25 cm layers (per voxel column; a 0.5 m cell needs it in most of its columns).
+    """Cells with nothing overhead below the robot's height whose head band [free_from,
+    robot height) was seen free in at least `explored_layer_fraction` of its 1.25 cm layers (per
+    voxel column; a 0.5 m cell needs it in half of its columns). Other cells pass.
 
     A voxel is observed once any ray crossed part of it: a slab lying inside two voxels, seen
     free just below and just above it but never hit (its front face hid it), leaves every voxel
@@ -436,25 +437,33 @@ def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArr
     arch. Its layers show the slab: 8 of the band's 20 never seen free."""
     ny, nx, nz = voxel_map.shape
     s = cfg.voxel_size_m
-    layer_m = s / FREE_BINS_PER_VOXEL
+    per = FREE_BINS_PER_VOXEL
     v = cfg.voxels_per_cell
-    top_col = np.minimum(np.repeat(np.repeat(top, v, axis=0), v, axis=1) if v > 1 else top,
-                         cfg.robot_height_m)
-    lo_z = ground_z_m[None, :] + cfg.free_from_m  # (1, nx) world z of the band's bottom
-    hi_z = ground_z_m[None, :] + top_col  # (ny, nx)
-    first = np.clip(np.floor((lo_z - cfg.z_min_m) / s).astype(np.int64), 0, nz - 1)
-    span = int(math.ceil((cfg.robot_height_m - cfg.free_from_m) / s)) + 1
-    levels = np.clip(first[..., None] + np.arange(span), 0, nz - 1)  # (1, nx, span)
-    levels = np.broadcast_to(levels, (ny, nx, span))
-    bins = np.take_along_axis(voxel_map.free_bins_view(), levels, axis=2)  # (ny, nx, span)
-    bits = np.unpackbits(bins[..., None], axis=3, bitorder="little").reshape(ny, nx, -1)
-    layer_bottom = (cfg.z_min_m + (levels[..., :, None] * FREE_BINS_PER_VOXEL
-                                   + np.arange(FREE_BINS_PER_VOXEL)) * layer_m).reshape(ny, nx, -1)
-    centre = layer_bottom + layer_m / 2
-    in_band = (centre >= lo_z[..., None]) & (centre < hi_z[..., None])
-    volume = in_band.sum(axis=2)
-    free = (in_band & bits.astype(bool)).sum(axis=2)
-    ok = (volume == 0) | (free >= cfg.explored_layer_fraction * volume)
+    top_col = np.repeat(np.repeat(top, v, axis=0), v, axis=1) if v > 1 else top
+    check = top_col >= cfg.robot_height_m  # nothing overhead below the robot's height
+    ok = np.ones((ny, nx), dtype=bool)
+    if check.any():
+        # layer L holds heights z_min + [L, L + 1) s / per; a layer is in the band when its
+        # centre is: L in [ceil(t(lo)), ceil(t(hi))), t(z) = (z - z_min) per / s - 0.5
+        t_lo = (ground_z_m + cfg.free_from_m - cfg.z_min_m) * per / s - 0.5  # (nx,)
+        t_hi = (ground_z_m + cfg.robot_height_m - cfg.z_min_m) * per / s - 0.5
+        layer_lo = np.clip(np.ceil(t_lo).astype(np.int64), 0, nz * per)
+        layer_hi = np.clip(np.ceil(t_hi).astype(np.int64), 0, nz * per)
+        first = np.minimum(layer_lo // per, nz - 1)  # first voxel of the band, per column x
+        span = int(math.ceil((cfg.robot_height_m - cfg.free_from_m) / s)) + 2
+        rows, cols = np.nonzero(check)
+        levels = np.minimum(first[cols][:, None] + np.arange(span), nz - 1)  # (N, span)
+        bins = voxel_map.free_bins_view()[rows[:, None], cols[:, None], levels]
+        bits = np.unpackbits(bins[..., None], axis=2, bitorder="little").reshape(len(rows), -1)
+        seen = np.zeros((len(rows), bits.shape[1] + 1), dtype=np.int16)
+        np.cumsum(bits, axis=1, out=seen[:, 1:])
+        base = first[cols] * per
+        lo = np.clip(layer_lo[cols] - base, 0, bits.shape[1])
+        hi = np.clip(layer_hi[cols] - base, 0, bits.shape[1])
+        index = np.arange(len(rows))
+        volume = hi - lo
+        free = seen[index, hi] - seen[index, lo]
+        ok[rows, cols] = (volume <= 0) | (free >= cfg.explored_layer_fraction * volume)
     if v > 1:
         ok = ok.reshape(cfg.cells_per_side, v, cfg.cells_per_side, v).mean(axis=(1, 3)) >= 0.5
     return ok

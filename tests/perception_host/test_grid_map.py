@@ -70,7 +70,9 @@ def test_slab_at_one_metre_is_height_constrained_at_0_75():
 def test_high_ceiling_cells_are_free_with_finite_height():
     grid = sweep([((3.5, -0.5, 1.4), (4.5, 0.5, 1.5))], np.arange(-0.5, 1.5, 0.1))
     under = cells_inside(grid, 3.5, 4.5, -0.5, 0.5)
-    assert np.all(grid.cell_class[under] == CellClass.FREE)
+    # free where explored (the far end, 3 m away, is partly unexplored at 0.1 m), never lower
+    assert np.all(np.isin(grid.cell_class[under], (CellClass.FREE, CellClass.UNEXPLORED)))
+    assert np.mean(grid.cell_class[under] == CellClass.FREE) >= 0.7
     heights = grid.admissible_height_m[under]
     # the camera below sees most of the underside (0.1 m cells); what it sees is measured
     assert np.isfinite(heights).mean() >= 0.6
