@@ -135,18 +135,12 @@ class VoxelMap:
         return np.where(hits[:, None] > 0, mean, np.nan).astype(np.float32)
 
     def observed_below(self) -> NDArray[np.unsignedinteger]:
-        """(ny, nx, nz + 1): entry [iy, ix, k] counts the settled observed voxels of column
-        (iy, ix) with iz < k (cumulative along z, so a band's count is a difference of two
-        entries). Settled: observed, and either never hit or occupied; a voxel hit in too few
-        frames to be occupied may be a sparsely sampled underside, so it does not count as seen
-        (a cell whose head band holds one stays unexplored rather than free)."""
+        """(ny, nx, nz + 1): entry [iy, ix, k] counts the observed voxels of column (iy, ix) with
+        iz < k (cumulative along z, so a band's count is a difference of two entries)."""
         ny, nx, nz = self.shape
-        cfg = self.config
-        unsettled = (self._hits > 0) & ((self._hits < cfg.min_hit_frames) | (
-            self._hits < cfg.occupied_ratio * (self._hits + self._misses)))
         dtype = np.uint8 if nz < 256 else np.uint16
         out = np.zeros((ny, nx, nz + 1), dtype=dtype)
-        np.cumsum(self._observed & ~unsettled, axis=2, dtype=dtype, out=out[:, :, 1:])
+        np.cumsum(self._observed, axis=2, dtype=dtype, out=out[:, :, 1:])
         return out
 
     def free_bins_view(self) -> NDArray[np.uint8]:

@@ -187,7 +187,11 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
     grid = pass_under((0.3, 0.5, 0.7, 0.9))
     assert np.all(grid.admissible_height_m[patch] <= 0.75 + 0.005)
     assert np.all(grid.cell_class[patch] != CellClass.FREE)
-    grid = pass_under((0.98,))  # free space seen up to within 2 cm of it: the underside
+    grid = pass_under((0.98,))  # free space seen up to within 2 cm of it
+    assert np.all(grid.admissible_height_m[patch] <= 0.75 + 0.005)
+    for _ in range(2):  # and the surface hit by rising rays: the underside, seen from below
+        vmap.integrate(DepthCloud(np.array([1.0, 0.25, 0.6]), top, none))
+    grid = build_grid(vmap, 0.0)
     assert np.all(grid.cell_class[patch] == CellClass.HEIGHT_CONSTRAINED)
     assert np.all(np.abs(grid.admissible_height_m[patch] - 0.75) < 0.02)
 
