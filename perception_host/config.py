@@ -19,7 +19,7 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |
-| `overhang_min_m` | 0.6 | a surface not seen from below takes the nearest underside seen from below of the same overhang (connected columns at walkable heights: admissible at least this) |
+| `overhang_min_m` | 0.6 | a surface not seen from below takes the lowest underside seen from below of the same overhang (connected columns at walkable heights: admissible at least this) |
 | `overhang_close_m` | 0.2 | holes of nothing overhead inside an overhang, up to twice this wide, take the lowest overhang height around (0 = off) |
 | `gap_fill_m` | 0.2 | non-obstacle runs of at most this width between obstacle cells (row, column, diagonal) become obstacles; 0 = off |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |

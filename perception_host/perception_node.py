@@ -31,7 +31,7 @@ from runtime.config import from_dict_strict
 
 @dataclass(frozen=True)
 class PerceptionHostParams:
-    map_rate_hz: float = 5.0  # the grid costs about 12 ms (0.1 m cells, 20 m map)
+    map_rate_hz: float = 5.0  # map/grid; a grid build costs 15-35 ms at 0.1 m cells, 20 m map
     voxel_rate_hz: float = 0.5  # map/voxels; 0 = not published
     voxel_max_count: int = 8192  # cap of map/voxels: the voxels nearest the camera
     mapper: dict = field(default_factory=dict)  # PerceptionConfig fields
