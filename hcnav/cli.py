@@ -14,6 +14,8 @@
     hcnav params dump HOST                       a parameter file: every key with its default, documented
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
     hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
+    hcnav worlds --seed S --count N --out DIR    random scenario files, each solvable on the ground truth
+    hcnav eval --worlds DIR [--limit K]          run every world of a folder, a table per world class
     hcnav walk ...                               run the biped closed loop at a fixed command
     hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
     hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
@@ -70,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate("hcnav.run.main", argv[1:])
     if argv and argv[0] == "eval":
         return _delegate("hcnav.run.eval", argv[1:])
+    if argv and argv[0] == "worlds":
+        return _delegate("hcnav.worlds_gen", argv[1:])
     if argv and argv[0] == "characterize":
         return _delegate("hcnav.characterize.main", argv[1:])
     if argv and argv[0] == "export-ros2":
@@ -147,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
     sub.add_parser("run", help="run a scenario end to end (see hcnav run --help)")
-    sub.add_parser("eval", help="every paper scenario over seeds plus the ablation (see hcnav eval --help)")
+    sub.add_parser("eval", help="every paper scenario over seeds plus the ablation, or --worlds DIR (see hcnav eval --help)")
+    sub.add_parser("worlds", help="generate random solvable scenario files (see hcnav worlds --help)")
     sub.add_parser("record", help="record topics to MCAP (see hcnav record --help)")
     sub.add_parser("replay", help="publish an MCAP recording back onto Zenoh (see hcnav replay --help)")
     sub.add_parser("view", help="live 3D view for Foxglove, or a PNG snapshot of a recording (see --help)")

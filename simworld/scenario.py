@@ -114,7 +114,7 @@ class Door:
     """Door frame centred at ``center_m`` in a wall running along local x (``yaw_rad``): a clear
     opening ``width_m`` x ``height_m``, jambs ``frame_width_m`` wide and ``depth_m`` deep, a lintel
     up to ``top_m``, and a leaf hinged on the ``hinge`` jamb (``"negative"``/``"positive"`` local x),
-    opened by ``open_rad`` (positive swings to local +y)."""
+    opened by ``open_rad`` (positive swings to local +y); ``leaf=False`` leaves an empty frame."""
 
     name: str
     center_m: tuple[float, float]
@@ -127,6 +127,7 @@ class Door:
     hinge: str = "negative"
     open_rad: float = math.pi / 2
     leaf_thickness_m: float = 0.04
+    leaf: bool = True
 
     def __post_init__(self):
         _validate(self, ("width_m", "height_m", "depth_m", "frame_width_m", "top_m", "leaf_thickness_m"))
@@ -314,13 +315,14 @@ def parse_scenario_dict(data: Any, source: str) -> Scenario:
     doors = []
     for d in root.tables("doors"):
         d.check_keys({"name", "center_m", "yaw_deg", "width_m", "height_m", "depth_m",
-                      "frame_width_m", "top_m", "hinge", "open_deg", "leaf_thickness_m"})
+                      "frame_width_m", "top_m", "hinge", "open_deg", "leaf_thickness_m", "leaf"})
         door = Door(
             d.string("name"), d.vec("center_m", 2), _angle_rad(d), d.float("width_m", 0.9, positive=True),
             d.float("height_m", 2.0, positive=True), d.float("depth_m", 0.15, positive=True),
             d.float("frame_width_m", 0.1, positive=True), d.float("top_m", 2.3, positive=True),
             d.string("hinge", "negative", choices=("negative", "positive")),
-            _angle_rad(d, "open_deg", 90.0), d.float("leaf_thickness_m", 0.04, positive=True))
+            _angle_rad(d, "open_deg", 90.0), d.float("leaf_thickness_m", 0.04, positive=True),
+            d.boolean("leaf", True))
         if door.top_m <= door.height_m:
             d.fail(d.sub("top_m"), f"must exceed height_m ({door.height_m:g}), got {door.top_m:g}")
         if abs(door.open_rad) > math.pi:

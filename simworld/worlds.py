@@ -218,6 +218,8 @@ def _door_solids(scenario: Scenario, d: Door) -> list[Solid]:
                              d.top_m, d.yaw_rad))
     out.append(_slab(scenario, f"{base}/lintel", "door", d.center_m, d.width_m, d.depth_m,
                      d.top_m - d.height_m, d.height_m, d.yaw_rad))
+    if not d.leaf:
+        return out
     # the closed leaf runs from the hinge toward the other jamb; opening turns it about the hinge
     h = -1.0 if d.hinge == "negative" else 1.0
     dir_u, dir_v = -h * math.cos(d.open_rad), math.sin(d.open_rad)

@@ -1,7 +1,9 @@
-"""``hcnav eval``: every paper scenario over several seeds, plus the ablation without X_cfeas.
+"""``hcnav eval``: every paper scenario over several seeds, plus the ablation without X_cfeas; or
+with ``--worlds DIR`` every scenario file in a folder (``hcnav worlds``), see ``eval_worlds.py``.
 
     hcnav eval [--seeds 3] [--scenarios a,b,...] [--ablation sim_validation,height_constrained]
                [--workers 2] [--out out/eval]
+    hcnav eval --worlds DIR [--workers 2] [--limit K] [--out out/eval-worlds-<DIR name>]
 
 Each run is ``hcnav run SCENARIO --inproc --seed N`` in its own process (``--workers`` at a time);
 seed 0 is the nominal start, others perturb it. Runs are latency-faithful (the planners and the map
@@ -28,24 +30,29 @@ PAPER_SCENARIOS = ("sim_validation", "maze_2d", "height_constrained", "multiple_
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _run(scenario: str, seed: int, feasible: bool, out: Path, data_dir: str | None,
-         compute_delay: bool = True) -> dict:
-    folder = out / f"{scenario}-s{seed}{'' if feasible else '-nofs'}{'' if compute_delay else '-nodelay'}"
+def run_once(scenario: str, folder: Path, extra: list[str]) -> dict | None:
+    """``hcnav run SCENARIO --inproc`` in its own process, writing to ``folder``; its result, or
+    None when it wrote none (``folder/run.log`` says why). A folder with a result is reused."""
     result_path = folder / "result.json"
     if not result_path.exists():
-        cmd = [sys.executable, "-m", "hcnav.run.main", scenario, "--inproc", "--seed", str(seed),
-               "--out", str(folder), "--no-record"] + ([] if compute_delay else ["--no-compute-delay"])
-        if not feasible:
-            cmd.append("--no-feasible-set")
-        if data_dir:
-            cmd += ["--data-dir", data_dir]
+        cmd = [sys.executable, "-m", "hcnav.run.main", scenario, "--inproc", "--out", str(folder), "--no-record",
+               *extra]
         folder.mkdir(parents=True, exist_ok=True)
         with open(folder / "run.log", "w") as log:
             subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, check=False)
-    if not result_path.exists():
+    return json.loads(result_path.read_text()) if result_path.exists() else None
+
+
+def _run(scenario: str, seed: int, feasible: bool, out: Path, data_dir: str | None,
+         compute_delay: bool = True) -> dict:
+    folder = out / f"{scenario}-s{seed}{'' if feasible else '-nofs'}{'' if compute_delay else '-nodelay'}"
+    extra = ["--seed", str(seed)] + ([] if compute_delay else ["--no-compute-delay"])
+    extra += ([] if feasible else ["--no-feasible-set"]) + (["--data-dir", data_dir] if data_dir else [])
+    result = run_once(scenario, folder, extra)
+    if result is None:
         return {"scenario": scenario, "seed": seed, "use_feasible_set": feasible, "success": False,
                 "outcome": "did not run (see run.log)", "falls": 0, "collisions": []}
-    return json.loads(result_path.read_text())
+    return result
 
 
 def summarize(results: list[dict]) -> list[dict]:
@@ -111,7 +118,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data-dir", default=None)
     parser.add_argument("--no-compute-delay", action="store_true",
                         help="plain lockstep: computing costs no simulated time (default: the compute budgets)")
+    parser.add_argument("--worlds", default=None, metavar="DIR",
+                        help="instead: every scenario file in DIR (e.g. from hcnav worlds), a table per world class")
+    parser.add_argument("--limit", type=int, default=None, metavar="K", help="with --worlds: only the first K files")
+    parser.add_argument("--seed", type=int, default=0, help="with --worlds: the run seed (0 = nominal start)")
     args = parser.parse_args(argv)
+    if args.worlds is not None:
+        from hcnav.run.eval_worlds import eval_worlds_main
+
+        out = Path(args.out) if args.out != parser.get_default("out") else REPO / "out" / f"eval-worlds-{Path(args.worlds).name}"
+        return eval_worlds_main(Path(args.worlds), out, args.workers, args.limit, args.seed, args.data_dir,
+                                not args.no_compute_delay)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(s, seed, True) for s in args.scenarios.split(",") if s for seed in range(args.seeds)]

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcnav.run.metrics import clearances, fault_figures, path_length, percentiles, share_inside
+from hcnav.run.metrics import GAIT_CYCLE_S, clearances, fault_figures, path_length, percentiles, share_inside
 from hcnav.run.plots import plot_speeds_height, plot_topdown
 from hcnav.run.runner import RunOptions, run_inproc, run_zenoh, start_offset
 from hcnav.run.supervisor import Supervisor
@@ -87,6 +87,10 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
                                             for e in collisions],
         **clearances(scenario, odom, heights),
         "path_length_m": path_length(odom),
+        "path_length_gait_m": path_length(odom, GAIT_CYCLE_S),
+        "final_xy_m": [float(v) for v in odom[-1, 1:3]] if len(odom) else None,
+        "final_distance_to_goal_m": (float(np.hypot(*(odom[-1, 1:3] - np.asarray(scenario.goal_xy_m))))
+                                     if len(odom) else None),
         "share_commands_in_X_cfeas": share_inside(data, cmds),
         "planner_solve_time_ms": {"local": percentiles([p[3] for p in log.local_plans], 1e3),
                                   "reactive": percentiles(log.reactive_solve_s, 1e3),

@@ -68,10 +68,16 @@ def percentiles(values, scale: float = 1.0) -> dict:
             "max": float(arr.max())}
 
 
-def path_length(odom: np.ndarray) -> float:
+def path_length(odom: np.ndarray, every_s: float | None = None) -> float:
+    """Length of the pelvis trajectory; with ``every_s``, of the trajectory sampled every ``every_s``
+    seconds (one gait cycle cancels the step-to-step sway, which adds ~5-10 % to the raw length)."""
     if len(odom) < 2:
         return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(odom[:, 1:3], axis=0), axis=1)))
+    xy = odom[:, 1:3]
+    if every_s is not None:
+        t = np.append(np.arange(odom[0, 0], odom[-1, 0], every_s), odom[-1, 0])
+        xy = np.column_stack([np.interp(t, odom[:, 0], odom[:, i]) for i in (1, 2)])
+    return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
 
 
 def share_inside(data, commands: np.ndarray) -> float | None:

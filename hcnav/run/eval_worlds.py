@@ -1,0 +1,187 @@
+"""``hcnav eval --worlds DIR``: every scenario file of a folder, in-process, a table per world class.
+
+Each world runs as ``hcnav run FILE --inproc --time-limit T`` in its own process (``--workers`` at a
+time), with T scaled by the world's ground-truth shortest path (``hcnav.worlds_gen.time_limit_s``).
+The shortest path and the world class come from the ``.truth.json`` sidecar ``hcnav worlds`` writes;
+for a file without one they are computed here (``hcnav.world_check``) and the class is
+``hand-made``. ``summary.md`` and ``summary.json`` in the output folder give, per class: runs,
+successes, falls, collisions, timeouts, mean time to goal and mean path length over the
+ground-truth shortest path (successful runs); per world: its outcome and the failure cause from the
+events the run recorded. Finished runs are reused (delete a world's folder to run it again).
+Columns: docs/worlds.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+from hcnav.run.eval import run_once
+
+# events that are not a cause (bookkeeping and the run's own end)
+_QUIET_EVENTS = {"host_up", "host_down", "info", "goal_reached", "damping"}
+
+
+def world_jobs(folder: Path, limit: int | None = None) -> list[dict]:
+    """One job per ``*.toml`` in ``folder`` (sorted, first ``limit``): file, class, shortest path, time limit."""
+    from hcnav.world_check import Unsolvable, check_world
+    from hcnav.worlds_gen import time_limit_s
+    from simworld.worlds import ScenarioError, load_scenario
+
+    files = sorted(folder.glob("*.toml"))
+    if not files:
+        raise ValueError(f"no scenario files (*.toml) in {folder}")
+    jobs = []
+    for path in files[:limit]:
+        sidecar = path.with_suffix(".truth.json")
+        job = {"world": path.stem, "file": str(path), "class": "hand-made", "shortest_path_m": None, "problem": None}
+        if sidecar.exists():
+            truth = json.loads(sidecar.read_text())
+            job.update({"class": truth["class"], "shortest_path_m": truth["shortest_path_m"]})
+        else:
+            try:
+                job["shortest_path_m"] = check_world(load_scenario(path)).shortest_path_m
+            except (Unsolvable, ScenarioError) as exc:
+                job["problem"] = str(exc)
+        job["time_limit_s"] = time_limit_s(job["shortest_path_m"]) if job["shortest_path_m"] is not None else None
+        jobs.append(job)
+    return jobs
+
+
+def failure_cause(result: dict) -> str:
+    """Why a run failed, from its outcome and the events it recorded ('' for a success)."""
+    if result.get("success"):
+        return ""
+    outcome = result.get("outcome")
+    events = result.get("events", [])
+    if outcome == "collision":
+        c = result["collisions"][0] if result.get("collisions") else {}
+        return f"collision at t = {c.get('t_s', math.nan):.1f} s with {', '.join(c.get('geoms', [])) or '?'}"
+    if outcome == "fall":
+        fall = next((e for e in events if e["kind"] == "fall"), None)
+        if fall is None:
+            return "fall"
+        return f"fall at t = {fall['t_s']:.1f} s" + (f": {fall['detail']}" if fall.get("detail") else "")
+    counts = Counter(e["kind"] for e in events if e["kind"] not in _QUIET_EVENTS)
+    parts = []
+    for kind, n in counts.most_common():
+        first = next(e for e in events if e["kind"] == kind)
+        detail = f" ({first['detail']})" if first.get("detail") else ""
+        parts.append(f"{kind} x{n} from t = {first['t_s']:.1f} s{detail}")
+    where = result.get("final_distance_to_goal_m")
+    head = outcome or "no outcome"
+    if where is not None:
+        head += f", {where:.1f} m from the goal"
+    return head + ("; " + "; ".join(parts) if parts else "; no planner or robot events")
+
+
+def world_row(job: dict, result: dict | None) -> dict:
+    """The per-world entry of the summary."""
+    row = {k: job[k] for k in ("world", "class", "shortest_path_m", "time_limit_s")}
+    if job.get("problem"):
+        return {**row, "outcome": "not run", "success": False, "falls": 0, "collisions": 0,
+                "time_to_goal_s": None, "path_ratio": None, "cause": f"world rejected: {job['problem']}"}
+    if result is None:
+        return {**row, "outcome": "did not run", "success": False, "falls": 0, "collisions": 0,
+                "time_to_goal_s": None, "path_ratio": None, "cause": "did not run (see its run.log)"}
+    length = result.get("path_length_gait_m", result.get("path_length_m"))
+    ratio = (length / job["shortest_path_m"]) if result.get("success") and length and job["shortest_path_m"] else None
+    return {**row, "outcome": result["outcome"], "success": bool(result["success"]), "falls": result.get("falls", 0),
+            "collisions": len(result.get("collisions", [])), "time_to_goal_s": result.get("time_to_goal_s"),
+            "path_ratio": ratio, "cause": failure_cause(result),
+            "wall_time_s": result.get("wall_time_s")}
+
+
+def summarize_worlds(rows: list[dict]) -> list[dict]:
+    """Per world class (in order of appearance) and over all: counts and means."""
+    classes = list(dict.fromkeys(r["class"] for r in rows))
+    out = []
+    for cls in classes + ["all"]:
+        rs = [r for r in rows if cls == "all" or r["class"] == cls]
+        times = [r["time_to_goal_s"] for r in rs if r["success"] and r["time_to_goal_s"] is not None]
+        ratios = [r["path_ratio"] for r in rs if r["path_ratio"] is not None]
+        out.append({"class": cls, "runs": len(rs), "successes": sum(r["success"] for r in rs),
+                    "falls": sum(r["falls"] for r in rs), "collisions": sum(r["collisions"] for r in rs),
+                    "timeouts": sum(r["outcome"] == "timeout" for r in rs),
+                    "time_to_goal_mean_s": float(np.mean(times)) if times else None,
+                    "path_ratio_mean": float(np.mean(ratios)) if ratios else None,
+                    "path_ratio_max": float(np.max(ratios)) if ratios else None})
+    return out
+
+
+def _fmt(v, digits: int = 2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v).replace("|", "/")
+
+
+def worlds_markdown(classes: list[dict], rows: list[dict]) -> str:
+    cols = [("class", "class"), ("runs", "runs"), ("successes", "success"), ("falls", "falls"),
+            ("collisions", "collisions"), ("timeouts", "timeouts"), ("time_to_goal_mean_s", "time to goal s"),
+            ("path_ratio_mean", "path / shortest"), ("path_ratio_max", "worst path / shortest")]
+    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_fmt(c[k]) for k, _ in cols) + " |" for c in classes]
+    wcols = [("world", "world"), ("class", "class"), ("shortest_path_m", "shortest m"), ("time_limit_s", "limit s"),
+             ("outcome", "outcome"), ("time_to_goal_s", "time to goal s"), ("path_ratio", "path / shortest"),
+             ("cause", "failure cause")]
+    lines += ["", "| " + " | ".join(h for _, h in wcols) + " |", "|" + "---|" * len(wcols)]
+    lines += ["| " + " | ".join(_fmt(r[k]) for k, _ in wcols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _clock(s: float) -> str:
+    return f"{s / 60:.1f} min" if s >= 90 else f"{s:.0f} s"
+
+
+def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | None = None, seed: int = 0,
+                     data_dir: str | None = None, log=print) -> int:
+    if limit is not None and limit < 1:
+        log(f"hcnav eval: --limit must be >= 1, got {limit}")
+        return 2
+    try:
+        jobs = world_jobs(folder, limit)
+    except ValueError as exc:
+        log(f"hcnav eval: {exc}")
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    log(f"hcnav eval: {len(jobs)} worlds from {folder}, {max(1, workers)} at a time, results in {out}")
+    started = time.monotonic()
+    rows: dict[str, dict] = {}
+
+    def run(job: dict) -> dict:
+        if job["problem"]:
+            return world_row(job, None)
+        extra = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
+        extra += ["--data-dir", data_dir] if data_dir else []
+        return world_row(job, run_once(job["file"], out / job["world"], extra))
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        futures = {pool.submit(run, job): job for job in jobs}
+        for done, fut in enumerate(as_completed(futures), 1):
+            r = fut.result()
+            rows[r["world"]] = r
+            elapsed = time.monotonic() - started
+            eta = elapsed / done * (len(jobs) - done)
+            what = (f"goal in {r['time_to_goal_s']:.1f} s, path {_fmt(r['path_ratio'])} x shortest" if r["success"]
+                    else r["cause"])
+            log(f"[{done}/{len(jobs)}] {r['world']} ({r['class']}): {r['outcome']}: {what}; "
+                f"{_clock(elapsed)} elapsed, ETA {_clock(eta)}")
+    ordered = [rows[j["world"]] for j in jobs]
+    classes = summarize_worlds(ordered)
+    (out / "summary.json").write_text(json.dumps({"worlds_dir": str(folder), "seed": seed, "classes": classes,
+                                                  "worlds": ordered}, indent=1) + "\n")
+    text = worlds_markdown(classes, ordered)
+    (out / "summary.md").write_text(text)
+    log(text)
+    log(f"wrote {out / 'summary.md'} and {out / 'summary.json'}")
+    return 0 if all(r["success"] for r in ordered) else 1
