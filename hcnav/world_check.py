@@ -45,9 +45,9 @@ __all__ = ["PLANNING_DIAMETER_M", "MIN_ADMISSIBLE_M", "MIN_OPENING_M", "OPENING_
 PLANNING_DIAMETER_M = 2.0 * PlanningHostParams.r_robot_m
 CEILING_MARGIN_M = PlanningHostParams.s_h_m
 LOWEST_WALKING_HEIGHT_M = GateConfig.q_z_range_m[0]
-MIN_ADMISSIBLE_M = LOWEST_WALKING_HEIGHT_M + CEILING_MARGIN_M
+MIN_ADMISSIBLE_M = round(LOWEST_WALKING_HEIGHT_M + CEILING_MARGIN_M, 9)
 OPENING_MARGIN_M = 0.2
-MIN_OPENING_M = PLANNING_DIAMETER_M + OPENING_MARGIN_M
+MIN_OPENING_M = round(PLANNING_DIAMETER_M + OPENING_MARGIN_M, 9)
 
 
 class Unsolvable(ValueError):
@@ -70,7 +70,7 @@ class Solvability:
 
 def _blocking(scenario: Scenario, min_admissible_m: float):
     for s in scenario_solids(scenario):
-        if s.role == "ground_obstacle" or s.clearance_m - SENSOR_STACK_M < min_admissible_m:
+        if s.role == "ground_obstacle" or s.clearance_m - SENSOR_STACK_M < min_admissible_m - 1e-9:
             yield s
 
 

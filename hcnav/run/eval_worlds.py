@@ -81,7 +81,20 @@ def failure_cause(result: dict) -> str:
     return head + ("; " + "; ".join(parts) if parts else "; no planner or robot events")
 
 
-def world_row(job: dict, result: dict | None) -> dict:
+def log_exceptions(run_log: str) -> str:
+    """Exceptions the hosts logged during a run (a failed periodic task keeps the run going):
+    ``"reactive failed x3: ValueError: ..."`` per distinct task and error, '' when none."""
+    lines = run_log.splitlines()
+    found: Counter = Counter()
+    for i, line in enumerate(lines):
+        if line.startswith("periodic task ") and line.endswith(" failed"):
+            task = line[len("periodic task "):-len(" failed")]
+            error = next((x for x in lines[i + 1:] if x and not x.startswith((" ", "Traceback"))), "?")
+            found[(task, error)] += 1
+    return "; ".join(f"{task} failed x{n}: {error}" for (task, error), n in found.most_common())
+
+
+def world_row(job: dict, result: dict | None, run_log: str = "") -> dict:
     """The per-world entry of the summary."""
     row = {k: job[k] for k in ("world", "class", "shortest_path_m", "time_limit_s")}
     if job.get("problem"):
@@ -92,10 +105,13 @@ def world_row(job: dict, result: dict | None) -> dict:
                 "time_to_goal_s": None, "path_ratio": None, "cause": "did not run (see its run.log)"}
     length = result.get("path_length_gait_m", result.get("path_length_m"))
     ratio = (length / job["shortest_path_m"]) if result.get("success") and length and job["shortest_path_m"] else None
+    cause = failure_cause(result)
+    errors = log_exceptions(run_log)
+    if errors:
+        cause = (cause + "; " if cause else "") + "host exceptions: " + errors
     return {**row, "outcome": result["outcome"], "success": bool(result["success"]), "falls": result.get("falls", 0),
             "collisions": len(result.get("collisions", [])), "time_to_goal_s": result.get("time_to_goal_s"),
-            "path_ratio": ratio, "cause": failure_cause(result),
-            "wall_time_s": result.get("wall_time_s")}
+            "path_ratio": ratio, "cause": cause, "wall_time_s": result.get("wall_time_s")}
 
 
 def summarize_worlds(rows: list[dict]) -> list[dict]:
@@ -163,7 +179,9 @@ def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | Non
             return world_row(job, None)
         extra = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
         extra += ["--data-dir", data_dir] if data_dir else []
-        return world_row(job, run_once(job["file"], out / job["world"], extra))
+        result = run_once(job["file"], out / job["world"], extra)
+        log_path = out / job["world"] / "run.log"
+        return world_row(job, result, log_path.read_text(errors="replace") if log_path.exists() else "")
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {pool.submit(run, job): job for job in jobs}
