@@ -233,12 +233,31 @@ def _arch(lay: _Layout, name: str, x: float, y0: float, y1: float, length: float
     return o
 
 
-def _corridor(lay: _Layout) -> None:
-    y0, y1 = _band(lay, 1.8, 3.0, 0.7)
+def _hall(lay: _Layout, width_m: tuple[float, float], margin_m: float, goal_margin_m: float, draw_length):
+    """The walled rectangle of a straight class: (y0, y1, drawn, goal). ``draw_length()`` draws the
+    layout along x and returns a tuple starting with the goal's x."""
+    y0, y1 = _band(lay, *width_m, margin_m)
     x0 = -lay.u(0.8, 1.2)
-    length = lay.u(min(9.0, lay.max_length_m), lay.max_length_m)
-    goal = _goal(lay, length, y0, y1, 0.7)
-    lay.enclosure(x0, length + lay.u(0.8, 1.2), y0, y1)
+    drawn = draw_length()
+    goal = _goal(lay, drawn[0], y0, y1, goal_margin_m)
+    lay.enclosure(x0, drawn[0] + lay.u(0.8, 1.2), y0, y1)
+    return y0, y1, drawn, goal
+
+
+def _free_length(lay: _Layout, min_length_m: float) -> tuple[float]:
+    return (lay.u(min(min_length_m, lay.max_length_m), lay.max_length_m),)
+
+
+def _stretch(lay: _Layout, min_depth_m: float) -> tuple[float, float, float]:
+    """(length, x_in, depth): a feature ``depth`` long from ``x_in``, then a run-out to the goal."""
+    x_in = lay.u(1.5, 2.5)
+    run_out = lay.u(1.5, 3.0)
+    depth = lay.u(min_depth_m, min(8.5, lay.max_length_m - x_in - run_out))
+    return x_in + depth + run_out, x_in, depth
+
+
+def _corridor(lay: _Layout) -> None:
+    y0, y1, (length,), goal = _hall(lay, (1.8, 3.0), 0.7, 0.7, lambda: _free_length(lay, 9.0))
     n = 1 if length < 7.0 else int(lay.rng.integers(1, 3))
     slots = np.linspace(1.8, length - 1.5, n + 1)
     arches = [_arch(lay, f"arch{k}", lay.u(slots[k] + 0.8, slots[k + 1] - 0.8), y0, y1, lay.u(0.4, 1.5))
@@ -250,14 +269,7 @@ def _corridor(lay: _Layout) -> None:
 
 
 def _tunnel(lay: _Layout) -> None:
-    y0, y1 = _band(lay, 2.4, 4.0, 0.8)
-    x0 = -lay.u(0.8, 1.2)
-    x_in = lay.u(1.5, 2.5)
-    run_out = lay.u(1.5, 3.0)
-    depth = lay.u(3.0, min(8.5, lay.max_length_m - x_in - run_out))
-    length = x_in + depth + run_out
-    goal = _goal(lay, length, y0, y1)
-    lay.enclosure(x0, length + lay.u(0.8, 1.2), y0, y1)
+    y0, y1, (length, x_in, depth), goal = _hall(lay, (2.4, 4.0), 0.8, 0.8, lambda: _stretch(lay, 3.0))
     a = _arch(lay, "tunnel", x_in + depth / 2, y0, y1, depth, low=lay.chance(0.7))
     # _arch closed the corridor at the tunnel's middle; close it at the mouth and the exit instead
     lay.walls = [w for w in lay.walls if not w["name"].startswith("tunnel_")]
@@ -273,14 +285,7 @@ def _tunnel(lay: _Layout) -> None:
 
 
 def _low_ceiling(lay: _Layout) -> None:
-    y0, y1 = _band(lay, 1.6, 3.0, 0.7)
-    x0 = -lay.u(0.8, 1.2)
-    x_in = lay.u(1.5, 2.5)
-    run_out = lay.u(1.5, 3.0)
-    depth = lay.u(2.0, min(8.5, lay.max_length_m - x_in - run_out))
-    length = x_in + depth + run_out
-    goal = _goal(lay, length, y0, y1, 0.7)
-    lay.enclosure(x0, length + lay.u(0.8, 1.2), y0, y1)
+    y0, y1, (length, x_in, depth), goal = _hall(lay, (1.6, 3.0), 0.7, 0.7, lambda: _stretch(lay, 2.0))
     adm = lay.u(*LOW_ADMISSIBLE_RANGE_M)
     lay.overhangs.append({"name": "ceiling", "center_m": [x_in + depth / 2, (y0 + y1) / 2],
                           "size_m": [depth, y1 - y0], "clearance_m": adm + SENSOR_STACK_M, "thickness_m": 0.15})
@@ -351,11 +356,7 @@ def _barrier(lay: _Layout, name: str, xb: float, y0: float, y1: float) -> list[d
 
 
 def _gaps(lay: _Layout) -> None:
-    y0, y1 = _band(lay, 4.0, 7.0, 1.0)
-    x0 = -lay.u(0.8, 1.2)
-    length = lay.u(min(8.0, lay.max_length_m), lay.max_length_m)
-    goal = _goal(lay, length, y0, y1, 0.9)
-    lay.enclosure(x0, length + lay.u(0.8, 1.2), y0, y1)
+    y0, y1, (length,), goal = _hall(lay, (4.0, 7.0), 1.0, 0.9, lambda: _free_length(lay, 8.0))
     n = 1 if length < 8.0 else int(lay.rng.integers(1, 3))
     slots = np.linspace(2.0, length - 1.8, n + 1)
     gaps = []

@@ -90,7 +90,7 @@ def _fmt(v) -> str:
         return f"{v:.2f}"
     if isinstance(v, list):
         return ", ".join(v)
-    return str(v)
+    return str(v).replace("|", "/")  # a table cell
 
 
 def markdown(rows: list[dict]) -> str:

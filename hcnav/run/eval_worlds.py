@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hcnav.run.eval import run_once
+from hcnav.run.eval import _fmt, run_once
 
 # events that are not a cause (bookkeeping and the run's own end)
 _QUIET_EVENTS = {"host_up", "host_down", "info", "goal_reached", "damping"}
@@ -129,16 +129,6 @@ def summarize_worlds(rows: list[dict]) -> list[dict]:
                     "path_ratio_mean": float(np.mean(ratios)) if ratios else None,
                     "path_ratio_max": float(np.max(ratios)) if ratios else None})
     return out
-
-
-def _fmt(v, digits: int = 2) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v).replace("|", "/")
 
 
 def worlds_markdown(classes: list[dict], rows: list[dict]) -> str:
