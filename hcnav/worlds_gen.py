@@ -125,7 +125,11 @@ def _scatter(lay: _Layout, n: int, x_lo: float, x_hi: float, y_lo: float, y_hi: 
             if any(_point_polygon(poly, p) < KEEP_OUT_M for p in keep_out):
                 continue
             ok = True
+            lo, hi = np.min(poly, axis=0), np.max(poly, axis=0)
             for name, kind, other in placed:
+                o_lo, o_hi = np.min(other, axis=0), np.max(other, axis=0)
+                if np.max(np.maximum(o_lo - hi, lo - o_hi)) >= SCATTER_CLEARANCE_M:
+                    continue  # bounding boxes this far apart: the footprints are too
                 d = polygon_distance(poly, other)
                 outer = name.split("/")[-1] in ("back", "front", "left", "right")
                 if not (d >= SCATTER_CLEARANCE_M or (d == 0.0 and outer)):

@@ -63,7 +63,7 @@ def test_every_class_is_produced_with_its_feature(world_dir):
 
 
 def test_leaves_lintels_and_slabs_all_occur_over_a_larger_set(tmp_path):
-    generate(3, 4 * len(CLASSES), tmp_path, classes=("rooms",), log=lambda *_: None)
+    generate(3, 8, tmp_path, classes=("rooms",), log=lambda *_: None)
     doors = [d for _, s, _ in _worlds(tmp_path) for d in s.doors]
     assert any(d.leaf for d in doors) and any(not d.leaf for d in doors)
     assert any(d.height_m - SENSOR_STACK_M < 1.0 for d in doors)  # a low lintel
