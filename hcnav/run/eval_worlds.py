@@ -43,7 +43,8 @@ def world_jobs(folder: Path, limit: int | None = None) -> list[dict]:
         job = {"world": path.stem, "file": str(path), "class": "hand-made", "shortest_path_m": None, "problem": None}
         if sidecar.exists():
             truth = json.loads(sidecar.read_text())
-            job.update({"class": truth["class"], "shortest_path_m": truth["shortest_path_m"]})
+            job.update({"class": truth["class"], "shortest_path_m": truth["shortest_path_m"],
+                        "openings": truth.get("openings", []), "description": truth.get("description", "")})
         else:
             try:
                 job["shortest_path_m"] = check_world(load_scenario(path)).shortest_path_m
@@ -94,6 +95,21 @@ def log_exceptions(run_log: str) -> str:
     return "; ".join(f"{task} failed x{n}: {error}" for (task, error), n in found.most_common())
 
 
+def nearest_opening(openings: list[dict], xy, within_m: float = 2.0) -> str:
+    """'ended 0.6 m from door0 (door 1.13 m wide, ...)' for the opening nearest ``xy`` within
+    ``within_m``, '' when there is none: where a stalled robot stood."""
+    if not openings or xy is None:
+        return ""
+    o = min(openings, key=lambda o: math.dist(o["center_m"], xy))
+    d = math.dist(o["center_m"], xy)
+    if d > within_m:
+        return ""
+    extra = [f"{o['kind']} {o['width_m']:.2f} m wide"]
+    extra += ["open leaf"] if o.get("leaf") else []
+    extra += [f"admissible {o[k]:.2f} m" for k in ("admissible_m", "slab_admissible_m") if o.get(k) is not None]
+    return f"ended {d:.1f} m from {o['name']} ({', '.join(extra)})"
+
+
 def world_row(job: dict, result: dict | None, run_log: str = "") -> dict:
     """The per-world entry of the summary."""
     row = {k: job[k] for k in ("world", "class", "shortest_path_m", "time_limit_s")}
@@ -106,6 +122,9 @@ def world_row(job: dict, result: dict | None, run_log: str = "") -> dict:
     length = result.get("path_length_gait_m", result.get("path_length_m"))
     ratio = (length / job["shortest_path_m"]) if result.get("success") and length and job["shortest_path_m"] else None
     cause = failure_cause(result)
+    near = nearest_opening(job.get("openings", []), result.get("final_xy_m")) if not result.get("success") else ""
+    if near and result.get("outcome") != "collision":
+        cause += "; " + near
     errors = log_exceptions(run_log)
     if errors:
         cause = (cause + "; " if cause else "") + "host exceptions: " + errors

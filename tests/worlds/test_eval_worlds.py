@@ -48,6 +48,18 @@ def test_failure_causes_name_the_events_and_geometry():
     assert ew.failure_cause(RESULTS["004_corridor"]) == "fall at t = 8.2 s: pelvis low"
 
 
+def test_a_stall_names_the_opening_the_robot_ended_next_to():
+    openings = [{"kind": "door", "name": "door0", "center_m": [4.0, 0.5], "width_m": 0.953, "leaf": True,
+                 "admissible_m": None, "slab_admissible_m": 0.81},
+                {"kind": "door", "name": "door1", "center_m": [9.0, 0.5], "width_m": 1.2, "leaf": False}]
+    assert ew.nearest_opening(openings, [3.4, 0.5]) == \
+        "ended 0.6 m from door0 (door 0.95 m wide, open leaf, admissible 0.81 m)"
+    assert ew.nearest_opening(openings, [6.5, -2.0]) == ""
+    job = {"world": "w", "class": "rooms", "shortest_path_m": 9.0, "time_limit_s": 100.0, "openings": openings}
+    row = ew.world_row(job, {**RESULTS["000_rooms"], "final_xy_m": [8.8, 0.4]})
+    assert row["cause"].endswith("; ended 0.2 m from door1 (door 1.20 m wide)")
+
+
 def test_host_exceptions_in_the_run_log_are_part_of_the_cause():
     log = ("t = 5.0 s\nperiodic task reactive failed\nTraceback (most recent call last):\n  File \"x.py\"\n"
            "ValueError: obstacles must be finite\nperiodic task reactive failed\nTraceback (most recent call last):\n"
