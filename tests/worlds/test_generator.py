@@ -103,3 +103,31 @@ def test_doorways_and_gaps_are_not_on_a_half_metre_grid(world_dir):
                 edges += [p[1] for n in o["side_b"] for p in solids[n].footprint_xy_m]
     frac = np.mod(np.asarray(edges), 0.5)
     assert len(frac) > 8 and np.std(frac) > 0.08  # spread over the cell, not stuck at one offset
+
+
+def test_an_unsolvable_draw_is_redrawn_and_a_world_that_never_passes_fails_clearly(monkeypatch):
+    import hcnav.worlds_gen as wg
+    from hcnav.world_check import Unsolvable
+
+    first = wg.generate_world(SEED, 0, "corridor")
+    assert first.truth["draw"] == 1
+    calls = []
+    real = wg.check_world
+
+    def fail_first(scenario):
+        calls.append(scenario.name)
+        if len(calls) == 1:
+            raise Unsolvable("goal not reachable: (test)")
+        return real(scenario)
+
+    monkeypatch.setattr(wg, "check_world", fail_first)
+    second = wg.generate_world(SEED, 0, "corridor")
+    assert second.truth["draw"] == 2 and second.toml != first.toml
+    assert "draw 2" in second.toml.splitlines()[0]
+
+    def never(scenario):
+        raise Unsolvable("goal not reachable: (always)")
+
+    monkeypatch.setattr(wg, "check_world", never)
+    with pytest.raises(RuntimeError, match=r"world 0 \(corridor, seed 7\): no solvable draw in 50 attempts.*always"):
+        wg.generate_world(SEED, 0, "corridor")
