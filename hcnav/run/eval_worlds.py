@@ -6,13 +6,14 @@ The shortest path and the world class come from the ``.truth.json`` sidecar ``hc
 for a file without one they are computed here (``hcnav.world_check``) and the class is
 ``hand-made``. ``summary.md`` and ``summary.json`` in the output folder give, per class: runs,
 successes, falls, collisions, timeouts, mean time to goal and mean path length over the
-ground-truth shortest path (successful runs); per world: its outcome and the failure cause from the
+ground-truth shortest path to the goal disc (successful runs); per world: its outcome and the failure cause from the
 events the run recorded. Finished runs are reused (delete a world's folder to run it again).
 Columns: docs/worlds.md.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import time
@@ -23,6 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from hcnav.run.eval import _fmt, run_once
+from hcnav.run.supervisor import Supervisor
+
+# A run ends within the supervisor's goal tolerance of the goal: the robot's path is compared with
+# the ground-truth shortest path to that disc, the shortest path to the goal minus the tolerance.
+GOAL_TOLERANCE_M = inspect.signature(Supervisor.__init__).parameters["goal_tolerance_m"].default
 
 # events that are not a cause (bookkeeping and the run's own end)
 _QUIET_EVENTS = {"host_up", "host_down", "info", "goal_reached", "damping"}
@@ -120,7 +126,8 @@ def world_row(job: dict, result: dict | None, run_log: str = "") -> dict:
         return {**row, "outcome": "did not run", "success": False, "falls": 0, "collisions": 0,
                 "time_to_goal_s": None, "path_ratio": None, "cause": "did not run (see its run.log)"}
     length = result.get("path_length_gait_m", result.get("path_length_m"))
-    ratio = (length / job["shortest_path_m"]) if result.get("success") and length and job["shortest_path_m"] else None
+    reference = (job["shortest_path_m"] or 0.0) - GOAL_TOLERANCE_M
+    ratio = (length / reference) if result.get("success") and length and reference > 0 else None
     cause = failure_cause(result)
     near = nearest_opening(job.get("openings", []), result.get("final_xy_m")) if not result.get("success") else ""
     if near and result.get("outcome") != "collision":

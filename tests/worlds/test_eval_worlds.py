@@ -92,10 +92,11 @@ def test_the_table_counts_per_class_on_fake_results(fake_dir, tmp_path, monkeypa
     c = by_class["corridor"]
     assert (c["runs"], c["successes"], c["falls"], c["collisions"]) == (3, 2, 1, 0)
     assert c["time_to_goal_mean_s"] == pytest.approx(40.0)
-    assert c["path_ratio_mean"] == pytest.approx((1.1 + 1.2) / 2) and c["path_ratio_max"] == pytest.approx(1.2)
+    # paths of 11 and 12 m over the 10 m shortest path less the 0.5 m goal tolerance
+    assert c["path_ratio_mean"] == pytest.approx((11 / 9.5 + 12 / 9.5) / 2) and c["path_ratio_max"] == pytest.approx(12 / 9.5)
     assert (by_class["all"]["runs"], by_class["all"]["successes"]) == (5, 2)
     md = (out / "summary.md").read_text()
-    assert "| corridor | 3 | 2 | 1 | 0 | 0 | 40.00 | 1.15 | 1.20 |" in md
+    assert "| corridor | 3 | 2 | 1 | 0 | 0 | 40.00 | 1.21 | 1.26 |" in md
     assert "| 002_rooms | rooms | 8.00 |" in md and "world/wall/door0_wall_a" in md
     assert any(line.startswith("[5/5]") and "ETA" in line for line in lines)
 
