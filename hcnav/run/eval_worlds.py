@@ -112,7 +112,9 @@ def nearest_opening(openings: list[dict], xy, within_m: float = 2.0) -> str:
         return ""
     extra = [f"{o['kind']} {o['width_m']:.2f} m wide"]
     extra += ["open leaf"] if o.get("leaf") else []
-    extra += [f"admissible {o[k]:.2f} m" for k in ("admissible_m", "slab_admissible_m") if o.get(k) is not None]
+    extra += [f"{label} {o[k]:.2f} m" for k, label in (("admissible_m", "admissible"),
+                                                          ("slab_admissible_m", "slab beside it admissible"))
+              if o.get(k) is not None]
     return f"ended {d:.1f} m from {o['name']} ({', '.join(extra)})"
 
 

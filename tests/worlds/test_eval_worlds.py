@@ -53,7 +53,7 @@ def test_a_stall_names_the_opening_the_robot_ended_next_to():
                  "admissible_m": None, "slab_admissible_m": 0.81},
                 {"kind": "door", "name": "door1", "center_m": [9.0, 0.5], "width_m": 1.2, "leaf": False}]
     assert ew.nearest_opening(openings, [3.4, 0.5]) == \
-        "ended 0.6 m from door0 (door 0.95 m wide, open leaf, admissible 0.81 m)"
+        "ended 0.6 m from door0 (door 0.95 m wide, open leaf, slab beside it admissible 0.81 m)"
     assert ew.nearest_opening(openings, [6.5, -2.0]) == ""
     job = {"world": "w", "class": "rooms", "shortest_path_m": 9.0, "time_limit_s": 100.0, "openings": openings}
     row = ew.world_row(job, {**RESULTS["000_rooms"], "final_xy_m": [8.8, 0.4]})

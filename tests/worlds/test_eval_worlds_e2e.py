@@ -8,6 +8,7 @@ from hcnav.cli import main as hcnav
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)  # two runs of up to 75 s simulated each; on a loaded machine many minutes
 def test_generated_worlds_run_through_hcnav_eval(tmp_path):
     worlds, out = tmp_path / "worlds", tmp_path / "eval"
     assert hcnav(["worlds", "--seed", "11", "--count", "2", "--out", str(worlds), "--classes", "low_ceiling,corridor",
