@@ -194,20 +194,25 @@ def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | Non
 
     def run(job: dict) -> dict:
         if job["problem"]:
-            return world_row(job, None)
+            return world_row(job, None), False
         extra = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
         extra += ["--data-dir", data_dir] if data_dir else []
+        fresh = not (out / job["world"] / "result.json").exists()
         result = run_once(job["file"], out / job["world"], extra)
         log_path = out / job["world"] / "run.log"
-        return world_row(job, result, log_path.read_text(errors="replace") if log_path.exists() else "")
+        return world_row(job, result, log_path.read_text(errors="replace") if log_path.exists() else ""), fresh
 
+    # the ETA counts only the runs that really run (a folder with a result is reused at once)
+    to_run = sum(not j["problem"] and not (out / j["world"] / "result.json").exists() for j in jobs)
+    ran = 0
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {pool.submit(run, job): job for job in jobs}
         for done, fut in enumerate(as_completed(futures), 1):
-            r = fut.result()
+            r, fresh = fut.result()
             rows[r["world"]] = r
             elapsed = time.monotonic() - started
-            eta = elapsed / done * (len(jobs) - done)
+            ran += fresh
+            eta = elapsed / ran * max(0, to_run - ran) if ran else 0.0
             what = (f"goal in {r['time_to_goal_s']:.1f} s, path {_fmt(r['path_ratio'])} x shortest" if r["success"]
                     else r["cause"])
             log(f"[{done}/{len(jobs)}] {r['world']} ({r['class']}): {r['outcome']}: {what}; "

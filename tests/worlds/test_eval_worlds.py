@@ -126,3 +126,19 @@ def test_an_empty_folder_is_an_error(tmp_path):
     lines = []
     assert ew.eval_worlds_main(tmp_path, tmp_path / "out", log=lines.append) == 2
     assert "no scenario files" in lines[0]
+
+
+def test_reused_results_do_not_count_toward_the_eta(fake_dir, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    for name in ("000_rooms", "001_corridor"):   # finished before: reused
+        (out / name).mkdir(parents=True)
+        (out / name / "result.json").write_text(json.dumps(RESULTS[name]))
+
+    def fake_run_once(scenario, folder, extra):
+        return RESULTS[folder.name]
+
+    monkeypatch.setattr(ew, "run_once", fake_run_once)
+    lines = []
+    ew.eval_worlds_main(fake_dir, out, workers=1, log=lines.append)
+    progress = [line for line in lines if line.startswith("[")]
+    assert len(progress) == 5 and all("ETA 0 s" in line for line in progress[:2])
