@@ -1,7 +1,7 @@
 """``hcnav eval --worlds DIR``: every scenario file of a folder, in-process, a table per world class.
 
 Each world runs as ``hcnav run FILE --inproc --time-limit T`` in its own process (``--workers`` at a
-time), with T scaled by the world's ground-truth shortest path (``hcnav.worlds_gen.time_limit_s``).
+time; latency-faithful like every in-process run unless ``--no-compute-delay``), with T scaled by the world's ground-truth shortest path (``hcnav.worlds_gen.time_limit_s``).
 The shortest path and the world class come from the ``.truth.json`` sidecar ``hcnav worlds`` writes;
 for a file without one they are computed here (``hcnav.world_check``) and the class is
 ``hand-made``. ``summary.md`` and ``summary.json`` in the output folder give, per class: runs,
@@ -178,7 +178,7 @@ def _clock(s: float) -> str:
 
 
 def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | None = None, seed: int = 0,
-                     data_dir: str | None = None, log=print) -> int:
+                     data_dir: str | None = None, compute_delay: bool = True, log=print) -> int:
     if limit is not None and limit < 1:
         log(f"hcnav eval: --limit must be >= 1, got {limit}")
         return 2
@@ -197,6 +197,7 @@ def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | Non
             return world_row(job, None), False
         extra = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
         extra += ["--data-dir", data_dir] if data_dir else []
+        extra += [] if compute_delay else ["--no-compute-delay"]
         fresh = not (out / job["world"] / "result.json").exists()
         result = run_once(job["file"], out / job["world"], extra)
         log_path = out / job["world"] / "run.log"
