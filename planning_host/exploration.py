@@ -1,0 +1,142 @@
+"""Going to look: frontiers, the walls the robot has seen, stalls (issue: any building).
+
+The global planner treats unexplored cells as traversable (costlier), so a path through unknown
+space already walks the robot toward what it has not seen. Three things make that safe and
+bounded:
+
+- :class:`WallMemory` keeps, in world-fixed cells, every obstacle cell the map has shown; a later
+  map that shows such a cell as unexplored again (the map window moved, evidence faded) gets it
+  back as an obstacle, so a seen wall never becomes a shortcut. A cell seen free or
+  height-constrained again is forgotten (new evidence wins). At most ``max_cells`` are kept (the
+  farthest from the current map's centre go first).
+- :func:`frontier_target`: when no path reaches the goal, the frontier (a known traversable cell
+  next to an unexplored one, reachable from the robot) nearest the goal, not yet visited.
+- :class:`StallMonitor`: no progress of ``progress_m`` along the remaining path for ``window_s``.
+
+All pure: arrays in, arrays out; the navigator owns the state between cycles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from planning_host.grid import CellClass, GridMapData
+
+__all__ = ["StallMonitor", "WallMemory", "frontier_cells", "frontier_target", "disc_mask"]
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def _world_keys(grid: GridMapData, rc: np.ndarray) -> np.ndarray:
+    """World-fixed integer keys of cells ``rc`` (K x 2): the cell index of their centres."""
+    centres = grid.cell_center(rc)
+    ij = np.floor(centres / grid.resolution_m).astype(np.int64)
+    return (ij[:, 0] << 32) ^ (ij[:, 1] & 0xFFFFFFFF)
+
+
+class WallMemory:
+    """World-fixed memory of obstacle cells (see the module docstring)."""
+
+    def __init__(self, max_cells: int = 200_000) -> None:
+        if max_cells < 1:
+            raise ValueError(f"max_cells must be >= 1, got {max_cells!r}")
+        self.max_cells = max_cells
+        self._keys = np.zeros(0, dtype=np.int64)  # sorted
+        self._resolution_m: float | None = None
+
+    def __len__(self) -> int:
+        return int(self._keys.size)
+
+    def update(self, grid: GridMapData) -> np.ndarray:
+        """Fold ``grid`` in; return the H x W mask of remembered obstacle cells it shows unexplored."""
+        if self._resolution_m != grid.resolution_m:
+            self._keys, self._resolution_m = np.zeros(0, dtype=np.int64), grid.resolution_m
+        h, w = grid.shape
+        rows, cols = np.mgrid[:h, :w]
+        rc = np.stack([rows.ravel(), cols.ravel()], axis=1)
+        keys = _world_keys(grid, rc)
+        cls = grid.cell_class.ravel()
+        seen_open = keys[(cls == CellClass.FREE) | (cls == CellClass.HEIGHT_CONSTRAINED)]
+        kept = self._keys[~np.isin(self._keys, seen_open)]
+        kept = np.union1d(kept, keys[cls == CellClass.OBSTACLE])
+        if kept.size > self.max_cells:
+            centre = np.floor(grid.cell_center(np.array([h / 2.0, w / 2.0]) - 0.5) / grid.resolution_m)
+            ix, iy = kept >> 32, (kept & 0xFFFFFFFF).astype(np.int64)
+            iy = np.where(iy >= 1 << 31, iy - (1 << 32), iy)
+            far = np.hypot(ix - centre[0], iy - centre[1])
+            kept = np.sort(kept[np.argsort(far, kind="stable")[: self.max_cells]])
+        self._keys = kept
+        remembered = np.isin(keys, kept).reshape(h, w)
+        return remembered & (grid.cell_class == CellClass.UNEXPLORED)
+
+
+def disc_mask(grid: GridMapData, discs_xyr: list[tuple[float, float, float]]) -> np.ndarray:
+    """H x W mask of cells whose centre lies inside any disc (x, y, radius) in world metres."""
+    mask = np.zeros(grid.shape, dtype=bool)
+    if not discs_xyr:
+        return mask
+    centres = grid.all_cell_centers()
+    for x, y, r in discs_xyr:
+        mask |= np.hypot(centres[..., 0] - x, centres[..., 1] - y) <= r
+    return mask
+
+
+def frontier_cells(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int, int]) -> np.ndarray:
+    """(K x 2) row, col of the known traversable cells next to an unexplored cell that the robot
+    can reach from ``start_rc`` over ``passable`` cells (8-connected)."""
+    labels, _ = ndimage.label(passable, structure=_EIGHT)
+    mine = labels[start_rc]
+    if mine == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    unexplored = grid.cell_class == CellClass.UNEXPLORED
+    known = (grid.cell_class == CellClass.FREE) | (grid.cell_class == CellClass.HEIGHT_CONSTRAINED)
+    touching = ndimage.binary_dilation(unexplored, structure=_EIGHT)
+    return np.argwhere(known & touching & (labels == mine))
+
+
+def frontier_target(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int, int], goal_xy_m: np.ndarray,
+                    visited_xy_m: list[tuple[float, float]], visited_radius_m: float) -> np.ndarray | None:
+    """The reachable frontier cell centre nearest the goal (ties: nearest the robot), skipping any
+    within ``visited_radius_m`` of a visited point; None when there is none."""
+    cells = frontier_cells(grid, passable, start_rc)
+    if cells.shape[0] == 0:
+        return None
+    xy = grid.cell_center(cells)
+    if visited_xy_m:
+        v = np.asarray(visited_xy_m, dtype=np.float64).reshape(-1, 2)
+        near = np.min(np.hypot(xy[:, None, 0] - v[None, :, 0], xy[:, None, 1] - v[None, :, 1]), axis=1)
+        xy = xy[near > visited_radius_m]
+        if xy.shape[0] == 0:
+            return None
+    goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
+    robot = grid.cell_center(np.asarray(start_rc))
+    to_goal = np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
+    to_robot = np.hypot(xy[:, 0] - robot[0], xy[:, 1] - robot[1])
+    return xy[int(np.lexsort((to_robot, np.round(to_goal, 6)))[0])]
+
+
+class StallMonitor:
+    """Stall = ``window_s`` without the remaining distance dropping ``progress_m`` below its
+    reference. The reference is reset when progress is made, when the distance grows by more than
+    ``progress_m`` (the map showed a longer way: new information, not a stall) and by :meth:`reset`."""
+
+    def __init__(self, window_s: float, progress_m: float) -> None:
+        self.window_s, self.progress_m = window_s, progress_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._ref_m = math.inf
+        self._ref_s: float | None = None
+
+    def update(self, now_s: float, remaining_m: float) -> bool:
+        if self._ref_s is None or remaining_m <= self._ref_m - self.progress_m \
+                or remaining_m > self._ref_m + self.progress_m:
+            self._ref_m, self._ref_s = remaining_m, now_s
+            return False
+        if now_s - self._ref_s >= self.window_s:
+            self._ref_m, self._ref_s = remaining_m, now_s  # one stall per window
+            return True
+        return False
