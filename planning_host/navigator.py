@@ -144,6 +144,7 @@ class PathOutput:
     cost: float
     target_xy_m: np.ndarray | None = None
     exploring: bool = False
+    frontier_xy_m: np.ndarray | None = None  # where the robot goes to look (exploring)
 
 
 @dataclass(frozen=True)
@@ -239,7 +240,8 @@ class Navigator:
         self.given_up: list[tuple[float, float, float]] = []  # discs blocked after repeated stalls
         self._stall_places: list[tuple[float, float]] = []
         self._failed_cycles = 0
-        self._path_through_unexplored = False
+        self.frontier_xy: np.ndarray | None = None
+        self.explore_detail = ""
         self.stall.reset()
 
     # -- the closed-loop data and planners of the active slope ------------------------------------
@@ -364,8 +366,7 @@ class Navigator:
         self.solve_times_s["local"].append(plan.solve_time_s)
         self.local_plan, self.local_map = plan, lmap
         if exploring:
-            events += self._set_outcome(Outcome.EXPLORING, f"no path to the goal: walking to the frontier at "
-                                                           f"({self.target_xy[0]:.2f}, {self.target_xy[1]:.2f})")
+            events += self._set_outcome(Outcome.EXPLORING, self.explore_detail)
         else:
             events += self._set_outcome(Outcome.PLANNING, "planning again")
         return GlobalOutput(out_path, plan, lmap, tuple(events))
@@ -377,9 +378,9 @@ class Navigator:
         dist = obstacle_distance(grid, blocked)
         passable = traversable(grid, self.astar, blocked, dist)
         target, _ = goal_within_grid(grid, self.goal, passable)
+        exploring = False
         try:
             path = plan_path(grid, xy, target, self.astar, blocked)
-            exploring = False
         except NoPath as no_path:
             start_rc = grid.cell_of(xy)
             seeds = passable.copy()
@@ -395,14 +396,20 @@ class Navigator:
             target, exploring = frontier, True
             if self.target_xy is None or not np.allclose(self.target_xy, frontier):
                 self.counts["frontiers"] += 1
-        if not exploring:
+        if exploring:
+            self.frontier_xy = frontier
+            self.explore_detail = (f"no path to the goal on the map: walking to the frontier at "
+                                   f"({frontier[0]:.2f}, {frontier[1]:.2f})")
+        else:
             cls = grid.cell_class[path.cells_rc[:, 0], path.cells_rc[:, 1]]
-            through = bool(np.any(cls == CellClass.UNEXPLORED))
-            if through and not self._path_through_unexplored:
-                n = int(np.sum(cls == CellClass.UNEXPLORED))
-                events.append(NavEvent(m.EventKind.INFO, m.Severity.INFO,
-                                       f"path crosses {n * grid.resolution_m:.1f} m of unexplored space: going to look"))
-            self._path_through_unexplored = through
+            unknown = np.flatnonzero(cls == CellClass.UNEXPLORED)
+            if unknown.size:  # the path runs through unexplored space: its first unexplored cell is the frontier
+                exploring = True
+                self.frontier_xy = path.waypoints_xy_m[max(int(unknown[0]) - 1, 0)].copy()
+                self.explore_detail = (f"the path crosses {unknown.size * grid.resolution_m:.1f} m of unexplored "
+                                       f"space: going to look from ({self.frontier_xy[0]:.2f}, {self.frontier_xy[1]:.2f})")
+            else:
+                self.frontier_xy = None
         if self.target_xy is not None and not np.allclose(self.target_xy, target, atol=1e-6):
             self.stall.reset()  # a new target: progress is measured afresh
         self.path_xy, self.target_xy, self.exploring = path.waypoints_xy_m, np.asarray(target), exploring
@@ -433,7 +440,7 @@ class Navigator:
         way = self.path_xy if (status is m.PathStatus.OK and self.path_xy is not None) else np.zeros((0, 2))
         return PathOutput(status, np.asarray(way, dtype=np.float64), np.asarray(local_goal_xy, dtype=np.float64),
                           np.asarray(self.goal, dtype=np.float64), max(path_cost, 0.0), self.target_xy,
-                          self.exploring)
+                          self.exploring, self.frontier_xy)
 
     # -- 10 Hz: reactive plan and the command -----------------------------------------------------
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:

@@ -35,7 +35,9 @@ class LoopResult:
 
 
 def drive(nav: Navigator, truth: GridMapData, start_xy, goal_xy, duration_s: float, sight_m: float | None = None,
-          start_yaw: float = 0.0, stop_at_goal_m: float | None = 0.3, until=None) -> LoopResult:
+          start_yaw: float = 0.0, stop_at_goal_m: float | None = 0.3, until=None, stuck=None) -> LoopResult:
+    """Run the loop for ``duration_s``; ``stuck(xy) -> bool`` marks places the robot cannot enter
+    (it stays where it is: mud the map does not show), ``until(nav, result)`` ends the run early."""
     xy, yaw, qz, t = np.asarray(start_xy, dtype=float), float(start_yaw), 0.95, 0.0
     seen = np.zeros(truth.shape, dtype=bool)
     res = LoopResult(xy.copy(), 0.0)
@@ -54,7 +56,9 @@ def drive(nav: Navigator, truth: GridMapData, start_xy, goal_xy, duration_s: flo
             vx, vy, qz, wz = (float(v) for v in out.command)
             res.commands.append((t, out.command.copy(), out.command_valid))
             c, s = math.cos(yaw), math.sin(yaw)
-            xy = xy + 0.1 * np.array([c * vx - s * vy, s * vx + c * vy])
+            moved = xy + 0.1 * np.array([c * vx - s * vy, s * vx + c * vy])
+            if stuck is None or not stuck(moved):
+                xy = moved
             yaw += 0.1 * wz
         t = round(t + 0.1, 9)
         res.trail.append((t, xy[0], xy[1], qz))
