@@ -65,6 +65,10 @@ def main() -> int:
     args = parser.parse_args()
     start, goal = np.array([0.5, 0.5]), np.array([19.5, 19.5])
     rows = []
+    t0 = time.perf_counter()
+    plan_path(rooms(0.5), start, goal, FOOT)  # the compiled search is loaded (or compiled) on first use
+    first_call_s = time.perf_counter() - t0
+    print(f"first call (loads or compiles the search): {first_call_s:.2f} s")
     for res in (0.1, 0.5):
         for label, sight in (("known", None), ("unexplored beyond 6 m", 6.0)):
             grid = rooms(res, sight_m=sight)
@@ -84,7 +88,7 @@ def main() -> int:
                   f" local map {row['local_map_ms_p50']:5.1f} ms")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({"machine": platform.platform(), "load_1min": os.getloadavg()[0],
-                                   "repeats": args.repeats, "rows": rows}, indent=2) + "\n")
+                                   "repeats": args.repeats, "first_call_s": first_call_s, "rows": rows}, indent=2) + "\n")
     print(f"load average {os.getloadavg()[0]:.1f}; written {RESULTS}")
     return 0
 

@@ -65,6 +65,7 @@ import dataclasses
 import heapq
 import math
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -173,6 +174,42 @@ def _escape_zone(grid: GridMapData, d: np.ndarray, rc: tuple[int, int], reach_m:
     return near & (d >= d[rc] - 1e-9) & (d > 0.0)
 
 
+@numba.njit(cache=True)
+def _search(passable: np.ndarray, eta: np.ndarray, factor: np.ndarray, wp: int, s_idx: int, g_idx: int,
+            res: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Best-first search on chi = g + eta over the padded, flattened grid (compiled: 200 x 200
+    cells in about 20 ms where the same loop in Python took 0.1-0.6 s). Returns g, the parent of
+    each cell (-1: none) and the number of expansions. A node popped with a stale key is expanded
+    again with its smaller g (closed nodes are re-opened, as eta is not consistent)."""
+    g_cost = np.full(passable.shape[0], np.inf)
+    parent = np.full(passable.shape[0], -1, dtype=np.int64)
+    g_cost[s_idx] = 0.0
+    diag = res * math.sqrt(2.0)
+    offsets = np.array([1, -1, wp, -wp, wp + 1, wp - 1, -wp + 1, -wp - 1], dtype=np.int64)
+    side_a = np.array([0, 0, 0, 0, 1, -1, 1, -1], dtype=np.int64)  # the two orthogonal cells a
+    side_b = np.array([0, 0, 0, 0, wp, wp, -wp, -wp], dtype=np.int64)  # diagonal step passes
+    heap = [(eta[s_idx], s_idx)]
+    expanded = 0
+    while len(heap) > 0:
+        _, n = heapq.heappop(heap)
+        if n == g_idx:
+            break
+        gn = g_cost[n]
+        expanded += 1
+        for k in range(8):
+            nb = n + offsets[k]
+            if not passable[nb]:
+                continue
+            if k >= 4 and not (passable[n + side_a[k]] and passable[n + side_b[k]]):
+                continue  # no corner cutting
+            gm = gn + (diag if k >= 4 else res) * factor[nb]
+            if gm < g_cost[nb] - 1e-12:
+                g_cost[nb] = gm
+                parent[nb] = n
+                heapq.heappush(heap, (gm + eta[nb], nb))
+    return g_cost, parent, expanded
+
+
 def plan_path(grid: GridMapData, start_xy_m: np.ndarray, goal_xy_m: np.ndarray,
               config: AStarConfig = AStarConfig(), blocked: np.ndarray | None = None) -> AStarPath:
     """A* from ``start_xy_m`` to ``goal_xy_m`` (world, m) on ``grid``; see the module docstring.
@@ -209,54 +246,17 @@ def plan_path(grid: GridMapData, start_xy_m: np.ndarray, goal_xy_m: np.ndarray,
     if config.clearance_m > config.r_robot_m and config.w_clearance > 0.0:
         span = config.clearance_m - config.r_robot_m
         factor_pad[1:-1, 1:-1] = 1.0 + config.w_clearance * np.clip((config.clearance_m - d) / span, 0.0, 1.0)
-    passable = passable_pad.ravel().tolist()
-    eta = eta_pad.ravel().tolist()
-    factor = factor_pad.ravel().tolist()
-
-    res = grid.resolution_m
-    diag = res * math.sqrt(2.0)
-    straight = ((1, res), (-1, res), (wp, res), (-wp, res))
-    diagonal = ((wp + 1, diag, 1, wp), (wp - 1, diag, -1, wp),
-                (-wp + 1, diag, 1, -wp), (-wp - 1, diag, -1, -wp))
-
     s_idx = (s_rc[0] + 1) * wp + (s_rc[1] + 1)
     g_idx = (g_rc[0] + 1) * wp + (g_rc[1] + 1)
-    g_cost = [math.inf] * len(passable)
-    parent = [-1] * len(passable)
-    g_cost[s_idx] = 0.0
-    heap = [(eta[s_idx], s_idx)]
-    push, pop = heapq.heappush, heapq.heappop
-    expanded = 0
-    while heap:
-        _, n = pop(heap)
-        gn = g_cost[n]
-        if n == g_idx:
-            break
-        expanded += 1
-        for off, step in straight:
-            m = n + off
-            if passable[m]:
-                gm = gn + step * factor[m]
-                if gm < g_cost[m] - 1e-12:
-                    g_cost[m] = gm
-                    parent[m] = n
-                    push(heap, (gm + eta[m], m))
-        for off, step, side_a, side_b in diagonal:
-            m = n + off
-            if passable[m] and passable[n + side_a] and passable[n + side_b]:
-                gm = gn + step * factor[m]
-                if gm < g_cost[m] - 1e-12:
-                    g_cost[m] = gm
-                    parent[m] = n
-                    push(heap, (gm + eta[m], m))
-        # a node popped with a stale (larger) key is expanded again with its smaller g: harmless
+    g_cost, parent, expanded = _search(passable_pad.ravel(), eta_pad.ravel(), factor_pad.ravel(), wp, s_idx, g_idx,
+                                       grid.resolution_m)
     if g_cost[g_idx] == math.inf:
         raise NoPath(f"no traversable path from {start.tolist()} to {goal.tolist()} "
                      f"({expanded} cells expanded)")
 
     chain = [g_idx]
     while chain[-1] != s_idx:
-        chain.append(parent[chain[-1]])
+        chain.append(int(parent[chain[-1]]))
     chain.reverse()
     cells = np.array([(i // wp - 1, i % wp - 1) for i in chain], dtype=np.int64)
     waypoints = grid.cell_center(cells)

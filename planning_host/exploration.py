@@ -30,47 +30,40 @@ __all__ = ["StallMonitor", "WallMemory", "frontier_cells", "frontier_target", "d
 _EIGHT = np.ones((3, 3), dtype=bool)
 
 
-def _world_keys(grid: GridMapData, rc: np.ndarray) -> np.ndarray:
-    """World-fixed integer keys of cells ``rc`` (K x 2): the cell index of their centres."""
-    centres = grid.cell_center(rc)
-    ij = np.floor(centres / grid.resolution_m).astype(np.int64)
-    return (ij[:, 0] << 32) ^ (ij[:, 1] & 0xFFFFFFFF)
-
-
 class WallMemory:
-    """World-fixed memory of obstacle cells (see the module docstring)."""
+    """World-fixed memory of obstacle cells (see the module docstring). Cells are named by the
+    world index of their centre, floor(centre / resolution); the map's origin moves by whole cells."""
 
     def __init__(self, max_cells: int = 200_000) -> None:
         if max_cells < 1:
             raise ValueError(f"max_cells must be >= 1, got {max_cells!r}")
         self.max_cells = max_cells
-        self._keys = np.zeros(0, dtype=np.int64)  # sorted
+        self._ij = np.zeros((0, 2), dtype=np.int64)  # (ix, iy) of every remembered cell, no repeats
         self._resolution_m: float | None = None
 
     def __len__(self) -> int:
-        return int(self._keys.size)
+        return int(self._ij.shape[0])
 
     def update(self, grid: GridMapData) -> np.ndarray:
         """Fold ``grid`` in; return the H x W mask of remembered obstacle cells it shows unexplored."""
         if self._resolution_m != grid.resolution_m:
-            self._keys, self._resolution_m = np.zeros(0, dtype=np.int64), grid.resolution_m
+            self._ij, self._resolution_m = np.zeros((0, 2), dtype=np.int64), grid.resolution_m
         h, w = grid.shape
-        rows, cols = np.mgrid[:h, :w]
-        rc = np.stack([rows.ravel(), cols.ravel()], axis=1)
-        keys = _world_keys(grid, rc)
-        cls = grid.cell_class.ravel()
-        seen_open = keys[(cls == CellClass.FREE) | (cls == CellClass.HEIGHT_CONSTRAINED)]
-        kept = self._keys[~np.isin(self._keys, seen_open)]
-        kept = np.union1d(kept, keys[cls == CellClass.OBSTACLE])
-        if kept.size > self.max_cells:
-            centre = np.floor(grid.cell_center(np.array([h / 2.0, w / 2.0]) - 0.5) / grid.resolution_m)
-            ix, iy = kept >> 32, (kept & 0xFFFFFFFF).astype(np.int64)
-            iy = np.where(iy >= 1 << 31, iy - (1 << 32), iy)
-            far = np.hypot(ix - centre[0], iy - centre[1])
-            kept = np.sort(kept[np.argsort(far, kind="stable")[: self.max_cells]])
-        self._keys = kept
-        remembered = np.isin(keys, kept).reshape(h, w)
-        return remembered & (grid.cell_class == CellClass.UNEXPLORED)
+        i0 = np.floor(grid.cell_center(np.array([0, 0])) / grid.resolution_m).astype(np.int64)  # (ix, iy) of cell (0, 0)
+        col, row = self._ij[:, 0] - i0[0], self._ij[:, 1] - i0[1]
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        unexplored = grid.cell_class == CellClass.UNEXPLORED
+        keep = ~inside
+        keep[inside] = unexplored[row[inside], col[inside]]  # in the window: only while unexplored
+        mask = np.zeros(grid.shape, dtype=bool)
+        mask[row[inside & keep], col[inside & keep]] = True
+        obs_rc = np.argwhere(grid.cell_class == CellClass.OBSTACLE)
+        ij = np.concatenate([self._ij[keep], obs_rc[:, ::-1] + i0])
+        if ij.shape[0] > self.max_cells:
+            centre = i0 + np.array([w, h]) // 2
+            ij = ij[np.argsort(np.hypot(*(ij - centre).T), kind="stable")[: self.max_cells]]
+        self._ij = ij
+        return mask
 
 
 def disc_mask(grid: GridMapData, discs_xyr: list[tuple[float, float, float]]) -> np.ndarray:

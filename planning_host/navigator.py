@@ -49,7 +49,7 @@ from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope,
 from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, obstacle_distance,
                                  plan_path, traversable)
 from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target
-from planning_host.grid import CellClass, GridMapData, OutsideMap
+from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
 from planning_host.local_goal import local_goal, project_onto_path
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
@@ -219,6 +219,9 @@ class Navigator:
         self.local_map_config = LocalMapConfig(length_m=2.75 + params.local_map_rear_m, rear_m=params.local_map_rear_m,
                                                obstacle_spacing_m=params.obstacle_spacing_m,
                                                max_obstacles=params.max_local_obstacles)
+        # the compiled A* search is loaded (or compiled, once per machine) here, not in the first cycle
+        plan_path(grid_from_classes(np.full((3, 3), CellClass.FREE, dtype=np.uint8)), np.array([0.25, 0.25]),
+                  np.array([1.25, 1.25]), self.astar)
         self.walls = WallMemory()
         self.stall = StallMonitor(params.stall_window_s, params.stall_progress_m)
         self.solve_times_s = {"local": deque(maxlen=STATS_WINDOW), "reactive": deque(maxlen=STATS_WINDOW)}
