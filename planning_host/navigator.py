@@ -240,6 +240,7 @@ class Navigator:
         self.reactive_plan: Plan | None = None
         self.last_valid_reactive: Plan | None = None
         self.visited_xy: list[tuple[float, float]] = []   # frontiers reached
+        self.counts_goal = {"frontiers": 0}
         self.given_up: list[tuple[float, float, float]] = []  # discs blocked after repeated stalls
         self._stall_places: list[tuple[float, float]] = []
         self._failed_cycles = 0
@@ -388,7 +389,12 @@ class Navigator:
             start_rc = grid.cell_of(xy)
             seeds = passable.copy()
             seeds[start_rc] = True
-            frontier = frontier_target(grid, seeds, start_rc, self.goal, self.visited_xy, self.params.goal_tolerance_m)
+            if self.counts_goal["frontiers"] < self.params.frontier_limit:
+                frontier = frontier_target(grid, seeds, start_rc, self.goal, self.visited_xy,
+                                           self.params.goal_tolerance_m)
+            else:  # no new frontier past the limit; the one being walked to is finished
+                frontier = self.target_xy if self.exploring and self.frontier_xy is not None \
+                    and np.allclose(self.frontier_xy, self.target_xy) else None
             if frontier is None:
                 raise no_path
             if np.hypot(*(frontier - xy)) <= self.params.goal_tolerance_m:
@@ -399,6 +405,7 @@ class Navigator:
             target, exploring = frontier, True
             if self.target_xy is None or not np.allclose(self.target_xy, frontier):
                 self.counts["frontiers"] += 1
+                self.counts_goal["frontiers"] += 1
         if exploring:
             self.frontier_xy = frontier
             self.explore_detail = (f"no path to the goal on the map: walking to the frontier at "

@@ -81,6 +81,9 @@ class PlanningHostParams:
     # The goal is declared unreachable after ``unreachable_cycles`` global cycles in a row with
     # no path to it and no frontier left to explore (bounded time, an event says so).
     unreachable_cycles: int = 3
+    # With no path to the goal the robot walks to at most this many frontiers before it stops
+    # looking (each walk shows what lies between; the bound keeps "unreachable" in bounded time).
+    frontier_limit: int = 8
 
     def __post_init__(self) -> None:
         for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
@@ -93,7 +96,7 @@ class PlanningHostParams:
         if not (isinstance(self.astar_clearance_m, (int, float)) and math.isfinite(self.astar_clearance_m)
                 and self.astar_clearance_m >= 0):
             raise ValueError(f"planning_host params: astar_clearance_m must be >= 0, got {self.astar_clearance_m!r}")
-        for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles"):
+        for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles", "frontier_limit"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"planning_host params: {name} must be an integer >= 1, got {v!r}")
