@@ -20,8 +20,8 @@ set is reduced without uncovering any obstacle cell:
 1. only boundary cells are kept (an obstacle cell with a non-obstacle 4-neighbour): the robot,
    standing in the box outside the obstacles, meets a boundary cell before any interior one (the
    box is convex), so the interior is covered by the boundary's inflated squares;
-2. along the boundary, one cell per ``obstacle_spacing_m`` (0.2 m, in the l-infinity norm), the
-   nearest to the robot's segment first: each dropped cell lies within 0.2 m of a kept one, and
+2. along the boundary, one cell per ``obstacle_spacing_m`` (0.2 m, in the l-infinity norm), ends
+   and corners first (a door jamb is never cut short), then the nearest to the robot's segment: each dropped cell lies within 0.2 m of a kept one, and
    with the planners' inflated radius r = r_obs + r_robot + s_obs = 0.45 m the union of the kept
    squares dips at most r - sqrt(r^2 - 0.1^2) = 1.1 cm between two kept cells (of s_obs = 5 cm);
 3. at most ``max_obstacles`` (48), nearest first.
@@ -127,14 +127,18 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     inside = on_box_axes & on_world_axes
 
     cls = grid.cell_class[rc[:, 0], rc[:, 1]]
-    obstacle = inside & (cls == CellClass.OBSTACLE) & _boundary(grid)[rc[:, 0], rc[:, 1]]
+    exposure = _exposure(grid)[rc[:, 0], rc[:, 1]]
+    obstacle = inside & (cls == CellClass.OBSTACLE) & (exposure > 0)
     obs_xy = centers[obstacle]
     if obs_xy.shape[0]:
         seg_len = float(np.hypot(*(goal - robot)))
         along = np.clip((obs_xy - robot) @ u, 0.0, seg_len)
         dist = np.linalg.norm(obs_xy - (robot + along[:, None] * u), axis=1)
-        obs_xy = obs_xy[np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist))]
-        obs_xy = _thin(obs_xy, config.obstacle_spacing_m)[: config.max_obstacles]
+        # ends and corners first (most open sides), so thinning never cuts a door jamb short
+        order = np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist, -exposure[obstacle]))
+        keep = _thin(obs_xy[order], config.obstacle_spacing_m)
+        obs_xy, dist = obs_xy[order][keep], dist[order][keep]
+        obs_xy = obs_xy[np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist))][: config.max_obstacles]
 
     constrained = inside & (cls == CellClass.HEIGHT_CONSTRAINED)
     heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
@@ -142,21 +146,24 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)
 
 
-def _boundary(grid: GridMapData) -> np.ndarray:
-    """Obstacle cells with a non-obstacle 4-neighbour (beyond the grid's edge counts as one)."""
+def _exposure(grid: GridMapData) -> np.ndarray:
+    """For each obstacle cell, how many of its 4 neighbours are not obstacles (beyond the grid's
+    edge counts as not); 0 for interior cells and for every non-obstacle cell."""
     obs = np.pad(grid.cell_class == CellClass.OBSTACLE, 1, constant_values=False)
-    interior = obs[:-2, 1:-1] & obs[2:, 1:-1] & obs[1:-1, :-2] & obs[1:-1, 2:]
-    return obs[1:-1, 1:-1] & ~interior
+    open_sides = sum((~n).astype(np.int8) for n in (obs[:-2, 1:-1], obs[2:, 1:-1], obs[1:-1, :-2], obs[1:-1, 2:]))
+    return np.where(obs[1:-1, 1:-1], open_sides, 0)
 
 
 def _thin(xy: np.ndarray, spacing_m: float) -> np.ndarray:
-    """Greedy in order: keep a point unless a kept one lies within ``spacing_m`` (l-infinity)."""
-    if spacing_m <= 0.0 or xy.shape[0] < 2:
-        return xy
+    """Mask of the points kept, greedy in order: a point is dropped when a kept one lies within
+    ``spacing_m`` (l-infinity)."""
     keep = np.zeros(xy.shape[0], dtype=bool)
+    if spacing_m <= 0.0:
+        keep[:] = True
+        return keep
     kept: list[np.ndarray] = []
     for i, p in enumerate(xy):
         if not kept or np.min(np.max(np.abs(np.asarray(kept) - p), axis=1)) >= spacing_m - 1e-9:
             keep[i] = True
             kept.append(p)
-    return xy[keep]
+    return keep

@@ -14,7 +14,7 @@ which event is raised when the outcome changes:
 | outcome | robot | event |
 |---|---|---|
 | planning | the reactive plan's node-1 command | - |
-| exploring (no path to the goal: walking to the frontier nearest it) | as planning | info |
+| exploring (the path crosses unexplored space, or no path reaches the goal and the robot walks to the frontier nearest it) | as planning | info |
 | goal reached (within ``goal_tolerance_m``) | stop in place | goal_reached |
 | goal in an obstacle | stop in place | goal_rejected |
 | no path / start in an obstacle (retried each cycle) | stop in place | no_path |
@@ -347,7 +347,9 @@ class Navigator:
             events += self._set_outcome(Outcome.GOAL_REJECTED, str(exc))
             return GlobalOutput(self._path_output(m.PathStatus.GOAL_OCCUPIED, xy), events=tuple(events))
         except (NoPath, StartOccupied, OutsideMap) as exc:
-            self._failed_cycles += 1
+            # only a search that found no way counts toward "unreachable"; a start in an obstacle
+            # cell or off the map is a map or odometry glitch, retried every cycle
+            self._failed_cycles += 1 if isinstance(exc, NoPath) else 0
             self.path_xy = self.local_plan = None
             if self._failed_cycles >= p.unreachable_cycles:
                 events += self._set_outcome(
