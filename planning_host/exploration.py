@@ -9,8 +9,8 @@ bounded:
   back as an obstacle, so a seen wall never becomes a shortcut. A cell seen free or
   height-constrained again is forgotten (new evidence wins). At most ``max_cells`` are kept (the
   farthest from the current map's centre go first).
-- :func:`frontier_target`: when no path reaches the goal, the frontier (a known traversable cell
-  next to an unexplored one, reachable from the robot) nearest the goal, not yet visited.
+- :func:`frontier_target`: when no path reaches the goal, the frontier (a known cell the robot
+  can reach within 1 m of an unexplored one: a place to look from) nearest the goal, not yet visited.
 - :class:`StallMonitor`: no progress of ``progress_m`` along the remaining path for ``window_s``.
 
 All pure: arrays in, arrays out; the navigator owns the state between cycles.
@@ -25,7 +25,7 @@ from scipy import ndimage
 
 from planning_host.grid import CellClass, GridMapData
 
-__all__ = ["StallMonitor", "WallMemory", "frontier_cells", "frontier_target", "disc_mask"]
+__all__ = ["StallMonitor", "WallMemory", "disc_mask", "frontier_cells", "frontier_target", "wall_continuation"]
 
 _EIGHT = np.ones((3, 3), dtype=bool)
 
@@ -66,6 +66,16 @@ class WallMemory:
         return mask
 
 
+def wall_continuation(grid: GridMapData, obstacle: np.ndarray, growth_m: float) -> np.ndarray:
+    """Unexplored cells whose centre lies within ``growth_m`` of an ``obstacle`` cell's centre
+    (a wall seen in part is taken to go on through the cells not seen yet)."""
+    unexplored = grid.cell_class == CellClass.UNEXPLORED
+    if growth_m <= 0.0 or not obstacle.any() or not unexplored.any():
+        return np.zeros(grid.shape, dtype=bool)
+    d = ndimage.distance_transform_edt(~obstacle, sampling=grid.resolution_m)
+    return unexplored & (d <= growth_m + 1e-9)
+
+
 def disc_mask(grid: GridMapData, discs_xyr: list[tuple[float, float, float]]) -> np.ndarray:
     """H x W mask of cells whose centre lies inside any disc (x, y, radius) in world metres."""
     mask = np.zeros(grid.shape, dtype=bool)
@@ -77,17 +87,21 @@ def disc_mask(grid: GridMapData, discs_xyr: list[tuple[float, float, float]]) ->
     return mask
 
 
-def frontier_cells(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int, int]) -> np.ndarray:
-    """(K x 2) row, col of the known traversable cells next to an unexplored cell that the robot
-    can reach from ``start_rc`` over ``passable`` cells (8-connected)."""
+def frontier_cells(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int, int],
+                   look_m: float = 1.0) -> np.ndarray:
+    """(K x 2) row, col of the known cells the robot can reach from ``start_rc`` over ``passable``
+    cells (8-connected) that lie within ``look_m`` of the unknown's edge (an unexplored cell beside a
+    known open one): places to look from.
+    (The cells right beside the unknown may be too near a wall for the robot's footprint.)"""
     labels, _ = ndimage.label(passable, structure=_EIGHT)
     mine = labels[start_rc]
-    if mine == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    unexplored = grid.cell_class == CellClass.UNEXPLORED
     known = (grid.cell_class == CellClass.FREE) | (grid.cell_class == CellClass.HEIGHT_CONSTRAINED)
-    touching = ndimage.binary_dilation(unexplored, structure=_EIGHT)
-    return np.argwhere(known & touching & (labels == mine))
+    # the unknown's edge: unexplored cells beside a known open one (not the inside of a walled room)
+    edge = (grid.cell_class == CellClass.UNEXPLORED) & ndimage.binary_dilation(known, structure=_EIGHT)
+    if mine == 0 or not edge.any():
+        return np.zeros((0, 2), dtype=np.int64)
+    near = ndimage.distance_transform_edt(~edge, sampling=grid.resolution_m) <= look_m + 1e-9
+    return np.argwhere(known & near & (labels == mine))
 
 
 def frontier_target(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int, int], goal_xy_m: np.ndarray,

@@ -48,7 +48,7 @@ from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope,
                               load_closed_loop_data, measured_slopes)
 from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, obstacle_distance,
                                  plan_path, traversable)
-from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target
+from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target, wall_continuation
 from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
 from planning_host.local_goal import local_goal, project_onto_path
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
@@ -275,10 +275,13 @@ class Navigator:
         self._clear_goal_state()
         return self._set_outcome(Outcome.PLANNING, f"new goal ({goal[0]:.2f}, {goal[1]:.2f})")
 
-    def cancel(self) -> None:
-        """Forget the goal and everything planned for it (the planners stay built)."""
+    def cancel(self, forget_walls: bool = False) -> None:
+        """Forget the goal and everything planned for it (the planners stay built); with
+        ``forget_walls`` also the walls seen (a robot carried to another place)."""
         self.goal, self.outcome, self.last_command = None, Outcome.IDLE, None
         self._clear_goal_state()
+        if forget_walls:
+            self.walls = WallMemory()
 
     def _set_outcome(self, outcome: Outcome, detail: str) -> tuple[NavEvent, ...]:
         if outcome is self.outcome:
@@ -380,7 +383,10 @@ class Navigator:
     def _route(self, grid: GridMapData, xy: np.ndarray, now_s: float, events: list) -> tuple:
         """A* to the goal (or the border cell nearest it); failing that, to the frontier nearest
         the goal. Returns (path, exploring); raises the A* errors when neither exists."""
-        blocked = self.walls.update(grid) | disc_mask(grid, self.given_up)
+        remembered = self.walls.update(grid)
+        walls = remembered | (grid.cell_class == CellClass.OBSTACLE)
+        blocked = remembered | wall_continuation(grid, walls, self.params.unexplored_wall_growth_m) \
+            | disc_mask(grid, self.given_up)
         dist = obstacle_distance(grid, blocked)
         passable = traversable(grid, self.astar, blocked, dist)
         target, _ = goal_within_grid(grid, self.goal, passable)

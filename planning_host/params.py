@@ -67,6 +67,12 @@ class PlanningHostParams:
     # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
     # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
     local_map_rear_m: float = 0.5
+    # Unexplored cells within this distance of an obstacle cell count as obstacles for A*: a wall
+    # seen only in part (a thin wall at a grazing angle leaves cells unexplored) is probably wall
+    # there too. In test_unreachable_room A* routed into a 0.8 m unexplored stretch of a seen wall
+    # and the robot walked into it. A real opening that is still unexplored is looked at from the
+    # frontier next to it when no other way is known.
+    unexplored_wall_growth_m: float = 0.25
     # Fine grids give many obstacle cells: the local map keeps one cell per
     # ``obstacle_spacing_m`` along an obstacle's boundary (the inflated squares still overlap, the
     # clearance lost between two kept cells is about 1 cm) and at most ``max_local_obstacles``.
@@ -93,9 +99,10 @@ class PlanningHostParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
-        if not (isinstance(self.astar_clearance_m, (int, float)) and math.isfinite(self.astar_clearance_m)
-                and self.astar_clearance_m >= 0):
-            raise ValueError(f"planning_host params: astar_clearance_m must be >= 0, got {self.astar_clearance_m!r}")
+        for name in ("astar_clearance_m", "unexplored_wall_growth_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"planning_host params: {name} must be >= 0, got {v!r}")
         for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles", "frontier_limit"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:

@@ -21,7 +21,7 @@ def nav_factory():
         key = tuple(sorted(kw.items()))
         if key not in navs:
             navs[key] = Navigator(PlanningHostParams(slope_switching=False, **kw))
-        navs[key].cancel()
+        navs[key].cancel(forget_walls=True)
         return navs[key]
     return make
 

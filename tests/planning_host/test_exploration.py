@@ -42,7 +42,7 @@ def test_wall_memory_keeps_a_seen_wall_when_the_map_forgets_it():
 
 
 def test_the_navigator_never_routes_through_a_wall_it_has_seen(nav):
-    nav.cancel()
+    nav.cancel(forget_walls=True)
     cls = np.full((60, 100), FREE, dtype=np.uint8)
     cls[:, 50] = OBS
     cls[50:58, 50] = FREE  # the only opening, far to the side
@@ -58,7 +58,7 @@ def test_the_navigator_never_routes_through_a_wall_it_has_seen(nav):
 
 
 def test_exploration_picks_a_frontier_when_the_goal_region_is_unknown(nav):
-    nav.cancel()
+    nav.cancel(forget_walls=True)
     cls = np.full((60, 120), UNX, dtype=np.uint8)
     cls[:, :40] = FREE  # the robot's surroundings are known, the goal region is not
     cls[20:40, 39] = OBS
@@ -83,7 +83,9 @@ def test_with_no_path_it_walks_to_the_frontier_nearest_the_goal():
     passable = np.ones(grid.shape, dtype=bool)
     passable[cls == OBS] = False
     target = frontier_target(grid, passable, grid.cell_of([1.0, 3.0]), np.array([9.5, 3.0]), [], 0.5)
-    assert target is not None and cls[grid.cell_of(target)] == FREE and 2.9 < target[0] < 4.6
+    pocket = grid.all_cell_centers()[cls == UNX]
+    assert target is not None and cls[grid.cell_of(target)] == FREE
+    assert np.min(np.hypot(*(pocket - target).T)) <= 1.0 + 1e-9  # a place to look into the pocket from
     nav = Navigator(frontier_params)
     result = drive(nav, grid, [1.0, 3.0], [9.5, 3.0], duration_s=60.0,
                    until=lambda n, r: n.outcome is Outcome.UNREACHABLE)
@@ -94,7 +96,7 @@ def test_with_no_path_it_walks_to_the_frontier_nearest_the_goal():
 
 
 def test_an_unreachable_goal_is_reported_within_a_bounded_number_of_cycles(nav):
-    nav.cancel()
+    nav.cancel(forget_walls=True)
     cls = np.full((60, 120), FREE, dtype=np.uint8)
     cls[10:50, 80] = cls[10:50, 110] = OBS
     cls[10, 80:111] = cls[49, 80:111] = OBS
@@ -138,3 +140,24 @@ def test_a_stall_is_handled_by_taking_another_way():
     assert np.hypot(*(result.xy - [10.0, 3.6])) < 0.5, f"ended at {result.xy} ({nav.outcome})"
     trail = np.array(result.trail)
     assert np.any((np.abs(trail[:, 1] - 6.0) < 0.2) & (trail[:, 2] > 6.0))  # through the far doorway
+
+
+def test_an_unexplored_stretch_of_a_seen_wall_is_taken_for_wall(nav):
+    # a room's wall seen except 0.8 m next to its corner (seen at a grazing angle): A* alone would
+    # pass there (0.8 m > the planning diameter); the navigator takes it for more wall
+    nav.cancel(forget_walls=True)
+    cls = np.full((80, 120), FREE, dtype=np.uint8)
+    cls[20:60, 60] = OBS  # the room's west wall
+    cls[20, 60:100] = cls[59, 60:100] = OBS
+    cls[20:60, 99] = OBS
+    cls[21:59, 61:99] = UNX  # the inside, never seen
+    cls[20, 61:69] = UNX  # 0.8 m of the south wall next to the corner not seen either
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    nav.set_goal(np.array([8.0, 4.0]))
+    out = nav.global_cycle(_inputs(0.0, [2.0, 1.0], grid))
+    # no way into the room: the robot goes to look at the unseen stretch from outside, not through it
+    assert out.path.status is m.PathStatus.OK and out.path.exploring and nav.outcome is Outcome.EXPLORING
+    frontier = out.path.target_xy_m
+    stretch = grid.cell_center(np.array([[20, c] for c in range(61, 69)]))
+    assert frontier[1] < 2.0 and np.min(np.hypot(*(stretch - frontier).T)) <= 1.0 + 1e-9, f"looks from {frontier}"
+    assert np.all(out.path.waypoints_xy_m[:, 1] < 2.0)  # it stays outside the room
