@@ -411,7 +411,8 @@ class Navigator:
                 raise NoPath(f"{no_path}; at the frontier ({frontier[0]:.2f}, {frontier[1]:.2f}), looking again")
             path = plan_path(grid, xy, frontier, self.astar, blocked)
             target, exploring = frontier, True
-            if self.target_xy is None or not np.allclose(self.target_xy, frontier):
+            if self.target_xy is None or np.hypot(*(self.target_xy - frontier)) > 1.0:
+                # a new place to look (a frontier that moves as the map grows is the same one)
                 self.counts["frontiers"] += 1
                 self.counts_goal["frontiers"] += 1
         if exploring:
@@ -442,6 +443,8 @@ class Navigator:
             return ()
         self.counts["stalls"] += 1
         self.local_plan = self.reactive_plan = self.last_valid_reactive = None
+        if self.exploring and self.frontier_xy is not None and np.allclose(self.frontier_xy, self.target_xy):
+            self.visited_xy.append((float(self.target_xy[0]), float(self.target_xy[1])))  # look elsewhere
         here = (float(goal_local[0]), float(goal_local[1]))
         near = [q for q in self._stall_places if math.hypot(q[0] - here[0], q[1] - here[1]) <= 1.0]
         self._stall_places = (self._stall_places + [here])[-50:]
