@@ -89,8 +89,11 @@ def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) 
 
 
 def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m: np.ndarray,
-                      robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig()) -> LocalMap:
-    """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``."""
+                      robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig(),
+                      more_obstacles: np.ndarray | None = None) -> LocalMap:
+    """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``;
+    ``more_obstacles`` (H x W bool) marks further cells to treat as obstacles (the navigator's
+    remembered walls and the unexplored cells that continue a seen wall)."""
     robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
@@ -127,8 +130,13 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     inside = on_box_axes & on_world_axes
 
     cls = grid.cell_class[rc[:, 0], rc[:, 1]]
-    exposure = _exposure(grid)[rc[:, 0], rc[:, 1]]
-    obstacle = inside & (cls == CellClass.OBSTACLE) & (exposure > 0)
+    solid = grid.cell_class == CellClass.OBSTACLE
+    if more_obstacles is not None:
+        if np.shape(more_obstacles) != grid.shape:
+            raise ValueError(f"more_obstacles has shape {np.shape(more_obstacles)}, the grid {grid.shape}")
+        solid = solid | np.asarray(more_obstacles, dtype=bool)
+    exposure = _exposure(solid)[rc[:, 0], rc[:, 1]]
+    obstacle = inside & (exposure > 0)
     obs_xy = centers[obstacle]
     if obs_xy.shape[0]:
         seg_len = float(np.hypot(*(goal - robot)))
@@ -146,10 +154,10 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)
 
 
-def _exposure(grid: GridMapData) -> np.ndarray:
-    """For each obstacle cell, how many of its 4 neighbours are not obstacles (beyond the grid's
-    edge counts as not); 0 for interior cells and for every non-obstacle cell."""
-    obs = np.pad(grid.cell_class == CellClass.OBSTACLE, 1, constant_values=False)
+def _exposure(solid: np.ndarray) -> np.ndarray:
+    """For each obstacle cell of ``solid`` (H x W bool), how many of its 4 neighbours are not
+    obstacles (beyond the grid's edge counts as not); 0 for interior and non-obstacle cells."""
+    obs = np.pad(solid, 1, constant_values=False)
     open_sides = sum((~n).astype(np.int8) for n in (obs[:-2, 1:-1], obs[2:, 1:-1], obs[1:-1, :-2], obs[1:-1, 2:]))
     return np.where(obs[1:-1, 1:-1], open_sides, 0)
 

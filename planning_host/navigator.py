@@ -246,6 +246,7 @@ class Navigator:
         self._failed_cycles = 0
         self.frontier_xy: np.ndarray | None = None
         self.explore_detail = ""
+        self.more_obstacles: np.ndarray | None = None  # remembered walls and their unseen continuation
         self.stall.reset()
 
     # -- the closed-loop data and planners of the active slope ------------------------------------
@@ -366,7 +367,7 @@ class Navigator:
         goal_local = local_goal(self.path_xy, xy, p.local_goal_ahead_m)
         out_path = self._path_output(m.PathStatus.OK, goal_local, path_cost=float(path.length_m))
         events += self._check_stall(inp.now_s, xy, goal_local)
-        lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config)
+        lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles)
         try:
             plan = self.local.plan(self._x_init(inp), goal_local, lmap, inp.now_s)
         except SolverFailed as exc:
@@ -385,8 +386,8 @@ class Navigator:
         the goal. Returns (path, exploring); raises the A* errors when neither exists."""
         remembered = self.walls.update(grid)
         walls = remembered | (grid.cell_class == CellClass.OBSTACLE)
-        blocked = remembered | wall_continuation(grid, walls, self.params.unexplored_wall_growth_m) \
-            | disc_mask(grid, self.given_up)
+        self.more_obstacles = remembered | wall_continuation(grid, walls, self.params.unexplored_wall_growth_m)
+        blocked = self.more_obstacles | disc_mask(grid, self.given_up)
         dist = obstacle_distance(grid, blocked)
         passable = traversable(grid, self.astar, blocked, dist)
         target, _ = goal_within_grid(grid, self.goal, passable)
@@ -444,7 +445,7 @@ class Navigator:
         self.counts["stalls"] += 1
         self.local_plan = self.reactive_plan = self.last_valid_reactive = None
         if self.exploring and self.frontier_xy is not None and np.allclose(self.frontier_xy, self.target_xy):
-            self.visited_xy.append((float(self.target_xy[0]), float(self.target_xy[1])))  # look elsewhere
+            self.visited_xy = (self.visited_xy + [(float(self.target_xy[0]), float(self.target_xy[1]))])[-200:]
         here = (float(goal_local[0]), float(goal_local[1]))
         near = [q for q in self._stall_places if math.hypot(q[0] - here[0], q[1] - here[1]) <= 1.0]
         self._stall_places = (self._stall_places + [here])[-50:]

@@ -125,3 +125,16 @@ def test_fine_grid_obstacles_are_reduced_without_uncovering_any():
     box_cells = all_cells[np.all((all_cells + res / 2 >= lo) & (all_cells - res / 2 <= hi), axis=1)]
     clearance = d4_min(P[reach], box_cells)
     assert clearance.min() >= r - 0.012, f"{clearance.min():.3f} m from an obstacle cell that was dropped"
+
+
+def test_local_map_takes_further_obstacle_cells():
+    cls = np.full((20, 20), CellClass.UNEXPLORED, dtype=np.uint8)
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    more = np.zeros(grid.shape, dtype=bool)
+    more[10, 14] = True  # an unseen cell taken for wall, at (1.45, 1.05)
+    plain = extract_local_map(grid, [0.55, 1.05], [1.55, 1.05])
+    lm = extract_local_map(grid, [0.55, 1.05], [1.55, 1.05], more_obstacles=more)
+    assert plain.obstacles_xy_m.shape == (0, 2)
+    np.testing.assert_allclose(lm.obstacles_xy_m, [[1.45, 1.05]])
+    with pytest.raises(ValueError):
+        extract_local_map(grid, [0.55, 1.05], [1.55, 1.05], more_obstacles=np.zeros((3, 3), dtype=bool))
