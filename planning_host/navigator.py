@@ -276,6 +276,11 @@ class Navigator:
         self._clear_goal_state()
         return self._set_outcome(Outcome.PLANNING, f"new goal ({goal[0]:.2f}, {goal[1]:.2f})")
 
+    def apply_params(self, params: PlanningHostParams) -> None:
+        """New parameters between cycles; only fields read every cycle take effect (the planners,
+        A* and local-map settings are built at construction: those need a restart)."""
+        self.params = params
+
     def cancel(self, forget_walls: bool = False) -> None:
         """Forget the goal and everything planned for it (the planners stay built); with
         ``forget_walls`` also the walls seen (a robot carried to another place)."""

@@ -26,14 +26,14 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    solver: str = "ipopt"
-    use_feasible_set: bool = True
-    goal_tolerance_m: float = 0.5
-    stale_odom_s: float = 0.2
-    stale_map_s: float = 3.0
-    global_rate_hz: float = 1.0
-    reactive_rate_hz: float = 10.0
-    local_goal_ahead_m: float = 1.0
+    solver: str = "ipopt"  # "ipopt" or "fatrop" (docs/planners.md, solvers)
+    use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
+    goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
+    stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)
+    stale_map_s: float = 3.0  # a map older than this stops the robot (stale_input)
+    global_rate_hz: float = 1.0  # A*, local map and local plan (paper: 1 Hz)
+    reactive_rate_hz: float = 10.0  # reactive plan and command (paper: 10 Hz)
+    local_goal_ahead_m: float = 1.0  # the local goal's distance ahead along the path (paper: 1 m)
     # r_robot in the obstacle constraint, and the radius A* inflates obstacles by (the planning
     # diameter is 2 r_robot = 0.7 m). The paper's 0.5 m (Cassie with its sensor stack) leaves no
     # room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
@@ -54,7 +54,7 @@ class PlanningHostParams:
     # directions the camera sees, |vy| <= tan(view_half_angle_deg) vx + view_lateral_allowance_mps
     # (the depth camera's half field of view is 43.5 deg); 0 turns the cut off. Turning is free.
     view_half_angle_deg: float = 40.0
-    view_lateral_allowance_mps: float = 0.15
+    view_lateral_allowance_mps: float = 0.15  # sideways speed allowed at standstill (see view_half_angle_deg)
     # Initial condition (paper §V-B-3): "feedforward" = the paper's (velocities from the last reactive
     # output); "measured" = planar and yaw velocities from the odometry; "zero" = every plan starts
     # at rest in velocity (position, yaw and height as measured), so the planner's command is the
@@ -79,8 +79,9 @@ class PlanningHostParams:
     obstacle_spacing_m: float = 0.2
     max_local_obstacles: int = 48
     # Going to look: a stall is ``stall_window_s`` without getting ``stall_progress_m`` nearer
-    # the goal (along the remaining path); then the navigator replans, and after
-    # ``stall_limit`` stalls on the same target it gives that target up (another frontier).
+    # the goal (along the remaining path); then the navigator replans, and at the
+    # ``stall_limit``-th stall within 1 m of the same place it gives that place up (another
+    # route or frontier).
     stall_window_s: float = 10.0
     stall_progress_m: float = 0.3
     stall_limit: int = 2

@@ -43,6 +43,11 @@ class PlanningNode(Node):
         self._grid_depth_stamp: float | None = None
         self._perception_alive = True
 
+    def apply_params(self, params: PlanningHostParams) -> None:
+        """A live parameter change (runtime.params): the core reads its ``live_params`` every cycle."""
+        self.params = params
+        self.nav.apply_params(params)
+
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
         if self.nav.data is None:

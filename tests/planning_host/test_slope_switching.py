@@ -54,3 +54,18 @@ def test_a_broken_file_for_another_slope_refuses_goals(two_slopes, tmp_path):
     events = nav.set_goal(np.array([3.0, 0.0]))
     assert [e.kind for e in events] == [m.EventKind.GOAL_REJECTED] and "closed_loop_-10.json" in events[0].detail
     assert nav.goal is None
+
+
+def test_a_live_parameter_change_reaches_the_core(two_slopes):
+    import dataclasses
+
+    from planning_host.planning_node import PlanningNode
+
+    node = PlanningNode(PlanningHostParams(data_dir=str(two_slopes), slope_switching=False))
+    node.apply_params(dataclasses.replace(node.params, goal_tolerance_m=0.8))
+    assert node.nav.params.goal_tolerance_m == 0.8 and node.params.goal_tolerance_m == 0.8
+    node.nav.set_goal(np.array([0.7, 0.0]))
+    grid_cls = np.ones((20, 20), dtype=np.uint8)
+    from planning_host.grid import grid_from_classes
+    out = node.nav.global_cycle(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95), grid_from_classes(grid_cls)))
+    assert [e.kind for e in out.events] == [m.EventKind.GOAL_REACHED]  # 0.7 m away, within the new 0.8 m
