@@ -128,10 +128,12 @@ def frontier_target(grid: GridMapData, passable: np.ndarray, start_rc: tuple[int
 class StallMonitor:
     """Stall = ``window_s`` without the remaining distance dropping ``progress_m`` below its
     reference. The reference is reset when progress is made, when the distance grows by more than
-    ``progress_m`` (the map showed a longer way: new information, not a stall) and by :meth:`reset`."""
+    ``new_way_m`` (1 m: the map showed a longer way, new information, not a stall) and by
+    :meth:`reset`. Smaller growth does not reset it: a robot swaying in front of a doorway makes
+    A* switch between neighbouring cells, and the remaining distance flickers by a few decimetres."""
 
-    def __init__(self, window_s: float, progress_m: float) -> None:
-        self.window_s, self.progress_m = window_s, progress_m
+    def __init__(self, window_s: float, progress_m: float, new_way_m: float = 1.0) -> None:
+        self.window_s, self.progress_m, self.new_way_m = window_s, progress_m, new_way_m
         self.reset()
 
     def reset(self) -> None:
@@ -140,7 +142,7 @@ class StallMonitor:
 
     def update(self, now_s: float, remaining_m: float) -> bool:
         if self._ref_s is None or remaining_m <= self._ref_m - self.progress_m \
-                or remaining_m > self._ref_m + self.progress_m:
+                or remaining_m > self._ref_m + self.new_way_m:
             self._ref_m, self._ref_s = remaining_m, now_s
             return False
         if now_s - self._ref_s >= self.window_s:

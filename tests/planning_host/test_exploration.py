@@ -119,6 +119,7 @@ def test_stall_monitor():
     s = StallMonitor(window_s=10.0, progress_m=0.3)
     assert not any(s.update(t, 5.0 - 0.05 * t) for t in range(0, 30))  # 0.05 m/s: progress
     assert not any(s.update(30.0 + t, 3.5) for t in range(0, 10))  # progress again at 30 s, then none
+    assert not s.update(35.0, 3.9)  # flickering by 0.4 m (A* switching cells) is no new way
     assert s.update(40.0, 3.45)  # ten seconds without 0.3 m of progress
     assert not s.update(41.0, 6.0)  # the way got longer (the map showed more): a new reference
     assert not any(s.update(41.0 + t, 6.0) for t in range(1, 10)) and s.update(51.0, 6.0)
