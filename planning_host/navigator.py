@@ -246,7 +246,7 @@ class Navigator:
         self._failed_cycles = 0
         self.frontier_xy: np.ndarray | None = None
         self.explore_detail = ""
-        self.more_obstacles: np.ndarray | None = None  # remembered walls and their unseen continuation
+        self.more_obstacles: np.ndarray | None = None  # the unseen continuation of walls
         self.stall.reset()
 
     # -- the closed-loop data and planners of the active slope ------------------------------------
@@ -391,8 +391,10 @@ class Navigator:
         the goal. Returns (path, exploring); raises the A* errors when neither exists."""
         remembered = self.walls.update(grid)
         walls = remembered | (grid.cell_class == CellClass.OBSTACLE)
-        self.more_obstacles = remembered | wall_continuation(grid, walls, self.params.unexplored_wall_growth_m)
-        blocked = self.more_obstacles | disc_mask(grid, self.given_up)
+        # the local planner gets the unseen continuation of walls, not the remembered cells
+        # themselves (a cell that flickered to obstacle once would stay one for the planner too)
+        self.more_obstacles = wall_continuation(grid, walls, self.params.unexplored_wall_growth_m)
+        blocked = remembered | self.more_obstacles | disc_mask(grid, self.given_up)
         dist = obstacle_distance(grid, blocked)
         passable = traversable(grid, self.astar, blocked, dist)
         target, _ = goal_within_grid(grid, self.goal, passable)
