@@ -50,6 +50,7 @@ from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupie
                                  plan_path, traversable)
 from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target, wall_continuation
 from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
+from planning_host.latency import predict_state
 from planning_host.local_goal import local_goal, project_onto_path
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
@@ -123,6 +124,7 @@ class NavInputs:
     odom_age_s: float = 0.0
     map_age_s: float = 0.0
     perception_alive: bool = True
+    odom_stamp_s: float | None = None  # the odometry's own stamp (latency compensation)
 
 
 @dataclass(frozen=True)
@@ -203,6 +205,8 @@ class Navigator:
         else:
             self.data_error = None if data_by_slope else "no closed-loop data given"
         options = SolverOptions(solver=params.solver)
+        # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
+        local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
         # on a slope must not). A pair's warm start is used only while it is recent.
@@ -211,7 +215,7 @@ class Navigator:
             data = limit_to_view(data, params.max_backward_mps, params.view_half_angle_deg,
                                  params.view_lateral_allowance_mps)
             self.planner_sets[slope] = (
-                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), options),
+                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), local_options),
                 ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
         self.active_slope_deg = float(params.slope_deg) if float(params.slope_deg) in self.planner_sets \
             else (next(iter(self.planner_sets)) if self.planner_sets else float(params.slope_deg))
@@ -313,7 +317,7 @@ class Navigator:
             return float(self.last_command[2])
         return float(inp.robot.walking_height_m) if inp.robot is not None else 1.0
 
-    def _x_init(self, inp: NavInputs) -> np.ndarray:
+    def _x_init(self, inp: NavInputs, lead_s: float = 0.0) -> np.ndarray:
         pose = inp.pose
         x0 = initial_condition(pose.xy_m, pose.yaw_rad, self.reactive_plan, inp.now_s, self._height_now(inp))
         if self.params.initial_velocity == "measured":
@@ -322,6 +326,10 @@ class Navigator:
         elif self.params.initial_velocity == "zero":
             x0[4:6] = 0.0
             x0[7] = 0.0
+        if self.params.latency_compensation and lead_s > 0.0:
+            act_s = inp.now_s + lead_s
+            stamp = inp.now_s if inp.odom_stamp_s is None else inp.odom_stamp_s
+            x0 = predict_state(x0, self.reactive_plan, min(stamp, act_s), act_s, self.params.reactive_lead_s)
         return x0
 
     def _follow_slope(self, inp: NavInputs) -> tuple[NavEvent, ...]:
@@ -374,7 +382,7 @@ class Navigator:
         events += self._check_stall(inp.now_s, xy, goal_local)
         lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles)
         try:
-            plan = self.local.plan(self._x_init(inp), goal_local, lmap, inp.now_s)
+            plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s)
         except SolverFailed as exc:
             events += self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {exc}")
             return GlobalOutput(out_path, events=tuple(events))
@@ -485,7 +493,8 @@ class Navigator:
         if self.local_plan is None or inp.pose is None:
             return ReactiveOutput(events=events)
         try:
-            plan = self.reactive.plan(self._x_init(inp), self.local_plan, self.local_map, inp.now_s)
+            plan = self.reactive.plan(self._x_init(inp, self.params.reactive_lead_s), self.local_plan,
+                                      self.local_map, inp.now_s)
             self.solve_times_s["reactive"].append(plan.solve_time_s)
             status, counters = m.PlanStatus.OK, ()
         except SolverFailed as exc:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from closed_loop_data import DATA_DIR
+from planning_host.trajopt import SOLVERS
 from runtime.config import from_dict_strict
 
 __all__ = ["PlanningHostParams"]
@@ -26,7 +27,7 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    solver: str = "ipopt"  # "ipopt" or "fatrop" (docs/planners.md, solvers)
+    solver: str = "ipopt"  # ipopt, sqp (SQP warm starts, IPOPT cold starts and retries) or fatrop
     use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
     goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
     stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)
@@ -73,6 +74,14 @@ class PlanningHostParams:
     # and the robot walked into it. A real opening that is still unexplored is looked at from the
     # frontier next to it when no other way is known.
     unexplored_wall_growth_m: float = 0.25
+    # Latency compensation (planning_host/latency.py): each planner plans from the state predicted
+    # for when its command will act, the odometry's stamp + its age + the lead below (its solve
+    # budget plus transport, the budgets of the latency-faithful in-process runs, docs/run.md).
+    latency_compensation: bool = True
+    # The local planner's lead, s: its compute budget (0.16 s) plus 2 ms of transport.
+    local_lead_s: float = 0.162
+    # The reactive planner's lead, s: its compute budget (0.02 s) plus 2 ms of transport.
+    reactive_lead_s: float = 0.022
     # Fine grids give many obstacle cells: the local map keeps one cell per
     # ``obstacle_spacing_m`` along an obstacle's boundary (the inflated squares still overlap, the
     # clearance lost between two kept cells is about 1 cm) and at most ``max_local_obstacles``.
@@ -108,6 +117,13 @@ class PlanningHostParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"planning_host params: {name} must be an integer >= 1, got {v!r}")
+        for name in ("local_lead_s", "reactive_lead_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 2.0):
+                raise ValueError(f"planning_host params: {name} must be in [0, 2] s, got {v!r}")
+        if not isinstance(self.latency_compensation, bool):
+            raise ValueError(f"planning_host params: latency_compensation must be true or false, "
+                             f"got {self.latency_compensation!r}")
         if not isinstance(self.slope_switching, bool):
             raise ValueError(f"planning_host params: slope_switching must be true or false, got {self.slope_switching!r}")
         if not (isinstance(self.view_half_angle_deg, (int, float)) and 0.0 <= self.view_half_angle_deg < 90.0):
@@ -116,8 +132,8 @@ class PlanningHostParams:
         if self.initial_velocity not in ("feedforward", "measured", "zero"):
             raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
                              f"got {self.initial_velocity!r}")
-        if self.solver not in ("ipopt", "fatrop"):
-            raise ValueError(f"planning_host params: solver must be ipopt or fatrop, got {self.solver!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"planning_host params: solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
 
     @staticmethod
     def from_dict(raw: dict) -> "PlanningHostParams":

@@ -34,7 +34,8 @@ def _plan_arrays(plan: Plan) -> dict:
 class PlanningNode(Node):
     host = "planning_host"
     live_params = frozenset({"goal_tolerance_m", "stale_odom_s", "stale_map_s", "local_goal_ahead_m",
-                             "slope_hysteresis_deg", "initial_velocity"})  # read by every cycle
+                             "slope_hysteresis_deg", "initial_velocity", "latency_compensation",
+                             "local_lead_s", "reactive_lead_s"})  # read by every cycle
 
     def __init__(self, params: PlanningHostParams = PlanningHostParams()) -> None:
         self.params = params
@@ -90,7 +91,7 @@ class PlanningNode(Node):
         robot = None if state is None else RobotStatus(float(state.walking_height_m), float(state.ground_slope_deg))
         grid = self._grid if self.map_in.get() is not None else None
         return NavInputs(now_s, pose, robot, grid, self.odom_in.age_s(now_s), self.map_in.age_s(now_s),
-                         self._perception_alive)
+                         self._perception_alive, None if self.odom_in.header is None else self.odom_in.header.stamp_s)
 
     # -- outputs ----------------------------------------------------------------------------------
     def _emit(self, events) -> None:
@@ -123,5 +124,7 @@ class PlanningNode(Node):
             vx, vy, qz, wz = (float(v) for v in out.command)
             self.pub_cmd.put(m.WalkCommand(vx_mps=min(max(vx, -3.0), 3.0), vy_mps=min(max(vy, -2.0), 2.0),
                                            qz_m=min(max(qz, 0.3), 1.3), yaw_rate_radps=min(max(wz, -3.0), 3.0),
-                                           depth_stamp_s=self._grid_depth_stamp))
+                                           depth_stamp_s=self._grid_depth_stamp,
+                                           state_stamp_s=None if self.odom_in.header is None
+                                           else self.odom_in.header.stamp_s))
         self._emit(out.events)
