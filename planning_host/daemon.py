@@ -10,8 +10,7 @@ import dataclasses
 
 from runtime.config import HostConfig
 from runtime.daemon import daemon_main
-from planning_host.params import PlanningHostParams
-from planning_host.planning_node import PlanningNode
+from planning_host.planning_node import PlanningHostParams, PlanningNode
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
