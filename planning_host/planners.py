@@ -221,6 +221,9 @@ class LocalPlanner(_Planner):
         x0 = np.asarray(x_init, dtype=np.float64)
         goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
         ceiling = local_map.h_min_m - self.ocp.s_h_m if local_map.height_constrained else None
+        if ceiling is not None and abs(ceiling - self.lowest_qz_m) <= 1e-6:
+            # h_min exactly s_h above the lowest height, less float32 map rounding (~6e-8 at 0.7 m)
+            ceiling = self.lowest_qz_m
         if ceiling is not None and ceiling < self.lowest_qz_m:
             raise SolverFailed(f"ceiling {ceiling:.3f} m (h_min {local_map.h_min_m:.3f} m - s_h) is below the "
                                f"lowest feasible walking height {self.lowest_qz_m:.3f} m")

@@ -36,13 +36,13 @@ import select
 import socket
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
-from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, MotorMode,
+from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, LinkCounts, MotorMode,
                                     MotorPacket, PacketError, pack_motor, seq_delta,
                                     unpack_sensor)
 from runtime.config import require_positive
@@ -76,28 +76,13 @@ class LinkEvent:
 
 
 @dataclass
-class LinkCounters:
+class LinkCounters(LinkCounts):
     """Running counts of the link from the controller's side (see the module table)."""
 
-    received: int = 0
-    accepted: int = 0
-    lost: int = 0
-    late: int = 0
-    duplicate: int = 0
-    out_of_order: int = 0
-    malformed: int = 0
-    foreign: int = 0
-    malformed_by_reason: dict[str, int] = field(default_factory=dict)
     motor_sent: int = 0
     damping_sent: int = 0
     link_losses: int = 0
     robot_restarts: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        """Flat counts (``malformed_<reason>`` for each reason seen), e.g. for a health report."""
-        out = {k: v for k, v in vars(self).items() if isinstance(v, int)}
-        out.update({f"malformed_{k}": v for k, v in self.malformed_by_reason.items()})
-        return out
 
 
 def parse_udp_target(text: str) -> tuple[str, int]:
@@ -291,8 +276,7 @@ class UdpBridgeBackend:
         try:
             packet = unpack_sensor(buf)
         except PacketError as exc:
-            c.malformed += 1
-            c.malformed_by_reason[exc.reason] = c.malformed_by_reason.get(exc.reason, 0) + 1
+            c.count_malformed(exc)
             return False
         if addr[:2] != self.robot_addr:
             c.foreign += 1

@@ -31,7 +31,7 @@ import enum
 import math
 import struct
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -86,6 +86,35 @@ class MotorPacket:
     sensor_seq: int
     mode: MotorMode
     tau_nm: np.ndarray
+
+
+@dataclass
+class LinkCounts:
+    """What each end of the link counts of the packets it receives."""
+
+    received: int = 0
+    accepted: int = 0
+    lost: int = 0
+    late: int = 0
+    duplicate: int = 0
+    out_of_order: int = 0
+    malformed: int = 0
+    foreign: int = 0  # from an address that is not the configured peer
+    malformed_by_reason: dict[str, int] = field(default_factory=dict)
+
+    def count_malformed(self, exc: PacketError) -> None:
+        self.malformed += 1
+        self.malformed_by_reason[exc.reason] = self.malformed_by_reason.get(exc.reason, 0) + 1
+
+    @property
+    def rejected(self) -> int:
+        return self.malformed + self.duplicate + self.out_of_order + self.foreign
+
+    def as_dict(self) -> dict[str, int]:
+        """Flat counts (``malformed_<reason>`` for each reason seen), e.g. for a health report."""
+        out = {k: v for k, v in vars(self).items() if isinstance(v, int)}
+        out.update({f"malformed_{k}": v for k, v in self.malformed_by_reason.items()})
+        return out
 
 
 def seq_delta(new: int, old: int) -> int:

@@ -46,7 +46,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -58,7 +58,7 @@ from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 from robot_host.controller_config import ControllerConfig
 from robot_host.sim import ClosedLoopSim
 from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, STATUS_FALLEN,
-                                    STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED, MotorMode,
+                                    STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED, LinkCounts, MotorMode,
                                     PacketError, SensorPacket, pack_sensor, seq_delta,
                                     unpack_motor)
 
@@ -105,28 +105,15 @@ class UdpSimConfig:
 
 
 @dataclass
-class SimCounters:
+class SimCounters(LinkCounts):
     """The link from the robot's side."""
 
-    received: int = 0
-    accepted: int = 0
     hellos: int = 0
-    lost: int = 0
-    late: int = 0
-    duplicate: int = 0
-    out_of_order: int = 0
-    malformed: int = 0
-    foreign: int = 0
-    malformed_by_reason: dict[str, int] = field(default_factory=dict)
     damping_commanded: int = 0
     motor_timeouts: int = 0
     sensor_sent: int = 0
     steps: int = 0
     overruns: int = 0
-
-    @property
-    def rejected(self) -> int:
-        return self.malformed + self.duplicate + self.out_of_order + self.foreign
 
 
 class UdpRobotSim:
@@ -264,8 +251,7 @@ class UdpRobotSim:
         try:
             packet = unpack_motor(buf)
         except PacketError as exc:
-            c.malformed += 1
-            c.malformed_by_reason[exc.reason] = c.malformed_by_reason.get(exc.reason, 0) + 1
+            c.count_malformed(exc)
             return None
         if addr[0] != self._peer_ip or (self.config.peer_port is not None and addr[1] != self.config.peer_port):
             c.foreign += 1  # only the configured controller may connect or drive
