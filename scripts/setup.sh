@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
-# Idempotent set-up: the system library Open3D needs, a virtual environment in .venv, and hcnav
-# installed into it (editable, with the test extra). Re-installs only when pyproject.toml changes.
+# Idempotent set-up: the system packages (Open3D's libusb, headless chromium), a virtual environment in
+# .venv, and hcnav installed into it (editable, with the test extra). Re-installs only when pyproject.toml changes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
-  echo "setup: installing libusb-1.0-0 (needed by Open3D)"
+# System packages: libusb (Open3D needs it) and Debian's chromium (headless, for the HTML report's
+# screenshot test, tests/tools/test_eval_report.py). One apt-get update, only when one is missing.
+missing=()
+ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || missing+=(libusb-1.0-0)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]} (apt)"
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0 >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
 PY="${PYTHON:-python3}"

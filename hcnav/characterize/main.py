@@ -24,7 +24,6 @@ import argparse
 import dataclasses
 import json
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -38,6 +37,7 @@ from closed_loop_data import DATA_DIR
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
+from hcnav.cluster import ClusterError, check_address, raising, worker_pool
 
 TOOL_VERSION = "hcnav-characterize 1"
 REPO = Path(__file__).resolve().parents[2]
@@ -137,44 +137,19 @@ def _spec_task(spec: TrialSpec) -> TrialResult:
     return _CACHE.run(spec)
 
 
-class ClusterError(RuntimeError):
-    """The Ray cluster asked for cannot be used (not installed, unreachable)."""
-
-
 def trial_pool(workers: int, cache: Path, cluster: str | None):
-    """A ``multiprocessing.Pool``-like pool of ``workers`` trial processes: local (spawned), or
-    Ray actors on a cluster (``ray.util.multiprocessing.Pool``, the same API). Every trial is
-    deterministic and the results are gathered in a fixed order, so both give the same files.
+    """A pool of ``workers`` trial processes (``hcnav.cluster.worker_pool``): local (spawned), or
+    Ray actors on a cluster. Every trial is deterministic and the results are gathered in a fixed
+    order, so both give the same files.
 
     With a cluster, each worker keeps its own trial cache under ``cache`` on the machine it runs
     on: on a local Ray that is this machine's cache (resumable as with local processes); across
     machines, point ``--cache`` at a shared folder to resume from trials run elsewhere."""
-    if cluster is None:
-        return mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(str(cache),))
-    try:
-        import ray
-        from ray.util.multiprocessing import Pool as RayPool
-    except ImportError as exc:
-        raise ClusterError(f"--cluster needs Ray: pip install 'hcnav[cluster]' ({exc})") from exc
-    try:
-        if cluster == "auto":
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        else:
-            # the hcnav sources travel with the job; the cluster's machines need hcnav's dependencies
-            ray.init(address=cluster, log_to_driver=False, runtime_env={
-                "working_dir": str(REPO), "excludes": [".git", ".venv", "out", ".cache", "*.png", "*.mcap"]})
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        raise ClusterError(f"cannot use the Ray cluster {cluster}: {exc}") from exc
-    return RayPool(processes=workers, initializer=_worker_init, initargs=(str(cache),))
+    return worker_pool(workers, cluster, initializer=_worker_init, initargs=(str(cache),))
 
 
 def _raising(results):
-    """The pool's results, raising a task's error where a pool hands it back as a value (Ray's
-    ``PoolTaskError``) instead of raising it."""
-    for result in results:
-        if isinstance(result, BaseException):
-            raise RuntimeError(f"a characterization trial failed in its worker: {result}") from result
-        yield result
+    return raising(results, "a characterization trial")
 
 
 def _progress(total: int, label: str):
@@ -336,8 +311,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--slopes wants numbers, got {args.slopes!r}")
     if args.workers < 1:
         parser.error("--workers must be >= 1")
-    if args.cluster is not None and args.cluster != "auto" and not args.cluster.startswith("ray://"):
-        parser.error(f"--cluster wants ray://HOST:PORT or auto, got {args.cluster!r}")
+    try:
+        check_address(args.cluster)
+    except ClusterError as exc:
+        parser.error(str(exc))
     settings = Settings.quick() if args.quick else Settings.full()
     if args.rays is not None:
         settings = dataclasses.replace(settings, n_rays=args.rays)
@@ -349,27 +326,26 @@ def main(argv: list[str] | None = None) -> int:
     mass = DEFAULT_GEOMETRY.total_mass_kg
     started = time.monotonic()
     try:
-        pool = trial_pool(args.workers, cache, args.cluster)
+        with trial_pool(args.workers, cache, args.cluster) as pool:
+            _characterize(slopes, settings, pool, args.seed, out, mass)
     except ClusterError as exc:
         print(f"hcnav characterize: {exc}", file=sys.stderr)
         return 2
-    with pool:
-        for slope in slopes:
-            rec = characterize_slope(slope, settings, pool, args.seed, out, mass)
-            sub = rec["X_cfeas"]
-            print(f"slope {slope:+.0f} deg: {rec['commands_feasible']}/{rec['commands_tested']} commands feasible; "
-                  f"X_cfeas {len(sub['vertices'])} vertices, shrink {sub['shrink']:.2f}, "
-                  f"{100 * sub['volume_fraction']:.0f}% of the feasible volume; verification "
-                  f"{'passed' if rec['verification_all_passed'] else 'FAILED'}; yaw rate "
-                  f"{rec['yaw_rate_range_degps']} deg/s; foot-placement R^2 "
-                  f"{[round(r, 3) for r in rec['foot_placement']['r2']]}; vSLIP rollout "
-                  f"{rec['vslip_rollout_error_2s']}; {rec['wall_time_s']:.0f} s", flush=True)
-    if args.cluster is not None:
-        import ray
-
-        ray.shutdown()
     print(f"wrote {out} in {time.monotonic() - started:.0f} s")
     return 0
+
+
+def _characterize(slopes: list[float], settings: Settings, pool, seed: int, out: Path, mass: float) -> None:
+    for slope in slopes:
+        rec = characterize_slope(slope, settings, pool, seed, out, mass)
+        sub = rec["X_cfeas"]
+        print(f"slope {slope:+.0f} deg: {rec['commands_feasible']}/{rec['commands_tested']} commands feasible; "
+              f"X_cfeas {len(sub['vertices'])} vertices, shrink {sub['shrink']:.2f}, "
+              f"{100 * sub['volume_fraction']:.0f}% of the feasible volume; verification "
+              f"{'passed' if rec['verification_all_passed'] else 'FAILED'}; yaw rate "
+              f"{rec['yaw_rate_range_degps']} deg/s; foot-placement R^2 "
+              f"{[round(r, 3) for r in rec['foot_placement']['r2']]}; vSLIP rollout "
+              f"{rec['vslip_rollout_error_2s']}; {rec['wall_time_s']:.0f} s", flush=True)
 
 
 if __name__ == "__main__":

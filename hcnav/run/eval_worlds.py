@@ -16,14 +16,14 @@ from __future__ import annotations
 import inspect
 import json
 import math
-import time
 from collections import Counter
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
-from hcnav.run.eval import _fmt, run_once
+from hcnav.cluster import ClusterError
+from hcnav.run.batch import Trial, run_trials
+from hcnav.run.eval import _fmt, markdown_table
 from hcnav.run.supervisor import Supervisor
 
 # A run ends within the supervisor's goal tolerance of the goal: the robot's path is compared with
@@ -159,26 +159,23 @@ def summarize_worlds(rows: list[dict]) -> list[dict]:
     return out
 
 
+CLASS_COLUMNS = [("class", "class"), ("runs", "runs"), ("successes", "success"), ("falls", "falls"),
+                 ("collisions", "collisions"), ("timeouts", "timeouts"), ("time_to_goal_mean_s", "time to goal s"),
+                 ("path_ratio_mean", "path / shortest"), ("path_ratio_max", "worst path / shortest")]
+WORLD_COLUMNS = [("world", "world"), ("class", "class"), ("shortest_path_m", "shortest m"), ("time_limit_s", "limit s"),
+                 ("outcome", "outcome"), ("time_to_goal_s", "time to goal s"), ("path_ratio", "path / shortest"),
+                 ("cause", "failure cause")]
+
+
 def worlds_markdown(classes: list[dict], rows: list[dict]) -> str:
-    cols = [("class", "class"), ("runs", "runs"), ("successes", "success"), ("falls", "falls"),
-            ("collisions", "collisions"), ("timeouts", "timeouts"), ("time_to_goal_mean_s", "time to goal s"),
-            ("path_ratio_mean", "path / shortest"), ("path_ratio_max", "worst path / shortest")]
-    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(c[k]) for k, _ in cols) + " |" for c in classes]
-    wcols = [("world", "world"), ("class", "class"), ("shortest_path_m", "shortest m"), ("time_limit_s", "limit s"),
-             ("outcome", "outcome"), ("time_to_goal_s", "time to goal s"), ("path_ratio", "path / shortest"),
-             ("cause", "failure cause")]
-    lines += ["", "| " + " | ".join(h for _, h in wcols) + " |", "|" + "---|" * len(wcols)]
-    lines += ["| " + " | ".join(_fmt(r[k]) for k, _ in wcols) + " |" for r in rows]
+    lines = markdown_table(CLASS_COLUMNS, classes) + [""] + markdown_table(WORLD_COLUMNS, rows)
     return "\n".join(lines) + "\n"
 
 
-def _clock(s: float) -> str:
-    return f"{s / 60:.1f} min" if s >= 90 else f"{s:.0f} s"
-
-
 def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | None = None, seed: int = 0,
-                     data_dir: str | None = None, compute_delay: bool = True, log=print) -> int:
+                     data_dir: str | None = None, compute_delay: bool = True, log=print,
+                     cluster: str | None = None, progress=None) -> int:
+    """``progress``: the stream of the progress bar (default standard error)."""
     if limit is not None and limit < 1:
         log(f"hcnav eval: --limit must be >= 1, got {limit}")
         return 2
@@ -188,42 +185,42 @@ def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | Non
         log(f"hcnav eval: {exc}")
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    log(f"hcnav eval: {len(jobs)} worlds from {folder}, {max(1, workers)} at a time, results in {out}")
-    started = time.monotonic()
-    rows: dict[str, dict] = {}
-
-    def run(job: dict) -> dict:
+    log(f"hcnav eval: {len(jobs)} worlds from {folder}, {max(1, workers)} at a time"
+        f"{' on the Ray cluster ' + cluster if cluster else ''}, results in {out}")
+    by_world = {j["world"]: j for j in jobs}
+    trials = []
+    for job in jobs:
         if job["problem"]:
-            return world_row(job, None), False
-        extra = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
-        extra += ["--data-dir", data_dir] if data_dir else []
-        extra += [] if compute_delay else ["--no-compute-delay"]
-        fresh = not (out / job["world"] / "result.json").exists()
-        result = run_once(job["file"], out / job["world"], extra)
-        log_path = out / job["world"] / "run.log"
-        return world_row(job, result, log_path.read_text(errors="replace") if log_path.exists() else ""), fresh
+            continue
+        args = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
+        args += ["--data-dir", data_dir] if data_dir else []
+        args += [] if compute_delay else ["--no-compute-delay"]
+        trials.append(Trial(job["world"], job["file"], tuple(args)))
 
-    # the ETA counts only the runs that really run (a folder with a result is reused at once)
-    to_run = sum(not j["problem"] and not (out / j["world"] / "result.json").exists() for j in jobs)
-    ran = 0
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = {pool.submit(run, job): job for job in jobs}
-        for done, fut in enumerate(as_completed(futures), 1):
-            r, fresh = fut.result()
-            rows[r["world"]] = r
-            elapsed = time.monotonic() - started
-            ran += fresh
-            eta = elapsed / ran * max(0, to_run - ran) if ran else 0.0
-            what = (f"goal in {r['time_to_goal_s']:.1f} s, path {_fmt(r['path_ratio'])} x shortest" if r["success"]
-                    else r["cause"])
-            log(f"[{done}/{len(jobs)}] {r['world']} ({r['class']}): {r['outcome']}: {what}; "
-                f"{_clock(elapsed)} elapsed, ETA {_clock(eta)}")
-    ordered = [rows[j["world"]] for j in jobs]
+    def row(world: str, result: dict | None) -> dict:
+        log_path = out / world / "run.log"
+        return world_row(by_world[world], result, log_path.read_text(errors="replace") if log_path.exists() else "")
+
+    def describe(trial: Trial, result: dict | None) -> str:
+        r = row(trial.name, result)
+        what = (f"goal in {r['time_to_goal_s']:.1f} s, path {_fmt(r['path_ratio'])} x shortest" if r["success"]
+                else r["cause"])
+        return f"{r['world']} ({r['class']}): {r['outcome']}: {what}"
+
+    try:
+        results = run_trials(trials, out, workers, cluster, describe, stream=progress, label="eval worlds")
+    except ClusterError as exc:
+        log(f"hcnav eval: {exc}")
+        return 2
+    ordered = [row(j["world"], results.get(j["world"])) if not j["problem"] else world_row(j, None) for j in jobs]
     classes = summarize_worlds(ordered)
-    (out / "summary.json").write_text(json.dumps({"worlds_dir": str(folder), "seed": seed, "classes": classes,
-                                                  "worlds": ordered}, indent=1) + "\n")
+    summary = {"worlds_dir": str(folder), "seed": seed, "classes": classes, "worlds": ordered}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     text = worlds_markdown(classes, ordered)
     (out / "summary.md").write_text(text)
+    from hcnav.run.report import write_report
+
+    write_report(out, summary, {k: v for k, v in results.items() if v is not None})
     log(text)
-    log(f"wrote {out / 'summary.md'} and {out / 'summary.json'}")
+    log(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out / 'summary.png'} and {out / 'report.html'}")
     return 0 if all(r["success"] for r in ordered) else 1

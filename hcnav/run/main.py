@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hcnav.run.metrics import GAIT_CYCLE_S, clearances, fault_figures, path_length, percentiles, share_inside
+from hcnav.run.metrics import (GAIT_CYCLE_S, clearances, fault_figures, path_length, percentiles, share_inside,
+                               solve_samples)
 from hcnav.run.plots import plot_speeds_height, plot_topdown
 from hcnav.run.runner import RunOptions, run_inproc, run_zenoh, start_offset
 from hcnav.run.supervisor import Supervisor
@@ -95,6 +96,8 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
         "planner_solve_time_ms": {"local": percentiles([p[3] for p in log.local_plans], 1e3),
                                   "reactive": percentiles(log.reactive_solve_s, 1e3),
                                   "reactive_fallbacks": sum(s == "fallback" for s in log.reactive_status)},
+        "solve_times_ms": {"local": solve_samples([p[3] for p in log.local_plans]),
+                           "reactive": solve_samples(log.reactive_solve_s)},
         "message_rates_hz": {k: (log.counts[k] - 1) / span[k] for k in sorted(log.counts) if log.counts[k] > 1},
         "pipeline_latency_depth_to_command_s": percentiles(latency),
         **robot_figures(run_info.get("host_counters", {}).get("robot_host") or log.health.get("robot_host", {}),

@@ -68,6 +68,16 @@ def percentiles(values, scale: float = 1.0) -> dict:
             "max": float(arr.max())}
 
 
+SOLVE_SAMPLES_MAX = 5000
+
+
+def solve_samples(values_s, keep: int = SOLVE_SAMPLES_MAX) -> list[float]:
+    """Solve times in ms rounded to 0.01 ms, the newest ``keep`` (the distributions of the eval's
+    summary figure; ``percentiles`` gives the run's own p50/p99/max over all of them)."""
+    arr = np.asarray(values_s, dtype=float)[-keep:] * 1e3
+    return [round(float(v), 2) for v in arr if np.isfinite(v)]
+
+
 def path_length(odom: np.ndarray, every_s: float | None = None) -> float:
     """Length of the pelvis trajectory; with ``every_s``, of the trajectory sampled every ``every_s``
     seconds (one gait cycle cancels the step-to-step sway, which adds ~5-10 % to the raw length)."""

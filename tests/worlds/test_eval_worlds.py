@@ -1,9 +1,11 @@
 """hcnav eval --worlds: jobs from a folder, failure causes, the per-class table (on fake run results)."""
 
+import io
 import json
 
 import pytest
 
+import hcnav.run.batch as batch
 import hcnav.run.eval_worlds as ew
 from hcnav.worlds_gen import generate, time_limit_s
 
@@ -77,10 +79,10 @@ def test_the_table_counts_per_class_on_fake_results(fake_dir, tmp_path, monkeypa
         calls.append((scenario, extra))
         return RESULTS[folder.name]
 
-    monkeypatch.setattr(ew, "run_once", fake_run_once)
+    monkeypatch.setattr(batch, "run_once", fake_run_once)
     out = tmp_path / "out"
-    lines = []
-    code = ew.eval_worlds_main(fake_dir, out, workers=2, log=lines.append)
+    lines, bar = [], io.StringIO()
+    code = ew.eval_worlds_main(fake_dir, out, workers=2, log=lines.append, progress=bar)
     assert code == 1  # not every world succeeded
     limits = {s: e[e.index("--time-limit") + 1] for s, e in calls}
     assert limits[str(fake_dir / "000_rooms.toml")] == f"{time_limit_s(9.0):g}"
@@ -98,7 +100,9 @@ def test_the_table_counts_per_class_on_fake_results(fake_dir, tmp_path, monkeypa
     md = (out / "summary.md").read_text()
     assert "| corridor | 3 | 2 | 1 | 0 | 0 | 40.00 | 1.21 | 1.26 |" in md
     assert "| 002_rooms | rooms | 8.00 |" in md and "world/wall/door0_wall_a" in md
-    assert any(line.startswith("[5/5]") and "ETA" in line for line in lines)
+    assert any(line.startswith("[5/5]") and "ETA 0 s" in line for line in bar.getvalue().splitlines())
+    report = (out / "report.html").read_text()
+    assert '<table id="summary">' in report and "002_rooms" in report and (out / "summary.png").stat().st_size > 10_000
 
 
 def test_limit_takes_the_first_files_and_a_file_without_sidecar_is_measured_here(tmp_path):
@@ -115,7 +119,7 @@ def test_an_unsolvable_hand_made_world_is_reported_not_run(tmp_path, monkeypatch
     (tmp_path / "bad.toml").write_text(
         'name = "bad"\nroute_m = [[0.0, 0.0]]\n[goal]\nx_m = 4.0\ny_m = 0.0\n[map]\nx_range_m = [-1.0, 5.0]\n'
         'y_range_m = [-2.0, 2.0]\n[[walls]]\nname = "across"\nstart_m = [2.0, -2.0]\nend_m = [2.0, 2.0]\n')
-    monkeypatch.setattr(ew, "run_once", lambda *a: pytest.fail("an unsolvable world must not run"))
+    monkeypatch.setattr(batch, "run_once", lambda *a: pytest.fail("an unsolvable world must not run"))
     lines = []
     assert ew.eval_worlds_main(tmp_path, tmp_path / "out", workers=1, log=lines.append) == 1
     row = json.loads((tmp_path / "out" / "summary.json").read_text())["worlds"][0]
@@ -137,8 +141,11 @@ def test_reused_results_do_not_count_toward_the_eta(fake_dir, tmp_path, monkeypa
     def fake_run_once(scenario, folder, extra):
         return RESULTS[folder.name]
 
-    monkeypatch.setattr(ew, "run_once", fake_run_once)
-    lines = []
-    ew.eval_worlds_main(fake_dir, out, workers=1, log=lines.append)
-    progress = [line for line in lines if line.startswith("[")]
-    assert len(progress) == 5 and all("ETA 0 s" in line for line in progress[:2])
+    monkeypatch.setattr(batch, "run_once", fake_run_once)
+    bar = io.StringIO()
+    ew.eval_worlds_main(fake_dir, out, workers=1, log=lambda *_: None, progress=bar)
+    progress = bar.getvalue().splitlines()
+    assert len(progress) == 5
+    # the two reused first: no trial has run yet, so no ETA; the last: nothing left
+    assert all("(reused)" in line and "ETA ?" in line for line in progress[:2]), progress
+    assert progress[-1].startswith("[5/5]") and progress[-1].endswith("ETA 0 s")
