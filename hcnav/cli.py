@@ -10,6 +10,7 @@
     hcnav topics --hz TOPIC | --bw TOPIC         a topic's rate or bandwidth over a sliding window
     hcnav echo TOPIC [--count N] [--once] [--field a.b]  print decoded messages (or one field) of a topic
     hcnav goal X Y [--yaw RAD]                   send a navigation goal
+    hcnav goal --cancel [--wait S]               cancel it: the robot stops in place
     hcnav param get|set|dump HOST [KEY [VALUE]]  a running host's parameters (set: live keys, validated)
     hcnav params dump HOST                       a parameter file: every key with its default, documented
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
@@ -133,11 +134,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--host", default="*", help="for per-host topics (health): which host")
     p.add_argument("--once", action="store_true", help="print one message and exit (as --count 1)")
     p.add_argument("--field", default=None, help="print only this field: a dotted path, e.g. position_m.0")
-    p = sub.add_parser("goal", help="send a navigation goal (world frame, metres)")
+    p = sub.add_parser("goal", help="send a navigation goal (world frame, metres), or --cancel the current one")
     _bus_args(p)
-    p.add_argument("x", type=float)
-    p.add_argument("y", type=float)
+    p.add_argument("x", type=float, nargs="?", default=None)
+    p.add_argument("y", type=float, nargs="?", default=None)
     p.add_argument("--yaw", type=float, default=None, help="goal heading in radians (optional)")
+    p.add_argument("--cancel", action="store_true",
+                   help="cancel the current goal: the robot stops in place (a goal_cancelled event)")
+    p.add_argument("--wait", type=float, default=None, metavar="S",
+                   help="wait up to S seconds for the planning host's answer event (goal_cancelled, ...)")
     p = sub.add_parser("param", help="read or change a running host's parameters")
     _bus_args(p)
     p.add_argument("op", choices=["get", "set", "dump"])
@@ -196,7 +201,12 @@ def main(argv: list[str] | None = None) -> int:
         return ops.echo_main(args.robot_id, args.topic, 1 if args.once else args.count, args.host, args.port_base,
                              args.config, args.timeout, args.field)
     if args.verb == "goal":
-        return ops.goal_main(args.robot_id, args.x, args.y, args.yaw, args.port_base, args.config)
+        if args.cancel and (args.x is not None or args.yaw is not None):
+            parser.error("goal --cancel takes no X Y or --yaw")
+        if not args.cancel and (args.x is None or args.y is None):
+            parser.error("goal needs X Y (or --cancel)")
+        return ops.goal_main(args.robot_id, args.x, args.y, args.yaw, args.port_base, args.config,
+                             cancel=args.cancel, wait_s=args.wait)
     parser.error(f"unknown verb {args.verb}")
     return 2
 

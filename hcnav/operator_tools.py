@@ -275,25 +275,58 @@ def hz_main(robot: str, topic_name: str, window_s: float, duration_s: float | No
     return 0 if heard else 1
 
 
-def goal_main(robot: str, x: float, y: float, yaw: float | None, port_base: int | None,
-              config: str | None) -> int:
+def goal_main(robot: str, x: float | None, y: float | None, yaw: float | None, port_base: int | None,
+              config: str | None, cancel: bool = False, wait_s: float | None = None) -> int:
+    """Send a goal, or with ``cancel`` the cancel of the current one. With ``wait_s``, wait that
+    long for the planning host's event answering it and print it: a cancel's ``goal_cancelled``
+    (or the info that there was no goal), a goal's ``goal_reached``, ``goal_rejected`` or
+    ``no_path``. Exit 0 when sent (with ``wait_s``: cancelled or reached), 1 otherwise."""
     try:
-        goal = m.Goal(x_m=x, y_m=y, yaw_rad=yaw)
+        goal = m.Goal.cancel_current() if cancel else m.Goal(x_m=x, y_m=y, yaw_rad=yaw)
         data = m.encode(goal, stamp_s=time.time(), seq=int(time.time() * 1e3) % (1 << 31), source="operator")
     except m.EncodeError as exc:
         print(f"invalid goal: {exc}", file=sys.stderr)
         return 2
+    what = "cancel" if cancel else f"goal ({x:.2f}, {y:.2f})"
     session = operator_session(port_base, config)
     topic = m.topic("nav/goal")
     pub = declare_publisher(session, topic, topic.key(robot))
-    if not wait_for_peers(session):
-        print("no hcnav host reachable; goal not sent", file=sys.stderr)
+    answers: list[m.Event] = []
+    done = threading.Event()
+    answer_kinds = ({m.EventKind.GOAL_CANCELLED, m.EventKind.INFO} if cancel else
+                    {m.EventKind.GOAL_REJECTED, m.EventKind.NO_PATH, m.EventKind.GOAL_REACHED})
+
+    def on_event(sample: zenoh.Sample) -> None:
+        try:
+            env = m.decode(sample.payload.to_bytes(), m.Event)
+        except m.DecodeError:
+            return
+        kind, detail = env.body.kind, env.body.detail
+        if env.header.source == "planning_host" and kind in answer_kinds and (
+                kind is not m.EventKind.INFO or detail.startswith("cancel:")):
+            answers.append(env.body)
+            done.set()
+
+    events = m.topic("events")
+    sub = session.declare_subscriber(events.key(robot), on_event) if wait_s else None
+    try:
+        if not wait_for_peers(session):
+            print(f"no hcnav host reachable; {what} not sent", file=sys.stderr)
+            return 1
+        time.sleep(0.3)  # let subscriptions propagate after the link comes up
+        put(pub, data)
+        print(f"{what} sent to {topic.key(robot)}")
+        if not wait_s:
+            time.sleep(0.2)
+            return 0
+        if not done.wait(wait_s):
+            print(f"no answer from the planning host within {wait_s:g} s", file=sys.stderr)
+            return 1
+        event = answers[0]
+        print(f"planning_host: {event.kind.value}: {event.detail}")
+        return 0 if event.kind in (m.EventKind.GOAL_CANCELLED, m.EventKind.GOAL_REACHED) else 1
+    finally:
+        if sub is not None:
+            sub.undeclare()
+        pub.undeclare()
         session.close()
-        return 1
-    time.sleep(0.3)  # let subscriptions propagate after the link comes up
-    put(pub, data)
-    time.sleep(0.2)
-    pub.undeclare()
-    session.close()
-    print(f"goal ({x:.2f}, {y:.2f}) sent to {topic.key(robot)}")
-    return 0

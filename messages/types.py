@@ -57,6 +57,7 @@ class EventKind(enum.Enum):
     COLLISION = "collision"
     GOAL_REACHED = "goal_reached"
     GOAL_REJECTED = "goal_rejected"
+    GOAL_CANCELLED = "goal_cancelled"  # an operator's cancel (Goal.cancel): the robot stops in place
     NO_PATH = "no_path"
     SOLVER_FAILURE = "solver_failure"
     STALE_INPUT = "stale_input"
@@ -189,11 +190,25 @@ class MapVoxels:
         return self.origin_m + (self.index_xyz.astype(np.float64) + 0.5) * self.voxel_size_m
 
 
-@message("hcnav.Goal", 1)
+@message("hcnav.Goal", 2)
 class Goal:
+    """A navigation goal in the world frame, or with ``cancel`` the end of the current goal: the
+    planning host stops the robot in place and raises a ``goal_cancelled`` event. A cancel names no
+    place (x_m = y_m = 0, no yaw_rad; ``Goal.cancel_current()``). Version 2 added ``cancel``."""
+
     x_m: float = f64(-1e5, 1e5)
     y_m: float = f64(-1e5, 1e5)
     yaw_rad: float | None = f64(-1e4, 1e4, optional=True)
+    cancel: bool = flag(False)
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.cancel and (self.x_m != 0.0 or self.y_m != 0.0 or self.yaw_rad is not None):
+            return [("cancel", "a cancel names no goal: x_m and y_m must be 0 and yaw_rad absent")]
+        return []
+
+    @staticmethod
+    def cancel_current() -> "Goal":
+        return Goal(x_m=0.0, y_m=0.0, yaw_rad=None, cancel=True)
 
 
 @message("hcnav.GlobalPath", 1)
@@ -272,8 +287,10 @@ class Clock:
     real_time_factor: float = f64(0.0, 1e6)
 
 
-@message("hcnav.Event", 1)
+@message("hcnav.Event", 2)
 class Event:
+    """Version 2 added the kind ``goal_cancelled``."""
+
     kind: EventKind = choice(EventKind)
     severity: Severity = choice(Severity)
     detail: str = text(1024)

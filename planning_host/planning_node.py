@@ -12,6 +12,7 @@ what the robot is told and which event is raised, in one place:
 | planning | the reactive plan's node-1 command | - |
 | goal reached (within ``goal_tolerance_m``) | stop in place | goal_reached |
 | goal in an obstacle / no path / start in an obstacle | stop in place | goal_rejected / no_path |
+| goal cancelled (a ``Goal`` with ``cancel``: ``hcnav goal --cancel``) | stop in place | goal_cancelled |
 | solver failure | the fallback plan (tail of the last valid plan, decelerating) | solver_failure |
 | stale odometry (> 0.2 s), stale map (> 3 s), perception host gone | stop in place | stale_input |
 
@@ -50,6 +51,7 @@ class Outcome(enum.Enum):
     PLANNING = "planning"
     GOAL_REACHED = "goal_reached"
     GOAL_REJECTED = "goal_rejected"
+    CANCELLED = "cancelled"
     NO_PATH = "no_path"
     SOLVER_FAILURE = "solver_failure"
     STALE_INPUT = "stale_input"
@@ -61,6 +63,7 @@ _ON_OUTCOME = {
     Outcome.PLANNING: (False, None, None),
     Outcome.GOAL_REACHED: (True, m.EventKind.GOAL_REACHED, m.Severity.INFO),
     Outcome.GOAL_REJECTED: (True, m.EventKind.GOAL_REJECTED, m.Severity.WARNING),
+    Outcome.CANCELLED: (True, m.EventKind.GOAL_CANCELLED, m.Severity.INFO),
     Outcome.NO_PATH: (True, m.EventKind.NO_PATH, m.Severity.WARNING),
     Outcome.SOLVER_FAILURE: (False, m.EventKind.SOLVER_FAILURE, m.Severity.WARNING),
     Outcome.STALE_INPUT: (True, m.EventKind.STALE_INPUT, m.Severity.WARNING),
@@ -305,6 +308,9 @@ class PlanningNode(Node):
             self.ctx._log_limited("map", "map refused: %s", exc)
 
     def _on_goal(self, msg: m.Goal, head: m.Header) -> None:
+        if msg.cancel:
+            self._on_cancel()
+            return
         goal = np.array([msg.x_m, msg.y_m])
         if self.goal is not None and np.allclose(goal, self.goal, atol=1e-3):
             return  # the same goal again (an operator repeating it until acknowledged)
@@ -313,6 +319,17 @@ class PlanningNode(Node):
         self._path_for = None
         self.local_plan = None
         self._set_outcome(Outcome.PLANNING, f"new goal ({msg.x_m:.2f}, {msg.y_m:.2f})")
+
+    def _on_cancel(self) -> None:
+        """The operator's cancel: the goal is dropped and the robot stops in place, now and at every
+        reactive cycle (outcome ``cancelled``) until a new goal, which may be the same one again."""
+        if self.goal is None:
+            self.ctx.event(m.EventKind.INFO, m.Severity.INFO, "cancel: no goal to cancel")
+            return
+        detail = f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) cancelled"
+        self.goal = self.path_xy = self._path_for = self.local_plan = None
+        self._set_outcome(Outcome.CANCELLED, detail)
+        self._stop(self.ctx.clock.now())
 
     def _on_host(self, host: str, alive: bool) -> None:
         if host == "perception_host":
@@ -436,8 +453,14 @@ class PlanningNode(Node):
                                        goal_xy_m=np.asarray(self.goal, dtype=np.float64), cost=max(cost, 0.0)))
 
     # -- 10 Hz: reactive plan and the command -----------------------------------------------------
+    def _stop(self, now_s: float) -> None:
+        """Stop in place: the command [0, 0, current walking height, 0]."""
+        self._send(np.array([0.0, 0.0, self._height_now(), 0.0]), now_s, valid=True)
+
     def _reactive_cycle(self, now_s: float) -> None:
         if self.goal is None:
+            if self.outcome is Outcome.CANCELLED:
+                self._stop(now_s)
             return
         stale = self._inputs_fresh(now_s)
         if stale is not None:

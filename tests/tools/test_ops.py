@@ -1,4 +1,4 @@
-"""Operator verbs: hcnav up's state, ps, down, logs, topics --hz/--bw, echo --field/--once."""
+"""Operator verbs: hcnav up's state, ps, down, logs, topics --hz/--bw, echo --field/--once, goal --cancel."""
 
 import json
 import os
@@ -135,6 +135,19 @@ def test_up_ps_logs_topics_echo_down_against_running_daemons(state_dir):
         assert echo.returncode == 0 and 0.5 < float(echo.stdout.strip()) < 1.2
         bad = _hcnav("echo", "state/robot", "--port-base", base, "--field", "no_such_field", env=env)
         assert bad.returncode == 2 and "no field 'no_such_field'" in bad.stderr
+
+        # a goal, then its cancel: the planning host answers goal_cancelled and commands a stop
+        assert _hcnav("goal", "3", "0", "--port-base", base, env=env).returncode == 0
+        cancel = _hcnav("goal", "--cancel", "--wait", "10", "--port-base", base, env=env)
+        assert cancel.returncode == 0, cancel.stderr
+        assert "planning_host: goal_cancelled: goal (3.00, 0.00) cancelled" in cancel.stdout
+        stop = _hcnav("echo", "control/cmd", "--port-base", base, "--count", "3", "--timeout", "10", env=env)
+        cmds = [json.loads(line) for line in stop.stdout.splitlines()]
+        assert stop.returncode == 0 and len(cmds) == 3
+        assert all(c["msg"]["vx_mps"] == c["msg"]["vy_mps"] == c["msg"]["yaw_rate_radps"] == 0.0 for c in cmds)
+        again = _hcnav("goal", "--cancel", "--wait", "10", "--port-base", base, env=env)
+        assert again.returncode == 1 and "cancel: no goal to cancel" in again.stdout
+        assert _hcnav("goal", "--cancel", "1", "2", env=env).returncode == 2
 
         started = ops.UpState.read(int(base))
         down = _hcnav("down", "--port-base", base, env=env)

@@ -194,3 +194,30 @@ def test_topic_table_keys():
     assert m.alive_key("cassie") == "hcnav/cassie/alive/*"
     with pytest.raises(KeyError):
         m.topic("nope")
+
+
+def test_a_goal_cancel_round_trips_and_names_no_place():
+    cancel = m.decode(m.encode(m.Goal.cancel_current(), stamp_s=1.0, seq=1, source="operator"), m.Goal)
+    assert cancel.header.version == 2 and cancel.body.cancel and cancel.body == m.Goal.cancel_current()
+    assert m.decode(m.encode(SAMPLES["hcnav.Goal"], stamp_s=1.0, seq=1, source="t")).body.cancel is False
+    with pytest.raises(m.EncodeError, match="cancel: a cancel names no goal"):
+        m.encode(m.Goal(x_m=4.0, y_m=0.0, cancel=True), stamp_s=1.0, seq=1, source="operator")
+    raw = _raw(m.Goal.cancel_current())
+    raw["b"]["yaw_rad"] = 0.5
+    with pytest.raises(m.DecodeError, match="cancel: a cancel names no goal"):
+        m.decode(_pack(raw))
+    raw = _raw(m.Goal.cancel_current())
+    raw["b"]["cancel"] = 1  # an integer is not a flag
+    with pytest.raises(m.DecodeError, match="cancel"):
+        m.decode(_pack(raw))
+    raw = _raw(SAMPLES["hcnav.Goal"])
+    raw["h"][1] = 1  # a version 1 goal (no cancel field) is not this contract
+    del raw["b"]["cancel"]
+    with pytest.raises(m.DecodeError, match="version 1 is not supported"):
+        m.decode(_pack(raw))
+
+
+def test_the_cancelled_event_kind_is_on_the_wire():
+    event = m.Event(m.EventKind.GOAL_CANCELLED, m.Severity.INFO, "goal (4.00, 0.00) cancelled", 3.5)
+    env = m.decode(m.encode(event, stamp_s=3.5, seq=1, source="planning_host"), m.Event)
+    assert env.header.version == 2 and env.body.kind is m.EventKind.GOAL_CANCELLED
