@@ -103,6 +103,10 @@ def test_the_table_counts_per_class_on_fake_results(fake_dir, tmp_path, monkeypa
     assert any(line.startswith("[5/5]") and "ETA 0 s" in line for line in bar.getvalue().splitlines())
     report = (out / "report.html").read_text()
     assert '<table id="summary">' in report and "002_rooms" in report and (out / "summary.png").stat().st_size > 10_000
+    (out / "report.html").unlink()
+    from hcnav.cli import main as hcnav
+    assert hcnav(["eval", "--worlds", str(fake_dir), "--report-only", "--out", str(out)]) == 0
+    assert (out / "report.html").read_text().count("<tr>") == 1 + 3 + 1 + 5  # class table, world table
 
 
 def test_limit_takes_the_first_files_and_a_file_without_sidecar_is_measured_here(tmp_path):
