@@ -41,7 +41,7 @@ class ControlLoop:
         self.controller = controller
         self.command_for = command_for
         self.motors_on = True  # False: every torque written is zero (motor power cut)
-        self._zero_tau = np.zeros(bc.N_JOINTS)
+        self._zero_tau = np.zeros(getattr(controller, "n_motors", bc.N_JOINTS))
 
     def tick(self, on_written: Callable[[SensorReading, np.ndarray], None] | None = None) -> SensorReading:
         """One control period; returns the sensor reading it acted on."""

@@ -26,6 +26,10 @@ from messages import WalkCommand
 from robot_host import biped_constants as bc
 from robot_host.backend import MujocoBackend
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry, build_biped_spec, standing_qpos
+from robot_host.cassie_backend import CassieBackend
+from robot_host.cassie_backend import standing_qpos as cassie_standing_qpos
+from robot_host.cassie_controller import CassieController, CassieControllerConfig
+from robot_host.cassie_model import build_cassie_spec
 from robot_host.closed_loop import CommandSource, ControlLoop
 from robot_host.controller import WalkingController, check_command
 from robot_host.controller_config import ControllerConfig
@@ -101,29 +105,44 @@ class WalkSummary:
         return d
 
 
+ROBOTS = ("biped", "cassie")   # the first is the default robot
+
+
 class ClosedLoopSim:
-    """One robot in one world; call ``set_command`` / ``set_schedule`` then ``run``."""
+    """One robot in one world; call ``set_command`` / ``set_schedule`` then ``run``.
+
+    ``robot``: "biped" (the 15-DoF knee biped, ``biped_model``, ``WalkingController``) or
+    "cassie" (``cassie_model``, ``CassieBackend``, ``CassieController`` with ``cassie_config``)."""
 
     def __init__(self, scenario: worlds.Scenario | None = None,
                  geometry: BipedGeometry = DEFAULT_GEOMETRY,
                  controller_config: ControllerConfig = ControllerConfig(),
-                 monitor_every_steps: int = 4) -> None:
+                 monitor_every_steps: int = 4, robot: str = ROBOTS[0],
+                 cassie_config: CassieControllerConfig = CassieControllerConfig()) -> None:
         if monitor_every_steps < 1:
             raise ValueError(f"monitor_every_steps must be >= 1, got {monitor_every_steps!r}")
+        if robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {ROBOTS}, got {robot!r}")
+        self.robot = robot
         self.scenario = scenario if scenario is not None else worlds.flat_scenario()
-        spec = build_biped_spec(geometry)
+        spec = build_biped_spec(geometry) if robot == "biped" else build_cassie_spec()
         worlds.add_world(spec, self.scenario)
         self.model = spec.compile()
-        if abs(self.model.opt.timestep - controller_config.control_period_s) > 1e-12:
-            raise ValueError(f"control period {controller_config.control_period_s!r} s must equal "
+        period = (controller_config if robot == "biped" else cassie_config).control_period_s
+        if abs(self.model.opt.timestep - period) > 1e-12:
+            raise ValueError(f"control period {period!r} s must equal "
                              f"the physics timestep {self.model.opt.timestep!r} s")
         self.data = mujoco.MjData(self.model)
         self.geometry = geometry
-        self.controller = WalkingController(geometry, controller_config)
         self.monitor = SafetyMonitor(self.model, ground_height_fn=self._ground_height)
         self._monitor_every = monitor_every_steps
         self._pelvis_id = self.model.body(bc.PELVIS_BODY).id
-        self._place_robot(controller_config)
+        if robot == "biped":
+            self.controller = WalkingController(geometry, controller_config)
+            self._place_robot(controller_config)
+        else:
+            self.controller = CassieController(cassie_config)
+            self._place_cassie(cassie_config)
         self.loop = ControlLoop(self.backend, self.controller)
         self._acc = np.zeros(5)   # vx, vy, yaw rate, height, samples
         self._averaging = False
@@ -147,6 +166,15 @@ class ClosedLoopSim:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.backend = MujocoBackend(self.model, self.data, self.geometry)
+
+    def _place_cassie(self, cfg: CassieControllerConfig) -> None:
+        start = self.scenario.start
+        ground = self._ground_height(start.x_m, start.y_m)
+        self.data.qpos[:] = cassie_standing_qpos(cfg.initial_height_m, start.yaw_rad,
+                                                 (start.x_m, start.y_m), ground)
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.backend = CassieBackend(self.model, self.data)
 
     # -- commands --------------------------------------------------------------------------------
     def set_command(self, command: WalkCommand) -> None:

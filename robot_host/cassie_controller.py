@@ -1,0 +1,383 @@
+"""Cassie's 2 kHz walking controller: variable-height H-LIP stepping on its compliant legs
+(docs/cassie.md).
+
+It tracks the command c = [vx, vy, q_z, yaw_rate] (heading frame; m/s, m/s, m, rad/s) from the
+``CassieEstimator``'s state only, and answers the 10 motor torques of ``cassie_user_in_t``
+(N m before the gear). The legs are commanded through the stiff-spring Jacobian J_m of
+``cassie_kinematics`` (the springs at their measured deflection, the four-bar's tarsus
+following the knee); the foot motors keep the soles level.
+
+- Targets follow the command through rate limits (acceleration of vx, vy, height rate, yaw
+  acceleration), as on the biped.
+- Stance leg (walking) or both legs (``mode = "stand"``): a ground force through the centre of
+  mass, F = F_z [x_c / z_c, y_c / z_c, 1] with F_z = m g + K_z (q_z* - q_z) + D_z (dq_z* - dq_z)
+  + an integral of the height error (walking; x_c, y_c, z_c the CoM relative to the stance
+  foot), or F = [-K_c e - D_c v, F_z] on the CoM's offset e from the middle of the feet (standing,
+  shared between the feet), produced by tau = -J_m' F. The stance hip roll and pitch add the
+  torques that hold the pelvis level (the pelvis moment M = -K_o [roll, pitch - pitch*] - D_o omega
+  solved onto the two hip axes), the stance hip yaw servos the heading.
+- Swing leg: the H-LIP step u (``hlip.HlipStepper`` on the CoM height, sagittal period-1,
+  lateral period-2) is the landing point of the contact point relative to the stance foot; the
+  foot follows the biped's swing curve and is pulled along it in task space,
+  tau = J_m' (K_s (p* - p) + D_s (dp* - dp)) + G_m (gravity of the leg from the posed model).
+  The swing hip yaw pre-turns by yaw_rate T / 2.
+- Fixed step time T with instant support transfer; a touchdown record at each transfer.
+
+| symbol | meaning | unit |
+|---|---|---|
+| q_z*, dq_z* | rate-limited height target and its rate | m, m/s |
+| x_c, y_c, z_c | CoM relative to the stance foot's contact point, heading frame | m |
+| u | H-LIP step, new stance foot minus old (x forward, y left) | m |
+| T | ``step_time_s`` | s |
+| J_m | stiff-spring foot Jacobian over hip roll, yaw, pitch, knee | m/rad |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from messages import WalkCommand
+from robot_host import cassie_constants as cc
+from robot_host import cassie_model as cm
+from robot_host.backend import SensorReading
+from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState
+from robot_host.controller import TouchdownRecord, _smooth, check_command
+from robot_host.hlip import HlipStepper, nominal_steps
+from runtime.config import require_finite, require_positive
+
+GRAVITY_MPS2 = 9.81
+MODES = ("walk", "stand")
+
+
+@dataclass(frozen=True)
+class CassieControllerConfig:
+    """Gains and gait constants of ``CassieController`` (SI units, joint-side torques)."""
+
+    mode: str = "walk"
+    control_period_s: float = 0.0005
+    step_time_s: float = 0.35
+    initial_phase: float = 0.5
+    initial_height_m: float = 1.0
+    step_width_m: float = 0.27
+    min_step_width_m: float = 0.14
+    max_step_m: float = 0.6
+    swing_height_m: float = 0.10
+    landing_depth_m: float = 0.01
+    swing_land_phase: float = 0.85
+    plan_freeze_phase: float = 0.85
+    velocity_ki: float = 0.3
+    velocity_bias_limit_mps: float = 0.3
+    accel_limit_mps2: float = 0.5
+    yaw_accel_limit_radps2: float = 0.5
+    height_rate_limit_mps: float = 0.12
+    yaw_error_limit_rad: float = 0.3
+    height_kp: float = 6000.0
+    height_kd: float = 400.0
+    height_ki: float = 4000.0
+    com_kp: float = 1500.0
+    com_kd: float = 300.0
+    torso_kp: float = 600.0
+    torso_kd: float = 40.0
+    torso_pitch_rad: float = 0.0
+    yaw_kp: float = 100.0
+    yaw_kd: float = 8.0
+    swing_kp: float = 2000.0
+    swing_kd: float = 40.0
+    swing_yaw_kp: float = 150.0
+    swing_yaw_kd: float = 5.0
+    cop_half_length_m: float = 0.06
+    foot_kp: float = 60.0
+    foot_kd: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"CassieControllerConfig.mode must be one of {MODES}, got {self.mode!r}")
+        require_finite(self, [f.name for f in fields(self) if f.name != "mode"])
+        require_positive(self, ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
+                                "accel_limit_mps2", "height_rate_limit_mps", "yaw_accel_limit_radps2"))
+        ratio = self.step_time_s / self.control_period_s
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"step_time_s {self.step_time_s!r} is not a whole number of control "
+                             f"periods {self.control_period_s!r}")
+        for name in ("initial_phase", "swing_land_phase", "plan_freeze_phase"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"CassieControllerConfig.{name} must be in [0, 1], got {getattr(self, name)!r}")
+
+
+def _clamp(v: float, bound: float) -> float:
+    return bound if v > bound else (-bound if v < -bound else v)
+
+
+class CassieController:
+    """Call ``tick(reading)`` every physics step; it returns the 10 motor torques (N m, motor side)."""
+
+    n_motors = cc.NU
+
+    def __init__(self, config: CassieControllerConfig = CassieControllerConfig()) -> None:
+        self.config = config
+        self.estimator = CassieEstimator()
+        self.touchdowns: list[TouchdownRecord] = []
+        self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
+        self.feasible_region = None   # the command gate's region: not yet used on Cassie
+        self._mass_kg = cm.total_mass_kg()
+        gears = np.array([mp.gear for _ in cc.LEG_SIDES for mp in cm.MOTORS])
+        self._inv_gear = 1.0 / gears
+        self._limit_joint = np.array([mp.torque_limit_nm * mp.gear for _ in cc.LEG_SIDES for mp in cm.MOTORS])
+        self._hlip = HlipStepper(config.step_time_s)
+        self.reset()
+
+    # -- public API ------------------------------------------------------------------------------
+    def reset(self) -> None:
+        cfg = self.config
+        self.estimator.reset()
+        self.touchdowns.clear()
+        self.stance_leg = cc.LEFT
+        self.steps_taken = 0
+        self._step_start_s: float | None = None
+        self._last_stamp_s: float | None = None
+        self._vx = self._vy = self._yaw_rate = 0.0
+        self._z_target = cfg.initial_height_m
+        self._z_rate = 0.0
+        self._z_int = 0.0
+        self._yaw_target: float | None = None
+        self._swing_start: tuple[float, float] | None = None
+        self._step_u = (0.0, 0.0)
+        self._swing_prev: np.ndarray | None = None
+        self._vel_sum = np.zeros(2)
+        self._vel_count = 0
+        self._vel_bias = np.zeros(2)
+        self.last_state: CassieState | None = None
+
+    def set_command(self, command: WalkCommand) -> None:
+        self.command = check_command(command)
+
+    @property
+    def targets(self) -> tuple[float, float, float, float]:
+        return self._vx, self._vy, self._z_target, self._yaw_rate
+
+    @property
+    def phase(self) -> float:
+        if self._step_start_s is None or self._last_stamp_s is None:
+            return 0.0
+        return (self._last_stamp_s - self._step_start_s) / self.config.step_time_s
+
+    def tick(self, reading: SensorReading) -> np.ndarray:
+        cfg = self.config
+        t = reading.stamp_s
+        period = cfg.step_time_s
+        if self._step_start_s is None:
+            self._step_start_s = t - cfg.initial_phase * period
+            self._last_stamp_s = t
+        dt = max(t - self._last_stamp_s, 0.0)
+        self._last_stamp_s = t
+        standing = cfg.mode == "stand"
+        switched = not standing and t - self._step_start_s >= period
+        if switched:
+            self.stance_leg = 1 - self.stance_leg
+            self._step_start_s += period * math.floor((t - self._step_start_s) / period)
+            self.steps_taken += 1
+        self._reading_pos, self._reading_vel = reading.joint_pos_rad, reading.joint_vel_radps
+        self._foot_rate = (float(reading.joint_vel_radps[cc.NU + 2]),
+                           float(reading.joint_vel_radps[cc.NU + 5]))
+        est = self.estimator.update(reading, BOTH if standing else self.stance_leg)
+        self.last_state = est
+        if self._yaw_target is None:
+            self._yaw_target = est.yaw_rad
+        self._update_targets(dt, est)
+        tau = np.zeros(cc.NU)
+        if standing:
+            self._standing_torques(est, tau)
+        else:
+            stance, swing = self.stance_leg, 1 - self.stance_leg
+            if switched:
+                self._record_touchdown(est)
+            if self._swing_start is None or switched:
+                fs, fw = est.feet_rel_pelvis_m[stance], est.feet_rel_pelvis_m[swing]
+                self._swing_start = (float(fw[0] - fs[0]), float(fw[1] - fs[1]))
+                self._swing_prev = None
+            self._vel_sum += est.vel_mps[:2]
+            self._vel_count += 1
+            self._stance_torques(est, stance, tau, dt)
+            self._swing_torques(est, swing, t - self._step_start_s, tau)
+        tau = np.clip(tau, -self._limit_joint, self._limit_joint)
+        return tau * self._inv_gear
+
+    # -- internals -------------------------------------------------------------------------------
+    def _update_targets(self, dt: float, est: CassieState) -> None:
+        cfg, cmd = self.config, self.command
+        dv, dz = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
+        self._vx += _clamp(cmd.vx_mps - self._vx, dv)
+        self._vy += _clamp(cmd.vy_mps - self._vy, dv)
+        step_z = _clamp(cmd.qz_m - self._z_target, dz)
+        self._z_target += step_z
+        self._z_rate = step_z / dt if dt > 0 else 0.0
+        self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate, cfg.yaw_accel_limit_radps2 * dt)
+        err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
+        self._yaw_target = est.yaw_rad + _clamp(err, cfg.yaw_error_limit_rad)
+
+    def _to_pelvis(self, est: CassieState, v_heading) -> np.ndarray:
+        c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+        vw = np.array((c * v_heading[0] - s * v_heading[1], s * v_heading[0] + c * v_heading[1],
+                       v_heading[2]))
+        return est.rot.T @ vw
+
+    def _height_force(self, est: CassieState, dt: float) -> float:
+        cfg = self.config
+        err = self._z_target - est.q_z_m
+        self._z_int = _clamp(self._z_int + err * dt, 0.05)
+        fz = (self._mass_kg * GRAVITY_MPS2 + cfg.height_kp * err + cfg.height_ki * self._z_int
+              + cfg.height_kd * (self._z_rate - est.q_z_rate_mps))
+        return max(fz, 0.0)
+
+    def _torso_torques(self, est: CassieState, legs: tuple[int, ...], tau: np.ndarray) -> None:
+        """Hip roll and pitch torques of the stance leg(s) giving the pelvis the levelling moment."""
+        cfg = self.config
+        w = est.gyro_radps
+        moment = -np.array((cfg.torso_kp * est.roll_rad + cfg.torso_kd * w[0],
+                            cfg.torso_kp * (est.pitch_rad - cfg.torso_pitch_rad) + cfg.torso_kd * w[1]))
+        share = 1.0 / len(legs)
+        for leg in legs:
+            axes = est.legs[leg].hip_axes[(0, 2), :2]      # rows: roll axis, pitch axis (x, y)
+            # a joint torque tau about axis a acts on the pelvis as -tau a
+            t_roll, t_pitch = np.linalg.solve(axes.T, -share * moment)
+            o = 5 * leg
+            tau[o + cc.HIP_ROLL] += t_roll
+            tau[o + cc.HIP_PITCH] += t_pitch
+
+    def _yaw_torque(self, est: CassieState, leg: int) -> float:
+        """Hip yaw torque of a stance leg giving the pelvis the heading servo's moment."""
+        cfg = self.config
+        err = math.remainder(est.yaw_rad - self._yaw_target, 2 * math.pi)
+        moment = -(cfg.yaw_kp * err + cfg.yaw_kd * (est.yaw_rate_radps - self._yaw_rate))
+        return -moment / float(est.legs[leg].hip_axes[1, 2])
+
+    def _foot_flat(self, est: CassieState, leg: int, tau: np.ndarray, kp: float, kd: float) -> None:
+        """Foot motor: level the sole in the world (its heel-to-toe line horizontal)."""
+        ls = est.legs[leg]
+        sz = float(est.rot[2] @ ls.sole_dir)          # world z of the sole direction
+        gain = float(est.rot[2] @ ls.sole_turn)       # d sz / d q_foot
+        if abs(gain) < 0.2:
+            return
+        # q_foot to level the sole: dq = -sz / gain; rate of the error from the foot joint encoder
+        dq_foot = self._foot_rate[leg]
+        tau[5 * leg + cc.FOOT] += kp * (-sz / gain) - kd * dq_foot
+
+    def _standing_torques(self, est: CassieState, tau: np.ndarray) -> None:
+        """Double support: the wrench on the CoM (height and CoM position PD, pelvis levelling
+        moment) shared by the two feet; the roll moment by their vertical forces, pitch and yaw
+        moments by the feet (ankle torque), each foot's wrench through -J' w."""
+        cfg = self.config
+        fz = self._height_force(est, cfg.control_period_s)
+        feet = est.feet_rel_pelvis_m
+        com = est.com_rel_pelvis_m
+        mid = 0.5 * (feet[0] + feet[1])
+        e = com[:2] - mid[:2]
+        w = est.gyro_radps
+        yaw_err = math.remainder(est.yaw_rad - self._yaw_target, 2 * math.pi)
+        moment = -np.array((cfg.torso_kp * est.roll_rad + cfg.torso_kd * w[0],
+                            cfg.torso_kp * (est.pitch_rad - cfg.torso_pitch_rad) + cfg.torso_kd * w[1],
+                            cfg.yaw_kp * yaw_err + cfg.yaw_kd * (est.yaw_rate_radps - self._yaw_rate)))
+        f = 0.5 * np.array((-cfg.com_kp * e[0] - cfg.com_kd * est.vel_mps[0],
+                            -cfg.com_kp * e[1] - cfg.com_kd * est.vel_mps[1], fz))
+        forces = [f.copy(), f.copy()]
+        arms = [feet[i] - com for i in (0, 1)]
+        residual = moment - sum(np.cross(arms[i], forces[i]) for i in (0, 1))
+        dy = float(feet[0][1] - feet[1][1])
+        delta = _clamp(residual[0] / dy if abs(dy) > 0.05 else 0.0, 0.45 * f[2])
+        forces[0][2] += delta
+        forces[1][2] -= delta
+        residual = moment - sum(np.cross(arms[i], forces[i]) for i in (0, 1))
+        for leg in (cc.LEFT, cc.RIGHT):
+            m = 0.5 * residual
+            m[0] = 0.0
+            m[1] = _clamp(m[1], cfg.cop_half_length_m * forces[leg][2])
+            ls = est.legs[leg]
+            o = 5 * leg
+            tau[o:o + 5] = -(ls.jac_motor.T @ self._to_pelvis(est, forces[leg])
+                             + ls.jac_rot_motor.T @ self._to_pelvis(est, m))
+
+    def _stance_torques(self, est: CassieState, leg: int, tau: np.ndarray, dt: float) -> None:
+        cfg = self.config
+        fz = self._height_force(est, dt)
+        com = est.pelvis_rel_stance_m + est.com_rel_pelvis_m
+        zc = max(com[2], 0.3)
+        force = np.array((fz * com[0] / zc, fz * com[1] / zc, fz))
+        o = 5 * leg
+        tau[o:o + 5] = -est.legs[leg].jac_motor.T @ self._to_pelvis(est, force)
+        tau[o + cc.HIP_YAW] += self._yaw_torque(est, leg)
+        self._torso_torques(est, (leg,), tau)
+        self._foot_flat(est, leg, tau, 0.3 * cfg.foot_kp, cfg.foot_kd)
+
+    def _plan_step(self, est: CassieState, swing: int, t_left_s: float) -> tuple[float, float]:
+        cfg = self.config
+        com = est.pelvis_rel_stance_m + est.com_rel_pelvis_m
+        self._hlip.set_height(max(float(com[2]), 0.3))
+        x, y = float(com[0]), float(com[1])
+        vx, vy = float(est.vel_mps[0]), float(est.vel_mps[1])
+        period = cfg.step_time_s
+        u = (self._vx + self._vel_bias[0]) * period
+        ux = self._hlip.step(x, vx, t_left_s, u, u)
+        sign = 1.0 if swing == cc.LEFT else -1.0
+        v_lat = self._vy + self._vel_bias[1]
+        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.min_step_width_m)
+        ua, ub = nominal_steps(v_lat, period, width, sign)
+        uy = self._hlip.step(y, vy, t_left_s, ua, ub)
+        ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
+        if sign > 0:
+            uy = min(max(uy, cfg.min_step_width_m), cfg.max_step_m)
+        else:
+            uy = max(min(uy, -cfg.min_step_width_m), -cfg.max_step_m)
+        return ux, uy
+
+    def _swing_torques(self, est: CassieState, leg: int, t_in_step: float, tau: np.ndarray) -> None:
+        cfg = self.config
+        period = cfg.step_time_s
+        s = t_in_step / period
+        if s < cfg.plan_freeze_phase:
+            self._step_u = self._plan_step(est, leg, period - t_in_step)
+        blend = _smooth(s / cfg.swing_land_phase)
+        x0, y0 = self._swing_start
+        fx = x0 + (self._step_u[0] - x0) * blend
+        fy = y0 + (self._step_u[1] - y0) * blend
+        s_c = min(s, 1.0)
+        lift = cfg.swing_height_m * 16.0 * s_c * s_c * (1 - s_c) * (1 - s_c)
+        lift -= cfg.landing_depth_m * s_c * s_c * s_c
+        stance_foot = est.feet_rel_pelvis_m[1 - leg]
+        target = self._to_pelvis(est, (stance_foot[0] + fx, stance_foot[1] + fy, stance_foot[2] + lift))
+        prev = self._swing_prev
+        self._swing_prev = target
+        vel_target = np.zeros(3) if prev is None else (target - prev) / cfg.control_period_s
+        ls = est.legs[leg]
+        force = cfg.swing_kp * (target - ls.foot_m) + cfg.swing_kd * (vel_target - ls.foot_vel_mps)
+        o = 5 * leg
+        tau[o:o + 4] += ls.jac_motor[:, :4].T @ force + ls.gravity_motor_nm[:4]
+        # the swing hip turns the foot ahead of the pelvis by yaw_rate T / 2 about the pelvis' z
+        yaw_joint = 0.5 * self._yaw_rate * period * _smooth(s) / float(ls.hip_axes[1, 2])
+        jp, jv = self._reading_pos, self._reading_vel
+        tau[o + cc.HIP_YAW] = (cfg.swing_yaw_kp * (yaw_joint - jp[o + cc.HIP_YAW])
+                               - cfg.swing_yaw_kd * jv[o + cc.HIP_YAW] + ls.gravity_motor_nm[1])
+        tau[o + cc.FOOT] += ls.gravity_motor_nm[4]
+        self._foot_flat(est, leg, tau, cfg.foot_kp, cfg.foot_kd)
+
+    def _record_touchdown(self, est: CassieState) -> None:
+        leg = self.stance_leg
+        foot = est.feet_rel_pelvis_m[leg]
+        n = max(self._vel_count, 1)
+        cfg, cmd = self.config, self.command
+        mean = self._vel_sum / n
+        for i, target in enumerate((self._vx, self._vy)):
+            self._vel_bias[i] = _clamp(self._vel_bias[i] + cfg.velocity_ki * (target - mean[i]),
+                                       cfg.velocity_bias_limit_mps)
+        length = float(np.linalg.norm(foot))
+        self.touchdowns.append(TouchdownRecord(
+            stamp_s=est.stamp_s, stance_leg=leg, leg_length_m=length,
+            leg_angle_rad=math.atan2(float(foot[0]), -float(foot[2])),
+            abduction_rad=math.atan2(float(foot[1]), -float(foot[2])),
+            foot_rel_pelvis_m=tuple(float(v) for v in foot), vx_mps=float(mean[0]),
+            vy_mps=float(mean[1]), q_z_m=est.q_z_m,
+            command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
+        self._vel_sum[:] = 0.0
+        self._vel_count = 0

@@ -1,0 +1,134 @@
+"""Cassie's state estimator from its own sensors only (docs/cassie.md).
+
+Inputs are a Cassie ``SensorReading`` (``cassie_backend``): the VectorNav's orientation, gyro and
+accelerometer, the 10 motor encoders and the shin, tarsus and foot joint encoders. The method is
+the biped's (``estimator.py``) on Cassie's kinematics (``cassie_kinematics``):
+
+- R (world <- pelvis) from the IMU orientation; roll, pitch, yaw are its Z-Y-X angles; the heading
+  frame is the world turned by the yaw.
+- With the stance foot's contact point p_s (pelvis frame, spring deflection included) fixed on the
+  ground, the pelvis relative to it is r = -R p_s and its velocity v_kin = -R (omega x p_s + dp_s),
+  dp_s the point's velocity from the measured joint rates. In double support (``stance_leg`` BOTH)
+  the two feet are averaged.
+- Walking height q_z = -(R p_s)_z + rho (rho: the foot capsule's radius), the pelvis origin above
+  the ground under the stance foot (flat ground: the ground-slope update of the biped is not used).
+- Velocity: complementary filter v <- v + (R a - g) dt, v <- v + (dt / tau_v)(v_kin - v) (the
+  accelerometer at the IMU, 9 cm from the pelvis origin; the lever arm's terms are left out).
+- The centre of mass relative to the pelvis comes from the model posed by the encoders.
+- Leg load: each shin spring's torque 1500 N m/rad times its deflection, a contact signal.
+
+| symbol | meaning | unit |
+|---|---|---|
+| R | pelvis orientation, world <- pelvis | - |
+| omega | gyro, pelvis frame | rad/s |
+| p_s | stance foot contact point relative to the pelvis origin, pelvis frame | m |
+| v | pelvis velocity, world axes | m/s |
+| q_z | walking height | m |
+| tau_v | ``velocity_time_constant_s`` | s |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from robot_host import cassie_constants as cc
+from robot_host.backend import SensorReading
+from robot_host.cassie_kinematics import FOOT_RADIUS_M, CassieKinematics, LegState
+from robot_host.estimator import GRAVITY_MPS2, quat_to_rot
+
+BOTH = 2   # stance_leg value for double support
+SHIN_SPRING_NM_PER_RAD = 1500.0
+
+
+@dataclass(frozen=True)
+class CassieEstimatorConfig:
+    velocity_time_constant_s: float = 0.03
+
+    def __post_init__(self) -> None:
+        if not (self.velocity_time_constant_s > 0 and math.isfinite(self.velocity_time_constant_s)):
+            raise ValueError(f"velocity_time_constant_s must be > 0, got {self.velocity_time_constant_s!r}")
+
+
+class CassieState(NamedTuple):
+    """What the Cassie controller knows at one tick (heading frame unless noted)."""
+
+    stamp_s: float
+    rot: np.ndarray                 # (3, 3) world <- pelvis
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    gyro_radps: np.ndarray          # pelvis frame
+    yaw_rate_radps: float           # world z
+    stance_leg: int                 # LEFT, RIGHT or BOTH
+    pelvis_rel_stance_m: np.ndarray  # (3,)
+    com_rel_pelvis_m: np.ndarray    # (3,)
+    vel_mps: np.ndarray             # (3,) pelvis velocity
+    q_z_m: float
+    q_z_rate_mps: float
+    feet_rel_pelvis_m: tuple[np.ndarray, np.ndarray]   # contact points
+    legs: tuple[LegState, LegState]  # pelvis-frame kinematics
+    leg_load_n_m: tuple[float, float]   # shin spring torque, positive when loaded
+
+
+def _heading(yaw: float, v: np.ndarray) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array((c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]))
+
+
+class CassieEstimator:
+    """Call ``update(reading, stance_leg)`` once per tick."""
+
+    def __init__(self, config: CassieEstimatorConfig = CassieEstimatorConfig()) -> None:
+        self.config = config
+        self.kinematics = CassieKinematics()
+        self._shin = [cc.NU + 3 * side for side in (cc.LEFT, cc.RIGHT)]
+        self.reset()
+
+    def reset(self) -> None:
+        self._vel_world: np.ndarray | None = None
+        self._last_stamp_s: float | None = None
+
+    def update(self, reading: SensorReading, stance_leg: int) -> CassieState:
+        if stance_leg not in (cc.LEFT, cc.RIGHT, BOTH):
+            raise ValueError(f"stance_leg must be 0 (left), 1 (right) or 2 (both), got {stance_leg!r}")
+        q = reading.imu_quat_wxyz
+        n = math.sqrt(float(q @ q))
+        if not (n > 0.5 and math.isfinite(n)):
+            raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
+        rot = np.array(quat_to_rot(*(q / n).tolist())).reshape(3, 3)
+        roll = math.atan2(rot[2, 1], rot[2, 2])
+        pitch = -math.asin(min(1.0, max(-1.0, rot[2, 0])))
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        gyro = np.asarray(reading.gyro_radps, dtype=float)
+        legs = self.kinematics.update(reading.joint_pos_rad, reading.joint_vel_radps,
+                                      rot[2] * -GRAVITY_MPS2)
+        stance = (cc.LEFT, cc.RIGHT) if stance_leg == BOTH else (stance_leg,)
+        p_s = sum(legs[i].foot_m for i in stance) / len(stance)
+        dp_s = sum(legs[i].foot_vel_mps for i in stance) / len(stance)
+        r_world = -(rot @ p_s)
+        v_kin = -(rot @ (np.cross(gyro, p_s) + dp_s))
+        dt = 0.0 if self._last_stamp_s is None else reading.stamp_s - self._last_stamp_s
+        self._last_stamp_s = reading.stamp_s
+        if self._vel_world is None or dt <= 0.0:
+            self._vel_world = v_kin
+        else:
+            acc = rot @ np.asarray(reading.accel_mps2, dtype=float)
+            acc[2] -= GRAVITY_MPS2
+            pred = self._vel_world + acc * dt
+            k = min(1.0, dt / self.config.velocity_time_constant_s)
+            self._vel_world = pred + k * (v_kin - pred)
+        jp = reading.joint_pos_rad
+        loads = tuple(-SHIN_SPRING_NM_PER_RAD * float(jp[i]) for i in self._shin)
+        feet = tuple(_heading(yaw, rot @ leg.foot_m) for leg in legs)
+        v = _heading(yaw, self._vel_world)
+        return CassieState(
+            stamp_s=reading.stamp_s, rot=rot, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
+            gyro_radps=gyro, yaw_rate_radps=float(rot[2] @ gyro), stance_leg=stance_leg,
+            pelvis_rel_stance_m=_heading(yaw, r_world),
+            com_rel_pelvis_m=_heading(yaw, rot @ legs[0].com_m), vel_mps=v,
+            q_z_m=float(r_world[2]) + FOOT_RADIUS_M, q_z_rate_mps=float(v[2]),
+            feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads)
