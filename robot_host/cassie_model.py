@@ -270,10 +270,14 @@ def _add_link(parent: mujoco.MjsBody, side: str, link: LinkParams) -> mujoco.Mjs
     for i, cap in enumerate(link.collision):
         geom_name = (cc.FOOT_GEOMS[cc.LEG_SIDES.index(side)] if link.link == "foot"
                      else f"{cc.PREFIX}{side}_{link.link}_{i}")
-        body.add_geom(name=geom_name, type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                      fromto=(*cap.from_m, *cap.to_m), size=(cap.radius_m, 0, 0),
-                      contype=contype, conaffinity=conaffinity, condim=3, solref=SOLREF,
-                      group=cc.ROBOT_GEOM_GROUP, rgba=ROBOT_RGBA)
+        geom = body.add_geom(name=geom_name, type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                             fromto=(*cap.from_m, *cap.to_m), size=(cap.radius_m, 0, 0),
+                             contype=contype, conaffinity=conaffinity, condim=3, solref=SOLREF,
+                             group=cc.ROBOT_GEOM_GROUP, rgba=ROBOT_RGBA)
+        if link.link == "foot":
+            # the foot's contact takes Cassie's solref, not the mean with the world's default
+            # (0.02 s): on the light foot the mixed contact let it sink 2-3 cm into the ground
+            geom.priority = 1
     if link.link == "foot":
         k = cc.LEG_SIDES.index(side)
         toe, heel = FOOT_TOE_M, FOOT_HEEL_M

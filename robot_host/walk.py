@@ -2,12 +2,14 @@
 
     python -m robot_host.walk --vx 0.5 --vy 0 --height 1.0 [--yaw-rate 10] [--duration 30]
                               [--world scenarios/test/overhang.toml] [--json out.json]
-                              [--schedule schedule.json]
+                              [--schedule schedule.json] [--robot biped|cassie]
 
 The summary (mean tracked velocity in the heading frame and mean walking height over the last
 20 s, steps taken, whether and when the robot fell, collision events) is printed and, with
 ``--json``, written as JSON.  The schedule file is a JSON list of
 ``{"t_s", "vx_mps", "vy_mps", "q_z_m", "yaw_rate_degps"}`` entries; it replaces the fixed command.
+``--robot`` picks the simulated robot (``sim.ROBOTS``: the knee biped, the default, or Cassie,
+which starts standing at the command's height, or the schedule's first height).
 Exit status: 0 if the robot did not fall, 1 if it fell, 2 on bad input.
 """
 
@@ -21,7 +23,8 @@ from pathlib import Path
 
 from simworld import worlds
 from messages import WalkCommand
-from robot_host.sim import ClosedLoopSim, CommandSchedule, WalkSummary
+from robot_host.cassie_controller import CassieControllerConfig
+from robot_host.sim import ROBOTS, ClosedLoopSim, CommandSchedule, WalkSummary
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world", type=Path, default=None, help="scenario TOML (default: flat)")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
     p.add_argument("--schedule", type=Path, default=None, help="JSON command schedule")
+    p.add_argument("--robot", choices=ROBOTS, default=ROBOTS[0], help="simulated robot")
     return p
 
 
@@ -60,12 +64,18 @@ def main(argv: list[str] | None = None) -> int:
         scenario = worlds.load_scenario(args.world) if args.world else None
         if not (args.duration > 0 and math.isfinite(args.duration)):
             raise ValueError(f"--duration must be > 0, got {args.duration!r}")
-        sim = ClosedLoopSim(scenario)
-        if args.schedule is not None:
-            sim.set_schedule(CommandSchedule.from_json(args.schedule))
+        schedule = CommandSchedule.from_json(args.schedule) if args.schedule is not None else None
+        command = WalkCommand(args.vx, args.vy, args.height, math.radians(args.yaw_rate))
+        if args.robot == "cassie":
+            start = (schedule.entries[0][1] if schedule is not None else command).qz_m
+            sim = ClosedLoopSim(scenario, robot="cassie",
+                                cassie_config=CassieControllerConfig(initial_height_m=start))
         else:
-            sim.set_command(WalkCommand(args.vx, args.vy, args.height,
-                                        math.radians(args.yaw_rate)))
+            sim = ClosedLoopSim(scenario)
+        if schedule is not None:
+            sim.set_schedule(schedule)
+        else:
+            sim.set_command(command)
     except (ValueError, OSError) as exc:
         print(f"hcnav walk: {exc}", file=sys.stderr)
         return 2

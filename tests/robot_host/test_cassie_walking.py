@@ -1,0 +1,201 @@
+"""Cassie under its own 2 kHz controller: kinematics from the encoders, the backend, the estimator
+against MuJoCo's truth, standing at both ends of the height range, walking (docs/cassie.md)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from messages import WalkCommand
+from robot_host import cassie_constants as cc
+from robot_host.cassie_backend import CassieBackend, standing_qpos
+from robot_host.cassie_controller import CassieControllerConfig
+from robot_host.cassie_kinematics import FOOT_RADIUS_M
+from robot_host.sim import ClosedLoopSim, CommandSchedule
+from robot_host.walk import main as walk_main
+
+MM = 1e-3
+
+
+def _sim(height_m: float = 1.0, mode: str = "walk") -> ClosedLoopSim:
+    return ClosedLoopSim(robot="cassie",
+                         cassie_config=CassieControllerConfig(mode=mode, initial_height_m=height_m))
+
+
+def _truth_feet_rel_pelvis(sim: ClosedLoopSim) -> list[np.ndarray]:
+    d = sim.data
+    rot = d.xmat[sim._pelvis_id].reshape(3, 3)
+    out = []
+    for toe, heel in zip(cc.TOE_SITES, cc.HEEL_SITES):
+        p = 0.5 * (d.site(toe).xpos + d.site(heel).xpos)
+        out.append(rot.T @ (p - d.xpos[sim._pelvis_id]))
+    return out
+
+
+def _heading_velocity(sim: ClosedLoopSim) -> np.ndarray:
+    d = sim.data
+    xmat = d.xmat[sim._pelvis_id]
+    yaw = math.atan2(xmat[3], xmat[0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array((c * d.qvel[0] + s * d.qvel[1], -s * d.qvel[0] + c * d.qvel[1], d.qvel[2]))
+
+
+@pytest.mark.parametrize("height_m", [1.0, 0.8, 0.65])
+def test_standing_pose_has_flat_feet_on_the_ground_and_closed_rods(height_m):
+    spec_model = _sim(height_m).model
+    data = mujoco.MjData(spec_model)
+    data.qpos[:] = standing_qpos(height_m, yaw_rad=0.3, xy_m=(1.0, -2.0))
+    mujoco.mj_forward(spec_model, data)
+    assert data.qpos[2] == pytest.approx(height_m)
+    for site in cc.TOE_SITES + cc.HEEL_SITES:
+        assert data.site(site).xpos[2] == pytest.approx(FOOT_RADIUS_M, abs=0.1 * MM)
+    rods = data.efc_pos[data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]
+    assert np.abs(rods).max() < 2 * MM
+
+
+def test_standing_pose_refuses_heights_outside_the_legs_range():
+    for bad in (0.3, 1.2, float("nan")):
+        with pytest.raises(ValueError, match="standing height"):
+            standing_qpos(bad)
+
+
+def test_kinematics_from_encoders_match_the_simulated_feet_while_walking():
+    """Spring-deflected kinematics of the posed model = MuJoCo's feet, to well under 1 mm."""
+    sim = _sim()
+    sim.set_command(WalkCommand(0.4, 0.0, 1.0, 0.0))
+    worst = 0.0
+    for _ in range(10):
+        sim.step(200)
+        reading = sim.backend.read_sensors()
+        legs = sim.controller.estimator.kinematics.update(reading.joint_pos_rad, reading.joint_vel_radps)
+        # the reading describes the state before the last step: compare after re-evaluating it
+        for leg, truth in zip(legs, _truth_feet_rel_pelvis(sim)):
+            worst = max(worst, float(np.abs(leg.foot_m - truth).max()))
+    # sensors lag the state by one 0.5 ms step: feet move at most ~2 m/s relative to the pelvis
+    assert worst < 1.5 * MM
+    assert not sim.monitor.fallen
+
+
+def test_backend_reading_layout_and_motor_drivers():
+    sim = _sim(mode="stand")
+    sim.step(1000)           # on its feet (placed touching the ground, it starts in free fall)
+    accel = []
+    for _ in range(1000):
+        sim.step(1)
+        accel.append(sim.backend.read_sensors().accel_mps2)
+    assert np.mean(accel, axis=0) == pytest.approx([0.0, 0.0, 9.81], abs=0.1)   # at rest on average
+    mujoco.mj_forward(sim.model, sim.data)   # sensors of the present state, not the step's start
+    b: CassieBackend = sim.backend
+    r = b.read_sensors()
+    assert r.joint_pos_rad.shape == (16,) and r.joint_vel_radps.shape == (16,)
+    assert r.motor_torque_nm.shape == (10,) and r.imu_quat_wxyz.shape == (4,)
+    d = sim.data
+    knee = sim.model.joint(cc.LEG_JOINTS["left"][cc.LEG_JOINT_KINDS.index("knee")]).id
+    assert r.joint_pos_rad[cc.KNEE] == pytest.approx(d.qpos[sim.model.jnt_qposadr[knee]], abs=1e-12)
+    b.write_torques(np.full(10, 100.0))
+    assert np.allclose(d.ctrl, sim.model.actuator_ctrlrange[:, 1])   # clipped at the motor limits
+    # motoring at 80 % of the no-load speed: the DC-motor line leaves 2 * 0.2 of the peak
+    vadr = sim.model.jnt_dofadr[knee]
+    d.qvel[vadr] = 0.8 * b.no_load_radps[cc.KNEE] / b.gear[cc.KNEE]
+    b.write_torques(np.full(10, 100.0))
+    assert d.ctrl[cc.KNEE] == pytest.approx(0.4 * b.peak_nm[cc.KNEE])
+    for bad in (np.zeros(8), np.array([math.nan] * 10)):
+        with pytest.raises(ValueError, match="10 finite"):
+            b.write_torques(bad)
+
+
+@pytest.mark.parametrize("height_m", [1.0, 0.65])
+def test_stands_balanced_at_both_heights(height_m):
+    sim = _sim(height_m, mode="stand")
+    sim.set_command(WalkCommand(0.0, 0.0, height_m, 0.0))
+    start = sim.data.qpos[:2].copy()
+    summary = sim.run(3.0, average_from_s=1.0)
+    assert not summary.fell
+    assert abs(summary.mean_height_m - height_m) < 5 * MM
+    assert np.abs(sim.data.qpos[:2] - start).max() < 0.03
+    assert sim.controller.steps_taken == 0
+    tilt = math.degrees(2 * math.acos(min(1.0, abs(sim.data.qpos[3]))))
+    assert tilt < 2.0
+
+
+def test_steps_in_place_and_estimates_height_and_velocity_from_its_sensors():
+    sim = _sim()
+    sim.set_command(WalkCommand(0.0, 0.0, 1.0, 0.0))
+    z_err, v_err = [], []
+    for _ in range(300):          # 3 s
+        sim.step(20)
+        est = sim.controller.last_state
+        z_err.append(est.q_z_m - sim.data.qpos[2])
+        v_err.append(est.vel_mps[:2] - _heading_velocity(sim)[:2])
+    assert not sim.monitor.fallen and sim.controller.steps_taken >= 8
+    z_err, v_err = np.abs(z_err), np.abs(np.array(v_err))
+    assert z_err.mean() < 3 * MM and z_err.max() < 3 * 10 * MM
+    assert v_err.mean() < 0.07 and np.percentile(v_err, 95) < 0.2
+    assert np.abs(sim.data.qpos[:2]).max() < 0.3     # stays near its start
+
+
+def test_walks_forward_at_half_a_metre_per_second():
+    sim = _sim()
+    sim.set_command(WalkCommand(0.5, 0.0, 1.0, 0.0))
+    summary = sim.run(6.0, average_from_s=3.0)
+    assert not summary.fell
+    assert abs(summary.mean_vx_mps - 0.5) < 0.1 and abs(summary.mean_vy_mps) < 0.1
+    assert abs(summary.mean_height_m - 1.0) < 0.02
+
+
+def test_cassie_controller_config_is_validated():
+    with pytest.raises(ValueError, match="mode"):
+        CassieControllerConfig(mode="run")
+    with pytest.raises(ValueError, match="whole number"):
+        CassieControllerConfig(step_time_s=0.3333)
+    with pytest.raises(ValueError, match="robot"):
+        ClosedLoopSim(robot="atlas")
+
+
+def test_walk_cli_runs_cassie(tmp_path, capsys):
+    out = tmp_path / "walk.json"
+    assert walk_main(["--robot", "cassie", "--vx", "0.3", "--height", "0.9", "--duration", "3",
+                      "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["fell"] is False and data["steps"] >= 7
+    assert abs(data["mean_height_m"] - 0.9) < 0.03
+
+
+SEQUENCE = [  # the scripted 20 s sequence of docs/cassie.md
+    {"t_s": 0, "vx_mps": 0.0, "q_z_m": 1.0},
+    {"t_s": 2, "vx_mps": 0.5, "q_z_m": 1.0},
+    {"t_s": 6, "vx_mps": 0.0, "vy_mps": 0.2, "q_z_m": 1.0},
+    {"t_s": 10, "vx_mps": 0.0, "q_z_m": 1.0, "yaw_rate_degps": math.degrees(0.3)},
+    {"t_s": 13, "vx_mps": 0.3, "q_z_m": 0.65},
+    {"t_s": 17, "vx_mps": 0.3, "q_z_m": 0.9},
+]
+
+
+@pytest.mark.slow
+def test_scripted_twenty_second_sequence(tmp_path):
+    path = tmp_path / "seq.json"
+    path.write_text(json.dumps(SEQUENCE))
+    sim = _sim()
+    sim.set_schedule(CommandSchedule.from_json(path))
+    rows = []
+    while sim.data.time < 20.0 - 1e-9:
+        sim.step(20)
+        assert not sim.monitor.fallen, sim.monitor.events
+        v = _heading_velocity(sim)
+        rows.append((sim.data.time, v[0], v[1], sim.data.qvel[5], sim.data.qpos[2]))
+    a = np.array(rows)
+
+    def window(t0, t1):
+        return a[(a[:, 0] > t0) & (a[:, 0] <= t1)].mean(axis=0)
+
+    forward, lateral, turning = window(3.5, 6), window(7.5, 10), window(11.5, 13)
+    crouched, risen = window(16, 17), window(19, 20)
+    assert abs(forward[1] - 0.5) < 0.1
+    assert abs(lateral[2] - 0.2) < 0.1
+    assert abs(turning[3] - 0.3) < 0.06
+    assert crouched[4] < 0.72 and abs(crouched[1] - 0.3) < 0.15
+    assert abs(risen[4] - 0.9) < 0.03
