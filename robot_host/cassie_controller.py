@@ -63,13 +63,16 @@ class CassieControllerConfig:
     initial_height_m: float = 1.0
     step_width_m: float = 0.27
     min_step_width_m: float = 0.14
+    narrow_step_m: float = 0.2
     max_step_m: float = 0.6
     swing_height_m: float = 0.10
     landing_depth_m: float = 0.01
     swing_land_phase: float = 0.85
     plan_freeze_phase: float = 0.85
-    velocity_ki: float = 0.3
-    velocity_bias_limit_mps: float = 0.3
+    velocity_ki: float = 0.15                 # sagittal, per step
+    velocity_bias_limit_mps: float = 0.25
+    lateral_velocity_ki: float = 0.05
+    lateral_velocity_bias_limit_mps: float = 0.1
     accel_limit_mps2: float = 0.5
     yaw_accel_limit_radps2: float = 0.5
     height_rate_limit_mps: float = 0.12
@@ -322,7 +325,8 @@ class CassieController:
         ux = self._hlip.step(x, vx, t_left_s, u, u)
         sign = 1.0 if swing == cc.LEFT else -1.0
         v_lat = self._vy + self._vel_bias[1]
-        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.min_step_width_m)
+        # the inner step of the lateral orbit is w - |v| T: keep it at least narrow_step_m
+        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.narrow_step_m)
         ua, ub = nominal_steps(v_lat, period, width, sign)
         uy = self._hlip.step(y, vy, t_left_s, ua, ub)
         ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
@@ -368,9 +372,10 @@ class CassieController:
         n = max(self._vel_count, 1)
         cfg, cmd = self.config, self.command
         mean = self._vel_sum / n
-        for i, target in enumerate((self._vx, self._vy)):
-            self._vel_bias[i] = _clamp(self._vel_bias[i] + cfg.velocity_ki * (target - mean[i]),
-                                       cfg.velocity_bias_limit_mps)
+        gains = ((cfg.velocity_ki, cfg.velocity_bias_limit_mps),
+                 (cfg.lateral_velocity_ki, cfg.lateral_velocity_bias_limit_mps))
+        for i, (target, (ki, limit)) in enumerate(zip((self._vx, self._vy), gains)):
+            self._vel_bias[i] = _clamp(self._vel_bias[i] + ki * (target - mean[i]), limit)
         length = float(np.linalg.norm(foot))
         self.touchdowns.append(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg, leg_length_m=length,
