@@ -17,7 +17,7 @@
     hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
     hcnav worlds --seed S --count N --out DIR    random scenario files, each solvable on the ground truth
     hcnav eval --worlds DIR [--limit K]          run every world of a folder, a table per world class
-    hcnav walk ...                               run the biped closed loop at a fixed command
+    hcnav walk ... [--robot cassie]              run the biped (or Cassie) closed loop at a fixed command
     hcnav map WORLD ...                          sweep the simulated sensors through a world, write the grid
     hcnav characterize [--quick] [--slopes ...]  measure the closed loop the planners plan for
     hcnav record [--out FILE.mcap]               record every topic to MCAP (Foxglove-readable)
@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("params", help="parameter files: params dump HOST > FILE.json5 (every default)")
     p.add_argument("op", choices=["dump"])
     p.add_argument("host", help="robot_host, perception_host, planning_host or ros2_gateway")
-    sub.add_parser("walk", help="biped closed loop at a fixed command (see hcnav walk --help)")
+    sub.add_parser("walk", help="biped (or --robot cassie) closed loop at a fixed command (see hcnav walk --help)")
     sub.add_parser("map", help="map a world along a path (see hcnav map --help)")
     sub.add_parser("run", help="run a scenario end to end (see hcnav run --help)")
     sub.add_parser("eval", help="every paper scenario over seeds plus the ablation, or --worlds DIR (see hcnav eval --help)")

@@ -46,7 +46,8 @@ from robot_host.backend import SensorReading
 from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState
 from robot_host.controller import TouchdownRecord, _smooth, check_command
 from robot_host.hlip import HlipStepper, nominal_steps
-from runtime.config import require_finite, require_positive
+from robot_host.controller_config import check_gait_timing
+from runtime.config import require_finite
 
 GRAVITY_MPS2 = 9.81
 MODES = ("walk", "stand")
@@ -99,15 +100,7 @@ class CassieControllerConfig:
         if self.mode not in MODES:
             raise ValueError(f"CassieControllerConfig.mode must be one of {MODES}, got {self.mode!r}")
         require_finite(self, [f.name for f in fields(self) if f.name != "mode"])
-        require_positive(self, ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
-                                "accel_limit_mps2", "height_rate_limit_mps", "yaw_accel_limit_radps2"))
-        ratio = self.step_time_s / self.control_period_s
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError(f"step_time_s {self.step_time_s!r} is not a whole number of control "
-                             f"periods {self.control_period_s!r}")
-        for name in ("initial_phase", "swing_land_phase", "plan_freeze_phase"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"CassieControllerConfig.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        check_gait_timing(self)
 
 
 def _clamp(v: float, bound: float) -> float:

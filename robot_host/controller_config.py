@@ -49,13 +49,20 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         require_finite(self, [f.name for f in fields(self)])
-        require_positive(self, ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
-                                "accel_limit_mps2", "height_rate_limit_mps", "yaw_accel_limit_radps2"))
-        ratio = self.step_time_s / self.control_period_s
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError(f"step_time_s {self.step_time_s!r} is not a whole number of control "
-                             f"periods {self.control_period_s!r}")
-        for name in ("initial_phase", "swing_land_phase", "plan_freeze_phase"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"ControllerConfig.{name} must be in [0, 1], "
-                                 f"got {getattr(self, name)!r}")
+        check_gait_timing(self)
+
+
+def check_gait_timing(config) -> None:
+    """The checks every stepping controller's config shares (this one and
+    ``cassie_controller.CassieControllerConfig``): positive period, step time, swing height,
+    height gain and rate limits; a step time of whole control periods; phases in [0, 1]."""
+    require_positive(config, ("control_period_s", "step_time_s", "swing_height_m", "height_kp",
+                              "accel_limit_mps2", "height_rate_limit_mps", "yaw_accel_limit_radps2"))
+    ratio = config.step_time_s / config.control_period_s
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ValueError(f"step_time_s {config.step_time_s!r} is not a whole number of control "
+                         f"periods {config.control_period_s!r}")
+    for name in ("initial_phase", "swing_land_phase", "plan_freeze_phase"):
+        if not 0.0 <= getattr(config, name) <= 1.0:
+            raise ValueError(f"{type(config).__name__}.{name} must be in [0, 1], "
+                             f"got {getattr(config, name)!r}")
