@@ -61,7 +61,7 @@ class TimedRobot:
             self.sim = ClosedLoopSim()
         h0 = self.sim.controller.command.qz_m
         self.path = CommandPath(CommandGate(GateConfig(), h0), h0)
-        self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu", "arrival")}
+        self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu", "arrival", "receive")}
         self._est_ns = 0
         if implementation == "python":   # time the estimator inside the controller tick
             est = self.sim.controller.estimator
@@ -78,9 +78,14 @@ class TimedRobot:
         self.ticks = 0
         self._seq = 0
 
-    def offer(self) -> None:
+    def offer(self, record: bool) -> None:
+        """A wire command arrives (the node thread's work: check and project, ``CommandPath.offer``)."""
         self._seq += 1
-        self.path.offer(self._msg, m.Header("hcnav.WalkCommand", 1, 0.0, self._seq, "planning_host"))
+        head = m.Header("hcnav.WalkCommand", 1, 0.0, self._seq, "planning_host")
+        t0 = time.perf_counter_ns()
+        self.path.offer(self._msg, head)
+        if record:
+            self.samples["receive"].append(time.perf_counter_ns() - t0)
 
     def run(self, n: int, record: bool) -> None:
         sim, path, ctl, backend = self.sim, self.path, self.sim.controller, self.sim.backend
@@ -90,7 +95,7 @@ class TimedRobot:
         for _ in range(n):
             arrival = self.ticks % 200 == 0
             if arrival:
-                self.offer()
+                self.offer(record)
             self.ticks += 1
             self._est_ns = 0
             c0 = cpu()
@@ -129,7 +134,7 @@ class TimedRobot:
 
     def result(self) -> dict:
         s = self.samples
-        stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu", "arrival") and v}
+        stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu", "arrival", "receive") and v}
         if self.implementation != "python":
             stages["estimator+controller"] = stages.pop("controller")
         arrival = np.asarray(s["arrival"])
@@ -139,6 +144,8 @@ class TimedRobot:
                 # the gate projects a new command onto X_cfeas on the tick it arrives (10 Hz here)
                 "tick_without_command_arrival": _stats_us(tick[~arrival]),
                 "tick_with_command_arrival": _stats_us(tick[arrival]),
+                # not part of the tick: the node thread's work when a command arrives (check, projection)
+                "command_receive_node_thread": _stats_us(s["receive"]),
                 "share_of_ticks_over_target_wall": float(np.mean(tick / 1000.0 > TARGET_P99_US)),
                 "share_of_ticks_over_target_thread_cpu": float(np.mean(cpu / 1000.0 > TARGET_P99_US)),
                 "fell": self.sim.monitor.fallen}
@@ -205,6 +212,9 @@ def _print(result: dict) -> None:
                        ("tick_with_command_arrival", "  ticks with a command")):
         a, b = py[key], fast[key]
         print(f"{label:24s} {a['p50_us']:10.1f} {a['p99_us']:8.1f}   {b['p50_us']:12.1f} {b['p99_us']:8.1f}")
+    a, b = py["command_receive_node_thread"], fast["command_receive_node_thread"]
+    print(f"{'command receive (node thread, not in the tick)':24s}\n{'':24s} {a['p50_us']:10.1f} {a['p99_us']:8.1f}   "
+          f"{b['p50_us']:12.1f} {b['p99_us']:8.1f}")
     print(f"share of ticks over {result['target_p99_us']:.0f} us (wall / thread CPU): python "
           f"{100 * py['share_of_ticks_over_target_wall']:.1f} / {100 * py['share_of_ticks_over_target_thread_cpu']:.1f} %, "
           f"compiled {100 * fast['share_of_ticks_over_target_wall']:.1f} / "

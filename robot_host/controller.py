@@ -96,7 +96,10 @@ def check_command(command: WalkCommand) -> WalkCommand:
     component or a height outside ``messages.limits.CONTROLLER_Q_Z_M``."""
     if not isinstance(command, WalkCommand):
         raise ValueError(f"command must be a messages.WalkCommand, got {command!r}")
-    require_finite(command, ("vx_mps", "vy_mps", "qz_m", "yaw_rate_radps"), "WalkCommand")
+    values = (command.vx_mps, command.vy_mps, command.qz_m, command.yaw_rate_radps)
+    if not (type(values[0]) is float and type(values[1]) is float and type(values[2]) is float
+            and type(values[3]) is float and math.isfinite(sum(values))):   # (the 2 kHz path's quick test)
+        require_finite(command, ("vx_mps", "vy_mps", "qz_m", "yaw_rate_radps"), "WalkCommand")
     if not limits.CONTROLLER_Q_Z_M.contains(command.qz_m):
         raise ValueError(f"WalkCommand.qz_m {command.qz_m!r} m is outside the controller's heights "
                          f"{limits.CONTROLLER_Q_Z_M.as_tuple()} m")
@@ -201,6 +204,24 @@ class WalkingController:
             state = k.estimated_state(e)
             cache = self._state_cache = (seq, state)
         return cache[1]
+
+    def estimated_height_m(self) -> float | None:
+        """The last tick's estimated walking height q_z (None before the first tick): read straight
+        from the estimate, without building ``last_state`` (the 2 kHz command path's watchdog)."""
+        k = self._kernels
+        if k is None:
+            return None if self._last_state is None else float(self._last_state.q_z_m)
+        e = self.estimator.kernel_estimate
+        return None if e[k.E_SEQ] == 0.0 else float(e[k.E_QZ])
+
+    def estimated_heading_slope_deg(self) -> float | None:
+        """The last tick's estimated ground slope along the heading, degrees (+ uphill; None before
+        the first tick), without building ``last_state``."""
+        k = self._kernels
+        if k is None:
+            return None if self._last_state is None else math.degrees(math.atan(self._last_state.ground_slope[0]))
+        e = self.estimator.kernel_estimate
+        return None if e[k.E_SEQ] == 0.0 else math.degrees(math.atan(float(e[k.E_SLOPE])))
 
     @property
     def feasible_region(self) -> np.ndarray | None:

@@ -18,18 +18,23 @@ import numpy as np
 
 import messages as m
 from robot_host import biped_constants as bc
-from robot_host.command_gate import CommandGate
+from robot_host.command_gate import CommandGate, GatedCommand
 from robot_host.controller import WalkingController
 from robot_host.estimator import EstimatedState
 from runtime.stats import RecentSamples
 
 
 class CommandPath:
+    """Wire commands in (``offer``, node thread), this tick's gated command out (``tick``, control
+    thread). The command gate's work is split the same way: ``offer`` checks the command and
+    projects it onto X_cfeas of every measured slope (``CommandGate.prepare``) where it is
+    decoded, so the 2 kHz tick only picks the slope's ready command (``CommandGate.apply``) and
+    runs the watchdog; on the ticks without a new command it builds nothing."""
+
     def __init__(self, gate: CommandGate, initial_height_m: float) -> None:
         self.gate = gate
         self._lock = threading.Lock()
-        self._pending: tuple[np.ndarray, float | None, float, float | None, int] | None = None
-        self.applied = np.array([0.0, 0.0, initial_height_m, 0.0])  # the gate's latest output
+        self._pending: tuple[GatedCommand, float | None, float, float | None, int] | None = None
         self.depth_stamp_s: float | None = None
         # wall time from a command's arrival to the tick that applied it (the last 2000 commands)
         self.latency_s = RecentSamples(2000)
@@ -40,23 +45,33 @@ class CommandPath:
         self.on_applied: Callable[[int, float], None] | None = None  # (seq, now_s): tracing hook
         self.watchdog_tripped = False  # set by the control tick, cleared by whoever reports it
 
-    def offer(self, msg: m.WalkCommand, head: m.Header) -> None:
-        """Node thread: keep the newest command."""
-        with self._lock:
-            self._pending = (msg.as_array(), msg.depth_stamp_s, time.time(), msg.state_stamp_s, head.seq)
+    @property
+    def applied(self) -> np.ndarray:
+        """The gate's latest output [vx, vy, q_z, yaw_rate] (read-only)."""
+        return self.gate.target
 
-    def tick(self, t_s: float, now_s: float, est: EstimatedState | None) -> m.WalkCommand:
+    def offer(self, msg: m.WalkCommand, head: m.Header) -> None:
+        """Node thread: check and project the newest command (``CommandGate.prepare``) and keep it
+        for the next tick; a refused one is counted and drops any command still waiting."""
+        gated = self.gate.prepare(msg.as_array())
+        with self._lock:
+            self._pending = None if gated is None else (
+                gated, msg.depth_stamp_s, time.time(), msg.state_stamp_s, head.seq)
+
+    def tick(self, t_s: float, now_s: float, controller: WalkingController | None = None) -> m.WalkCommand:
         """Control thread: the command for this tick (``t_s`` robot time, ``now_s`` clock time).
 
-        ``est`` is the controller's latest estimate (None before the first tick): its walking
-        height feeds the watchdog, its ground slope along the heading picks the gate's X_cfeas."""
-        height_m = float(est.q_z_m) if est is not None else float(self.applied[2])
-        with self._lock:
-            pending, self._pending = self._pending, None
-        if pending is not None:
-            command, depth_stamp, arrived_wall_s, state_stamp, seq = pending
-            slope_deg = heading_slope_deg(est) if est is not None else 0.0
-            if self.gate.offer(command, t_s, slope_deg):
+        ``controller``'s latest estimate (none before its first tick, or no controller): its walking
+        height feeds the watchdog, its ground slope along the heading picks the gate's X_cfeas.
+        The same ``WalkCommand`` object is returned until the gate's output changes."""
+        gate = self.gate
+        if self._pending is not None:
+            with self._lock:
+                pending, self._pending = self._pending, None
+            if pending is not None:
+                gated, depth_stamp, arrived_wall_s, state_stamp, seq = pending
+                slope_deg = None if controller is None else controller.estimated_heading_slope_deg()
+                gate.apply(gated, t_s, 0.0 if slope_deg is None else slope_deg)
                 self.depth_stamp_s = depth_stamp
                 self.latency_s.add(max(0.0, time.time() - arrived_wall_s))
                 if state_stamp is not None:
@@ -64,16 +79,17 @@ class CommandPath:
                     self.aged += 1
                 if self.on_applied is not None:
                     self.on_applied(seq, now_s)
-        out, tripped = self.gate.output(t_s, height_m)
-        self.watchdog_tripped |= tripped
-        self.applied = out
-        return m.WalkCommand(float(out[0]), float(out[1]), float(out[2]), float(out[3]))
+        if not gate.watchdog_active:
+            height_m = None if controller is None else controller.estimated_height_m()
+            if gate.poll(t_s, gate.command.qz_m if height_m is None else height_m):
+                self.watchdog_tripped = True
+        return gate.command
 
 
 def gated_command(path: CommandPath, controller: WalkingController, t_s: float, now_s: float) -> m.WalkCommand:
     """This tick's command through the gate (``t_s`` robot time, ``now_s`` clock time), and the
     gate's X_cfeas ∩ box handed to the controller's rate limiter (``WalkingController.feasible_region``)."""
-    command = path.tick(t_s, now_s, controller.last_state)
+    command = path.tick(t_s, now_s, controller)
     controller.feasible_region = path.gate.region()
     return command
 

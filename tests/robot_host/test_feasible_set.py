@@ -169,7 +169,7 @@ def test_set_of_the_nearest_slope_is_used(tmp_path):
     assert gate.projected == 0
     gate.offer(command, 0.1, ground_slope_deg=7.0)
     assert gate.projected == 1
-    assert gate._target[0] < 0.7 and _hull_contains(np.array(up["X_cfeas"]["p_cfeas"]), gate._target[:3])
+    assert gate.target[0] < 0.7 and _hull_contains(np.array(up["X_cfeas"]["p_cfeas"]), gate.target[:3])
 
 
 @pytest.mark.parametrize("content, field", [
