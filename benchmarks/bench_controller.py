@@ -6,7 +6,8 @@ Two simulated robots walk on flat ground at c = [0.5, 0, 0.9, 0] (after a 1 s wa
 the Python reference (``implementation="python"``), one with the compiled path (the default), in
 alternating blocks of 0.5 s so both see the same load on a shared machine.  Each tick is the
 robot node's control step (``ControlLoop.tick``): read sensors, the command path with its gate (a
-new wire command every 100 ms, as the reactive planner sends them), estimator + controller,
+new wire command every 100 ms, as the reactive planner sends them; its receipt, where the gate
+projects it onto X_cfeas, is the node thread's work and is timed apart, outside the tick), estimator + controller,
 write torques (simulated motor drivers, compiled on the compiled path too), ``mj_step``; the fall monitor (the simulator's judge, every
 4th tick) is timed apart.  Per stage and for the whole tick: p50/p99/mean/max of wall time, and the
 thread CPU time of the whole tick (it excludes time the OS gave to other processes).  On the
