@@ -14,7 +14,8 @@ Two kinds of problem files in benchmarks/problems/ (format: docs/planners.md, "R
   test-fixture data; the planners rebuild each problem from the saved local map.
 
 Each file is one time-ordered sequence solved in order, so warm starts chain as in the planning
-node. Per variant (``VARIANTS``), per group (crafted, recorded) and planner: solve-time p50 / p99 /
+node; the variants are interleaved (each problem solved by every variant in turn), so a shared
+machine's load drifts over all of them alike and their times compare within one run. Per variant (``VARIANTS``), per group (crafted, recorded) and planner: solve-time p50 / p99 /
 max, mean iterations, successes, which solver produced each plan (the SQP hands cold starts and
 failures to IPOPT), the largest state difference to the first variant's plan of the same problem,
 and the largest violation of each constraint family evaluated independently in numpy (collocation
@@ -169,8 +170,21 @@ _IPOPT = {"solver": "ipopt"}
 _SQP = {"solver": "sqp", "qpsol": "qrqp", "qp_max_iter": 1000}
 _FATROP = {"solver": "fatrop", "max_iter": 100}
 _NO_CFEAS = {"use_cfeas": False}
+_SQP_OSQP = {**_SQP, "qpsol": "osqp"}
+_SQP_HPIPM = {**_SQP, "qpsol": "hpipm"}
 VARIANTS = {
     "ipopt": (_IPOPT, _IPOPT, False, True, {}),
+    # OSQP, HPIPM and qpOASES need convex QPs: the exact Lagrangian Hessian is indefinite (the
+    # obstacles' quartic rows), so either CasADi's eigenvalue clipping or the cost's constant Hessian
+    "sqp_osqp": (_IPOPT, _SQP_OSQP, False, True, {}),
+    "sqp_osqp_eigen_clip": (_IPOPT, {**_SQP_OSQP, "convexify": "eigen-clip"}, False, True, {}),
+    "sqp_osqp_cost_hessian": (_IPOPT, {**_SQP_OSQP, "hessian": "cost", "sqp_max_iter": 30}, False, True, {}),
+    "sqp_qpoases_cost_hessian": (_IPOPT, {**_SQP, "qpsol": "qpoases", "hessian": "cost"}, False, True, {}),
+    "sqp_qpoases_cost_hessian_facets": (_IPOPT, {**_SQP, "qpsol": "qpoases", "hessian": "cost"}, False, True,
+                                        {"cfeas_form": "facets"}),
+    "sqp_hpipm_cost_hessian": (_IPOPT, {**_SQP_HPIPM, "hessian": "cost", "layout": "stagewise"}, False, True, {}),
+    "ipopt_adaptive_mu": (_IPOPT, {**_IPOPT, "ipopt_options": (("mu_strategy", "adaptive"),)}, False, True, {}),
+    "ipopt_no_scaling": (_IPOPT, {**_IPOPT, "ipopt_options": (("nlp_scaling_method", "none"),)}, False, True, {}),
     "ipopt_local_warm": (_IPOPT, _IPOPT, True, True, {}),
     "ipopt_compiled": ({**_IPOPT, "compiled": True}, {**_IPOPT, "compiled": True}, False, True, {}),
     "ipopt_facets": (_IPOPT, _IPOPT, False, True, {"cfeas_form": "facets"}),
@@ -253,43 +267,60 @@ def _build(kind: str, config, data, options: SolverOptions, overrides: dict):
     return ReactivePlanner(data, ReactivePlannerConfig(ocp=dataclasses.replace(cfg, **overrides)), options)
 
 
-def run_variants(labels: list[str], stride: int = 1) -> dict:
+def _solve_one(planner, kind: str, stamp: float, payload, warm: bool):
+    """One saved problem through ``planner``: (plan, problem); raises SolverFailed."""
+    if isinstance(payload, OcpProblem):
+        return planner._solve(payload, stamp, payload.x_final, 1.0, warm), payload
+    x0, lm, third = payload
+    return planner.plan(x0, third, lm, stamp, warm=warm), planner.last_problem
+
+
+def run_variants(labels: list[str], stride: int = 1, groups: tuple[str, ...] = ("crafted", "recorded"),
+                 kinds: tuple[str, ...] = ("local", "reactive")) -> dict:
+    """Every variant on every saved problem, interleaved: each problem is solved by every variant
+    in turn before the next problem, so a shared machine's load drifts over all variants alike
+    (their timings compare within one run); each variant keeps its own warm-start chain."""
     sets = _problem_sets(stride)
     if not sets:
         raise SystemExit("no saved problems: run with --generate or benchmarks/record_planner_problems.py first")
-    reference: dict = {}  # (set, index) -> states of the first variant's plan
+    reference: dict = {}  # (set, index, use_cfeas) -> states of the first variant's plan that solved it
     out: dict = {}
+    spec = {}
     for label in labels:
         opts_local, opts_reactive, warm_local, warm_reactive, overrides = VARIANTS[label]
-        options = {"local": SolverOptions(**opts_local), "reactive": SolverOptions(**opts_reactive)}
-        use_cfeas = overrides.get("use_cfeas", True)
+        spec[label] = ({"local": SolverOptions(**opts_local), "reactive": SolverOptions(**opts_reactive)},
+                       {"local": warm_local, "reactive": warm_reactive}, overrides)
         out[label] = {"local_options": opts_local, "reactive_options": opts_reactive, "warm_local": warm_local,
                       "warm_reactive": warm_reactive, "ocp_overrides": overrides}
-        for group in ("crafted", "recorded"):
-            acc = {k: {"times": [], "iters": [], "ok": 0, "n": 0, "diff": [], "viol": {}, "by_solver": {}}
-                   for k in ("local", "reactive")}
-            for s in sets:
-                if (s["source"] == "recorded run") != (group == "recorded"):
-                    continue
+    for group in groups:
+        acc = {label: {k: {"times": [], "iters": [], "ok": 0, "n": 0, "diff": [], "viol": {}, "by_solver": {}}
+                       for k in ("local", "reactive")} for label in labels}
+        for s in sets:
+            if (s["source"] == "recorded run") != (group == "recorded"):
+                continue
+            planners = {}
+            for label in labels:
+                options, _, overrides = spec[label]
                 t_build = time.perf_counter()
-                planners = [_build(kind, cfg, data, options[kind], overrides) for kind, cfg, data in s["planners"]]
-                t_build = time.perf_counter() - t_build
-                out[label].setdefault("build_s", {})[s["name"]] = t_build
-                for index, (kind, key, stamp, payload) in enumerate(s["problems"]):
-                    planner = planners[key]
-                    warm = warm_local if kind == "local" else warm_reactive
-                    a = acc[kind]
+                try:
+                    planners[label] = [_build(kind, cfg, data, options[kind], overrides)
+                                       for kind, cfg, data in s["planners"]]
+                except RuntimeError as exc:  # CasADi refused the solver (e.g. HPIPM's structure detection)
+                    out[label].setdefault("build_error", {})[s["name"]] = str(exc).strip().splitlines()[-1][:300]
+                    print(f"{label:20s} {s['name']}: solver not built: {out[label]['build_error'][s['name']]}",
+                          flush=True)
+                    continue
+                out[label].setdefault("build_s", {})[s["name"]] = time.perf_counter() - t_build
+            for index, (kind, key, stamp, payload) in enumerate(s["problems"]):
+                if kind not in kinds:
+                    continue
+                for label, built in planners.items():
+                    _, warm, overrides = spec[label]
+                    planner, a = built[key], acc[label][kind]
                     a["n"] += 1
                     t0 = time.perf_counter()
                     try:
-                        if isinstance(payload, OcpProblem):
-                            problem = payload
-                            plan = planner._solve(problem, stamp, problem.x_final, 1.0, warm)
-                        else:
-                            x0, lm, third = payload
-                            plan = (planner.plan(x0, third, lm, stamp, warm=warm) if kind == "local"
-                                    else planner.plan(x0, third, lm, stamp, warm=warm))
-                            problem = planner.last_problem
+                        plan, problem = _solve_one(planner, kind, stamp, payload, warm[kind])
                     except SolverFailed:
                         a["times"].append(time.perf_counter() - t0)
                         continue
@@ -297,14 +328,15 @@ def run_variants(labels: list[str], stride: int = 1) -> dict:
                     a["times"].append(plan.solve_time_s)
                     a["iters"].append(plan.iterations)
                     a["by_solver"][plan.solver] = a["by_solver"].get(plan.solver, 0) + 1
-                    ref_key = (s["name"], index, use_cfeas)
+                    ref_key = (s["name"], index, overrides.get("use_cfeas", True))
                     if ref_key not in reference:
                         reference[ref_key] = plan.states
                     else:
                         a["diff"].append(float(np.abs(plan.states - reference[ref_key]).max()))
                     for name, v in _violations(plan, problem, planner.ocp, planner.data, planner.model).items():
                         a["viol"][name] = max(a["viol"].get(name, 0.0), v)
-            for kind, a in acc.items():
+        for label in labels:
+            for kind, a in acc[label].items():
                 if not a["n"]:
                     continue
                 st = _stats(a["times"], a["ok"], a["n"], a["iters"])
@@ -343,12 +375,21 @@ def run_astar() -> dict:
     return out
 
 
+def _choice(text: str, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    picked = tuple(v for v in text.split(",") if v)
+    if not picked or any(v not in allowed for v in picked):
+        raise SystemExit(f"expected a comma-separated subset of {', '.join(allowed)}, got {text!r}")
+    return picked
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generate", action="store_true", help="re-record the saved problems first")
     ap.add_argument("--variants", default=DEFAULT_VARIANTS,
                     help=f"comma-separated, from: {', '.join(VARIANTS)} (first = reference)")
     ap.add_argument("--out", default=str(RESULTS), help="results JSON (default benchmarks/results/planners.json)")
+    ap.add_argument("--groups", default="crafted,recorded", help="problem groups: crafted, recorded")
+    ap.add_argument("--planners", default="local,reactive", help="which planners' problems: local, reactive")
     ap.add_argument("--stride", type=int, default=1, help="solve every k-th reactive problem (k <= 4)")
     args = ap.parse_args(argv)
     if not 1 <= args.stride <= 4:
@@ -365,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
                "closed_loop_data": str(DATA.relative_to(ROOT.parent)) + " (TEST FIXTURE, not measured)",
                "targets_ms": {"reactive_p99": 5.0, "local_p99": 50.0},
                "reactive_stride": args.stride, "astar": run_astar(),
-               "variants": run_variants(labels, args.stride)}
+               "variants": run_variants(labels, args.stride, _choice(args.groups, ("crafted", "recorded")),
+                                        _choice(args.planners, ("local", "reactive")))}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")

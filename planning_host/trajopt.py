@@ -37,7 +37,15 @@ Solvers (``SolverOptions.solver``):
   crawl). It runs only on warm starts; a cold start, and any SQP solve that fails (iteration
   caps ``sqp_max_iter`` and ``qp_max_iter``), go to IPOPT from the same guess, and the solution
   says which solved it (``"sqp"``, ``"sqp+ipopt"``, ``"ipopt"``). Only IPOPT's failure raises.
+  ``hessian = "cost"`` replaces the Lagrangian's Hessian by the cost's (constant and convex: the cost
+  is a sum of squares), so every QP is convex and OSQP, qpOASES or HPIPM accept it; the SQP's
+  fixed point is still a KKT point of the NLP. HPIPM needs the stagewise layout, on which the SQP
+  pins x_0 and f_0 by their bounds (set per solve) instead of an equality row, so that CasADi's
+  structure detection sees stage 0 as a stage. A QP solver that raises (OSQP on an indefinite
+  Hessian) counts as a failed SQP solve: IPOPT retries.
 - ``fatrop`` on the stagewise layout.
+- ``ipopt_options``: further IPOPT options, (name, value) pairs (benchmarked: ``mu_strategy``
+  ``adaptive``, ``nlp_scaling_method`` ``none``).
 
 Every stopping criterion is an iteration count or a tolerance (OSQP's time-based rho adaption is
 switched off), so the same problem gives the same solution on any machine at any load; only
@@ -76,7 +84,7 @@ class SolverFailed(RuntimeError):
 
 
 SOLVERS = ("ipopt", "sqp", "fatrop")
-QP_SOLVERS = ("osqp", "qrqp", "hpipm")
+QP_SOLVERS = ("osqp", "qrqp", "hpipm", "daqp", "qpoases", "proxqp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +102,8 @@ class SolverOptions:
     qp_max_iter: int = 1000  # the QP solver's iteration cap (qrqp; 100 failed a quarter of the warm solves)
     convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
     compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
+    hessian: str = "exact"  # the SQP's Hessian: "exact" (of the Lagrangian) or "cost" (the cost's, constant, convex)
+    ipopt_options: tuple = ()  # extra IPOPT options, (name, value) pairs (e.g. (("mu_strategy", "adaptive"),))
 
     def __post_init__(self) -> None:
         if self.layout not in ("auto", "compact", "stagewise"):
@@ -104,6 +114,11 @@ class SolverOptions:
             raise ValueError("fatrop needs the stagewise layout")
         if self.qpsol not in QP_SOLVERS:
             raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
+        if not (isinstance(self.ipopt_options, tuple)
+                and all(isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str) for o in self.ipopt_options)):
+            raise ValueError(f"ipopt_options must be (name, value) pairs, got {self.ipopt_options!r}")
+        if self.hessian not in ("exact", "cost"):
+            raise ValueError(f"hessian must be 'exact' or 'cost', got {self.hessian!r}")
         if self.convexify not in ("none", "regularize", "eigen-clip", "eigen-reflect"):
             raise ValueError(f"convexify must be none, regularize, eigen-clip or eigen-reflect, got {self.convexify!r}")
         for name in ("max_iter", "sqp_max_iter", "qp_max_iter"):
@@ -215,6 +230,9 @@ class TrajectoryOptimizer:
         xu[7] = min(xu[7], self.yaw_rate_range_radps[1])
         ul, uu = np.array(cfg.u_lower), np.array(cfg.u_upper)
         stagewise = self.layout == "stagewise"
+        # the SQP on the stagewise layout pins x_0 and f_0 by their bounds (set per solve), not by an
+        # equality row: HPIPM's structure detection then sees stage 0 as a stage
+        pin_by_bounds = self._pin_by_bounds = stagewise and self.options.solver == "sqp"
 
         syms, lbx, ubx = [], [], []
         g, lbg, ubg = [], [], []
@@ -283,7 +301,8 @@ class TrajectoryOptimizer:
             x_k = var("x", NX, -np.inf, np.inf)
             f_k = var("f", 2, -np.inf, np.inf)
             u_k = var("u", NU, ul, uu)
-            con(ca.vertcat(x_k - x_init, f_k - f_init), 0.0, 0.0)
+            if not pin_by_bounds:
+                con(ca.vertcat(x_k - x_init, f_k - f_init), 0.0, 0.0)
             for k in range(n):
                 z = var("z", NX, xl, xu)
                 wu = var("w", NU, ul, uu)
@@ -323,7 +342,7 @@ class TrajectoryOptimizer:
         self._solver_warm = None
         self._sqp = None
         ipopt = {"print_level": opt.print_level, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
-                 "constr_viol_tol": opt.constr_viol_tol}
+                 "constr_viol_tol": opt.constr_viol_tol, **dict(opt.ipopt_options)}
         if opt.max_wall_time_s is not None:
             ipopt["max_wall_time"] = opt.max_wall_time_s
         if opt.solver in ("ipopt", "sqp"):
@@ -336,7 +355,17 @@ class TrajectoryOptimizer:
                             warm_start_mult_bound_push=1e-6, warm_start_slack_bound_push=1e-6)
                 self._solver_warm = self._nlpsol("ipopt", nlp, {"print_time": False, "ipopt": warm})
             if opt.solver == "sqp":
-                self._sqp = self._nlpsol("sqpmethod", nlp, self._sqp_options())
+                sqp_opts = self._sqp_options()
+                if opt.hessian == "cost":
+                    # the cost is a convex quadratic: its Hessian (constant) is a convex model of the
+                    # Lagrangian's, so every QP is convex (OSQP and HPIPM need that); the SQP's fixed
+                    # point is still a KKT point of the NLP, reached in more (cheaper) iterations
+                    x_sym = nlp["x"]
+                    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].numel())
+                    hess = ca.hessian(cost, x_sym)[0]
+                    sqp_opts["hess_lag"] = ca.Function("nlp_hess_l", [x_sym, par, lam_f, lam_g], [lam_f * hess],
+                                                       ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+                self._sqp = self._nlpsol("sqpmethod", nlp, sqp_opts)
         else:
             opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
                     "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter,
@@ -355,6 +384,8 @@ class TrajectoryOptimizer:
             # an iteration cap, not a time limit: a QP whose active set will not settle fails the
             # SQP (IPOPT retries) after the same work on every machine
             qp.update(print_iter=False, print_header=False, print_info=False, max_iter=opt.qp_max_iter)
+        elif opt.qpsol == "qpoases":
+            qp.update(printLevel="none", sparse=True, enableEqualities=True)
         elif opt.qpsol == "hpipm":
             qp["hpipm"] = {"iter_max": 100, "mode": "robust", "warm_start": 1}
         return {"print_time": False, "qpsol": opt.qpsol, "qpsol_options": qp, "max_iter": opt.sqp_max_iter,
@@ -434,15 +465,24 @@ class TrajectoryOptimizer:
     def solve(self, problem: OcpProblem, guess: Guess | None = None) -> Solution:
         """Solve for ``problem`` from ``guess`` (default: the cold guess); raises :class:`SolverFailed`."""
         guess = self.cold_guess(problem) if guess is None else guess
-        args = {"x0": guess.flat, "p": self.parameters(problem), "lbx": self._lbx, "ubx": self._ubx,
+        lbx, ubx = self._lbx, self._ubx
+        if self._pin_by_bounds:
+            lbx, ubx = lbx.copy(), ubx.copy()
+            pinned = np.concatenate([problem.x_init, problem.foothold_init_xy])
+            index = np.concatenate([self._idx["x"][0], self._idx["f"][0]])
+            lbx[index] = ubx[index] = pinned
+        args = {"x0": guess.flat, "p": self.parameters(problem), "lbx": lbx, "ubx": ubx,
                 "lbg": self._lbg, "ubg": self._ubg}
         t0 = time.perf_counter()
         out, stats, name, iterations = None, {}, self.options.solver, 0
         if self._sqp is not None and guess.lam_g is not None:
-            out = self._sqp(**args, lam_x0=guess.lam_x, lam_g0=guess.lam_g)
-            stats = self._sqp.stats()
+            try:
+                out = self._sqp(**args, lam_x0=guess.lam_x, lam_g0=guess.lam_g)
+                stats = self._sqp.stats()
+            except RuntimeError:  # a QP solver that refuses the QP (OSQP: KKT matrix not quasi-definite)
+                out, stats = None, {}
             iterations = int(stats.get("iter_count", 0))
-            if not (stats.get("success", False) and np.all(np.isfinite(np.array(out["x"])))):
+            if out is None or not (stats.get("success", False) and np.all(np.isfinite(np.array(out["x"])))):
                 out, name = None, "sqp+ipopt"  # retried by IPOPT from the same guess
         if out is None:
             solver = self._solver

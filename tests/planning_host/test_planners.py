@@ -254,6 +254,36 @@ def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, mod
     np.testing.assert_allclose(second.states, reference.states, atol=2e-3)
 
 
+@pytest.mark.parametrize("options", [
+    {"qpsol": "qpoases", "hessian": "cost"},                        # the cost's convex Hessian, a dense QP
+    {"qpsol": "hpipm", "hessian": "cost", "layout": "stagewise"},   # ... HPIPM on the stage structure
+], ids=["qpoases_cost_hessian", "hpipm_cost_hessian_stagewise"])
+def test_sqp_with_the_cost_hessian_converges_to_ipopts_plan(data, model, local_plan, reactive_planner, options):
+    """With the cost's constant (convex) Hessian every QP is convex, so OSQP-type solvers accept it;
+    the SQP still converges to the NLP's solution (a KKT point), here in a few iterations."""
+    plan, lm = local_plan
+    planner = ReactivePlanner(data, options=SolverOptions(solver="sqp", **options))
+    x0 = initial_condition(plan.states[0, :2], plan.states[0, 3], None, 10.0, walking_height_m=0.95)
+    x0[4] = 0.25
+    first = planner.plan(x0, plan, lm, stamp_s=10.0, warm=True)
+    x1 = initial_condition(first.states[0, :2] + 0.02, first.states[0, 3], first, 10.1)
+    second = planner.plan(x1, plan, lm, stamp_s=10.1, warm=True)
+    assert second.solver == "sqp" and second.iterations <= 15
+    _check_constraints(data, model, second, lm, 6, 6)
+    reference = reactive_planner.plan(x1, plan, lm, stamp_s=10.1, warm=False)
+    np.testing.assert_allclose(second.states, reference.states, atol=2e-3)
+
+
+def test_extra_ipopt_options_reach_ipopt(data, model):
+    problem = _push_problem(model)
+    cfg = local_ocp_config(n_obs_max=0)
+    reference = TrajectoryOptimizer(cfg, data).solve(problem)
+    adaptive = TrajectoryOptimizer(cfg, data, SolverOptions(ipopt_options=(("mu_strategy", "adaptive"),))).solve(problem)
+    np.testing.assert_allclose(adaptive.x, reference.x, atol=2e-3)
+    with pytest.raises(RuntimeError, match="no_such_option"):
+        TrajectoryOptimizer(cfg, data, SolverOptions(ipopt_options=(("no_such_option", 1),))).solve(problem)
+
+
 def test_a_failed_sqp_solve_is_retried_by_ipopt_and_a_failed_retry_raises(data, model):
     problem = _push_problem(model)
     cfg = local_ocp_config(n_obs_max=0)
@@ -275,6 +305,10 @@ def test_solver_options_refuse_unknown_solvers_and_qp_solvers():
         SolverOptions(solver="sqp", qpsol="gurobi")
     with pytest.raises(ValueError, match="sqp_max_iter"):
         SolverOptions(solver="sqp", sqp_max_iter=0)
+    with pytest.raises(ValueError, match="hessian must be"):
+        SolverOptions(solver="sqp", hessian="bfgs")
+    with pytest.raises(ValueError, match="ipopt_options"):
+        SolverOptions(ipopt_options=(("mu_strategy",),))
 
 
 @pytest.mark.slow
