@@ -234,38 +234,21 @@ def test_fatrop_option_solves_the_ablation_problem_like_ipopt(data, model):
     np.testing.assert_allclose(fatrop.x, ipopt.x, atol=1e-3)
 
 
-@pytest.fixture(scope="module")
-def sqp_reactive(data):
-    return ReactivePlanner(data, options=SolverOptions(solver="sqp"))
-
-
-def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, model, local_plan, reactive_planner,
-                                                                       sqp_reactive):
-    plan, lm = local_plan
-    x0 = initial_condition(plan.states[0, :2], plan.states[0, 3], None, 10.0, walking_height_m=0.95)
-    x0[4] = 0.25
-    first = sqp_reactive.plan(x0, plan, lm, stamp_s=10.0, warm=True)
-    assert first.solver == "ipopt"  # nothing to start from: a cold start goes to IPOPT
-    x1 = initial_condition(first.states[0, :2] + 0.02, first.states[0, 3], first, 10.1)
-    second = sqp_reactive.plan(x1, plan, lm, stamp_s=10.1, warm=True)
-    assert second.solver == "sqp" and second.iterations <= 15
-    _check_constraints(data, model, second, lm, 6, 6)
-    reference = reactive_planner.plan(x1, plan, lm, stamp_s=10.1, warm=False)
-    np.testing.assert_allclose(second.states, reference.states, atol=2e-3)
-
-
 @pytest.mark.parametrize("options", [
+    {},                                                             # exact Hessian, qrqp (the default SQP)
     {"qpsol": "qpoases", "hessian": "cost"},                        # the cost's convex Hessian, a dense QP
     {"qpsol": "hpipm", "hessian": "cost", "layout": "stagewise"},   # ... HPIPM on the stage structure
-], ids=["qpoases_cost_hessian", "hpipm_cost_hessian_stagewise"])
-def test_sqp_with_the_cost_hessian_converges_to_ipopts_plan(data, model, local_plan, reactive_planner, options):
-    """With the cost's constant (convex) Hessian every QP is convex, so OSQP-type solvers accept it;
-    the SQP still converges to the NLP's solution (a KKT point), here in a few iterations."""
+], ids=["qrqp_exact_hessian", "qpoases_cost_hessian", "hpipm_cost_hessian_stagewise"])
+def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, model, local_plan, reactive_planner,
+                                                                       options):
+    """Warm starts go to the SQP, cold ones to IPOPT. With the cost's constant (convex) Hessian every
+    QP is convex (what OSQP, qpOASES and HPIPM need); the SQP still converges to the NLP's solution."""
     plan, lm = local_plan
     planner = ReactivePlanner(data, options=SolverOptions(solver="sqp", **options))
     x0 = initial_condition(plan.states[0, :2], plan.states[0, 3], None, 10.0, walking_height_m=0.95)
     x0[4] = 0.25
     first = planner.plan(x0, plan, lm, stamp_s=10.0, warm=True)
+    assert first.solver == "ipopt"  # nothing to start from: a cold start goes to IPOPT
     x1 = initial_condition(first.states[0, :2] + 0.02, first.states[0, 3], first, 10.1)
     second = planner.plan(x1, plan, lm, stamp_s=10.1, warm=True)
     assert second.solver == "sqp" and second.iterations <= 15
