@@ -3,6 +3,7 @@
     python benchmarks/bench_planners.py                       # default variants, every problem
     python benchmarks/bench_planners.py --stride 4 --variants ipopt,sqp_qrqp
     python benchmarks/bench_planners.py --generate            # re-record the crafted-map problems first
+    python benchmarks/bench_planners.py --groups recorded --planners reactive --variants ipopt,sqp_qrqp
 
 Two kinds of problem files in benchmarks/problems/ (format: docs/planners.md, "Recorded problems"):
 
