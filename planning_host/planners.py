@@ -177,7 +177,9 @@ class _Planner:
         if obs.shape[0]:
             extra = self.ocp.r_robot_m + self.ocp.s_obs_m
             d4 = np.sum(np.abs(obs - np.asarray(robot_xy_m).reshape(1, 2)) ** 4, axis=1) ** 0.25
-            r_obs = np.minimum(r_obs, d4 - extra)
+            # never below 0 (OcpProblem's bound): on 0.1 m cells the robot can stand within
+            # r_robot + s_obs of a cell's centre, and a negative half side was refused
+            r_obs = np.clip(d4 - extra, 0.0, r_obs)
         return obs, r_obs
 
     def _solve(self, problem: OcpProblem, stamp_s: float, target: np.ndarray, h_min_m: float,
