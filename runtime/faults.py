@@ -5,6 +5,7 @@
 | ``kill:HOST@T`` | SIGKILL the host at simulation time T s (in-process: the host is removed) |
 | ``restart:HOST@T`` | start a killed host again at T s |
 | ``pause:HOST@T+D`` | SIGSTOP the host at T s, SIGCONT D s later (Zenoh runs only) |
+| ``partition:HOST@T+D`` | cut every network link of the host at T s, restore them D s later (Zenoh runs only) |
 | ``drop:TOPIC=P`` | every receiver drops a share P (0..1) of the messages on TOPIC (seeded) |
 | ``delay:TOPIC=S`` | every receiver gets the messages on TOPIC S seconds late |
 | ``drift:R`` | odometry drift: random walk of R m/sqrt(s) in position and R rad/sqrt(s) in yaw |
@@ -25,6 +26,9 @@ from dataclasses import dataclass, field
 from messages.topics import HOSTS, TOPICS
 
 ENV = "HCNAV_FAULTS"
+HOST_KINDS = ("kill", "restart", "pause", "partition")
+TIMED_KINDS = ("pause", "partition")  # HOST@T+D: the fault lasts D s
+KINDS = HOST_KINDS + ("drop", "delay", "drift")
 
 
 class FaultError(ValueError):
@@ -33,7 +37,7 @@ class FaultError(ValueError):
 
 @dataclass(frozen=True)
 class HostFault:
-    action: str  # kill | restart | pause
+    action: str  # kill | restart | pause | partition
     host: str
     at_s: float
     duration_s: float = 0.0
@@ -69,17 +73,17 @@ def parse_faults(specs: list[str], seed: int = 0) -> FaultPlan:
     for spec in specs:
         kind, sep, rest = spec.partition(":")
         if not sep:
-            raise FaultError(f"fault {spec!r}: expected KIND:..., kinds kill, restart, pause, drop, delay, drift")
-        if kind in ("kill", "restart", "pause"):
+            raise FaultError(f"fault {spec!r}: expected KIND:..., kinds {', '.join(KINDS)}")
+        if kind in HOST_KINDS:
             host, sep, when = rest.partition("@")
             if host not in HOSTS or host == "operator" or not sep:
                 raise FaultError(f"fault {spec!r}: expected {kind}:HOST@T with HOST one of robot_host, "
                                  "perception_host, planning_host")
             duration = 0.0
-            if kind == "pause":
+            if kind in TIMED_KINDS:
                 start, plus, length = when.partition("+")
                 if not plus:
-                    raise FaultError(f"fault {spec!r}: expected pause:HOST@T+D")
+                    raise FaultError(f"fault {spec!r}: expected {kind}:HOST@T+D")
                 when, duration = start, _number(spec, length, 0.0, 1e5)
             host_faults.append(HostFault(kind, host, _number(spec, when, 0.0, 1e5), duration))
         elif kind in ("drop", "delay"):
@@ -93,7 +97,7 @@ def parse_faults(specs: list[str], seed: int = 0) -> FaultPlan:
         elif kind == "drift":
             drift = _number(spec, rest, 0.0, 10.0)
         else:
-            raise FaultError(f"fault {spec!r}: unknown kind {kind!r} (kill, restart, pause, drop, delay, drift)")
+            raise FaultError(f"fault {spec!r}: unknown kind {kind!r} ({', '.join(KINDS)})")
     return FaultPlan(tuple(sorted(host_faults, key=lambda f: f.at_s)), drop, delay, drift, seed)
 
 

@@ -124,6 +124,7 @@ GAIT_CYCLE_S = 0.8
 # measures under 0.08 m/s once settled, walking in the scenarios 0.35-0.45 m/s.
 STOPPED_SPEED_MPS = 0.15
 ZERO_COMMAND_MPS = 0.01  # applied (gated) command speed counted as zero
+RESUMED_COMMAND_MPS = 0.1  # applied command speed counted as walking again after a pause or partition
 
 
 def cycle_averaged_speed(odom: np.ndarray, window_s: float = GAIT_CYCLE_S) -> np.ndarray:
@@ -167,6 +168,11 @@ def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: li
     - ``stopped_after_s``: until the cycle-averaged speed stays below ``STOPPED_SPEED_MPS``;
     - ``watchdog_after_s`` / ``stale_input_after_s``: the first such event after the kill.
 
+    A pause or a partition (``duration_s``, ``end_t_s``: when the host was continued or its links
+    restored) is judged the same way over the window from its start to its end, and adds
+    ``resumed_after_s``: from the end until the applied command speed first exceeds
+    ``RESUMED_COMMAND_MPS`` (the robot walks again), within the run.
+
     For a restart, ``goal_after_restart_s`` is the time from the restart to reaching the goal.
     Every figure is None when it did not happen in its window.
     """
@@ -178,9 +184,14 @@ def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: li
     for i, fault in enumerate(applied):
         t0 = fault["t_s"]
         row = dict(fault)
-        if fault["action"] == "kill":
-            back = [f["t_s"] for f in applied[i + 1:] if f["host"] == fault["host"] and f["action"] == "restart"]
-            t1 = back[0] if back else end
+        if fault["action"] in ("kill", "pause", "partition"):
+            if fault["action"] == "kill":
+                back = [f["t_s"] for f in applied[i + 1:] if f["host"] == fault["host"] and f["action"] == "restart"]
+                t1 = back[0] if back else end
+            else:
+                t1 = min(fault.get("end_t_s", t0 + fault["duration_s"]), end)
+                later = cmd[(cmd[:, 0] >= t1) & (cmd[:, 1] > RESUMED_COMMAND_MPS)]
+                row["resumed_after_s"] = float(later[0, 0] - t1) if len(later) else None
             before = speed[speed[:, 0] <= t0]
             row["speed_at_fault_mps"] = float(before[-1, 1]) if len(before) else None
             row["window_s"] = t1 - t0

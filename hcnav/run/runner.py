@@ -145,8 +145,8 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         install_faults(ctx)
     pending = list(plan.host_faults)
     applied: list[dict] = []
-    if any(f.action == "pause" for f in pending):
-        raise ValueError("pause faults need separate processes: run without --inproc")
+    if any(f.action in ("pause", "partition") for f in pending):
+        raise ValueError("pause and partition faults need separate processes: run without --inproc")
     recorder = None
     if opts.record:
         from hcnav.record import McapRecorder
@@ -201,15 +201,34 @@ def _progress(supervisor: Supervisor, sim_s: float, wall_s: float) -> None:
           f"{d:.2f} m to the goal", flush=True)
 
 
-def _write_config(host: str, out: Path, params: dict, port_base: int) -> Path:
+def _write_config(host: str, out: Path, params: dict, port_base: int, private_port: int | None = None) -> Path:
+    """The run's config file for ``host``. With ``private_port`` the host listens there and connects to
+    nobody: its links all come in through the relay on its public port (``partition.LinkRelay``)."""
     cfg = load_host_config(default_config_path(host))
     listen, connect = loopback_endpoints(host, port_base)
+    if private_port is not None:
+        listen, connect = [f"tcp/127.0.0.1:{private_port}"], []
     zenoh = cfg.with_endpoints(listen, connect).zenoh
     path = out / "config" / f"{host}.json5"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"hcnav": {"host": host, "robot": cfg.robot, "clock": "sim"},
                                 "zenoh": zenoh, "params": params}, indent=2))
     return path
+
+
+def _end_fault(applied: dict, procs: dict, relays: dict, sim_now: float) -> None:
+    """SIGCONT a paused host or restore a partitioned one's links; the simulation time goes into
+    ``applied`` as ``end_t_s``."""
+    import signal
+
+    host = applied["host"]
+    print(f"  fault ends: {applied['action']} {host} at {sim_now:.2f} s", flush=True)
+    applied["end_t_s"] = sim_now
+    if applied["action"] == "pause":
+        if procs[host].poll() is None:
+            procs[host].send_signal(signal.SIGCONT)
+    else:
+        relays[host].restore()
 
 
 def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
@@ -233,9 +252,20 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
 
         env = {**(env or os.environ), **trace_env(trace_dir)}
     procs = {}
+    from hcnav.run.partition import LinkRelay, free_loopback_port
+
+    relays: dict[str, LinkRelay] = {}
+    private: dict[str, int] = {}
+    for host in sorted({f.host for f in plan.host_faults if f.action == "partition"}):
+        public = int(loopback_endpoints(host, opts.port_base)[0][0].rsplit(":", 1)[1])
+        private[host] = free_loopback_port()
+        try:
+            relays[host] = LinkRelay(public, private[host])
+        except OSError as exc:
+            raise RuntimeError(f"partition:{host}: cannot relay its port {public}: {exc}") from None
 
     def launch(host: str) -> subprocess.Popen:
-        cfg = _write_config(host, opts.out, params[host], opts.port_base)
+        cfg = _write_config(host, opts.out, params[host], opts.port_base, private.get(host))
         return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
                                 stdout=open(logs / f"{host}.log", "a"), stderr=subprocess.STDOUT)
 
@@ -243,7 +273,10 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         procs[host] = launch(host)
     pending = list(plan.host_faults)
     applied: list[dict] = []
-    resume_at: list[tuple[float, str]] = []
+    # (wall time, index into applied): a pause or partition ends on the wall clock, since pausing the
+    # robot host stops the simulation clock itself; at --rtf R a fault of D s lasts D / R s of wall time
+    ends_at: list[tuple[float, int]] = []
+    wall_per_sim = 1.0 / opts.rtf if opts.rtf > 0 else 1.0
     if opts.record:
         procs["recorder"] = subprocess.Popen(
             [sys.executable, "-m", "hcnav.record", "--out", str(opts.out / "messages.mcap"),
@@ -267,6 +300,8 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
                 fault = pending.pop(0)
                 print(f"  fault: {fault.action} {fault.host} at {sim_now:.2f} s", flush=True)
                 applied.append({"action": fault.action, "host": fault.host, "t_s": sim_now})
+                if fault.action in ("pause", "partition"):
+                    applied[-1]["duration_s"] = fault.duration_s
                 if fault.action == "kill":
                     procs[fault.host].kill()
                     procs[fault.host].wait()
@@ -274,13 +309,16 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
                 elif fault.action == "restart":
                     procs[fault.host] = launch(fault.host)
                     killed.discard(fault.host)
-                else:
+                elif fault.action == "pause":
                     procs[fault.host].send_signal(signal.SIGSTOP)
-                    resume_at.append((fault.at_s + fault.duration_s, fault.host))
-            for when, host in list(resume_at):
-                if sim_now >= when:
-                    procs[host].send_signal(signal.SIGCONT)
-                    resume_at.remove((when, host))
+                    ends_at.append((time.monotonic() + fault.duration_s * wall_per_sim, len(applied) - 1))
+                else:
+                    relays[fault.host].cut()
+                    ends_at.append((time.monotonic() + fault.duration_s * wall_per_sim, len(applied) - 1))
+            for end in list(ends_at):
+                if time.monotonic() >= end[0]:
+                    _end_fault(applied[end[1]], procs, relays, sim_now)
+                    ends_at.remove(end)
             for host, proc in procs.items():
                 if host not in killed and proc.poll() is not None:
                     failed = f"{host} exited with code {proc.returncode} (see {logs / (host + '.log')})"
@@ -296,14 +334,18 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         sim_end = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
         stop.set()
         thread.join(5.0)
-        for _, host in resume_at:
-            procs[host].send_signal(signal.SIGCONT)
+        for _, index in ends_at:
+            _end_fault(applied[index], procs, relays, sim_end)
         codes = stop_hosts({h: p for h, p in procs.items() if h not in killed}, timeout_s=5.0)
+        for relay in relays.values():
+            relay.close()
     wall = time.monotonic() - started
     if failed:
         raise RuntimeError(failed)
     info = {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
             "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes,
+            # each host's counters from its newest health report (1 Hz: up to a second old)
+            "host_counters": {h: dict(c) for h, c in supervisor.log.health.items()},
             "applied_faults": applied}
     if opts.trace:
         from hcnav.run.waterfall import write_trace_from_dir
