@@ -6,6 +6,7 @@
 | ``restart:HOST@T`` | start a killed host again at T s |
 | ``pause:HOST@T+D`` | SIGSTOP the host at T s, SIGCONT D s later (Zenoh runs only) |
 | ``partition:HOST@T+D`` | cut every network link of the host at T s, restore them D s later (Zenoh runs only) |
+| ``hog:CORE@T+D`` | a busy process pinned to CPU core CORE from T s for D s (Zenoh runs only) |
 | ``drop:TOPIC=P`` | every receiver drops a share P (0..1) of the messages on TOPIC (seeded) |
 | ``delay:TOPIC=S`` | every receiver gets the messages on TOPIC S seconds late |
 | ``drift:R`` | odometry drift: random walk of R m/sqrt(s) in position and R rad/sqrt(s) in yaw |
@@ -27,8 +28,8 @@ from messages.topics import HOSTS, TOPICS
 
 ENV = "HCNAV_FAULTS"
 HOST_KINDS = ("kill", "restart", "pause", "partition")
-TIMED_KINDS = ("pause", "partition")  # HOST@T+D: the fault lasts D s
-KINDS = HOST_KINDS + ("drop", "delay", "drift")
+TIMED_KINDS = ("pause", "partition", "hog")  # ...@T+D: the fault lasts D s
+KINDS = HOST_KINDS + ("hog", "drop", "delay", "drift")
 
 
 class FaultError(ValueError):
@@ -37,10 +38,11 @@ class FaultError(ValueError):
 
 @dataclass(frozen=True)
 class HostFault:
-    action: str  # kill | restart | pause | partition
-    host: str
+    action: str  # kill | restart | pause | partition | hog
+    host: str  # "" for a hog
     at_s: float
     duration_s: float = 0.0
+    core: int | None = None  # hog: the CPU core it occupies
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,16 @@ def parse_faults(specs: list[str], seed: int = 0) -> FaultPlan:
                     raise FaultError(f"fault {spec!r}: expected {kind}:HOST@T+D")
                 when, duration = start, _number(spec, length, 0.0, 1e5)
             host_faults.append(HostFault(kind, host, _number(spec, when, 0.0, 1e5), duration))
+        elif kind == "hog":
+            core, sep, when = rest.partition("@")
+            start, plus, length = when.partition("+")
+            if not (sep and plus and core.isdigit()):
+                raise FaultError(f"fault {spec!r}: expected hog:CORE@T+D with CORE a CPU number")
+            cores = sorted(os.sched_getaffinity(0))
+            if int(core) not in cores:
+                raise FaultError(f"fault {spec!r}: core {core} is not one this process may use ({cores})")
+            host_faults.append(HostFault("hog", "", _number(spec, start, 0.0, 1e5), _number(spec, length, 0.0, 1e5),
+                                         int(core)))
         elif kind in ("drop", "delay"):
             topic, sep, value = rest.partition("=")
             if topic not in TOPICS or not sep:

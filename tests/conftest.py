@@ -26,10 +26,77 @@ def _free(port: int) -> bool:
 
 @pytest.fixture
 def port_base() -> int:
-    """A base port with three free consecutive loopback ports above it (own ports per test)."""
-    rng = random.Random()
+    """A base port with three free consecutive loopback ports above it (own ports per test).
+
+    Drawn below Linux's ephemeral range (32768-60999 by default): a port there can be taken as the
+    local end of any outgoing connection (another test's, another user's) between this check and
+    the host binding it. The draw ignores the test seed (pytest-randomly reseeds ``random``), so
+    two runs of the suite at once do not pick the same ports."""
+    rng = random.Random()  # seeded from os.urandom, not from the reseeded global generator
+    low, high = 20000, 32760
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            high = max(low + 1000, min(high, int(f.read().split()[0]) - 4))
+    except (OSError, ValueError, IndexError):
+        pass
     for _ in range(200):
-        base = rng.randrange(20000, 60000)
+        base = rng.randrange(low, high)
         if all(_free(base + i) for i in range(4)):
             return base
     raise RuntimeError("no free loopback ports")
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """pid -> command line of every live process below ``pid`` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()
+        if fields[0] == "Z":  # a zombie holds no CPU nor port; its parent reaps it
+            continue
+        children.setdefault(int(fields[1]), []).append(int(entry))
+    found, todo = {}, list(children.get(pid, []))
+    while todo:
+        child = todo.pop()
+        try:
+            with open(f"/proc/{child}/cmdline", "rb") as f:
+                found[child] = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        todo.extend(children.get(child, []))
+    return found
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_processes(request):
+    """A serial (multi-process) test must leave no process of its own running: a host left over
+    would load the machine and hold its ports for the next test, whatever the order. Processes that
+    module-scoped fixtures started before the test are not counted; one the test started and left is
+    killed and the test fails naming it."""
+    if request.node.get_closest_marker("serial") is None:
+        yield
+        return
+    before = set(_descendants(os.getpid()))
+    yield
+    import signal
+    import time
+
+    deadline = time.monotonic() + 5.0  # hosts told to stop may take a moment to exit
+    while True:
+        left = {p: c for p, c in _descendants(os.getpid()).items() if p not in before}
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    if left:
+        pytest.fail(f"the test left processes running (now killed): {sorted(left.items())}", pytrace=False)

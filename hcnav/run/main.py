@@ -78,7 +78,8 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
     state = np.array([[r[0], r[7], r[8]] for r in log.state], dtype=float) if log.state else np.zeros((0, 3))
     run_info = dict(run_info)
     response = fault_figures(odom, state, [(t, e.kind.value) for t, e in log.events],
-                             run_info.pop("applied_faults", []), sup.end_s, sup.outcome == "goal_reached")
+                             run_info.pop("applied_faults", []), sup.end_s, sup.outcome == "goal_reached",
+                             np.array(log.robot_loop, dtype=float).reshape(-1, 3))
     return {
         "scenario": scenario.name, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
         "faults": list(opts.faults), "fault_response": response,
@@ -161,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="write trace.json (Chrome/Perfetto) and waterfall.png: every message's hops")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="inject a fault (repeatable): kill:HOST@T, restart:HOST@T, pause:HOST@T+D, "
-                             "drop:TOPIC=P, delay:TOPIC=S, drift:R (see docs/faults.md)")
+                             "partition:HOST@T+D, hog:CORE@T+D, drop:TOPIC=P, delay:TOPIC=S, drift:R "
+                             "(see docs/faults.md)")
     args = parser.parse_args(argv)
     from robot_host.robot_node import resolve_scenario
 

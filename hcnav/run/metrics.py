@@ -124,6 +124,7 @@ GAIT_CYCLE_S = 0.8
 # measures under 0.08 m/s once settled, walking in the scenarios 0.35-0.45 m/s.
 STOPPED_SPEED_MPS = 0.15
 ZERO_COMMAND_MPS = 0.01  # applied (gated) command speed counted as zero
+HOG_WALKED_M = 0.5  # walked during a CPU hog: more than this is "stop and go", less "stopped"
 RESUMED_COMMAND_MPS = 0.1  # applied command speed counted as walking again after a pause or partition
 
 
@@ -155,8 +156,19 @@ def _settled_after(series: np.ndarray, t0: float, t1: float, below: float) -> fl
     return float(inside[above[-1] + 1, 0] - t0)
 
 
+def _loop_in_window(robot_loop: np.ndarray, t0: float, t1: float) -> dict:
+    """Control ticks and deadline misses between the robot health reports nearest t0 and t1."""
+    if len(robot_loop) < 2:
+        return {"control_ticks": None, "deadline_misses": None, "deadline_miss_share": None}
+    i0 = int(np.argmin(np.abs(robot_loop[:, 0] - t0)))
+    i1 = int(np.argmin(np.abs(robot_loop[:, 0] - t1)))
+    ticks, misses = (int(robot_loop[i1, k] - robot_loop[i0, k]) for k in (1, 2))
+    return {"control_ticks": ticks, "deadline_misses": misses,
+            "deadline_miss_share": misses / ticks if ticks > 0 else None}
+
+
 def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: list, end_s: float | None,
-                  goal_reached: bool) -> list[dict]:
+                  goal_reached: bool, robot_loop: np.ndarray | None = None) -> list[dict]:
     """How the robot answered each host fault of the run.
 
     ``odom`` rows [t, x, y, ...], ``state`` rows [t, applied vx, applied vy], ``events`` (t, kind)
@@ -172,6 +184,14 @@ def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: li
     restored) is judged the same way over the window from its start to its end, and adds
     ``resumed_after_s``: from the end until the applied command speed first exceeds
     ``RESUMED_COMMAND_MPS`` (the robot walks again), within the run.
+
+    A CPU hog (``hog``, ``core``) is judged over the time it ran: ``walked_m`` (odometry
+    displacement), the ``watchdog`` and ``stale_input`` events in it, the robot loop's
+    ``control_ticks``, ``deadline_misses`` and their share (from the robot's health reports,
+    ``robot_loop`` rows [t, ticks, misses]), and ``answer``: ``kept_going`` (no stop of either
+    kind), ``stop_and_go`` (stopped and walked on, at least ``HOG_WALKED_M`` in the window) or
+    ``stopped``; ``stopped_by`` says who stopped it: ``watchdog`` (the robot's gate, at least once)
+    or ``planner`` (its stale-input stop only).
 
     For a restart, ``goal_after_restart_s`` is the time from the restart to reaching the goal.
     Every figure is None when it did not happen in its window.
@@ -200,6 +220,19 @@ def fault_figures(odom: np.ndarray, state: np.ndarray, events: list, applied: li
             for kind in ("watchdog", "stale_input"):
                 after = [t for t, k in events if k == kind and t0 <= t <= t1]
                 row[f"{kind}_after_s"] = (min(after) - t0) if after else None
+        elif fault["action"] == "hog":
+            t1 = min(fault.get("end_t_s", t0 + fault["duration_s"]), end)
+            row["window_s"] = t1 - t0
+            inside = odom[(odom[:, 0] >= t0) & (odom[:, 0] <= t1)] if len(odom) else odom
+            row["walked_m"] = float(np.hypot(*(inside[-1, 1:3] - inside[0, 1:3]))) if len(inside) > 1 else 0.0
+            counts = {kind: sum(1 for t, k in events if k == kind and t0 <= t <= t1)
+                      for kind in ("watchdog", "stale_input")}
+            row["watchdog_events"], row["stale_input_events"] = counts["watchdog"], counts["stale_input"]
+            stops = counts["watchdog"] + counts["stale_input"]
+            row["answer"] = ("kept_going" if not stops else
+                             "stop_and_go" if row["walked_m"] >= HOG_WALKED_M else "stopped")
+            row["stopped_by"] = (None if not stops else "watchdog" if counts["watchdog"] else "planner")
+            row.update(_loop_in_window(np.zeros((0, 3)) if robot_loop is None else robot_loop, t0, t1))
         elif fault["action"] == "restart":
             row["goal_after_restart_s"] = (end - t0) if goal_reached and end_s is not None else None
         out.append(row)

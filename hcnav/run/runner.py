@@ -145,8 +145,8 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         install_faults(ctx)
     pending = list(plan.host_faults)
     applied: list[dict] = []
-    if any(f.action in ("pause", "partition") for f in pending):
-        raise ValueError("pause and partition faults need separate processes: run without --inproc")
+    if any(f.action in ("pause", "partition", "hog") for f in pending):
+        raise ValueError("pause, partition and hog faults need separate processes: run without --inproc")
     recorder = None
     if opts.record:
         from hcnav.record import McapRecorder
@@ -216,15 +216,47 @@ def _write_config(host: str, out: Path, params: dict, port_base: int, private_po
     return path
 
 
-def _end_fault(applied: dict, procs: dict, relays: dict, sim_now: float) -> None:
-    """SIGCONT a paused host or restore a partitioned one's links; the simulation time goes into
-    ``applied`` as ``end_t_s``."""
+# A CPU hog: one busy interpreter pinned to one core, at the run's own priority (it inherits the
+# niceness), as another program on the robot's computer would be.
+_HOG = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:\n    pass\n"
+
+
+def start_hog(core: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", _HOG, str(core)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def launch_host(host: str, out: Path, params: dict, port_base: int, env: dict | None = None,
+                private_port: int | None = None) -> subprocess.Popen:
+    """Start ``host`` as its own process from a config file under ``out/config``, its output
+    appended to ``out/logs/<host>.log``."""
+    cfg = _write_config(host, out, params, port_base, private_port)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
+                            stdout=open(out / "logs" / f"{host}.log", "a"), stderr=subprocess.STDOUT)
+
+
+def operator_config(port_base: int):
+    """The config of an in-process operator node (supervisor, shuttle) on the simulation clock."""
+    from runtime.config import HostConfig
+
+    op = load_host_config(default_config_path("operator"))
+    listen, connect = loopback_endpoints("operator", port_base)
+    return HostConfig("operator", op.robot, "sim", op.with_endpoints(listen, connect).zenoh, {}, "run")
+
+
+def _end_fault(applied: dict, procs: dict, relays: dict, hog: subprocess.Popen | None, sim_now: float) -> None:
+    """SIGCONT a paused host, restore a partitioned one's links or stop a hog; the simulation time
+    goes into ``applied`` as ``end_t_s``."""
     import signal
 
     host = applied["host"]
-    print(f"  fault ends: {applied['action']} {host} at {sim_now:.2f} s", flush=True)
+    print(f"  fault ends: {applied['action']} {host or applied.get('core')} at {sim_now:.2f} s", flush=True)
     applied["end_t_s"] = sim_now
-    if applied["action"] == "pause":
+    if hog is not None:
+        hog.kill()
+        hog.wait()
+    elif applied["action"] == "pause":
         if procs[host].poll() is None:
             procs[host].send_signal(signal.SIGCONT)
     else:
@@ -232,7 +264,6 @@ def _end_fault(applied: dict, procs: dict, relays: dict, sim_now: float) -> None
 
 
 def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
-    from runtime.config import HostConfig
     from hcnav.up import HOST_ORDER, stop_hosts
     from runtime.zenoh_runtime import run_node
 
@@ -255,6 +286,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     from hcnav.run.partition import LinkRelay, free_loopback_port
 
     relays: dict[str, LinkRelay] = {}
+    hogs: dict[int, subprocess.Popen] = {}  # index into applied -> the busy process
     private: dict[str, int] = {}
     for host in sorted({f.host for f in plan.host_faults if f.action == "partition"}):
         public = int(loopback_endpoints(host, opts.port_base)[0][0].rsplit(":", 1)[1])
@@ -265,9 +297,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             raise RuntimeError(f"partition:{host}: cannot relay its port {public}: {exc}") from None
 
     def launch(host: str) -> subprocess.Popen:
-        cfg = _write_config(host, opts.out, params[host], opts.port_base, private.get(host))
-        return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
-                                stdout=open(logs / f"{host}.log", "a"), stderr=subprocess.STDOUT)
+        return launch_host(host, opts.out, params[host], opts.port_base, env, private.get(host))
 
     for host in HOST_ORDER:
         procs[host] = launch(host)
@@ -281,11 +311,8 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         procs["recorder"] = subprocess.Popen(
             [sys.executable, "-m", "hcnav.record", "--out", str(opts.out / "messages.mcap"),
              "--port-base", str(opts.port_base)], stdout=open(logs / "recorder.log", "w"), stderr=subprocess.STDOUT)
-    op = load_host_config(default_config_path("operator"))
-    listen, connect = loopback_endpoints("operator", opts.port_base)
-    op_cfg = HostConfig("operator", op.robot, "sim", op.with_endpoints(listen, connect).zenoh, {}, "run")
     stop = threading.Event()
-    thread = threading.Thread(target=run_node, args=(supervisor, op_cfg, stop),
+    thread = threading.Thread(target=run_node, args=(supervisor, operator_config(opts.port_base), stop),
                               kwargs={"trace_dir": str(trace_dir) if opts.trace else None}, daemon=True)
     started = time.monotonic()
     thread.start()
@@ -298,10 +325,12 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             sim_now = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
             while pending and sim_now >= pending[0].at_s:
                 fault = pending.pop(0)
-                print(f"  fault: {fault.action} {fault.host} at {sim_now:.2f} s", flush=True)
+                print(f"  fault: {fault.action} {fault.host or f'core {fault.core}'} at {sim_now:.2f} s", flush=True)
                 applied.append({"action": fault.action, "host": fault.host, "t_s": sim_now})
-                if fault.action in ("pause", "partition"):
+                if fault.action in ("pause", "partition", "hog"):
                     applied[-1]["duration_s"] = fault.duration_s
+                if fault.action == "hog":
+                    applied[-1]["core"] = fault.core
                 if fault.action == "kill":
                     procs[fault.host].kill()
                     procs[fault.host].wait()
@@ -309,6 +338,9 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
                 elif fault.action == "restart":
                     procs[fault.host] = launch(fault.host)
                     killed.discard(fault.host)
+                elif fault.action == "hog":
+                    hogs[len(applied) - 1] = start_hog(fault.core)
+                    ends_at.append((time.monotonic() + fault.duration_s * wall_per_sim, len(applied) - 1))
                 elif fault.action == "pause":
                     procs[fault.host].send_signal(signal.SIGSTOP)
                     ends_at.append((time.monotonic() + fault.duration_s * wall_per_sim, len(applied) - 1))
@@ -317,7 +349,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
                     ends_at.append((time.monotonic() + fault.duration_s * wall_per_sim, len(applied) - 1))
             for end in list(ends_at):
                 if time.monotonic() >= end[0]:
-                    _end_fault(applied[end[1]], procs, relays, sim_now)
+                    _end_fault(applied[end[1]], procs, relays, hogs.get(end[1]), sim_now)
                     ends_at.remove(end)
             for host, proc in procs.items():
                 if host not in killed and proc.poll() is not None:
@@ -335,7 +367,7 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         stop.set()
         thread.join(5.0)
         for _, index in ends_at:
-            _end_fault(applied[index], procs, relays, sim_end)
+            _end_fault(applied[index], procs, relays, hogs.get(index), sim_end)
         codes = stop_hosts({h: p for h, p in procs.items() if h not in killed}, timeout_s=5.0)
         for relay in relays.values():
             relay.close()

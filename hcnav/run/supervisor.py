@@ -38,6 +38,7 @@ class RunLog:
     events: list = field(default_factory=list)  # (t, Event)
     counts: dict = field(default_factory=dict)
     health: dict = field(default_factory=dict)  # host -> counters of its newest health report
+    robot_loop: list = field(default_factory=list)  # [t, control ticks, deadline misses] per robot health report
     first_stamp: dict = field(default_factory=dict)
     last_stamp: dict = field(default_factory=dict)
 
@@ -149,6 +150,9 @@ class Supervisor(Node):
 
     def _on_health(self, msg: m.Health, head: m.Header) -> None:
         self.log.health[msg.host] = dict(msg.counters)
+        if msg.host == "robot_host" and "deadline_misses" in msg.counters:
+            self.log.robot_loop.append([head.stamp_s, msg.counters.get("control_ticks", 0),
+                                        msg.counters["deadline_misses"]])
 
     def _on_grid(self, msg: m.MapGrid, head: m.Header) -> None:
         self.log.grid = msg
