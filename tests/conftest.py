@@ -46,30 +46,41 @@ def port_base() -> int:
     raise RuntimeError("no free loopback ports")
 
 
-def _descendants(pid: int) -> dict[int, str]:
-    """pid -> command line of every live process below ``pid`` (from /proc)."""
-    children: dict[int, list[int]] = {}
+def _processes() -> dict[int, tuple[int, str]]:
+    """pid -> (parent pid, command line) of every live process (from /proc; zombies left out:
+    they hold no CPU nor port, their parent reaps them)."""
+    found = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
         try:
             with open(f"/proc/{entry}/stat") as f:
                 stat = f.read()
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
         except OSError:
             continue
         fields = stat[stat.rfind(")") + 2:].split()
-        if fields[0] == "Z":  # a zombie holds no CPU nor port; its parent reaps it
-            continue
-        children.setdefault(int(fields[1]), []).append(int(entry))
-    found, todo = {}, list(children.get(pid, []))
+        if fields[0] != "Z":
+            found[int(entry)] = (int(fields[1]), cmd)
+    return found
+
+
+def _ours(root: int, marker: str | None) -> dict[int, str]:
+    """Processes below ``root``, and any whose command line names ``marker`` (a test's tmp_path:
+    the hosts of ``hcnav run`` carry their config path, and stay findable when their parent was
+    killed and they were handed to init)."""
+    procs = _processes()
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _) in procs.items():
+        children.setdefault(ppid, []).append(pid)
+    found, todo = {}, list(children.get(root, []))
     while todo:
-        child = todo.pop()
-        try:
-            with open(f"/proc/{child}/cmdline", "rb") as f:
-                found[child] = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
-        except OSError:
-            continue
-        todo.extend(children.get(child, []))
+        pid = todo.pop()
+        found[pid] = procs[pid][1]
+        todo.extend(children.get(pid, []))
+    if marker:
+        found.update({pid: cmd for pid, (_, cmd) in procs.items() if marker in cmd and pid != root})
     return found
 
 
@@ -82,14 +93,15 @@ def _no_leftover_processes(request):
     if request.node.get_closest_marker("serial") is None:
         yield
         return
-    before = set(_descendants(os.getpid()))
+    marker = str(request.getfixturevalue("tmp_path")) + os.sep if "tmp_path" in request.fixturenames else None
+    before = set(_ours(os.getpid(), marker))
     yield
     import signal
     import time
 
     deadline = time.monotonic() + 5.0  # hosts told to stop may take a moment to exit
     while True:
-        left = {p: c for p, c in _descendants(os.getpid()).items() if p not in before}
+        left = {p: c for p, c in _ours(os.getpid(), marker).items() if p not in before}
         if not left or time.monotonic() > deadline:
             break
         time.sleep(0.1)

@@ -223,17 +223,31 @@ _HOG = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:
 
 def start_hog(core: int) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", _HOG, str(core)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the process that started it dies (Linux
+    ``PR_SET_PDEATHSIG``), so a run killed outright (SIGKILL, a test's timeout) leaves no host
+    running on its own, loading the machine and holding its ports for whatever runs next."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the run's own clean-up still stops its hosts
 
 
 def launch_host(host: str, out: Path, params: dict, port_base: int, env: dict | None = None,
                 private_port: int | None = None) -> subprocess.Popen:
     """Start ``host`` as its own process from a config file under ``out/config``, its output
-    appended to ``out/logs/<host>.log``."""
+    appended to ``out/logs/<host>.log``; it is stopped when this process dies."""
     cfg = _write_config(host, out, params, port_base, private_port)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
-                            stdout=open(out / "logs" / f"{host}.log", "a"), stderr=subprocess.STDOUT)
+                            stdout=open(out / "logs" / f"{host}.log", "a"), stderr=subprocess.STDOUT,
+                            preexec_fn=_die_with_parent)
 
 
 def operator_config(port_base: int):
@@ -310,7 +324,8 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     if opts.record:
         procs["recorder"] = subprocess.Popen(
             [sys.executable, "-m", "hcnav.record", "--out", str(opts.out / "messages.mcap"),
-             "--port-base", str(opts.port_base)], stdout=open(logs / "recorder.log", "w"), stderr=subprocess.STDOUT)
+             "--port-base", str(opts.port_base)], stdout=open(logs / "recorder.log", "w"), stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent)
     stop = threading.Event()
     thread = threading.Thread(target=run_node, args=(supervisor, operator_config(opts.port_base), stop),
                               kwargs={"trace_dir": str(trace_dir) if opts.trace else None}, daemon=True)
