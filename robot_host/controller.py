@@ -156,6 +156,8 @@ class WalkingController:
         self._supported_mass_kg = geometry.total_mass_kg - leg_mass
         self._limits = geometry.torque_limits_nm * 2
         self._hlip = HlipStepper(config.step_time_s)
+        self._braking = False
+        self._accel_mps2 = config.accel_limit_mps2
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -222,6 +224,22 @@ class WalkingController:
             return None if self._last_state is None else math.degrees(math.atan(self._last_state.ground_slope[0]))
         e = self.estimator.kernel_estimate
         return None if e[k.E_SEQ] == 0.0 else math.degrees(math.atan(float(e[k.E_SLOPE])))
+
+    @property
+    def braking(self) -> bool:
+        """vx and vy ramp at ``brake_accel_limit_mps2`` (a stop) instead of ``accel_limit_mps2``;
+        set by the command path every tick (``robot_io.gated_command``)."""
+        return self._braking
+
+    @braking.setter
+    def braking(self, on: bool) -> None:
+        on = bool(on)
+        if on == self._braking:
+            return
+        self._braking = on
+        self._accel_mps2 = self.config.brake_accel_limit_mps2 if on else self.config.accel_limit_mps2
+        if self._kernels is not None:
+            self._kernel_params[self._kernels.P_ACCEL] = self._accel_mps2
 
     @property
     def feasible_region(self) -> np.ndarray | None:
@@ -337,7 +355,7 @@ class WalkingController:
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
         vx, vy, z = self._vx, self._vy, self._z_target
-        dv, dz_max = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
+        dv, dz_max = self._accel_mps2 * dt, cfg.height_rate_limit_mps * dt
         step_z = _clamp(cmd.qz_m - z, dz_max)
         new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
         # (a step that arrives at the command, or stays, is in the region: no check needed)

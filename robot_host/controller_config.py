@@ -6,6 +6,12 @@ frame; m/s, m/s, m, rad/s); its height limits are in ``messages.limits``.
 The three rate limits (``accel_limit_mps2`` for vx and vy, ``height_rate_limit_mps``,
 ``yaw_accel_limit_radps2``) are the command path's only rate limiter (``WalkingController``:
 each axis on its own, along the straight segment where that would leave the gate's X_cfeas).
+On a stop, vx and vy ramp at ``brake_accel_limit_mps2`` instead (``WalkingController.braking``,
+set by ``robot_io.gated_command``): while the command gate's watchdog holds the robot (no valid
+command for ``watchdog_s``: the planner is dead or cut off) and on a command to stand
+(vx = vy = 0: the planner's stop on stale input, no path, the goal). So the applied command reaches
+zero within 0.7 s of the last command from walking speeds up to 0.6 m/s per axis (0.3 s watchdog +
+0.4 s ramp).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ class ControllerConfig:
     velocity_ki: float = 0.3
     velocity_bias_limit_mps: float = 0.4
     accel_limit_mps2: float = 0.5
+    brake_accel_limit_mps2: float = 1.5  # vx, vy ramp on a stop (WalkingController.braking)
     yaw_accel_limit_radps2: float = 0.5
     height_rate_limit_mps: float = 0.12
     yaw_error_limit_rad: float = 0.3
@@ -50,6 +57,7 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         require_finite(self, [f.name for f in fields(self)])
         check_gait_timing(self)
+        require_positive(self, ("brake_accel_limit_mps2",))
 
 
 def check_gait_timing(config) -> None:

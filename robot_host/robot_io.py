@@ -88,9 +88,13 @@ class CommandPath:
 
 def gated_command(path: CommandPath, controller: WalkingController, t_s: float, now_s: float) -> m.WalkCommand:
     """This tick's command through the gate (``t_s`` robot time, ``now_s`` clock time), and the
-    gate's X_cfeas ∩ box handed to the controller's rate limiter (``WalkingController.feasible_region``)."""
+    gate's X_cfeas ∩ box handed to the controller's rate limiter (``WalkingController.feasible_region``);
+    on a stop (the gate's watchdog, or a command with vx = vy = 0) the limiter brakes
+    (``WalkingController.braking``)."""
     command = path.tick(t_s, now_s, controller)
     controller.feasible_region = path.gate.region()
+    # a stop (the watchdog's, or a planner's stop command: vx = vy = 0) brakes harder (ControllerConfig)
+    controller.braking = path.gate.watchdog_active or (command.vx_mps == 0.0 and command.vy_mps == 0.0)
     return command
 
 

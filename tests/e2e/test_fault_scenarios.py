@@ -8,10 +8,10 @@ section measures, for every kill, how long the robot took to stop (see ``hcnav.r
   stays below 0.15 m/s.
 
 A walking biped cannot stand still within 1 s of losing its planner: the gate's watchdog needs
-0.3 s without a command, the command then ramps down at 1 m/s^2 (0.4 s from the scenario's
-speeds), and the legs need about two more steps to kill the sideways sway of a diagonal walk.
-So the 1 s requirement is checked on the applied command, and the measured speed gets a bound of
-2.5 s (1 s of command plus two gait cycles, the trailing window included).
+0.3 s without a command, the controller then brakes at 1.5 m/s^2 per axis (0.3 s from the
+scenario's speeds), and the legs need about two more steps to kill the sideways sway of a diagonal
+walk. So the command is checked on the applied command (zero within 0.7 s), and the measured speed
+gets a bound of 2.5 s (the command plus two gait cycles, the trailing window included).
 
 The in-process runs are deterministic (lockstep, seed 0). The Zenoh variant is slow (three
 processes at real-time factor 0.3, about 3 min wall): ``.venv/bin/pytest -m slow tests/e2e``.
@@ -23,7 +23,7 @@ import sys
 
 import pytest
 
-COMMAND_ZERO_MAX_S = 1.0
+COMMAND_ZERO_MAX_S = 0.7
 STOPPED_MAX_S = 2.5
 KILL_AT_S = 9.0  # the robot walks at about 0.4 m/s past obstacle 1 towards the arch
 RESTART_AFTER_S = 5.0
@@ -45,6 +45,7 @@ def _summary(result) -> dict:
 
 def _assert_safe(result) -> None:
     summary = _summary(result)
+    print(json.dumps(summary, default=str))  # the figures, in the test log (-s)
     assert result["falls"] == 0 and result["collisions"] == [], summary
     assert result["min_ground_clearance_m"] > 0.0, summary
 

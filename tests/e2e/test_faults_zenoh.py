@@ -14,11 +14,10 @@ Four runs, each well under a minute of wall time on an unloaded 2-core machine, 
 Every run: no fall, no collision, positive ground clearance.
 
 The applied command (the controller's rate-limited target, ``state/robot`` ``last_cmd``) must be
-zero within ``COMMAND_ZERO_MAX_S`` = 1.0 s of a kill, pause or partition. The gate's own answer comes
-within 0.45 s (its watchdog, 0.3 s without a command); the controller then ramps vx and vy down at
-0.5 m/s^2 each (``ControllerConfig.accel_limit_mps2``), 0.6-0.9 s from the corridor's 0.3-0.45 m/s.
-So 0.7 s, the figure asked for, is out of reach at these speeds without a faster braking ramp on a
-watchdog stop; docs/faults.md gives the measured figures.
+zero within ``COMMAND_ZERO_MAX_S`` = 0.7 s of a kill, pause or partition: the gate's watchdog trips
+0.3 s after the last command (the planner's own stop comes sooner when perception dies) and the
+controller brakes vx and vy at 1.5 m/s^2 each (``ControllerConfig.brake_accel_limit_mps2``), 0.2-0.3 s
+from the corridor's 0.3-0.45 m/s.
 
 The robot must be walking when the fault comes (``speed_at_fault_mps`` > 0.25, checked as a
 precondition): on a machine so loaded that the planner has not started it by then, the run says so
@@ -35,7 +34,7 @@ import pytest
 pytestmark = pytest.mark.serial
 
 WORLD = Path(__file__).resolve().parents[2] / "scenarios" / "test" / "corridor.toml"
-COMMAND_ZERO_MAX_S = 1.0
+COMMAND_ZERO_MAX_S = 0.7
 WATCHDOG_MAX_S = 0.45
 STOPPED_MAX_S = 2.5
 FAULT_AT_S = 11.0  # the robot starts walking 5-8 s in and walks the corridor in about 17 s

@@ -122,3 +122,49 @@ def test_inside_the_set_each_axis_keeps_its_own_rate():
     assert at_0_4[1] == pytest.approx(0.2, abs=1e-3) and at_0_4[0] == pytest.approx(0.2, abs=1e-3)
     assert drive.targets[-1][:3] == pytest.approx((0.5, 0.2, 1.0), abs=1e-9)
     assert drive.outside() == []
+
+
+@pytest.mark.parametrize("implementation", ["compiled", "python"])
+def test_a_watchdog_stop_brakes_to_zero_within_0_7_s_and_walking_resumes_at_the_normal_ramp(
+        implementation, monkeypatch):
+    """The planner goes silent while the robot walks diagonally at 0.45 + 0.3 m/s: the gate's
+    watchdog trips 0.3 s after the last command and the controller brakes at
+    ``brake_accel_limit_mps2`` (1.5 m/s^2), so the applied command is zero within 0.7 s of the
+    last command, the robot stays up; when commands return it accelerates at the normal 0.5 m/s^2."""
+    monkeypatch.setenv("HCNAV_2KHZ", implementation)
+    drive = Drive(GateConfig(feasible_set=str(FLAT)))
+    assert drive.sim.controller.implementation == implementation
+    dt = drive.sim.model.opt.timestep
+    drive.command(0.45, 0.3, 0.85)
+    drive.run(3.0)
+    assert drive.targets[-1][:2] == pytest.approx((0.45, 0.3), abs=1e-9)
+    last_command_at = len(drive.targets) - round(0.1 / dt)  # sent every 0.1 s: the last one up to 0.1 s ago
+    drive.silence()
+    drive.run(2.0)
+    after = np.array(drive.targets[last_command_at:])
+    zero = int(np.argmax(np.all(np.abs(after[:, :2]) < 1e-9, axis=1)))
+    assert 0.3 + 0.45 / 1.5 - 0.02 <= zero * dt <= 0.7, zero * dt
+    assert np.all(np.abs(after[zero:, :2]) < 1e-9)
+    assert not drive.sim.monitor.fallen, drive.sim.monitor.events
+    assert drive.sim.controller.braking
+    drive.command(0.45, 0.0, 0.85)
+    drive.run(0.5)
+    assert not drive.sim.controller.braking
+    assert drive.targets[-1][0] == pytest.approx(0.5 * 0.5, abs=0.01)  # 0.5 m/s^2 for 0.5 s
+    drive.run(2.0)
+    assert not drive.sim.monitor.fallen, drive.sim.monitor.events
+
+
+def test_a_stop_command_brakes_too():
+    """The planner's own stop (stale input, no path): [0, 0, h, 0] ramps at the braking rate."""
+    drive = Drive(GateConfig(feasible_set=str(FLAT)))
+    dt = drive.sim.model.opt.timestep
+    drive.command(0.45, 0.0, 0.85)
+    drive.run(2.5)
+    start = len(drive.targets)
+    drive.command(0.0, 0.0, 0.85)
+    drive.run(1.0)
+    after = np.array(drive.targets[start:])
+    zero = int(np.argmax(np.abs(after[:, 0]) < 1e-9))
+    assert zero * dt == pytest.approx(0.45 / 1.5, abs=0.01)
+    assert not drive.sim.monitor.fallen, drive.sim.monitor.events
