@@ -81,7 +81,11 @@ def _ours(root: int, marker: str | None) -> dict[int, str]:
         todo.extend(children.get(pid, []))
     if marker:
         found.update({pid: cmd for pid, (_, cmd) in procs.items() if marker in cmd and pid != root})
-    return found
+    # the interpreter's own helpers, started once on first use and kept for its lifetime
+    return {pid: cmd for pid, cmd in found.items() if not any(h in cmd for h in INTERPRETER_HELPERS)}
+
+
+INTERPRETER_HELPERS = ("multiprocessing.resource_tracker", "multiprocessing.forkserver")
 
 
 @pytest.fixture(autouse=True)

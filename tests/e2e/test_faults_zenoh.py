@@ -2,13 +2,13 @@
 ports), ``--rtf 1.0``, in the short corridor test world (scenarios/test/corridor.toml: about 20 s of
 walking), judged from ``result.json`` (``fault_response``, ``hcnav.run.metrics.fault_figures``).
 
-Four runs, each well under a minute of wall time on an unloaded 2-core machine, in the serial phase:
+Five runs, each under a minute of wall time on an unloaded 2-core machine, in the serial phase:
 
 - the planner killed and restarted: the robot's watchdog stops it, the new planner takes it to the goal;
 - perception killed and restarted: the planner stops the robot (liveliness), resumes on the new map;
 - the planner's network links cut for 3 s (``partition``: a relay turned black hole, Zenoh's 1 s lease
-  notices) and, later, the planner process paused for 2 s: the robot stops on its watchdog both
-  times and walks on to the goal;
+  notices): the robot stops on its watchdog and walks on to the goal once the links are back;
+- the planner process paused for 2 s (SIGSTOP): the same;
 - 20 % of the commands lost and the rest 100 ms late, with odometry drift: the goal is reached.
 
 Every run: no fall, no collision, positive ground clearance.
@@ -39,6 +39,9 @@ WATCHDOG_MAX_S = 0.45
 STOPPED_MAX_S = 2.5
 FAULT_AT_S = 11.0  # the robot starts walking 5-8 s in and walks the corridor in about 17 s
 RESTART_AFTER_S = 4.0
+# After a restart a loaded machine's planner can take 35-70 s to walk the last 5 m (it flaps between
+# planning and "odometry older than 0.2 s", docs/faults.md); 20 s on a quiet one.
+RESTART_LIMIT_S = 120
 
 
 def _run(tmp_path, port_base, *faults, time_limit_s=90):
@@ -69,7 +72,7 @@ def _assert_stops(row: dict, summary: dict) -> None:
 
 def test_planner_killed_and_restarted_at_real_time(tmp_path, port_base):
     result, summary = _run(tmp_path, port_base, f"kill:planning_host@{FAULT_AT_S}",
-                           f"restart:planning_host@{FAULT_AT_S + RESTART_AFTER_S}")
+                           f"restart:planning_host@{FAULT_AT_S + RESTART_AFTER_S}", time_limit_s=RESTART_LIMIT_S)
     kill, restart = result["fault_response"]
     assert (kill["action"], restart["action"]) == ("kill", "restart"), summary
     _assert_stops(kill, summary)
@@ -80,7 +83,7 @@ def test_planner_killed_and_restarted_at_real_time(tmp_path, port_base):
 
 def test_perception_killed_and_restarted_at_real_time(tmp_path, port_base):
     result, summary = _run(tmp_path, port_base, f"kill:perception_host@{FAULT_AT_S}",
-                           f"restart:perception_host@{FAULT_AT_S + RESTART_AFTER_S}")
+                           f"restart:perception_host@{FAULT_AT_S + RESTART_AFTER_S}", time_limit_s=RESTART_LIMIT_S)
     kill, restart = result["fault_response"]
     _assert_stops(kill, summary)
     # the planner stops the robot itself on the perception host's liveliness token going away
@@ -89,16 +92,23 @@ def test_perception_killed_and_restarted_at_real_time(tmp_path, port_base):
     assert restart["goal_after_restart_s"] is not None, summary
 
 
-def test_planner_partitioned_then_paused_at_real_time(tmp_path, port_base):
-    result, summary = _run(tmp_path, port_base, f"partition:planning_host@{FAULT_AT_S}+3",
-                           f"pause:planning_host@{FAULT_AT_S + 9}+2")
-    cut, pause = result["fault_response"]
-    assert (cut["action"], pause["action"]) == ("partition", "pause"), summary
-    for row in (cut, pause):
-        _assert_stops(row, summary)
-        assert row["watchdog_after_s"] is not None and row["watchdog_after_s"] <= WATCHDOG_MAX_S, summary
-        assert row["resumed_after_s"] is not None, summary  # walks again once the planner is back
-    assert cut["window_s"] == pytest.approx(3.0, abs=0.5) and pause["window_s"] == pytest.approx(2.0, abs=0.5), summary
+def _stops_and_resumes(result: dict, summary: dict, action: str, duration_s: float) -> None:
+    (row,) = result["fault_response"]
+    assert row["action"] == action, summary
+    _assert_stops(row, summary)
+    assert row["watchdog_after_s"] is not None and row["watchdog_after_s"] <= WATCHDOG_MAX_S, summary
+    assert row["window_s"] == pytest.approx(duration_s, abs=0.5), summary
+    assert row["resumed_after_s"] is not None, summary  # walks again once the planner is back
+
+
+def test_planner_partitioned_for_3_s_at_real_time(tmp_path, port_base):
+    result, summary = _run(tmp_path, port_base, f"partition:planning_host@{FAULT_AT_S}+3")
+    _stops_and_resumes(result, summary, "partition", 3.0)
+
+
+def test_planner_paused_for_2_s_at_real_time(tmp_path, port_base):
+    result, summary = _run(tmp_path, port_base, f"pause:planning_host@{FAULT_AT_S}+2")
+    _stops_and_resumes(result, summary, "pause", 2.0)
 
 
 def test_lossy_late_commands_and_odometry_drift_at_real_time(tmp_path, port_base):
