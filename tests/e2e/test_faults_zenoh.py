@@ -19,7 +19,7 @@ zero within ``COMMAND_ZERO_MAX_S`` = 0.7 s of a kill, pause or partition: the ga
 controller brakes vx and vy at 1.5 m/s^2 each (``ControllerConfig.brake_accel_limit_mps2``), 0.2-0.3 s
 from the corridor's 0.3-0.45 m/s.
 
-The robot must be walking when the fault comes (``speed_at_fault_mps`` > 0.25, checked as a
+The robot must be walking when the fault comes (``speed_at_fault_mps`` > 0.2, checked as a
 precondition): on a machine so loaded that the planner has not started it by then, the run says so
 rather than passing for the wrong reason.
 """
@@ -35,6 +35,9 @@ pytestmark = pytest.mark.serial
 
 WORLD = Path(__file__).resolve().parents[2] / "scenarios" / "test" / "corridor.toml"
 COMMAND_ZERO_MAX_S = 0.7
+# walking when the fault comes: well above stepping in place (under 0.08 m/s settled, counted as
+# stopped below 0.15 m/s); the robot walks at 0.24-0.43 m/s at 11 s in the corridor at real time
+WALKING_MPS = 0.2
 WATCHDOG_MAX_S = 0.45
 STOPPED_MAX_S = 2.5
 FAULT_AT_S = 11.0  # the robot starts walking 5-8 s in and walks the corridor in about 17 s
@@ -65,7 +68,7 @@ def _run(tmp_path, port_base, *faults, time_limit_s=90):
 
 
 def _assert_stops(row: dict, summary: dict) -> None:
-    assert row["speed_at_fault_mps"] is not None and row["speed_at_fault_mps"] > 0.25, (
+    assert row["speed_at_fault_mps"] is not None and row["speed_at_fault_mps"] > WALKING_MPS, (
         "precondition: the robot was not walking when the fault came", summary)
     assert row["command_zero_after_s"] is not None and row["command_zero_after_s"] <= COMMAND_ZERO_MAX_S, summary
 
