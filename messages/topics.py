@@ -58,7 +58,7 @@ _TABLE = (
           priority="interactive_high", congestion="drop", express=True, latest_only=True),
     Topic("state/robot", "hcnav/{robot}/state/robot", t.RobotState, 100.0, "robot_host",
           priority="interactive_high", congestion="drop", express=True, latest_only=True),
-    Topic("map/grid", "hcnav/{robot}/map/grid", t.MapGrid, 1.0, "perception_host",
+    Topic("map/grid", "hcnav/{robot}/map/grid", t.MapGrid, 5.0, "perception_host",
           priority="data", congestion="drop", latest_only=True),
     Topic("map/voxels", "hcnav/{robot}/map/voxels", t.MapVoxels, 0.5, "perception_host",
           priority="data_low", congestion="drop", latest_only=True),

@@ -1,11 +1,11 @@
-"""Perception configuration: depth filtering, the 0.1 m voxel map and the 0.5 m 2.5D grid.
+"""Perception configuration: depth filtering, the 0.1 m voxel map and the 0.1 m 2.5D grid.
 
 Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 
 | field | default | meaning |
 |---|---|---|
 | `voxel_size_m` | 0.1 | voxel edge of the 3D map (paper: 0.1 m OctoMap) |
-| `cell_size_m` | 0.5 | cell edge of the 2.5D grid (paper: 0.5 m); a whole number of voxels |
+| `cell_size_m` | 0.1 | cell edge of the 2.5D grid: one voxel, so doorways keep their width (the paper's 0.5 m still works, e.g. for figures); a whole number of voxels |
 | `extent_m` | 20.0 | side of the square map (paper: about 20 m); a whole number of cells |
 | `z_min_m`, `z_max_m` | -1.0, 3.0 | world-z band the voxel map stores (absolute heights) |
 | `min_depth_m`, `max_depth_m` | 0.3, 6.0 | valid camera depth (optical z), RealSense D435-like |
@@ -13,17 +13,22 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `no_return_max_fraction` | 0.5 | above this share of blank pixels, no ray without return is trusted |
 | `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
-| `outlier_method` | "statistical" | Open3D outlier removal: "statistical", "radius" or "none" |
+| `outlier_method` | "statistical" | outlier removal: Open3D's "statistical" or "radius" on the cloud, "image" (isolated pixels, below: ~10 ms less per frame, but about 4 times the spurious obstacle cells under noise) or "none" |
+| `outlier_pixel_neighbors`, `outlier_depth_tol_m` | 2, 0.05 | "image": a return needs this many of its 8 neighbour pixels within tol + 3 k d^2 of its depth |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |
-| `underside_reach_m` | 1.5 | a surface not seen from below takes the lowest underside seen from below within this distance |
+| `overhang_min_m` | 0.6 | a surface not seen from below takes the lowest underside seen from below of the same overhang (connected columns at walkable heights: admissible at least this) |
+| `overhang_close_m` | 0.2 | holes of nothing overhead inside an overhang, up to twice this wide, take the lowest overhang height around (0 = off) |
+| `gap_fill_m` | 0.2 | non-obstacle runs of at most this width between obstacle cells (row, column, diagonal) become obstacles; 0 = off |
 | `sensor_stack_m` | 0.25 | admissible height = lowest overhead surface - this (paper remark §VI-B) |
-| `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height) |
+| `obstacle_below_m` | 0.7 | admissible height below this: obstacle (lowest walking height 0.65 m + the planner's 0.05 m ceiling margin) |
+| `class_tolerance_m` | 0.01 | measurement tolerance of that threshold: obstacle below `obstacle_below_m` - this |
 | `free_from_m` | 1.0 | admissible height at or above this: free (largest walking height) |
 | `explored_fraction` | 0.5 | share of a cell's walking band (ground to 1.0 m) that must be observed |
-| `explored_head_fraction` | 0.8 | share of its head band (1.0 to 1.25 m) that must be observed |
+| `explored_head_fraction` | 0.9 | share of its head band (1.0 to 1.25 m) that must be observed |
+| `explored_layer_fraction` | 0.75 | share of the head band's 1.25 cm layers that must have been seen free (a slab inside observed voxels) |
 | `terrain_profile` | ((0, 0),) | piecewise-linear ground height along world x, flat beyond the ends |
 
 Occupancy by hit ratio: each frame counts one hit for every voxel holding one of its returns and
@@ -55,7 +60,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-OUTLIER_METHODS = ("statistical", "radius", "none")
+OUTLIER_METHODS = ("image", "statistical", "radius", "none")
 
 
 def _whole_multiple(value: float, unit: float) -> bool:
@@ -66,7 +71,7 @@ def _whole_multiple(value: float, unit: float) -> bool:
 @dataclasses.dataclass(frozen=True)
 class PerceptionConfig:
     voxel_size_m: float = 0.1
-    cell_size_m: float = 0.5
+    cell_size_m: float = 0.1
     extent_m: float = 20.0
     z_min_m: float = -1.0
     z_max_m: float = 3.0
@@ -85,6 +90,8 @@ class PerceptionConfig:
     outlier_std_ratio: float = 2.5
     outlier_radius_m: float = 0.15
     outlier_min_points: int = 4
+    outlier_pixel_neighbors: int = 2
+    outlier_depth_tol_m: float = 0.05
 
     max_free_rays: int = 4000
     free_stop_before_hit_m: float = 0.03
@@ -98,12 +105,16 @@ class PerceptionConfig:
 
     ground_threshold_m: float = 0.15
     underside_gap_m: float = 0.05
-    underside_reach_m: float = 1.5
+    overhang_min_m: float = 0.6
+    gap_fill_m: float = 0.2
+    overhang_close_m: float = 0.2
     sensor_stack_m: float = 0.25
     obstacle_below_m: float = 0.7
+    class_tolerance_m: float = 0.01
     free_from_m: float = 1.0
     explored_fraction: float = 0.5
     explored_head_fraction: float = 0.9
+    explored_layer_fraction: float = 0.75
     terrain_profile: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
     def __post_init__(self) -> None:
@@ -114,9 +125,9 @@ class PerceptionConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
-                     "depth_noise_k_per_m", "edge_spill_band_m",
-                     "hit_push_m", "ground_threshold_m", "obstacle_below_m",
-                     "underside_gap_m", "underside_reach_m"):
+                     "depth_noise_k_per_m", "edge_spill_band_m", "outlier_depth_tol_m",
+                     "hit_push_m", "ground_threshold_m", "obstacle_below_m", "class_tolerance_m",
+                     "underside_gap_m", "overhang_min_m", "gap_fill_m", "overhang_close_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
@@ -138,7 +149,7 @@ class PerceptionConfig:
         if self.outlier_method not in OUTLIER_METHODS:
             raise ValueError(f"outlier_method must be one of {OUTLIER_METHODS}, "
                              f"got {self.outlier_method!r}")
-        for name in ("outlier_neighbors", "outlier_min_points", "max_free_rays", "min_hit_frames",
+        for name in ("outlier_neighbors", "outlier_min_points", "outlier_pixel_neighbors", "max_free_rays", "min_hit_frames",
                      "count_cap", "no_return_guard_px"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
@@ -159,7 +170,7 @@ class PerceptionConfig:
         if self.obstacle_below_m > self.free_from_m:
             raise ValueError(f"obstacle_below_m {self.obstacle_below_m} exceeds free_from_m "
                              f"{self.free_from_m}")
-        for name in ("explored_fraction", "explored_head_fraction"):
+        for name in ("explored_fraction", "explored_head_fraction", "explored_layer_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")

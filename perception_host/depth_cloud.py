@@ -12,9 +12,11 @@ x right, y down, z forward (docs/ARCHITECTURE.md):
 | c_x, c_y | principal point | px |
 | T_world_camera | camera (optical frame) pose in the world | 4x4 |
 
-Steps: back-projection (Open3D `PointCloud.create_from_depth_image`, depth truncated at
-`max_depth_m`), depths below `min_depth_m` dropped, voxel down-sampling (Open3D), statistical or
-radius outlier removal (Open3D), transform to the world. Pixels with no return (d = 0) or beyond
+Steps: with `outlier_method = "image"`, isolated pixels dropped (a return with fewer than
+`outlier_pixel_neighbors` of its 8 neighbours at a similar depth); back-projection (Open3D
+`PointCloud.create_from_depth_image`, depth truncated at `max_depth_m`), depths below
+`min_depth_m` dropped, voxel down-sampling (Open3D), with "statistical" (the default) or "radius"
+Open3D's outlier removal on the cloud, transform to the world. Pixels with no return (d = 0) or beyond
 `max_depth_m` become unit ray directions in the world: the space along them up to `max_depth_m` was
 seen empty, unless they may hide a surface closer than the minimum range (next to near returns, or
 most of the image blank; see `_trusted_no_return`). Pixels closer than `min_depth_m` carry no
@@ -77,8 +79,11 @@ def depth_to_cloud(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
     height, width = depth.shape
     intrinsic = o3d.camera.PinholeCameraIntrinsic(width, height, float(fx), float(fy),
                                                   float(cx), float(cy))
+    returns = depth
+    if config.outlier_method == "image":
+        returns = np.where(_isolated_pixels(depth, config), np.float32(0.0), depth)
     cloud = o3d.geometry.PointCloud.create_from_depth_image(
-        o3d.geometry.Image(depth), intrinsic, np.eye(4), depth_scale=1.0,
+        o3d.geometry.Image(returns), intrinsic, np.eye(4), depth_scale=1.0,
         depth_trunc=config.max_depth_m, stride=1, project_valid_depth_only=True)
     points_camera = np.asarray(cloud.points)
     keep = points_camera[:, 2] >= config.min_depth_m
@@ -114,15 +119,38 @@ def _trusted_no_return(depth: NDArray[np.float32], config: PerceptionConfig) -> 
     near = (depth > 0) & (depth < config.no_return_near_m)
     if np.any(near):
         guard = config.no_return_guard_px
-        near = ndimage.binary_dilation(near, structure=np.ones((2 * guard + 1, 2 * guard + 1)))
+        # dilation by a (2 guard + 1) square, as two 1-D passes
+        near = ndimage.maximum_filter1d(near.view(np.uint8), 2 * guard + 1, axis=0, mode="constant")
+        near = ndimage.maximum_filter1d(near, 2 * guard + 1, axis=1, mode="constant").astype(bool)
         none &= ~near
     return none
+
+
+def _isolated_pixels(depth: NDArray[np.float32], config: PerceptionConfig) -> NDArray[np.bool_]:
+    """Returns with fewer than `outlier_pixel_neighbors` of their 8 neighbour pixels at a similar depth:
+    |d_n - d| <= `outlier_depth_tol_m` + 3 k d^2 (k = `depth_noise_k_per_m`, the stereo noise).
+
+    Flying pixels between a foreground edge and the background, and isolated speckles, agree with
+    no neighbour; a surface, even a thin post or a floor seen at a grazing angle, has neighbours
+    along at least one image direction. One pass over the image (a few hundred microseconds),
+    against about 10 ms for Open3D's statistical filter on the cloud."""
+    height, width = depth.shape
+    padded = np.pad(depth, 1)
+    tolerance = config.outlier_depth_tol_m + 3.0 * config.depth_noise_k_per_m * depth * depth
+    agree = np.zeros(depth.shape, dtype=np.int8)
+    for dv in (0, 1, 2):
+        for du in (0, 1, 2):
+            if dv == 1 and du == 1:
+                continue
+            neighbour = padded[dv:dv + height, du:du + width]
+            agree += (neighbour > 0) & (np.abs(neighbour - depth) <= tolerance)
+    return (depth > 0) & (agree < config.outlier_pixel_neighbors)
 
 
 def _remove_outliers(cloud: o3d.geometry.PointCloud,
                      config: PerceptionConfig) -> o3d.geometry.PointCloud:
     count = len(cloud.points)
-    if config.outlier_method == "none" or count == 0:
+    if config.outlier_method in ("none", "image") or count == 0:
         return cloud
     if config.outlier_method == "statistical":
         if count <= config.outlier_neighbors:

@@ -1,12 +1,12 @@
 """The perception pipeline's pure core: depth frames in, the 2.5D grid out (paper §VI-A/B).
 
     depth image --(intrinsics, T_world_camera)--> world point cloud (depth_cloud.py)
-                --> 0.1 m log-odds voxel map with observed-free space (voxel_map.py)
-                --> 0.5 m admissible-height grid with cell classes (grid_map.py)
+                --> 0.1 m voxel map (hit ratio) with observed-free space (voxel_map.py)
+                --> 0.1 m admissible-height grid with cell classes (grid_map.py)
                 --> (for viewers) the occupied voxels nearest the camera (voxel_export.py)
 
 No I/O: the daemon (`python -m perception_host`) and the in-process runtime feed frames and publish
-`grid()` at 1 Hz and `voxels()` at 0.5 Hz. Wall-clock timing of each stage is kept for the benchmark and health reports.
+`grid()` at 5 Hz and `voxels()` at 0.5 Hz. Wall-clock timing of each stage is kept for the benchmark and health reports.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Inputs: ``sensors/depth`` (latest value; when integration is slower than the camera, older frames
 are skipped, never queued). Outputs:
 
-- ``map/grid`` at ``map_rate_hz`` (1 Hz), stamped with the newest integrated frame
+- ``map/grid`` at ``map_rate_hz`` (5 Hz), stamped with the newest integrated frame
   (``depth_stamp_s``) so the planner can report the latency from a depth frame to the command that
   used it;
 - ``map/voxels`` at ``voxel_rate_hz`` (0.5 Hz; 0 = off) for the viewers: the occupied non-ground
@@ -31,7 +31,7 @@ from runtime.config import from_dict_strict
 
 @dataclass(frozen=True)
 class PerceptionHostParams:
-    map_rate_hz: float = 1.0
+    map_rate_hz: float = 5.0  # map/grid; a grid build costs 15-35 ms at 0.1 m cells, 20 m map
     voxel_rate_hz: float = 0.5  # map/voxels; 0 = not published
     voxel_max_count: int = 8192  # cap of map/voxels: the voxels nearest the camera
     mapper: dict = field(default_factory=dict)  # PerceptionConfig fields

@@ -24,7 +24,6 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
-from perception_host.terrain import terrain_height_m
 from perception_host.voxel_map import VoxelMap
 
 INT16_MAX = 32767
@@ -65,10 +64,9 @@ def nearest_occupied_voxels(voxel_map: VoxelMap, nearest_to_m: NDArray,
     origin = np.array([voxel_map.origin_xy_m[0], voxel_map.origin_xy_m[1], cfg.z_min_m])
     point = np.asarray(nearest_to_m, dtype=np.float64).reshape(3)
 
-    flat = np.flatnonzero(voxel_map.occupied())
+    flat = voxel_map.occupied_indices()
     iy, ix, iz = np.unravel_index(flat, voxel_map.shape)
-    ground_z_m = terrain_height_m(cfg.terrain_profile, origin[0] + (ix + 0.5) * s)
-    overhead = voxel_map.surface_z_at(flat) - ground_z_m >= cfg.ground_threshold_m
+    overhead = voxel_map.surface_height_at(flat) >= cfg.ground_threshold_m
     index_xyz = np.column_stack([ix, iy, iz])[overhead]
     distance_m = np.linalg.norm(origin + (index_xyz + 0.5) * s - point, axis=1)
     order = np.lexsort((flat[overhead], distance_m))[:max_count]

@@ -24,8 +24,9 @@ its return at range r (k = `depth_noise_k_per_m`, depth noise sigma = k r^2), or
 along the ray when the pixel had no return. Returns are assigned to the voxel
 `hit_push_m` further along their ray, so a point on a face lies in the voxel behind the face (the
 obstacle's side of a boundary). Each voxel also keeps its surface height: the mean over the frames
-that hit it of the lowest return z in the voxel in that frame (sub-voxel accuracy for the bottom
-edge of an overhang, averaged over frames against noise). A voxel is `observed` once any
+that hit it of the lowest return height above the terrain (z - z_g(x) at the return's own x) in
+the voxel in that frame (sub-voxel accuracy for the bottom edge of an overhang, averaged over
+frames against noise, and exact on a slope). A voxel is `observed` once any
 ray crossed it or ended in it. Free space is also kept at finer height: each voxel holds
 `FREE_BINS_PER_VOXEL` layers of s / 8 (1.25 cm), bit b of `free_bins()` set once a free-ray
 sample fell in layer b (height z_min + (iz + b / 8) s to z_min + (iz + (b + 1) / 8) s). That is
@@ -47,9 +48,15 @@ from numpy.typing import NDArray
 
 from perception_host.config import PerceptionConfig
 from perception_host.depth_cloud import DepthCloud
+from perception_host.terrain import terrain_height_m
 
 _GOLDEN = 0.6180339887498949
 FREE_BINS_PER_VOXEL = 8
+RISING_DIR_Z = 0.02
+"""A return whose ray rises more than this against the terrain under it (d_z - g'(x) d_x, g' the
+profile's slope; about 1 deg) was seen from below: only such returns give a voxel's surface
+where there are any (`surface_height_at`). Against the terrain, not the horizontal: on the 10 deg
+incline a ray rising 5 deg meets the top of a slab parallel to the slope."""
 """Height layers per voxel in the free-space bit mask (`VoxelMap.free_bins`, one uint8 bit each)."""
 
 
@@ -60,7 +67,10 @@ class VoxelMap:
         self.config = config
         side = config.cells_per_side * config.voxels_per_cell
         self.shape = (side, side, config.voxel_levels)
-        self._z_sum_m = np.zeros(self.shape, dtype=np.float32)
+        self._height_sum_m = np.zeros(self.shape, dtype=np.float32)  # above the terrain
+        # the same from rising rays only (returns seen from below) and their frame count
+        self._up_height_sum_m = np.zeros(self.shape, dtype=np.float32)
+        self._up_hits = np.zeros(self.shape, dtype=np.float32)
         self._xy_sum_m = np.zeros(self.shape + (2,), dtype=np.float32)  # offsets from the corner
         self._hits = np.zeros(self.shape, dtype=np.float32)
         self._misses = np.zeros(self.shape, dtype=np.float32)
@@ -84,6 +94,64 @@ class VoxelMap:
 
     def observed(self) -> NDArray[np.bool_]:
         return self._observed.copy()
+
+    def occupied_indices(self) -> NDArray[np.int64]:
+        """Flat (row-major) indices of the occupied voxels, ascending (a new array)."""
+        cfg = self.config
+        flat_hits = self._hits.reshape(-1)
+        candidates = np.flatnonzero(flat_hits >= cfg.min_hit_frames)
+        hits = flat_hits[candidates]
+        keep = hits >= cfg.occupied_ratio * (hits + self._misses.reshape(-1)[candidates])
+        return candidates[keep]
+
+    def underside_indices(self) -> NDArray[np.int64]:
+        """Flat indices, ascending, of the occupied voxels and of those hit by rising rays in at
+        least `min_hit_frames` frames whatever their hit ratio: an underside lying just above a
+        voxel's lower face is also crossed by the many rays grazing under it to the underside
+        further on, whose misses can outvote its hits."""
+        rising = np.flatnonzero(self._up_hits.reshape(-1) >= self.config.min_hit_frames)
+        return np.union1d(self.occupied_indices(), rising)
+
+    def rising_share_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """Share of the hit frames of these voxels in which rising rays hit them (0 where none)."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(hits > 0, self._up_hits.reshape(-1)[flat_indices] / hits,
+                            0.0).astype(np.float32)
+
+    def hit_ratio_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """hits / (hits + misses) of the voxels at these flat indices (0 where never counted)."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        total = hits + self._misses.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, hits / total, 0.0).astype(np.float32)
+
+    def surface_xy_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """(N, 2) mean x, y of the returns of these voxels, as offsets from the map corner;
+        NaN where none."""
+        hits = self._hits.reshape(-1)[flat_indices]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self._xy_sum_m.reshape(-1, 2)[flat_indices] / hits[:, None]
+        return np.where(hits[:, None] > 0, mean, np.nan).astype(np.float32)
+
+    def observed_below(self) -> NDArray[np.unsignedinteger]:
+        """(ny, nx, nz + 1): entry [iy, ix, k] counts the observed voxels of column (iy, ix) with
+        iz < k (cumulative along z, so a band's count is a difference of two entries)."""
+        ny, nx, nz = self.shape
+        dtype = np.uint8 if nz < 256 else np.uint16
+        out = np.zeros((ny, nx, nz + 1), dtype=dtype)
+        np.cumsum(self._observed, axis=2, dtype=dtype, out=out[:, :, 1:])
+        return out
+
+    def free_bins_view(self) -> NDArray[np.uint8]:
+        """The free-space layer bits (see `free_bins`) without a copy: read only."""
+        view = self._free_bins.view()
+        view.flags.writeable = False
+        return view
+
+    def free_bins_at(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.uint8]:
+        """(N, nz) free-space layer bits (see `free_bins`) of the columns (rows[i], cols[i])."""
+        return self._free_bins[rows, cols]
 
     def free_bins(self) -> NDArray[np.uint8]:
         """Per voxel, bit b set when a free-ray sample fell in its height layer b (module
@@ -117,17 +185,37 @@ class VoxelMap:
     def miss_counts(self) -> NDArray[np.float32]:
         return self._misses.copy()
 
-    def surface_z_m(self) -> NDArray[np.float32]:
-        """Surface height per voxel (mean over frames of the frame's lowest return z); NaN if none."""
+    def surface_height_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
+        """Surface height above the terrain of the voxels at these flat (row-major) indices: the
+        mean over frames of the frame's lowest z - z_g(x) of the returns in the voxel, z_g the
+        terrain profile at each return's own x (exact on a slope, where the ground rises 1.8 cm
+        across a 0.1 m voxel at 10 deg). Where rays rising more than `RISING_DIR_Z` hit the voxel,
+        only their returns count: an underside is what rays from below see, and the noisy
+        returns of a slab's front face seen from above (which land a few centimetres behind the
+        face, above the underside) would otherwise pull the mean up. NaN where no return."""
+        flat = self._hits.reshape(-1)
+        up = self._up_hits.reshape(-1)[flat_indices]
+        hits = np.where(up > 0, up, flat[flat_indices])
+        sums = np.where(up > 0, self._up_height_sum_m.reshape(-1)[flat_indices],
+                        self._height_sum_m.reshape(-1)[flat_indices])
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self._hits > 0, self._z_sum_m / self._hits, np.nan).astype(np.float32)
+            return np.where(hits > 0, sums / hits, np.nan).astype(np.float32)
+
+    def rising_hit_counts(self) -> NDArray[np.float32]:
+        """Frames in which rays rising more than `RISING_DIR_Z` hit each voxel (a copy)."""
+        return self._up_hits.copy()
 
     def surface_z_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
-        """Surface height of the voxels at these flat (row-major) indices; NaN where no return."""
-        hits = self._hits.reshape(-1)[flat_indices]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(hits > 0, self._z_sum_m.reshape(-1)[flat_indices] / hits,
-                            np.nan).astype(np.float32)
+        """World z of the surface of these voxels: `surface_height_at` plus the terrain height at
+        the voxel column's centre; NaN where no return."""
+        ix = np.unravel_index(flat_indices, self.shape)[1]
+        x_m = self._origin_xy_m[0] + (ix + 0.5) * self.config.voxel_size_m
+        ground = terrain_height_m(self.config.terrain_profile, x_m)
+        return (self.surface_height_at(flat_indices) + ground).astype(np.float32)
+
+    def surface_z_m(self) -> NDArray[np.float32]:
+        """(ny, nx, nz) world z of the surface per voxel (see `surface_z_at`); NaN where none."""
+        return self.surface_z_at(np.arange(self._hits.size)).reshape(self.shape)
 
     def voxel_centres_z_m(self) -> NDArray[np.float64]:
         s = self.config.voxel_size_m
@@ -154,38 +242,54 @@ class VoxelMap:
         hit_lin = self._linear_index(points + cfg.hit_push_m * dirs)
         inside = hit_lin >= 0
         hit_lin_in = hit_lin[inside]
-        hit_z = points[inside, 2]
+        hit_z = points[inside, 2] - terrain_height_m(cfg.terrain_profile, points[inside, 0])
         hit_xy = points[inside, :2] - np.asarray(self._origin_xy_m)
 
         free_lin, free_layer = self._free_samples(origin, dirs, ranges_m,
                                                   cloud.no_return_dirs_world)
-        np.bitwise_or.at(self._free_bins.reshape(-1), free_lin,
-                         np.left_shift(np.uint8(1), free_layer.astype(np.uint8)))
+        _or_bits(self._free_bins.reshape(-1), free_lin,
+                 np.left_shift(np.uint8(1), free_layer.astype(np.uint8)))
 
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
         missed = free_lin
-        flat_misses[missed] += 1  # duplicates count once (buffered fancy indexing)
+        counts = flat_misses[missed] + 1
+        flat_misses[missed] = counts  # duplicates count once (buffered fancy indexing)
+        over_cap = missed[counts + flat_hits[missed] > cfg.count_cap]
 
-        touched = missed
+        touched = np.zeros(0, dtype=np.int64)
         if hit_lin_in.size:
-            unique_hits, inverse = np.unique(hit_lin_in, return_inverse=True)
+            unique_hits, inverse = _group(hit_lin_in)
             frame_min_z = np.full(unique_hits.size, np.inf)
             np.minimum.at(frame_min_z, inverse, hit_z)
-            self._z_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
+            self._height_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
+            # rising relative to the terrain under the return (a ceiling parallel to a slope)
+            x_hit = points[inside, 0]
+            slope = (terrain_height_m(cfg.terrain_profile, x_hit + 0.01)
+                     - terrain_height_m(cfg.terrain_profile, x_hit - 0.01)) / 0.02
+            rising = dirs[inside, 2] - slope * dirs[inside, 0] > RISING_DIR_Z
+            if rising.any():
+                up_voxels, up_inverse = _group(hit_lin_in[rising])
+                up_min_z = np.full(up_voxels.size, np.inf)
+                np.minimum.at(up_min_z, up_inverse, hit_z[rising])
+                self._up_height_sum_m.reshape(-1)[up_voxels] += up_min_z.astype(np.float32)
+                self._up_hits.reshape(-1)[up_voxels] += 1
             count = np.bincount(inverse)
             flat_xy = self._xy_sum_m.reshape(-1, 2)
             for axis in (0, 1):
                 frame_mean = np.bincount(inverse, weights=hit_xy[:, axis]) / count
                 flat_xy[unique_hits, axis] += frame_mean.astype(np.float32)
             flat_hits[unique_hits] += 1
-            touched = np.concatenate([missed, unique_hits])
-        full = touched[flat_hits[touched] + flat_misses[touched] > cfg.count_cap]
+            touched = unique_hits
+        full = np.concatenate([over_cap, touched[flat_hits[touched] + flat_misses[touched]
+                                                 > cfg.count_cap]])
         if full.size:
             full = np.unique(full)
             flat_hits[full] *= 0.5
             flat_misses[full] *= 0.5
-            self._z_sum_m.reshape(-1)[full] *= 0.5
+            self._height_sum_m.reshape(-1)[full] *= 0.5
+            self._up_height_sum_m.reshape(-1)[full] *= 0.5
+            self._up_hits.reshape(-1)[full] *= 0.5
             self._xy_sum_m.reshape(-1, 2)[full] *= 0.5
         flat_obs = self._observed.reshape(-1)
         flat_obs[free_lin] = True
@@ -209,28 +313,32 @@ class VoxelMap:
         dirs, lengths = dirs[keep], lengths[keep]
         if len(dirs) == 0:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the camera.
+        # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the
+        # camera, k = 0 .. ceil(L_r / s - jitter_r) - 1 (all inside the ray's free length L_r).
+        # Per-ray values are spread to the samples with np.repeat (cheaper than gathering).
         s = cfg.voxel_size_m
         x0, y0 = self._origin_xy_m
-        origin_vox = ((origin - np.array([x0, y0, cfg.z_min_m])) / s).astype(np.float32)
-        steps = np.ceil(lengths / s).astype(np.int64)
-        ray = np.repeat(np.arange(len(dirs)), steps)
-        first = np.cumsum(steps) - steps
+        origin_vox = (origin - np.array([x0, y0, cfg.z_min_m])) / s
         jitter = ((np.arange(len(dirs)) * _GOLDEN + self.frames * 0.381966) % 1.0)
-        t_vox = (np.arange(ray.size) - first[ray]).astype(np.float32) + jitter[ray].astype(
-            np.float32)
-        inside_ray = t_vox * s < lengths[ray]
-        ray, t_vox = ray[inside_ray], t_vox[inside_ray]
-        dirs32 = dirs.astype(np.float32)
+        steps = np.maximum(np.ceil(lengths / s - jitter), 0).astype(np.int64)
+        total = int(steps.sum())
+        if total == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        first = np.cumsum(steps) - steps
+        t_vox = np.arange(total, dtype=np.float32)
+        t_vox -= np.repeat((first - jitter).astype(np.float32), steps)
         ny, nx, nz = self.shape
-        ix = np.floor(origin_vox[0] + t_vox * dirs32[ray, 0]).astype(np.int64)
-        iy = np.floor(origin_vox[1] + t_vox * dirs32[ray, 1]).astype(np.int64)
-        z_vox = origin_vox[2] + t_vox * dirs32[ray, 2]
-        iz = np.floor(z_vox).astype(np.int64)
-        layer = np.clip(np.floor((z_vox - iz) * FREE_BINS_PER_VOXEL).astype(np.int64), 0,
-                        FREE_BINS_PER_VOXEL - 1)
+        coords = []
+        for axis, size in ((0, nx), (1, ny), (2, nz)):
+            c = np.repeat(dirs[:, axis].astype(np.float32), steps)
+            c *= t_vox
+            c += np.float32(origin_vox[axis])
+            coords.append(c)
+        ix, iy, iz = (np.floor(c).astype(np.int64) for c in coords)
         inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
-        return (iy[inside] * nx + ix[inside]) * nz + iz[inside], layer[inside]
+        z_frac = coords[2][inside] - iz[inside]
+        layer = np.minimum((z_frac * FREE_BINS_PER_VOXEL).astype(np.int64), FREE_BINS_PER_VOXEL - 1)
+        return (iy[inside] * nx + ix[inside]) * nz + iz[inside], layer
 
     # ------------------------------------------------------------------ indexing
 
@@ -249,8 +357,9 @@ class VoxelMap:
     def _origin_for_centre(self, centre_xy_m) -> tuple[float, float]:
         cell = self.config.cell_size_m
         half = self.config.extent_m / 2
-        return (math.floor((centre_xy_m[0] - half) / cell + 0.5) * cell,
-                math.floor((centre_xy_m[1] - half) / cell + 0.5) * cell)
+        # rounded to the nanometre so that -14 cells of 0.1 m read -1.4, not -1.4000000000000001
+        return (round(math.floor((centre_xy_m[0] - half) / cell + 0.5) * cell, 9),
+                round(math.floor((centre_xy_m[1] - half) / cell + 0.5) * cell, 9))
 
     def _recentre_if_needed(self, camera_world_m: NDArray) -> None:
         cfg = self.config
@@ -262,7 +371,7 @@ class VoxelMap:
         new_origin = self._origin_for_centre((camera_world_m[0], camera_world_m[1]))
         shift_x = int(round((new_origin[0] - x0) / cfg.voxel_size_m))
         shift_y = int(round((new_origin[1] - y0) / cfg.voxel_size_m))
-        for name in ("_z_sum_m", "_hits", "_misses", "_observed", "_free_bins"):
+        for name in ("_height_sum_m", "_up_height_sum_m", "_up_hits", "_hits", "_misses", "_observed", "_free_bins"):
             setattr(self, name, _shifted(getattr(self, name), shift_y, shift_x))
         # xy sums are offsets from the map corner: move them with the corner
         moved = _shifted(self._xy_sum_m, shift_y, shift_x)
@@ -271,6 +380,29 @@ class VoxelMap:
         self._xy_sum_m = moved
         self._origin_xy_m = new_origin
         self.recentres += 1
+
+
+def _or_bits(flat: NDArray[np.uint8], index: NDArray[np.int64], bits: NDArray[np.uint8]) -> None:
+    """flat[index[i]] |= bits[i] for all i, duplicates included (np.bitwise_or.at, without its
+    per-element cost): a buffered |= keeps one write per voxel, so the samples whose bit did not
+    land are applied again until none is left (a voxel gains a bit each round)."""
+    while index.size:
+        flat[index] = flat[index] | bits
+        missing = (flat[index] & bits) == 0
+        index, bits = index[missing], bits[missing]
+
+
+def _group(values: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(sorted unique values, index of each value's group): np.unique(values, return_inverse=True)
+    by one argsort (a few times faster on a frame's few thousand returns)."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    new_group = np.empty(ordered.size, dtype=bool)
+    new_group[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new_group[1:])
+    inverse = np.empty(values.size, dtype=np.int64)
+    inverse[order] = np.cumsum(new_group) - 1
+    return ordered[new_group], inverse
 
 
 def _shifted(array: NDArray, shift_y: int, shift_x: int) -> NDArray:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from messages import CellClass
 from perception_host.grid_map import GridMapData
 from simworld.world_truth import ground_truth
+
+VOXEL_M = 0.1
 
 
 def compare(grid: GridMapData, scenario) -> dict:
@@ -17,8 +20,16 @@ def compare(grid: GridMapData, scenario) -> dict:
     boundary = observed & truth.boundary
     correct = mapped == true
     true_obstacle = true == CellClass.OBSTACLE
+    # a face within a voxel of a cell edge falls on either side of it: on a grid finer than
+    # 0.2 m, a boundary cell counts as missed only without a cell mapped obstacle (or not seen)
+    # within one voxel
+    slack = int(round(VOXEL_M / grid.resolution_m))
+    near_mapped = (mapped == CellClass.OBSTACLE) | (mapped == CellClass.UNEXPLORED)
+    if slack:
+        near_mapped = ndimage.binary_dilation(near_mapped, np.ones((2 * slack + 1,) * 2, bool))
     missed_obstacle = observed & true_obstacle & (
-        (mapped == CellClass.FREE) | (mapped == CellClass.HEIGHT_CONSTRAINED))
+        (mapped == CellClass.FREE) | (mapped == CellClass.HEIGHT_CONSTRAINED)) & (
+        ~truth.boundary | ~near_mapped)
     hc_marked_free = observed & (true == CellClass.HEIGHT_CONSTRAINED) & (mapped == CellClass.FREE)
     both_hc = (mapped == CellClass.HEIGHT_CONSTRAINED) & (true == CellClass.HEIGHT_CONSTRAINED)
     height_error = np.abs(grid.admissible_height_m[both_hc] - truth.admissible_height_m[both_hc])

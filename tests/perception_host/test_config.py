@@ -9,10 +9,12 @@ from perception_host.config import PerceptionConfig
 
 def test_defaults_follow_the_paper():
     cfg = PerceptionConfig()
-    assert (cfg.voxel_size_m, cfg.cell_size_m, cfg.extent_m) == (0.1, 0.5, 20.0)
+    assert (cfg.voxel_size_m, cfg.cell_size_m, cfg.extent_m) == (0.1, 0.1, 20.0)
     assert (cfg.min_depth_m, cfg.max_depth_m) == (0.3, 6.0)
     assert (cfg.obstacle_below_m, cfg.free_from_m, cfg.sensor_stack_m) == (0.7, 1.0, 0.25)
-    assert cfg.voxels_per_cell == 5 and cfg.cells_per_side == 40 and cfg.voxel_levels == 40
+    assert cfg.voxels_per_cell == 1 and cfg.cells_per_side == 200 and cfg.voxel_levels == 40
+    paper = PerceptionConfig(cell_size_m=0.5)  # the paper's grid, still available
+    assert paper.voxels_per_cell == 5 and paper.cells_per_side == 40
 
 
 def test_frozen():
@@ -36,7 +38,10 @@ def test_from_dict_rejects_unknown_keys():
 @pytest.mark.parametrize("kwargs, fragment", [
     ({"voxel_size_m": 0.0}, "voxel_size_m"),
     ({"cell_size_m": 0.45}, "whole number of voxels"),
-    ({"extent_m": 20.2}, "whole number of cells"),
+    ({"extent_m": 20.25}, "whole number of cells"),
+    ({"cell_size_m": 0.5, "extent_m": 20.2}, "whole number of cells"),
+    ({"gap_fill_m": -0.1}, "gap_fill_m"),
+    ({"overhang_min_m": float("nan")}, "overhang_min_m"),
     ({"z_max_m": 3.05}, "z band"),
     ({"min_depth_m": 7.0}, "min_depth_m"),
     ({"outlier_method": "median"}, "outlier_method"),

@@ -70,6 +70,22 @@ def test_statistical_outlier_removal_drops_isolated_points():
     assert np.all(np.abs(cloud.points_world_m[:, 2] - 2.0) < 1e-5)
 
 
+def test_image_filter_drops_flying_pixels_and_keeps_edges_and_thin_posts():
+    fx, fy, cx, cy = intrinsics(40, 30)
+    depth = np.full((30, 40), 2.0, dtype=np.float32)
+    depth[:, 30:] = 4.0  # a background beyond the wall's right edge
+    depth[10, 29] = 3.0  # a flying pixel on the edge, between wall and background
+    depth[15, 10] = 3.5  # a speckle in the wall
+    depth[:, 5] = 1.0  # a one-pixel-wide post in front of the wall
+    cfg = PerceptionConfig(outlier_method="image", downsample_voxel_m=0.0)
+    z = depth_to_cloud(depth, fx, fy, cx, cy, np.eye(4), cfg).points_world_m[:, 2]
+    assert not np.any(np.isclose(z, 3.0)) and not np.any(np.isclose(z, 3.5))
+    # the post loses only its two end pixels at the image border (one neighbour each)
+    assert np.sum(np.isclose(z, 1.0)) == 28 and np.sum(np.isclose(z, 4.0)) == 300
+    assert np.sum(np.isclose(z, 2.0)) == 40 * 30 - 300 - 30 - 2
+    assert PerceptionConfig().outlier_method == "statistical"  # the default (see docs)
+
+
 def test_voxel_downsampling_thins_the_cloud():
     pose = camera_pose((0.0, 0.0, 1.2), 0.0, math.radians(30.0))
     depth = render_depth(pose, [], width=212, height=120)

@@ -41,15 +41,16 @@ def cells_inside(grid: GridMapData, x_lo, x_hi, y_lo, y_hi):
 
 def test_classify_thresholds_and_precedence():
     cfg = PerceptionConfig()
-    heights = np.array([[0.69, 0.7, 0.99, 1.0, np.inf, 0.3, 0.8]], dtype=np.float32)
-    explored = np.array([[True, True, True, True, True, False, False]])
-    assert classify(heights, explored, cfg).tolist() == [[3, 2, 2, 1, 1, 3, 0]]
+    heights = np.array([[0.68, 0.7, 0.99, 1.0, np.inf, 0.3, 0.8, 0.692, 0.689]], dtype=np.float32)
+    explored = np.array([[True, True, True, True, True, False, False, True, True]])
+    # 0.692: within the 1 cm measurement tolerance of the 0.7 m threshold, still passable
+    assert classify(heights, explored, cfg).tolist() == [[3, 2, 2, 1, 1, 3, 0, 2, 3]]
 
 
 def test_box_yields_obstacle_cells_and_the_floor_is_free():
     grid = sweep([((3.0, -1.0, 0.0), (3.5, 0.0, 0.8))], np.arange(-0.5, 1.5, 0.1))
     box = grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)]
-    assert box.size == 2 and np.all(box == CellClass.OBSTACLE)
+    assert box.size == 50 and np.all(box == CellClass.OBSTACLE)  # 0.1 m cells
     floor = grid.cell_class[cells_inside(grid, 1.0, 2.5, -1.0, 1.0)]
     assert np.all(floor == CellClass.FREE)
 
@@ -69,8 +70,13 @@ def test_slab_at_one_metre_is_height_constrained_at_0_75():
 def test_high_ceiling_cells_are_free_with_finite_height():
     grid = sweep([((3.5, -0.5, 1.4), (4.5, 0.5, 1.5))], np.arange(-0.5, 1.5, 0.1))
     under = cells_inside(grid, 3.5, 4.5, -0.5, 0.5)
-    assert np.all(grid.cell_class[under] == CellClass.FREE)
-    assert np.all(np.abs(grid.admissible_height_m[under] - 1.15) <= 0.06)
+    # free where explored (the far end, 3 m away, is partly unexplored at 0.1 m), never lower
+    assert np.all(np.isin(grid.cell_class[under], (CellClass.FREE, CellClass.UNEXPLORED)))
+    assert np.mean(grid.cell_class[under] == CellClass.FREE) >= 0.7
+    heights = grid.admissible_height_m[under]
+    # the camera below sees most of the underside (0.1 m cells); what it sees is measured
+    assert np.isfinite(heights).mean() >= 0.6
+    assert np.all(np.abs(heights[np.isfinite(heights)] - 1.15) <= 0.06)
 
 
 def test_unseen_cells_are_unexplored():
@@ -111,11 +117,11 @@ def test_arch_on_a_slope_keeps_its_height_above_the_local_ground():
 
 
 def test_noise_adds_no_spurious_obstacles_on_open_floor():
-    # box edges off the cell boundaries: it touches exactly the cells x 3.0-3.5, y -1.0-0.0
-    box = ((3.1, -0.9, 0.0), (3.4, -0.1, 0.8))
+    # box edges off the cell boundaries: it touches exactly the cells x 3.1-3.4, y -0.9 to -0.1
+    box = ((3.12, -0.88, 0.0), (3.38, -0.12, 0.8))
     grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.01)  # D435-like: 1 cm at 2 m
     touched = np.zeros(grid.shape, dtype=bool)
-    touched[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] = True
+    touched[cells_inside(grid, 3.1, 3.4, -0.9, -0.1)] = True
     free = grid.cell_class == CellClass.FREE
     obstacle = grid.cell_class == CellClass.OBSTACLE
     assert free.sum() > 60
@@ -144,8 +150,8 @@ def test_noisy_face_on_a_cell_edge_does_not_spill_into_the_free_cell(edge_spill_
     box = ((3.0, -0.9, 0.0), (3.4, -0.1, 0.8))  # front face exactly on the x = 3.0 cell edge
     grid = sweep([box], np.arange(-0.5, 1.5, 0.1), noise_std_m=0.01,
                  edge_spill_factor=edge_spill_factor)
-    assert np.all(grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] == CellClass.OBSTACLE)
-    front = grid.cell_class[cells_inside(grid, 2.5, 3.0, -1.0, 0.0)]
+    assert np.all(grid.cell_class[cells_inside(grid, 3.0, 3.4, -0.9, -0.1)] == CellClass.OBSTACLE)
+    front = grid.cell_class[cells_inside(grid, 2.9, 3.0, -0.9, -0.1)]  # the column before the face
     assert np.any(front == CellClass.OBSTACLE) == spill_expected
 
 
@@ -174,10 +180,37 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
                     vmap.integrate(DepthCloud(np.array([0.25, y_m, height_m]), wall, none))
         return build_grid(vmap, 0.0)
 
-    # free space seen up to about 0.95 m only: the surface may be thick, the ceiling is taken at
-    # the top of the free space, not at the surface (0.75 m would over-estimate by up to 5 cm)
+    patch = (slice(cell[0] - 2, cell[0] + 3), slice(cell[1] - 2, cell[1] + 3))  # the 0.5 m patch
+    # free space seen up to about 0.95 m only (within 5 cm of the surface only where rays rise
+    # toward the wall near the patch's far edge): no column reports more than the surface, and a
+    # column not seen from below takes the nearest underside seen from below of the same patch
     grid = pass_under((0.3, 0.5, 0.7, 0.9))
-    assert grid.admissible_height_m[cell] <= 0.75 - 0.03
-    grid = pass_under((0.98,))  # free space seen up to within 2 cm of it: the underside
-    assert grid.cell_class[cell] == CellClass.HEIGHT_CONSTRAINED
-    assert abs(grid.admissible_height_m[cell] - 0.75) < 0.02
+    assert np.all(grid.admissible_height_m[patch] <= 0.75 + 0.005)
+    assert np.all(grid.cell_class[patch] != CellClass.FREE)
+    grid = pass_under((0.98,))  # free space seen up to within 2 cm of it
+    assert np.all(grid.admissible_height_m[patch] <= 0.75 + 0.005)
+    for _ in range(2):  # and the surface hit by rising rays: the underside, seen from below
+        vmap.integrate(DepthCloud(np.array([1.0, 0.25, 0.6]), top, none))
+    grid = build_grid(vmap, 0.0)
+    assert np.all(grid.cell_class[patch] == CellClass.HEIGHT_CONSTRAINED)
+    assert np.all(np.abs(grid.admissible_height_m[patch] - 0.75) < 0.02)
+
+
+@pytest.mark.parametrize("opening_y_m", [(0.25, 1.15), (0.3, 1.2)])  # edges inside / on voxels
+def test_wall_has_no_holes_and_a_doorway_keeps_its_width(opening_y_m):
+    # a 0.1 m wall across the view at x = 3.0-3.1 m with a 0.9 m opening, seen with noise from
+    # up to 3.5 m, obliquely toward its ends: on 0.1 m cells the wall must stay closed and the
+    # opening open
+    lo, hi = opening_y_m
+    wall = [((3.0, -3.0, 0.0), (3.1, lo, 2.0)), ((3.0, hi, 0.0), (3.1, 3.0, 2.0))]
+    grid = sweep(wall, np.arange(-0.5, 2.0, 0.1), noise_std_m=0.01)
+    column = grid.cell_class[cells_inside(grid, 3.0, 3.1, -2.0, 2.5)][:, 0]
+    y = grid.origin_xy_m[1] + (np.arange(grid.shape[0]) + 0.5) * grid.resolution_m
+    y = y[(y > -2.0) & (y < 2.5)]
+    solid = (y < lo - 0.1) | (y > hi + 0.1)
+    assert np.all(column[solid] == CellClass.OBSTACLE), y[solid & (column != CellClass.OBSTACLE)]
+    opening = (y > lo + 0.1) & (y < hi - 0.1)
+    assert np.all(column[opening] == CellClass.FREE), column[opening]
+    # the free run through the wall is the opening, to within a voxel on each side
+    passable = column != CellClass.OBSTACLE
+    assert 0.9 - 0.2 - 1e-9 <= passable.sum() * grid.resolution_m <= 0.9 + 1e-9

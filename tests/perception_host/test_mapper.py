@@ -20,7 +20,7 @@ def small_mapper():
 
 def test_grid_before_any_frame_is_unexplored():
     grid = small_mapper().grid()
-    assert grid.shape == (20, 20) and grid.origin_xy_m == (-2.0, -5.0)
+    assert grid.shape == (100, 100) and grid.origin_xy_m == (-2.0, -5.0)
     assert np.all(grid.cell_class == CellClass.UNEXPLORED)
     assert np.all(np.isinf(grid.admissible_height_m)) and grid.stamp_s == 0.0
 

@@ -86,9 +86,9 @@ def test_map_follows_the_camera_and_keeps_what_stays_inside():
     assert np.allclose(vmap.surface_xy_m()[voxel(vmap, *spot)], [2.05 + 5.0, 0.05 + 5.0],
                        atol=1e-5)
     vmap.integrate(cloud([], origin=(3.6, 0.0, 1.0)))  # within 2 m of the +x edge
-    assert vmap.recentres == 1 and vmap.origin_xy_m == (-1.5, -5.0)
+    assert vmap.recentres == 1 and vmap.origin_xy_m == (-1.4, -5.0)  # whole 0.1 m cells
     assert vmap.occupied()[voxel(vmap, *spot)]
-    assert np.allclose(vmap.surface_xy_m()[voxel(vmap, *spot)], [2.05 + 1.5, 0.05 + 5.0],
+    assert np.allclose(vmap.surface_xy_m()[voxel(vmap, *spot)], [2.05 + 1.4, 0.05 + 5.0],
                        atol=1e-5)
     assert vmap.occupied().sum() == 1
     vmap.integrate(cloud([], origin=(40.0, 0.0, 1.0)))

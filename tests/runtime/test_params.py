@@ -179,7 +179,7 @@ def test_param_verbs_against_a_running_daemon_loaded_from_a_params_file(tmp_path
         dump = _hcnav("param", "dump", "perception_host", "--port-base", base)
         values = json.loads(dump.stdout)
         assert dump.returncode == 0 and values["mapper"]["recentre_margin_m"] == 3.0
-        assert values["mapper"]["voxel_size_m"] == 0.1 and values["map_rate_hz"] == 1.0
+        assert values["mapper"]["voxel_size_m"] == 0.1 and values["map_rate_hz"] == 5.0
         get = _hcnav("param", "get", "perception_host", "mapper.voxel_size_m", "--port-base", base)
         assert get.returncode == 0 and json.loads(get.stdout) == 0.1
 
