@@ -31,7 +31,8 @@ from foxglove import messages as fm
 
 import messages as m
 from hcnav.mcap_schema import json_schema, message_json
-from hcnav.view_state import ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba, yaw_of
+from hcnav.view_state import ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba
+from messages import yaw_of
 
 WORLD = "world"
 OBSTACLE_DRAW_HEIGHT_M = 1.0  # display only: the 2.5D grid says a cell is blocked, not how tall

@@ -23,7 +23,8 @@ import numpy as np
 import messages as m
 from hcnav.replay import read_recording
 from hcnav.view_state import (CLASS_RGBA, HEIGHT_HI_M, HEIGHT_LO_M, HEIGHT_STOPS_RGB, ViewState, class_rgba,
-                              height_rgba, yaw_of)
+                              height_rgba)
+from messages import yaw_of
 
 CLASS_NAMES = ("unexplored", "free", "height-constrained", "obstacle")
 

@@ -82,11 +82,6 @@ def _ramp_rgb(value: np.ndarray, lo: float, hi: float, stops_rgb: np.ndarray) ->
     return stops_rgb[i] * (1.0 - frac) + stops_rgb[i + 1] * frac
 
 
-def yaw_of(orientation_wxyz: np.ndarray) -> float:
-    w, x, y, z = (float(v) for v in orientation_wxyz)
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
 def rotation_wxyz(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method, w >= 0)."""
     tr = float(np.trace(R))

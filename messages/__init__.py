@@ -10,11 +10,11 @@ from messages.topics import TOPICS, Topic, alive_key, topic
 from messages.types import (MAX_VOXELS, CellClass, Clock, ControllerMode, DepthFrame, Event, EventKind,
                             GlobalPath, Goal, Health, LocalPlan, MapGrid, MapVoxels, Odometry,
                             PathStatus, PlanStatus, ReactivePlan, RobotState, Severity, StanceLeg,
-                            WalkCommand)
+                            WalkCommand, yaw_of)
 
 __all__ = [
     "MAX_VOXELS", "CellClass", "Clock", "ControllerMode", "DecodeError", "DepthFrame", "EncodeError",
     "Envelope", "Event", "EventKind", "GlobalPath", "Goal", "Header", "Health", "LocalPlan", "MapGrid",
     "MapVoxels", "Odometry", "PathStatus", "PlanStatus", "ReactivePlan", "RobotState", "Severity",
-    "StanceLeg", "TOPICS", "Topic", "WalkCommand", "alive_key", "decode", "encode", "to_jsonable", "topic",
+    "StanceLeg", "TOPICS", "Topic", "WalkCommand", "alive_key", "decode", "encode", "to_jsonable", "topic", "yaw_of",
 ]

@@ -8,6 +8,7 @@ decode they are read-only views of the received bytes.
 from __future__ import annotations
 
 import enum
+import math
 
 import numpy as np
 
@@ -116,6 +117,12 @@ class Odometry:
         if abs(norm - 1.0) > 1e-3:
             return [("orientation_wxyz", f"not a unit quaternion (norm {norm:.4f})")]
         return []
+
+
+def yaw_of(orientation_wxyz: np.ndarray) -> float:
+    """Heading (rad, about world z) of a unit quaternion (w, x, y, z), e.g. ``Odometry.orientation_wxyz``."""
+    w, x, y, z = (float(v) for v in orientation_wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 @message("hcnav.RobotState", 2)

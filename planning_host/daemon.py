@@ -10,7 +10,8 @@ import dataclasses
 
 from runtime.config import HostConfig
 from runtime.daemon import daemon_main
-from planning_host.planning_node import PlanningHostParams, PlanningNode
+from planning_host.params import PlanningHostParams
+from planning_host.planning_node import PlanningNode
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:

@@ -11,7 +11,22 @@ middle of the rear edge). From the grid cells that overlap the box it extracts
   at ``h_cap_m`` (1.0 m, the full walking height) when the box holds none.
 
 A cell counts as inside when its square overlaps the box (separating-axis test), not only when
-its centre does: an obstacle whose corner reaches into the box is kept.
+its centre does: an obstacle whose corner reaches into the box is kept. Walls are obstacle cells
+like any other.
+
+Fine grids (0.1 m) give hundreds of obstacle cells in the box; the planners take a handful. The
+set is reduced without uncovering any obstacle cell:
+
+1. only boundary cells are kept (an obstacle cell with a non-obstacle 4-neighbour): the robot,
+   standing in the box outside the obstacles, meets a boundary cell before any interior one (the
+   box is convex), so the interior is covered by the boundary's inflated squares;
+2. along the boundary, one cell per ``obstacle_spacing_m`` (0.2 m, in the l-infinity norm), ends
+   and corners first (a door jamb is never cut short), then the nearest to the robot's segment: each dropped cell lies within 0.2 m of a kept one, and
+   with the planners' inflated radius r = r_obs + r_robot + s_obs = 0.45 m the union of the kept
+   squares dips at most r - sqrt(r^2 - 0.1^2) = 1.1 cm between two kept cells (of s_obs = 5 cm);
+3. at most ``max_obstacles`` (48), nearest first.
+
+On 0.5 m cells step 2 keeps every boundary cell (they are 0.5 m apart).
 
 | symbol   | meaning                                         | unit |
 |----------|-------------------------------------------------|------|
@@ -37,12 +52,18 @@ class LocalMapConfig:
     length_m: float = 2.75
     rear_m: float = 0.0
     h_cap_m: float = 1.0
+    obstacle_spacing_m: float = 0.2
+    max_obstacles: int = 48
 
     def __post_init__(self) -> None:
         for name in ("width_m", "length_m", "h_cap_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be positive, got {v!r}")
+        if not (math.isfinite(self.obstacle_spacing_m) and self.obstacle_spacing_m >= 0.0):
+            raise ValueError(f"obstacle_spacing_m must be >= 0, got {self.obstacle_spacing_m!r}")
+        if isinstance(self.max_obstacles, bool) or not isinstance(self.max_obstacles, int) or self.max_obstacles < 1:
+            raise ValueError(f"max_obstacles must be an integer >= 1, got {self.max_obstacles!r}")
         if not (math.isfinite(self.rear_m) and 0.0 <= self.rear_m < self.length_m):
             raise ValueError(f"rear_m must be in [0, length_m), got {self.rear_m!r}")
 
@@ -68,8 +89,11 @@ def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) 
 
 
 def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m: np.ndarray,
-                      robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig()) -> LocalMap:
-    """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``."""
+                      robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig(),
+                      more_obstacles: np.ndarray | None = None) -> LocalMap:
+    """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``;
+    ``more_obstacles`` (H x W bool) marks further cells to treat as obstacles (the navigator's
+    remembered walls and the unexplored cells that continue a seen wall)."""
     robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
@@ -106,15 +130,48 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     inside = on_box_axes & on_world_axes
 
     cls = grid.cell_class[rc[:, 0], rc[:, 1]]
-    obstacle = inside & (cls == CellClass.OBSTACLE)
+    solid = grid.cell_class == CellClass.OBSTACLE
+    if more_obstacles is not None:
+        if np.shape(more_obstacles) != grid.shape:
+            raise ValueError(f"more_obstacles has shape {np.shape(more_obstacles)}, the grid {grid.shape}")
+        solid = solid | np.asarray(more_obstacles, dtype=bool)
+    exposure = _exposure(solid)[rc[:, 0], rc[:, 1]]
+    obstacle = inside & (exposure > 0)
     obs_xy = centers[obstacle]
     if obs_xy.shape[0]:
         seg_len = float(np.hypot(*(goal - robot)))
         along = np.clip((obs_xy - robot) @ u, 0.0, seg_len)
         dist = np.linalg.norm(obs_xy - (robot + along[:, None] * u), axis=1)
-        obs_xy = obs_xy[np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist))]
+        # ends and corners first (most open sides), so thinning never cuts a door jamb short
+        order = np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist, -exposure[obstacle]))
+        keep = _thin(obs_xy[order], config.obstacle_spacing_m)
+        obs_xy, dist = obs_xy[order][keep], dist[order][keep]
+        obs_xy = obs_xy[np.lexsort((obs_xy[:, 1], obs_xy[:, 0], dist))][: config.max_obstacles]
 
     constrained = inside & (cls == CellClass.HEIGHT_CONSTRAINED)
     heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
     h_min = min(config.h_cap_m, float(heights.min())) if heights.size else config.h_cap_m
     return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)
+
+
+def _exposure(solid: np.ndarray) -> np.ndarray:
+    """For each obstacle cell of ``solid`` (H x W bool), how many of its 4 neighbours are not
+    obstacles (beyond the grid's edge counts as not); 0 for interior and non-obstacle cells."""
+    obs = np.pad(solid, 1, constant_values=False)
+    open_sides = sum((~n).astype(np.int8) for n in (obs[:-2, 1:-1], obs[2:, 1:-1], obs[1:-1, :-2], obs[1:-1, 2:]))
+    return np.where(obs[1:-1, 1:-1], open_sides, 0)
+
+
+def _thin(xy: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Mask of the points kept, greedy in order: a point is dropped when a kept one lies within
+    ``spacing_m`` (l-infinity)."""
+    keep = np.zeros(xy.shape[0], dtype=bool)
+    if spacing_m <= 0.0:
+        keep[:] = True
+        return keep
+    kept: list[np.ndarray] = []
+    for i, p in enumerate(xy):
+        if not kept or np.min(np.max(np.abs(np.asarray(kept) - p), axis=1)) >= spacing_m - 1e-9:
+            keep[i] = True
+            kept.append(p)
+    return keep

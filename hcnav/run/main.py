@@ -57,8 +57,7 @@ def _true_height_fn(scenario):
 
 
 def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) -> dict:
-    from closed_loop_data import closed_loop_data_path, load_closed_loop_data
-    from planning_host.planning_node import DATA_DIR
+    from closed_loop_data import DATA_DIR, closed_loop_data_path, load_closed_loop_data
 
     log = sup.log
     odom = np.array(log.odom, dtype=float) if log.odom else np.zeros((0, 7))

@@ -43,11 +43,6 @@ class RunLog:
     last_stamp: dict = field(default_factory=dict)
 
 
-def yaw_of(q: np.ndarray) -> float:
-    w, x, y, z = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 class Supervisor(Node):
     host = "operator"
 
@@ -119,7 +114,7 @@ class Supervisor(Node):
 
     def _on_odom(self, msg: m.Odometry, head: m.Header) -> None:
         p, v = msg.position_m, msg.lin_vel_world_mps
-        self.log.odom.append([head.stamp_s, p[0], p[1], p[2], yaw_of(msg.orientation_wxyz), v[0], v[1]])
+        self.log.odom.append([head.stamp_s, p[0], p[1], p[2], m.yaw_of(msg.orientation_wxyz), v[0], v[1]])
         if self.goal_sent_s is not None and math.hypot(p[0] - self.goal[0], p[1] - self.goal[1]) <= self.goal_tolerance_m:
             self._end("goal_reached", head.stamp_s)
 

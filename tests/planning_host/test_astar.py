@@ -170,3 +170,91 @@ def test_a_100_m_map_plans_well_under_a_second():
     elapsed = time.perf_counter() - t0
     assert not np.any(_classes_on_path(grid, path) == OBS)
     assert elapsed < 1.0, f"A* took {elapsed:.3f} s on a 100 m map"
+
+
+# --- the robot's footprint on fine grids -------------------------------------------------------
+FOOT = AStarConfig(r_robot_m=0.35, clearance_m=0.6)
+
+
+def _wall_with_opening(res: float, wall_x: float, open_lo: float, open_m: float, size_m: float = 8.0):
+    """A 0.1 m thick wall across the map at x = wall_x with an opening [open_lo, open_lo + open_m]
+    in y, rasterized as a perception grid would: every cell the wall's solid overlaps is an obstacle."""
+    n = int(round(size_m / res))
+    c = (np.arange(n) + 0.5) * res
+    X, Y = np.meshgrid(c, c)
+    half = res / 2
+    in_wall_x = (X + half > wall_x - 0.05) & (X - half < wall_x + 0.05)
+    in_opening = (Y - half >= open_lo) & (Y + half <= open_lo + open_m)  # cells wholly in the opening
+    cls = np.full((n, n), FREE, dtype=np.uint8)
+    cls[in_wall_x & ~in_opening] = OBS
+    return grid_from_classes(cls, resolution_m=res)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_0_9_m_opening_passes_wherever_it_lies_on_0_1_m_cells(seed):
+    rng = np.random.default_rng(seed)
+    wall_x, lo = 4.0 + rng.uniform(0.0, 0.1), 3.0 + rng.uniform(0.0, 0.1)
+    grid = _wall_with_opening(0.1, wall_x, lo, 0.9)
+    path = plan_path(grid, np.array([1.0, 1.0]), np.array([7.0, 6.5]), FOOT)
+    crossing = path.waypoints_xy_m[np.argmin(np.abs(path.waypoints_xy_m[:, 0] - wall_x))]
+    assert lo + 0.3 <= crossing[1] <= lo + 0.6, f"crossed the wall at {crossing} (opening {lo:.3f} + 0.9)"
+    # every waypoint keeps r_robot less half a cell from every obstacle cell's centre
+    obs = grid.all_cell_centers()[grid.cell_class == OBS]
+    d = np.min(np.hypot(*(path.waypoints_xy_m[1:-1, None, :] - obs[None]).transpose(2, 0, 1)), axis=1)
+    assert d.min() >= 0.35 - 1e-9
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_no_path_through_a_0_6_m_gap(seed):
+    rng = np.random.default_rng(100 + seed)
+    grid = _wall_with_opening(0.1, 4.0 + rng.uniform(0.0, 0.1), 3.0 + rng.uniform(0.0, 0.1), 0.6)
+    with pytest.raises(NoPath):
+        plan_path(grid, np.array([1.0, 1.0]), np.array([7.0, 6.5]), FOOT)
+    plan_path(grid, np.array([1.0, 1.0]), np.array([7.0, 6.5]))  # without the footprint it would pass
+
+
+def test_inflation_by_the_planning_radius_at_0_1_and_0_5_m():
+    from planning_host.astar import traversable
+
+    for res in (0.1, 0.5):
+        cls = np.full((41, 41), FREE, dtype=np.uint8)
+        cls[20, 20] = OBS
+        grid = grid_from_classes(cls, resolution_m=res)
+        ok = traversable(grid, FOOT)
+        rows, cols = np.mgrid[:41, :41]
+        d = np.hypot(rows - 20, cols - 20) * res
+        np.testing.assert_array_equal(ok, d >= 0.35 - 1e-9)
+        if res == 0.5:  # the paper's grid: only the obstacle cell itself is lost
+            assert np.count_nonzero(~ok) == 1
+    # a robot standing inside the inflated zone may walk out of it, not deeper in
+    cls = np.full((60, 60), FREE, dtype=np.uint8)
+    cls[:, 30] = OBS
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    start = np.array([2.85, 3.0])  # 0.2 m from the wall's cell centres
+    path = plan_path(grid, start, np.array([1.0, 3.0]), FOOT)
+    assert path.waypoints_xy_m[1, 0] <= start[0]
+
+
+def test_no_path_through_a_seen_wall_with_an_unexplored_gap():
+    # a wall seen except for 0.5 m in the middle (unexplored): narrower than the planning
+    # diameter, so no shortcut through it; a 1.0 m unexplored stretch is a possible opening
+    for gap_m, passes in ((0.5, False), (1.0, True)):
+        cls = np.full((80, 80), FREE, dtype=np.uint8)
+        cls[:, 40] = OBS
+        n = int(round(gap_m / 0.1))
+        cls[40:40 + n, 40] = UNX
+        grid = grid_from_classes(cls, resolution_m=0.1)
+        if passes:
+            plan_path(grid, np.array([1.0, 4.0]), np.array([7.0, 4.0]), FOOT)
+        else:
+            with pytest.raises(NoPath):
+                plan_path(grid, np.array([1.0, 4.0]), np.array([7.0, 4.0]), FOOT)
+
+
+def test_blocked_cells_are_impassable():
+    cls = np.full((40, 40), FREE, dtype=np.uint8)
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    blocked = np.zeros(grid.shape, dtype=bool)
+    blocked[:, 20] = True
+    with pytest.raises(NoPath):
+        plan_path(grid, np.array([0.5, 2.0]), np.array([3.5, 2.0]), FOOT, blocked=blocked)

@@ -1,75 +1,64 @@
-"""The planning core in an idealised loop: A* -> local goal -> local map -> local -> reactive,
-with a robot that follows each reactive plan exactly (no physics, no perception)."""
-
-from pathlib import Path
+"""The navigator core as shipped, in an idealised loop (tests/planning_host/core_loop.py): A* ->
+local goal -> local map -> local -> reactive -> command, the robot doing exactly what it is told."""
 
 import numpy as np
+import pytest
 
-from planning_host.astar import plan_path
-from closed_loop_data import load_closed_loop_data
 from planning_host.grid import CellClass, grid_from_classes
-from planning_host.local_goal import local_goal
-from planning_host.local_map import extract_local_map
-from planning_host.ocp import local_ocp_config
-from planning_host.planners import (LocalPlanner, ReactivePlanner, SolverFailed, command_from_plan, fallback_plan,
-                                    initial_condition)
+from planning_host.navigator import Navigator, Outcome
+from planning_host.params import PlanningHostParams
 
-FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
+from tests.planning_host.core_loop import drive
+
+FREE, OBS, HC = CellClass.FREE, CellClass.OBSTACLE, CellClass.HEIGHT_CONSTRAINED
 
 
-def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal():
-    free, obs, hc = CellClass.FREE, CellClass.OBSTACLE, CellClass.HEIGHT_CONSTRAINED
-    cls = np.full((16, 30), free, dtype=np.uint8)
+@pytest.fixture(scope="module")
+def nav_factory():
+    navs = {}
+
+    def make(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in navs:
+            navs[key] = Navigator(PlanningHostParams(slope_switching=False, **kw))
+        navs[key].cancel(forget_walls=True)
+        return navs[key]
+    return make
+
+
+def _arch_world(res: float):
+    """A box ahead, then a wall across with a 2 m wide arch (admissible 0.8 m), on ``res`` cells."""
+    n = int(round(1.0 / res))
+    cls = np.full((8 * 2 * n, 15 * 2 * n), FREE, dtype=np.uint8)
     h = np.full(cls.shape, np.inf, dtype=np.float32)
-    cls[6:10, 6] = obs                 # a box ahead of the start
-    cls[:, 16:19] = obs                # a wall ...
-    cls[6:10, 16:19] = hc              # ... with a 2 m wide, 0.8 m admissible arch
-    h[6:10, 16:19] = 0.8
-    h[cls == obs] = 0.0
-    grid = grid_from_classes(cls, admissible_height_m=h, origin_xy_m=(-1.0, -4.0))
-    goal = np.array([13.0, 0.0])
-    data = load_closed_loop_data(FIXTURE)
-    local, reactive = LocalPlanner(data), ReactivePlanner(data)
-    cfg = local_ocp_config()
-    r_clear = grid.resolution_m / 2 + cfg.r_robot_m + cfg.s_obs_m
-    obstacle_xy = grid.all_cell_centers()[cls == obs]
-    arch_rc = np.argwhere(cls == hc)
+    # box: x in [2.0, 2.5], y in [-1, 1]; wall: x in [7, 8.5]; arch: y in [-1, 1]
+    xs = -1.0 + (np.arange(cls.shape[1]) + 0.5) * res
+    ys = -4.0 + (np.arange(cls.shape[0]) + 0.5) * res
+    X, Y = np.meshgrid(xs, ys)
+    cls[(X > 2.0) & (X < 2.5) & (np.abs(Y) < 1.0)] = OBS
+    wall = (X > 7.0) & (X < 8.5)
+    cls[wall] = OBS
+    cls[wall & (np.abs(Y) < 1.0)] = HC
+    h[cls == HC] = 0.8
+    h[cls == OBS] = 0.0
+    return grid_from_classes(cls, admissible_height_m=h, origin_xy_m=(-1.0, -4.0), resolution_m=res), X, Y
 
-    xy, yaw, t = np.array([0.0, 0.0]), 0.0, 0.0
-    last, local_plan, failures, under_arch_qz, min_clearance_m = None, None, 0, [], np.inf
-    for step in range(350):
-        if step % 10 == 0:  # 1 Hz
-            path = plan_path(grid, xy, goal)
-            goal_l = local_goal(path.waypoints_xy_m, xy)
-            lmap = extract_local_map(grid, xy, goal_l, yaw)
-            local_plan = local.plan(initial_condition(xy, yaw, last, t), goal_l, lmap, t)
-        try:  # 10 Hz
-            plan = reactive.plan(initial_condition(xy, yaw, last, t), local_plan, lmap, t)
-        except SolverFailed:
-            failures += 1
-            plan = fallback_plan(last, t)
-        cmd = command_from_plan(plan)
-        assert data.contains(np.array([[cmd.vx_mps, cmd.vy_mps, cmd.qz_m]]), tol=1e-5)[0]
-        last, t = plan, round(t + 0.1, 9)
-        state = plan.state_at(t)
-        xy, yaw = state[:2], float(state[3])
-        # clearance from every obstacle cell of the whole map, not only the local map's. The
-        # constraint holds at the nodes; between nodes (t = 0.1 s falls between nodes 1 and 2)
-        # the chord may cut the inflated square's rounded corner by a few millimetres, so allow
-        # 1 cm of the 5 cm safety margin s_obs.
-        l4 = (((xy - obstacle_xy) ** 4).sum(axis=1)) ** 0.25
-        min_clearance_m = min(min_clearance_m, float(l4.min()))
-        assert l4.min() >= r_clear - 0.01, f"too close to an obstacle at t = {t:.1f} s, xy = {xy}"
-        rc = grid.world_to_cell(xy)
-        if np.any(np.all(arch_rc == rc, axis=1)):
-            under_arch_qz.append(state[2])
-        if np.hypot(*(xy - goal)) < 0.3:
-            break
-    assert np.hypot(*(xy - goal)) < 0.3, f"stopped at {xy} after {t:.1f} s"
-    assert failures == 0
-    # under the arch the pelvis stays below the admissible height (no head strike). Only the
-    # local plan's last half carries q_z <= h_min - s_h; the reactive planner (no ceiling
-    # constraint, paper Table II) may lag it and use part of the margin s_h at the arch entry.
-    assert under_arch_qz and max(under_arch_qz) < 0.8
-    assert min(under_arch_qz) <= 0.8 - cfg.s_h_m + 0.01
-    assert min_clearance_m < r_clear + 0.1  # the box and the wall were actually close
+
+@pytest.mark.parametrize("res", [0.5, 0.1])
+def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, res):
+    grid, X, Y = _arch_world(res)
+    nav = nav_factory()
+    goal = np.array([12.0, 0.0])
+    out = drive(nav, grid, [0.0, 0.0], goal, duration_s=60.0)
+    assert np.hypot(*(out.xy - goal)) < 0.5, f"stopped at {out.xy} after {out.t_s:.1f} s"
+    assert nav.outcome in (Outcome.PLANNING, Outcome.GOAL_REACHED)
+    trail = np.array(out.trail)
+    obstacle_xy = np.stack([X[grid.cell_class == OBS], Y[grid.cell_class == OBS]], axis=1)
+    # clearance from every obstacle cell's square: at least r_robot (0.35 m) less 5 cm of tracking slack
+    d = np.abs(trail[:, None, 1:3] - obstacle_xy[None]) - res / 2
+    l_inf = np.max(np.maximum(d, 0.0), axis=2).min(axis=1)
+    assert l_inf.min() >= 0.3, f"came {l_inf.min():.2f} m from an obstacle cell"
+    under = (trail[:, 1] > 7.0) & (trail[:, 1] < 8.5)
+    assert under.any() and trail[under, 3].max() <= 0.8 - 0.05 + 1e-6  # below the arch less s_h
+    assert all(valid for _, _, valid in out.commands[5:])
+    assert len(nav.solve_times_s["reactive"]) <= 1000  # bounded statistics

@@ -85,3 +85,56 @@ def test_local_map_minimum_admissible_height():
     assert far.h_min_m == pytest.approx(1.0)
     with pytest.raises(ValueError):
         LocalMapConfig(width_m=-1.0)
+
+
+def test_fine_grid_obstacles_are_reduced_without_uncovering_any():
+    """0.1 m cells: a door frame (two 0.1 m walls), a thick block. The kept set is bounded, and
+    wherever the robot can get to while keeping r = r_obs + r_robot + s_obs = 0.45 m (l4) from
+    every kept square, it is at least 0.45 m less the 1.1 cm scallop from every obstacle cell."""
+    from scipy import ndimage
+
+    res, n = 0.1, 60
+    cls = np.full((n, n), CellClass.FREE, dtype=np.uint8)
+    cls[:, 30][np.r_[0:25, 34:60]] = CellClass.OBSTACLE  # a wall at x = 3.05 with a 0.9 m doorway
+    cls[36:48, 12:22] = CellClass.OBSTACLE  # a 1.0 m x 1.2 m block beside the way
+    grid = grid_from_classes(cls, resolution_m=res)
+    robot, goal = np.array([1.5, 2.95]), np.array([4.2, 2.95])
+    cfg = LocalMapConfig(length_m=3.25, rear_m=0.5, width_m=2.4)
+    lm = extract_local_map(grid, robot, goal, 0.0, cfg)
+    everything = extract_local_map(grid, robot, goal, 0.0,
+                                   LocalMapConfig(length_m=3.25, rear_m=0.5, width_m=2.4, obstacle_spacing_m=0.0,
+                                                  max_obstacles=10_000))
+    assert lm.r_obs_m == pytest.approx(0.05)
+    kept, boundary = lm.obstacles_xy_m.shape[0], everything.obstacles_xy_m.shape[0]
+    assert 0 < kept <= cfg.max_obstacles and kept < boundary < np.count_nonzero(cls == CellClass.OBSTACLE)
+    all_cells = grid.all_cell_centers()[cls == CellClass.OBSTACLE]
+    r = 0.05 + 0.35 + 0.05
+    xs = np.arange(0.6, 5.0, 0.02)
+    P = np.stack(np.meshgrid(xs, xs), axis=-1).reshape(-1, 2)
+
+    def d4_min(points, centres):
+        return np.min(np.sum(np.abs(points[:, None, :] - centres[None]) ** 4, axis=2) ** 0.25, axis=1)
+
+    lo, hi = lm.box_corners_xy_m.min(axis=0), lm.box_corners_xy_m.max(axis=0)  # the box is axis-aligned here
+    in_box = np.all((P >= lo) & (P <= hi), axis=1)
+    allowed = ((d4_min(P, lm.obstacles_xy_m) >= r) & in_box).reshape(xs.size, xs.size)
+    labels, _ = ndimage.label(allowed)
+    i = np.argmin(np.abs(xs - robot[0])), np.argmin(np.abs(xs - robot[1]))
+    reach = (labels == labels[i[1], i[0]]).ravel()
+    assert reach.sum() > 1000 and reach[np.argmin(np.hypot(*(P - goal).T))]  # through the doorway
+    box_cells = all_cells[np.all((all_cells + res / 2 >= lo) & (all_cells - res / 2 <= hi), axis=1)]
+    clearance = d4_min(P[reach], box_cells)
+    assert clearance.min() >= r - 0.012, f"{clearance.min():.3f} m from an obstacle cell that was dropped"
+
+
+def test_local_map_takes_further_obstacle_cells():
+    cls = np.full((20, 20), CellClass.UNEXPLORED, dtype=np.uint8)
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    more = np.zeros(grid.shape, dtype=bool)
+    more[10, 14] = True  # an unseen cell taken for wall, at (1.45, 1.05)
+    plain = extract_local_map(grid, [0.55, 1.05], [1.55, 1.05])
+    lm = extract_local_map(grid, [0.55, 1.05], [1.55, 1.05], more_obstacles=more)
+    assert plain.obstacles_xy_m.shape == (0, 2)
+    np.testing.assert_allclose(lm.obstacles_xy_m, [[1.45, 1.05]])
+    with pytest.raises(ValueError):
+        extract_local_map(grid, [0.55, 1.05], [1.55, 1.05], more_obstacles=np.zeros((3, 3), dtype=bool))

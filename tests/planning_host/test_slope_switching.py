@@ -1,14 +1,15 @@
-"""The planning host plans on the closed-loop data of the slope nearest the robot's ground slope."""
+"""The navigator plans on the closed-loop data of the slope nearest the robot's ground slope."""
 
 import json
 import shutil
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import messages as m
-from planning_host.planning_node import DATA_DIR, PlanningHostParams, PlanningNode
+from closed_loop_data import DATA_DIR
+from planning_host.navigator import NavInputs, Navigator, Pose, RobotStatus
+from planning_host.params import PlanningHostParams
 
 
 @pytest.fixture(scope="module")
@@ -24,44 +25,47 @@ def two_slopes(tmp_path_factory):
     return folder
 
 
-class _Latest:
-    def __init__(self) -> None:
-        self.value = None
-
-    def get(self):
-        return self.value
-
-
-def _state(slope_deg: float) -> m.RobotState:
-    return m.RobotState(walking_height_m=0.95, vel_heading_mps=np.zeros(2), yaw_rad=0.0, yaw_rate_radps=0.0,
-                        gait_phase=0.0, stance_leg=m.StanceLeg.LEFT, mode=m.ControllerMode.WALKING, fallen=False,
-                        last_cmd=np.zeros(4), ground_slope_deg=slope_deg)
-
-
 def test_switches_to_the_nearest_slope_with_hysteresis(two_slopes):
-    node = PlanningNode(PlanningHostParams(data_dir=str(two_slopes)))
-    assert node.data_error is None and sorted(node.planner_sets) == [0.0, 10.0]
-    events = []
-    node.ctx = SimpleNamespace(event=lambda kind, severity, detail: events.append((kind, detail)))
-    node.state_in = _Latest()
-    flat_local = node.local
+    nav = Navigator(PlanningHostParams(data_dir=str(two_slopes)))
+    assert nav.data_error is None and sorted(nav.planner_sets) == [0.0, 10.0]
+    nav.set_goal(np.array([5.0, 0.0]))
+    flat_local = nav.local
+    infos = []
     for measured, expected in ((0.0, 0.0), (4.5, 0.0), (7.5, 10.0), (6.0, 10.0), (4.0, 10.0), (2.5, 0.0)):
-        node.state_in.value = _state(measured)
-        node._follow_slope()
-        assert node.active_slope_deg == expected, f"at {measured} deg"
-        assert node.data is node.planner_sets[expected][0]
-    assert node.local is flat_local
-    assert [d.split(":")[1].strip()[:25] for _, d in events] == ["planning on the +10 deg c", "planning on the +0 deg cl"]
+        out = nav._follow_slope(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95, measured)))
+        infos += [e.detail for e in out if e.kind is m.EventKind.INFO]
+        assert nav.active_slope_deg == expected, f"at {measured} deg"
+        assert nav.data is nav.planner_sets[expected][0]
+    assert nav.local is flat_local
+    assert [d.split(":")[1].strip()[:25] for d in infos] == ["planning on the +10 deg c", "planning on the +0 deg cl"]
 
 
 def test_without_switching_only_the_configured_slope_is_loaded(two_slopes):
-    node = PlanningNode(PlanningHostParams(data_dir=str(two_slopes), slope_switching=False))
-    assert list(node.planner_sets) == [0.0]
+    nav = Navigator(PlanningHostParams(data_dir=str(two_slopes), slope_switching=False))
+    assert list(nav.planner_sets) == [0.0]
 
 
 def test_a_broken_file_for_another_slope_refuses_goals(two_slopes, tmp_path):
     for name in ("closed_loop_+00.json", "closed_loop_+10.json"):
         shutil.copy(two_slopes / name, tmp_path / name)
     (tmp_path / "closed_loop_-10.json").write_text("{not json")
-    node = PlanningNode(PlanningHostParams(data_dir=str(tmp_path)))
-    assert node.data is None and "closed_loop_-10.json" in node.data_error
+    nav = Navigator(PlanningHostParams(data_dir=str(tmp_path)))
+    assert nav.data is None and "closed_loop_-10.json" in nav.data_error
+    events = nav.set_goal(np.array([3.0, 0.0]))
+    assert [e.kind for e in events] == [m.EventKind.GOAL_REJECTED] and "closed_loop_-10.json" in events[0].detail
+    assert nav.goal is None
+
+
+def test_a_live_parameter_change_reaches_the_core(two_slopes):
+    import dataclasses
+
+    from planning_host.planning_node import PlanningNode
+
+    node = PlanningNode(PlanningHostParams(data_dir=str(two_slopes), slope_switching=False))
+    node.apply_params(dataclasses.replace(node.params, goal_tolerance_m=0.8))
+    assert node.nav.params.goal_tolerance_m == 0.8 and node.params.goal_tolerance_m == 0.8
+    node.nav.set_goal(np.array([0.7, 0.0]))
+    grid_cls = np.ones((20, 20), dtype=np.uint8)
+    from planning_host.grid import grid_from_classes
+    out = node.nav.global_cycle(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95), grid_from_classes(grid_cls)))
+    assert [e.kind for e in out.events] == [m.EventKind.GOAL_REACHED]  # 0.7 m away, within the new 0.8 m

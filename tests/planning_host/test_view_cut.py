@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
-from closed_loop_data import load_closed_loop_data
-from planning_host.planning_node import DATA_DIR, limit_to_view
+from closed_loop_data import DATA_DIR, load_closed_loop_data
+from planning_host.view_cut import limit_to_view
 
 
 def _inside(points: np.ndarray, hull_pts: np.ndarray) -> np.ndarray:
@@ -43,7 +43,7 @@ def test_no_view_cut_when_turned_off():
 
 def test_commands_never_ask_for_more_height_than_the_ceiling_bound():
     from planning_host.local_map import LocalMap
-    from planning_host.planning_node import cap_height
+    from planning_host.navigator import cap_height
 
     def lmap(h_min: float, constrained: bool) -> LocalMap:
         return LocalMap(np.zeros((0, 2)), 0.25, h_min, constrained, np.zeros((4, 2)), 0.0)

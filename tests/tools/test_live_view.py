@@ -15,8 +15,8 @@ from runtime.inproc import InProcessRuntime
 from hcnav.live_view import export_scene, live_main
 from hcnav.record import McapRecorder
 from hcnav.view_snapshot import render_snapshot, state_at
-from hcnav.view_state import (CLASS_RGBA, ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba,
-                              yaw_of)
+from hcnav.view_state import (CLASS_RGBA, ViewState, class_rgba, height_rgba, rotation_wxyz, voxel_rgba)
+from messages import yaw_of
 from messages.samples import sample_messages
 from proto_read import fields, vector
 from scene_nodes import Follower, Mapper, MovingRobot, Planner

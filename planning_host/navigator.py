@@ -1,0 +1,520 @@
+"""The planning host's pure core: map, pose, robot state, goal and time in; path, plans, command
+and events out. No I/O: the node (``planning_node.py``) turns messages into these inputs and the
+outputs into messages; the tests and the in-process runtime drive this class as shipped.
+
+Two cycles, as the paper runs them:
+
+- :meth:`Navigator.global_cycle` (1 Hz): slope choice, A* to the goal (or toward it: a frontier),
+  local goal, local map, local plan;
+- :meth:`Navigator.reactive_cycle` (10 Hz): reactive plan and the walking command.
+
+Every cycle ends in one outcome; ``ON_OUTCOME`` says, in one place, whether the robot stops and
+which event is raised when the outcome changes:
+
+| outcome | robot | event |
+|---|---|---|
+| planning | the reactive plan's node-1 command | - |
+| exploring (the path crosses unexplored space, or no path reaches the goal and the robot walks to the frontier nearest it) | as planning | info |
+| goal reached (within ``goal_tolerance_m``) | stop in place | goal_reached |
+| goal in an obstacle | stop in place | goal_rejected |
+| no path / start in an obstacle (retried each cycle) | stop in place | no_path |
+| unreachable (no path and no frontier ``unreachable_cycles`` cycles in a row) | stop in place | no_path (error) |
+| solver failure | the fallback plan (tail of the last valid plan, decelerating) | solver_failure |
+| stale odometry, stale map, perception host gone | stop in place | stale_input |
+
+"Stop in place" is the command [0, 0, current walking height, 0]: the robot never rises into a
+ceiling when it stops. Goal reached, goal rejected and unreachable are final until a new goal.
+
+Going to look (``exploration.py``): A* crosses unexplored cells (the paper's cost makes them
+dearer), so a path through unknown space walks the robot toward it; when no path reaches the
+goal, the robot walks to the reachable frontier nearest the goal, marks it visited on arrival and
+replans; a stall (``stall_window_s`` without ``stall_progress_m`` of progress along the remaining
+path) drops the plans and replans, and the ``stall_limit``-th stall near the same place gives that
+place up (blocked for this goal), so A* takes another route or frontier.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import messages as m
+from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope, closed_loop_data_path,
+                              load_closed_loop_data, measured_slopes)
+from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, obstacle_distance,
+                                 plan_path, traversable)
+from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target, wall_continuation
+from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
+from planning_host.latency import predict_state
+from planning_host.local_goal import local_goal, project_onto_path
+from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
+from planning_host.ocp import local_ocp_config, reactive_ocp_config
+from planning_host.params import PlanningHostParams
+from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
+                                    SolverFailed, command_from_plan, fallback_plan, initial_condition)
+from planning_host.trajopt import SolverOptions
+from planning_host.view_cut import limit_to_view
+
+__all__ = ["GlobalOutput", "NavEvent", "NavInputs", "Navigator", "Outcome", "PathOutput", "Pose",
+           "ReactiveOutput", "RobotStatus", "cap_height", "load_planner_data"]
+
+STATS_WINDOW = 1000
+"""Solve-time statistics cover the most recent this many solves of each planner."""
+
+
+class Outcome(enum.Enum):
+    IDLE = "idle"
+    PLANNING = "planning"
+    EXPLORING = "exploring"
+    GOAL_REACHED = "goal_reached"
+    GOAL_REJECTED = "goal_rejected"
+    NO_PATH = "no_path"
+    UNREACHABLE = "unreachable"
+    SOLVER_FAILURE = "solver_failure"
+    STALE_INPUT = "stale_input"
+
+
+# outcome -> (stop the robot, event kind, severity)
+ON_OUTCOME = {
+    Outcome.IDLE: (False, None, None),
+    Outcome.PLANNING: (False, None, None),
+    Outcome.EXPLORING: (False, m.EventKind.INFO, m.Severity.INFO),
+    Outcome.GOAL_REACHED: (True, m.EventKind.GOAL_REACHED, m.Severity.INFO),
+    Outcome.GOAL_REJECTED: (True, m.EventKind.GOAL_REJECTED, m.Severity.WARNING),
+    Outcome.NO_PATH: (True, m.EventKind.NO_PATH, m.Severity.WARNING),
+    Outcome.UNREACHABLE: (True, m.EventKind.NO_PATH, m.Severity.ERROR),
+    Outcome.SOLVER_FAILURE: (False, m.EventKind.SOLVER_FAILURE, m.Severity.WARNING),
+    Outcome.STALE_INPUT: (True, m.EventKind.STALE_INPUT, m.Severity.WARNING),
+}
+FINAL = (Outcome.GOAL_REACHED, Outcome.GOAL_REJECTED, Outcome.UNREACHABLE)
+
+
+# -- inputs and outputs ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Pose:
+    """The robot's pelvis pose and velocity from the odometry (world frame)."""
+
+    xy_m: np.ndarray
+    yaw_rad: float
+    vel_world_mps: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    yaw_rate_radps: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotStatus:
+    """What the robot host says of itself (``state/robot``)."""
+
+    walking_height_m: float
+    ground_slope_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class NavInputs:
+    """One cycle's inputs: the latest of each, with the ages the node measured."""
+
+    now_s: float
+    pose: Pose | None
+    robot: RobotStatus | None = None
+    grid: GridMapData | None = None
+    odom_age_s: float = 0.0
+    map_age_s: float = 0.0
+    perception_alive: bool = True
+    odom_stamp_s: float | None = None  # the odometry's own stamp (latency compensation)
+
+
+@dataclass(frozen=True)
+class NavEvent:
+    kind: m.EventKind
+    severity: m.Severity
+    detail: str
+
+
+@dataclass(frozen=True)
+class PathOutput:
+    """The global path as published (``nav/global_path``); ``target_xy_m`` is what A* planned to
+    (the goal, the border cell nearest it, or a frontier)."""
+
+    status: m.PathStatus
+    waypoints_xy_m: np.ndarray
+    local_goal_xy_m: np.ndarray
+    goal_xy_m: np.ndarray
+    cost: float
+    target_xy_m: np.ndarray | None = None
+    exploring: bool = False
+    frontier_xy_m: np.ndarray | None = None  # where the robot goes to look (exploring)
+
+
+@dataclass(frozen=True)
+class GlobalOutput:
+    path: PathOutput | None = None
+    local_plan: Plan | None = None
+    local_map: LocalMap | None = None
+    events: tuple[NavEvent, ...] = ()
+
+
+@dataclass(frozen=True)
+class ReactiveOutput:
+    plan: Plan | None = None
+    plan_status: m.PlanStatus | None = None
+    command: np.ndarray | None = None  # [vx, vy, q_z, yaw rate], heading frame
+    command_valid: bool = True  # False while following the fallback plan
+    counters: tuple[str, ...] = ()
+    events: tuple[NavEvent, ...] = ()
+
+
+def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float) -> bool:
+    """Lower the command's walking height ``c[2]`` to the local planner's ceiling bound
+    h_min - s_h when the local map is height-constrained; True when it was lowered. The reactive
+    planner has no ceiling constraint (paper Table II): on the 10 deg incline its command drifted
+    0.02 m above the local plan and the sensor head met the arch."""
+    if not lmap.height_constrained or c[2] <= lmap.h_min_m - s_h_m:
+        return False
+    c[2] = lmap.h_min_m - s_h_m
+    return True
+
+
+def load_planner_data(params: PlanningHostParams) -> tuple[dict[float, ClosedLoopData], str | None]:
+    """``slope_deg``'s closed-loop data first, then (with ``slope_switching``) every other slope's
+    in ``data_dir``; ``({}, reason)`` when any file is missing or broken (the robot would walk
+    that slope on wrong data)."""
+    first = float(params.slope_deg)
+    others = measured_slopes(Path(params.data_dir)) if params.slope_switching else []
+    loaded: dict[float, ClosedLoopData] = {}
+    for slope in [first] + [s for s in others if s != first]:
+        path = closed_loop_data_path(slope, Path(params.data_dir))
+        try:
+            loaded[slope] = load_closed_loop_data(path, expected_slope_deg=slope)
+        except ClosedLoopDataError as exc:
+            return {}, f"closed-loop data {path}: {exc} (produce it with `hcnav characterize`)"
+    return loaded, None
+
+
+class Navigator:
+    """The planning host's state between cycles and the two cycles (see the module docstring)."""
+
+    def __init__(self, params: PlanningHostParams = PlanningHostParams(),
+                 data_by_slope: dict[float, ClosedLoopData] | None = None) -> None:
+        self.params = params
+        if data_by_slope is None:
+            data_by_slope, self.data_error = load_planner_data(params)
+        else:
+            self.data_error = None if data_by_slope else "no closed-loop data given"
+        options = SolverOptions(solver=params.solver)
+        # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
+        local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
+        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
+        # One planner pair per measured slope, built up front (building takes seconds; switching
+        # on a slope must not). A pair's warm start is used only while it is recent.
+        self.planner_sets: dict[float, tuple] = {}
+        for slope, data in data_by_slope.items():
+            data = limit_to_view(data, params.max_backward_mps, params.view_half_angle_deg,
+                                 params.view_lateral_allowance_mps)
+            self.planner_sets[slope] = (
+                data, LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(**common)), local_options),
+                ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
+        self.active_slope_deg = float(params.slope_deg) if float(params.slope_deg) in self.planner_sets \
+            else (next(iter(self.planner_sets)) if self.planner_sets else float(params.slope_deg))
+        self.astar = AStarConfig(r_robot_m=params.r_robot_m, clearance_m=params.astar_clearance_m)
+        self.local_map_config = LocalMapConfig(length_m=2.75 + params.local_map_rear_m, rear_m=params.local_map_rear_m,
+                                               obstacle_spacing_m=params.obstacle_spacing_m,
+                                               max_obstacles=params.max_local_obstacles)
+        # the compiled A* search is loaded (or compiled, once per machine) here, not in the first cycle
+        plan_path(grid_from_classes(np.full((3, 3), CellClass.FREE, dtype=np.uint8)), np.array([0.25, 0.25]),
+                  np.array([1.25, 1.25]), self.astar)
+        self.walls = WallMemory()
+        self.stall = StallMonitor(params.stall_window_s, params.stall_progress_m)
+        self.solve_times_s = {"local": deque(maxlen=STATS_WINDOW), "reactive": deque(maxlen=STATS_WINDOW)}
+        self.counts = {"commands": 0, "invalid_commands": 0, "stalls": 0, "frontiers": 0}
+        self.goal: np.ndarray | None = None
+        self.outcome = Outcome.IDLE
+        self.last_command: np.ndarray | None = None
+        self._clear_goal_state()
+
+    def _clear_goal_state(self) -> None:
+        self.path_xy: np.ndarray | None = None
+        self.target_xy: np.ndarray | None = None
+        self.exploring = False
+        self.local_plan: Plan | None = None
+        self.local_map: LocalMap | None = None
+        self.reactive_plan: Plan | None = None
+        self.last_valid_reactive: Plan | None = None
+        self.visited_xy: list[tuple[float, float]] = []   # frontiers reached
+        self.counts_goal = {"frontiers": 0}
+        self.given_up: list[tuple[float, float, float]] = []  # discs blocked after repeated stalls
+        self._stall_places: list[tuple[float, float]] = []
+        self._failed_cycles = 0
+        self.frontier_xy: np.ndarray | None = None
+        self.explore_detail = ""
+        self.more_obstacles: np.ndarray | None = None  # the unseen continuation of walls
+        self.stall.reset()
+
+    # -- the closed-loop data and planners of the active slope ------------------------------------
+    @property
+    def data(self) -> ClosedLoopData | None:
+        return self.planner_sets[self.active_slope_deg][0] if self.planner_sets else None
+
+    @property
+    def local(self) -> LocalPlanner:
+        return self.planner_sets[self.active_slope_deg][1]
+
+    @property
+    def reactive(self) -> ReactivePlanner:
+        return self.planner_sets[self.active_slope_deg][2]
+
+    # -- goal and outcome ---------------------------------------------------------------------------
+    def set_goal(self, goal_xy_m: np.ndarray) -> tuple[NavEvent, ...]:
+        """A new goal (the same goal again is ignored: an operator repeating it until acknowledged)."""
+        goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
+        if not np.all(np.isfinite(goal)):
+            return (NavEvent(m.EventKind.GOAL_REJECTED, m.Severity.WARNING, f"goal {goal.tolist()} is not finite"),)
+        if self.data is None:
+            return (NavEvent(m.EventKind.GOAL_REJECTED, m.Severity.ERROR, f"cannot plan: {self.data_error}"),)
+        if self.goal is not None and np.allclose(goal, self.goal, atol=1e-3):
+            return ()
+        self.goal = goal
+        self._clear_goal_state()
+        return self._set_outcome(Outcome.PLANNING, f"new goal ({goal[0]:.2f}, {goal[1]:.2f})")
+
+    def apply_params(self, params: PlanningHostParams) -> None:
+        """New parameters between cycles; only fields read every cycle take effect (the planners,
+        A* and local-map settings are built at construction: those need a restart)."""
+        self.params = params
+
+    def cancel(self, forget_walls: bool = False) -> None:
+        """Forget the goal and everything planned for it (the planners stay built); with
+        ``forget_walls`` also the walls seen (a robot carried to another place)."""
+        self.goal, self.outcome, self.last_command = None, Outcome.IDLE, None
+        self._clear_goal_state()
+        if forget_walls:
+            self.walls = WallMemory()
+
+    def _set_outcome(self, outcome: Outcome, detail: str) -> tuple[NavEvent, ...]:
+        if outcome is self.outcome:
+            return ()
+        self.outcome = outcome
+        _, kind, severity = ON_OUTCOME[outcome]
+        return () if kind is None else (NavEvent(kind, severity, f"{outcome.value}: {detail}"),)
+
+    def _stale(self, inp: NavInputs) -> str | None:
+        if not inp.perception_alive:
+            return "perception host gone"
+        p = self.params
+        for name, present, age, limit_s in (("odometry", inp.pose is not None, inp.odom_age_s, p.stale_odom_s),
+                                            ("map", inp.grid is not None, inp.map_age_s, p.stale_map_s)):
+            if not present:
+                return f"no {name} yet"
+            if age > limit_s:
+                return f"{name} older than {limit_s} s"
+        return None
+
+    def _height_now(self, inp: NavInputs) -> float:
+        if self.last_command is not None:
+            return float(self.last_command[2])
+        return float(inp.robot.walking_height_m) if inp.robot is not None else 1.0
+
+    def _x_init(self, inp: NavInputs, lead_s: float = 0.0) -> np.ndarray:
+        pose = inp.pose
+        x0 = initial_condition(pose.xy_m, pose.yaw_rad, self.reactive_plan, inp.now_s, self._height_now(inp))
+        if self.params.initial_velocity == "measured":
+            x0[4:6] = pose.vel_world_mps[:2]
+            x0[7] = pose.yaw_rate_radps
+        elif self.params.initial_velocity == "zero":
+            x0[4:6] = 0.0
+            x0[7] = 0.0
+        if self.params.latency_compensation and lead_s > 0.0:
+            act_s = inp.now_s + lead_s
+            stamp = inp.now_s if inp.odom_stamp_s is None else inp.odom_stamp_s
+            x0 = predict_state(x0, self.reactive_plan, min(stamp, act_s), act_s, self.params.reactive_lead_s)
+        return x0
+
+    def _follow_slope(self, inp: NavInputs) -> tuple[NavEvent, ...]:
+        """Plan on the closed-loop data of the measured slope nearest the robot's ground slope."""
+        if inp.robot is None or len(self.planner_sets) == 1:
+            return ()
+        measured = float(inp.robot.ground_slope_deg)
+        chosen = choose_slope(self.planner_sets, measured, self.active_slope_deg, self.params.slope_hysteresis_deg)
+        if chosen == self.active_slope_deg:
+            return ()
+        previous, self.active_slope_deg = self.active_slope_deg, chosen
+        return (NavEvent(m.EventKind.INFO, m.Severity.INFO,
+                         f"ground slope {measured:+.1f} deg: planning on the {chosen:+.0f} deg closed-loop data "
+                         f"(was {previous:+.0f} deg)"),)
+
+    # -- 1 Hz: global path, local goal, local plan ------------------------------------------------
+    def global_cycle(self, inp: NavInputs) -> GlobalOutput:
+        if self.goal is None or self.outcome in FINAL:
+            return GlobalOutput()
+        stale = self._stale(inp)
+        if stale is not None:
+            return GlobalOutput(events=self._set_outcome(Outcome.STALE_INPUT, stale))
+        events = list(self._follow_slope(inp))
+        grid, xy, yaw = inp.grid, np.asarray(inp.pose.xy_m, dtype=np.float64), float(inp.pose.yaw_rad)
+        p = self.params
+        if np.hypot(*(self.goal - xy)) <= p.goal_tolerance_m:
+            events += self._set_outcome(Outcome.GOAL_REACHED, f"within {p.goal_tolerance_m} m of the goal")
+            return GlobalOutput(events=tuple(events))
+        try:
+            path, exploring = self._route(grid, xy, inp.now_s, events)
+        except GoalOccupied as exc:
+            events += self._set_outcome(Outcome.GOAL_REJECTED, str(exc))
+            return GlobalOutput(self._path_output(m.PathStatus.GOAL_OCCUPIED, xy), events=tuple(events))
+        except (NoPath, StartOccupied, OutsideMap) as exc:
+            # only a search that found no way counts toward "unreachable"; a start in an obstacle
+            # cell or off the map is a map or odometry glitch, retried every cycle
+            self._failed_cycles += 1 if isinstance(exc, NoPath) else 0
+            self.path_xy = self.local_plan = None
+            if self._failed_cycles >= p.unreachable_cycles:
+                events += self._set_outcome(
+                    Outcome.UNREACHABLE, f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) unreachable: {exc} "
+                    f"({self._failed_cycles} cycles without a path, no frontier left to explore)")
+            else:
+                events += self._set_outcome(Outcome.NO_PATH, str(exc))
+            status = m.PathStatus.START_OCCUPIED if isinstance(exc, StartOccupied) else m.PathStatus.NO_PATH
+            return GlobalOutput(self._path_output(status, xy), events=tuple(events))
+        self._failed_cycles = 0
+        goal_local = local_goal(self.path_xy, xy, p.local_goal_ahead_m)
+        out_path = self._path_output(m.PathStatus.OK, goal_local, path_cost=float(path.length_m))
+        events += self._check_stall(inp.now_s, xy, goal_local)
+        lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles)
+        try:
+            plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s)
+        except SolverFailed as exc:
+            events += self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {exc}")
+            return GlobalOutput(out_path, events=tuple(events))
+        self.solve_times_s["local"].append(plan.solve_time_s)
+        self.local_plan, self.local_map = plan, lmap
+        if exploring:
+            events += self._set_outcome(Outcome.EXPLORING, self.explore_detail)
+        else:
+            events += self._set_outcome(Outcome.PLANNING, "planning again")
+        return GlobalOutput(out_path, plan, lmap, tuple(events))
+
+    def _route(self, grid: GridMapData, xy: np.ndarray, now_s: float, events: list) -> tuple:
+        """A* to the goal (or the border cell nearest it); failing that, to the frontier nearest
+        the goal. Returns (path, exploring); raises the A* errors when neither exists."""
+        remembered = self.walls.update(grid)
+        walls = remembered | (grid.cell_class == CellClass.OBSTACLE)
+        # the local planner gets the unseen continuation of walls, not the remembered cells
+        # themselves (a cell that flickered to obstacle once would stay one for the planner too)
+        self.more_obstacles = wall_continuation(grid, walls, self.params.unexplored_wall_growth_m)
+        blocked = remembered | self.more_obstacles | disc_mask(grid, self.given_up)
+        dist = obstacle_distance(grid, blocked)
+        passable = traversable(grid, self.astar, blocked, dist)
+        target, _ = goal_within_grid(grid, self.goal, passable)
+        exploring = False
+        try:
+            path = plan_path(grid, xy, target, self.astar, blocked)
+        except NoPath as no_path:
+            start_rc = grid.cell_of(xy)
+            seeds = passable.copy()
+            seeds[start_rc] = True
+            if self.counts_goal["frontiers"] < self.params.frontier_limit:
+                frontier = frontier_target(grid, seeds, start_rc, self.goal, self.visited_xy,
+                                           self.params.goal_tolerance_m)
+            else:  # no new frontier past the limit; the one being walked to is finished
+                frontier = self.target_xy if self.exploring and self.frontier_xy is not None \
+                    and np.allclose(self.frontier_xy, self.target_xy) else None
+            if frontier is None:
+                raise no_path
+            if np.hypot(*(frontier - xy)) <= self.params.goal_tolerance_m:
+                self.visited_xy.append((float(frontier[0]), float(frontier[1])))
+                self.visited_xy = self.visited_xy[-200:]
+                raise NoPath(f"{no_path}; at the frontier ({frontier[0]:.2f}, {frontier[1]:.2f}), looking again")
+            path = plan_path(grid, xy, frontier, self.astar, blocked)
+            target, exploring = frontier, True
+            if self.target_xy is None or np.hypot(*(self.target_xy - frontier)) > 1.0:
+                # a new place to look (a frontier that moves as the map grows is the same one)
+                self.counts["frontiers"] += 1
+                self.counts_goal["frontiers"] += 1
+        if exploring:
+            self.frontier_xy = frontier
+            self.explore_detail = (f"no path to the goal on the map: walking to the frontier at "
+                                   f"({frontier[0]:.2f}, {frontier[1]:.2f})")
+        else:
+            cls = grid.cell_class[path.cells_rc[:, 0], path.cells_rc[:, 1]]
+            unknown = np.flatnonzero(cls == CellClass.UNEXPLORED)
+            if unknown.size:  # the path runs through unexplored space: its first unexplored cell is the frontier
+                exploring = True
+                self.frontier_xy = path.waypoints_xy_m[max(int(unknown[0]) - 1, 0)].copy()
+                self.explore_detail = (f"the path crosses {unknown.size * grid.resolution_m:.1f} m of unexplored "
+                                       f"space: going to look from ({self.frontier_xy[0]:.2f}, {self.frontier_xy[1]:.2f})")
+            else:
+                self.frontier_xy = None
+        if self.target_xy is not None and not np.allclose(self.target_xy, target, atol=1e-6):
+            self.stall.reset()  # a new target: progress is measured afresh
+        self.path_xy, self.target_xy, self.exploring = path.waypoints_xy_m, np.asarray(target), exploring
+        return path, exploring
+
+    def _check_stall(self, now_s: float, xy: np.ndarray, goal_local: np.ndarray) -> tuple[NavEvent, ...]:
+        """Stall handling: drop the plans and replan; the ``stall_limit``-th stall near the same
+        place gives the place ahead (the local goal) up for this goal."""
+        remaining = float(np.sum(np.linalg.norm(np.diff(self.path_xy, axis=0), axis=1))) \
+            - project_onto_path(self.path_xy, xy)
+        if not self.stall.update(now_s, remaining):
+            return ()
+        self.counts["stalls"] += 1
+        self.local_plan = self.reactive_plan = self.last_valid_reactive = None
+        if self.exploring and self.frontier_xy is not None and np.allclose(self.frontier_xy, self.target_xy):
+            self.visited_xy = (self.visited_xy + [(float(self.target_xy[0]), float(self.target_xy[1]))])[-200:]
+        here = (float(goal_local[0]), float(goal_local[1]))
+        near = [q for q in self._stall_places if math.hypot(q[0] - here[0], q[1] - here[1]) <= 1.0]
+        self._stall_places = (self._stall_places + [here])[-50:]
+        if len(near) + 1 >= self.params.stall_limit:
+            self.given_up = (self.given_up + [(here[0], here[1], self.params.r_robot_m)])[-50:]
+            return (NavEvent(m.EventKind.INFO, m.Severity.WARNING,
+                             f"stalled {len(near) + 1} times near ({here[0]:.2f}, {here[1]:.2f}): "
+                             f"giving that place up, replanning another way"),)
+        return (NavEvent(m.EventKind.INFO, m.Severity.WARNING,
+                         f"stalled: no {self.params.stall_progress_m} m of progress in {self.params.stall_window_s} s "
+                         f"({remaining:.2f} m to go): replanning"),)
+
+    def _path_output(self, status: m.PathStatus, local_goal_xy: np.ndarray, path_cost: float = 0.0) -> PathOutput:
+        way = self.path_xy if (status is m.PathStatus.OK and self.path_xy is not None) else np.zeros((0, 2))
+        return PathOutput(status, np.asarray(way, dtype=np.float64), np.asarray(local_goal_xy, dtype=np.float64),
+                          np.asarray(self.goal, dtype=np.float64), max(path_cost, 0.0), self.target_xy,
+                          self.exploring, self.frontier_xy)
+
+    # -- 10 Hz: reactive plan and the command -----------------------------------------------------
+    def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
+        if self.goal is None:
+            return ReactiveOutput()
+        events: tuple[NavEvent, ...] = ()
+        stale = self._stale(inp)
+        if stale is not None:
+            events = self._set_outcome(Outcome.STALE_INPUT, stale)
+        stop, _, _ = ON_OUTCOME[self.outcome]
+        if stop:
+            return self._command(np.array([0.0, 0.0, self._height_now(inp), 0.0]), True, events=events)
+        if self.local_plan is None or inp.pose is None:
+            return ReactiveOutput(events=events)
+        try:
+            plan = self.reactive.plan(self._x_init(inp, self.params.reactive_lead_s), self.local_plan,
+                                      self.local_map, inp.now_s)
+            self.solve_times_s["reactive"].append(plan.solve_time_s)
+            status, counters = m.PlanStatus.OK, ()
+        except SolverFailed as exc:
+            counters = ("reactive_failures",)
+            if self.last_valid_reactive is None:
+                events += self._set_outcome(Outcome.SOLVER_FAILURE, f"reactive planner: {exc}")
+                return self._command(np.array([0.0, 0.0, self._height_now(inp), 0.0]), True, counters, events)
+            plan = fallback_plan(self.last_valid_reactive, inp.now_s)
+            status = m.PlanStatus.FALLBACK
+            events += self._set_outcome(Outcome.SOLVER_FAILURE, f"reactive planner: {exc}; following the fallback plan")
+        self.last_valid_reactive = plan
+        self.reactive_plan = plan
+        c = command_from_plan(plan).as_array()
+        if self.local_map is not None and cap_height(c, self.local_map, self.params.s_h_m):
+            counters += ("cmd_height_capped",)
+        return self._command(c, status is m.PlanStatus.OK, counters, events, plan, status)
+
+    def _command(self, c: np.ndarray, valid: bool, counters: tuple = (), events: tuple = (),
+                 plan: Plan | None = None, status: m.PlanStatus | None = None) -> ReactiveOutput:
+        self.last_command = c
+        self.counts["commands"] += 1
+        self.counts["invalid_commands"] += 0 if valid else 1
+        return ReactiveOutput(plan, status, c, valid, counters, events)

@@ -1,0 +1,140 @@
+"""The planning host's parameters (``params`` of ``deploy/planning_host.json5``; ``hcnav run --planner k=v``).
+
+One frozen dataclass, validated on construction; unknown keys are an error (``from_dict``).
+The navigator core (``planning_host/navigator.py``) reads every field; the node reads only the
+rates. Each field's comment says why it has its value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from closed_loop_data import DATA_DIR
+from planning_host.trajopt import SOLVERS
+from runtime.config import from_dict_strict
+
+__all__ = ["PlanningHostParams"]
+
+
+@dataclass(frozen=True)
+class PlanningHostParams:
+    data_dir: str = str(DATA_DIR)
+    # The slope whose closed-loop data the planner starts with. With ``slope_switching`` it also
+    # loads every other slope's data in ``data_dir`` and plans on the set nearest the robot's
+    # measured ground slope (``state/robot`` ground_slope_deg), switching once the measurement is
+    # ``slope_hysteresis_deg`` nearer the new slope than the current one (closed_loop_data.choose_slope).
+    slope_deg: float = 0.0
+    slope_switching: bool = True
+    slope_hysteresis_deg: float = 2.0
+    solver: str = "ipopt"  # ipopt, sqp (SQP warm starts, IPOPT cold starts and retries) or fatrop
+    use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
+    goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
+    stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)
+    stale_map_s: float = 3.0  # a map older than this stops the robot (stale_input)
+    global_rate_hz: float = 1.0  # A*, local map and local plan (paper: 1 Hz)
+    reactive_rate_hz: float = 10.0  # reactive plan and command (paper: 10 Hz)
+    local_goal_ahead_m: float = 1.0  # the local goal's distance ahead along the path (paper: 1 m)
+    # r_robot in the obstacle constraint, and the radius A* inflates obstacles by (the planning
+    # diameter is 2 r_robot = 0.7 m). The paper's 0.5 m (Cassie with its sensor stack) leaves no
+    # room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
+    # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
+    r_robot_m: float = 0.35
+    # A* prefers cells at least this far from obstacles (a cost, not a bound), so its path keeps
+    # to the middle of a doorway or corridor instead of hugging the inflated wall (the local
+    # planner wants r_robot + s_obs = 0.4 m from an obstacle's edge).
+    astar_clearance_m: float = 0.6
+    # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
+    # no ceiling constraint (paper Table II), to wander up a little under an arch.
+    s_h_m: float = 0.05
+    # The depth camera looks forward: walking backward fast goes into space the map has not seen
+    # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
+    max_backward_mps: float = 0.2
+    # ...and walking sideways goes there too: in obstructed_door the robot side-stepped toward a
+    # local goal behind its shoulder and met a wall it had never seen. X_cfeas is also cut to the
+    # directions the camera sees, |vy| <= tan(view_half_angle_deg) vx + view_lateral_allowance_mps
+    # (the depth camera's half field of view is 43.5 deg); 0 turns the cut off. Turning is free.
+    view_half_angle_deg: float = 40.0
+    view_lateral_allowance_mps: float = 0.15  # sideways speed allowed at standstill (see view_half_angle_deg)
+    # Initial condition (paper §V-B-3): "feedforward" = the paper's (velocities from the last reactive
+    # output); "measured" = planar and yaw velocities from the odometry; "zero" = every plan starts
+    # at rest in velocity (position, yaw and height as measured), so the planner's command is the
+    # velocity it wants, not a correction of what it sees. The feed-forward scheme assumes the
+    # controller tracks the planned velocity closely; this biped's controller settles in ~2 s after
+    # a command step, the planner never learns the lag, and in height_constrained the robot drifted
+    # ~0.3 m off its plans into an obstacle. "zero" is what every validated scenario run used; the
+    # pelvis sways about +-0.3 m/s from foot to foot, which "measured" feeds straight into the plan.
+    initial_velocity: str = "zero"
+    # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
+    # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
+    local_map_rear_m: float = 0.5
+    # Unexplored cells within this distance of an obstacle cell count as obstacles for A*: a wall
+    # seen only in part (a thin wall at a grazing angle leaves cells unexplored) is probably wall
+    # there too. In test_unreachable_room A* routed into a 0.8 m unexplored stretch of a seen wall
+    # and the robot walked into it. A real opening that is still unexplored is looked at from the
+    # frontier next to it when no other way is known.
+    unexplored_wall_growth_m: float = 0.25
+    # Latency compensation (planning_host/latency.py): each planner plans from the state predicted
+    # for when its command will act, the odometry's stamp + its age + the lead below (its solve
+    # budget plus transport, the budgets of the latency-faithful in-process runs, docs/run.md).
+    latency_compensation: bool = True
+    # The local planner's lead, s: its compute budget (0.16 s) plus 2 ms of transport.
+    local_lead_s: float = 0.162
+    # The reactive planner's lead, s: its compute budget (0.02 s) plus 2 ms of transport.
+    reactive_lead_s: float = 0.022
+    # Fine grids give many obstacle cells: the local map keeps one cell per
+    # ``obstacle_spacing_m`` along an obstacle's boundary (the inflated squares still overlap, the
+    # clearance lost between two kept cells is about 1 cm) and at most ``max_local_obstacles``.
+    obstacle_spacing_m: float = 0.2
+    max_local_obstacles: int = 48
+    # Going to look: a stall is ``stall_window_s`` without getting ``stall_progress_m`` nearer
+    # the goal (along the remaining path); then the navigator replans, and at the
+    # ``stall_limit``-th stall within 1 m of the same place it gives that place up (another
+    # route or frontier).
+    stall_window_s: float = 10.0
+    stall_progress_m: float = 0.3
+    stall_limit: int = 2
+    # The goal is declared unreachable after ``unreachable_cycles`` global cycles in a row with
+    # no path to it and no frontier left to explore (bounded time, an event says so).
+    unreachable_cycles: int = 3
+    # With no path to the goal the robot walks to at most this many frontiers before it stops
+    # looking (each walk shows what lies between; the bound keeps "unreachable" in bounded time).
+    frontier_limit: int = 8
+
+    def __post_init__(self) -> None:
+        for name in ("goal_tolerance_m", "stale_odom_s", "stale_map_s", "global_rate_hz", "reactive_rate_hz",
+                     "local_goal_ahead_m", "r_robot_m", "s_h_m", "max_backward_mps",
+                     "view_lateral_allowance_mps", "slope_hysteresis_deg", "obstacle_spacing_m",
+                     "stall_window_s", "stall_progress_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
+        for name in ("astar_clearance_m", "unexplored_wall_growth_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"planning_host params: {name} must be >= 0, got {v!r}")
+        for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles", "frontier_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"planning_host params: {name} must be an integer >= 1, got {v!r}")
+        for name in ("local_lead_s", "reactive_lead_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 2.0):
+                raise ValueError(f"planning_host params: {name} must be in [0, 2] s, got {v!r}")
+        if not isinstance(self.latency_compensation, bool):
+            raise ValueError(f"planning_host params: latency_compensation must be true or false, "
+                             f"got {self.latency_compensation!r}")
+        if not isinstance(self.slope_switching, bool):
+            raise ValueError(f"planning_host params: slope_switching must be true or false, got {self.slope_switching!r}")
+        if not (isinstance(self.view_half_angle_deg, (int, float)) and 0.0 <= self.view_half_angle_deg < 90.0):
+            raise ValueError(f"planning_host params: view_half_angle_deg must be in [0, 90), "
+                             f"got {self.view_half_angle_deg!r}")
+        if self.initial_velocity not in ("feedforward", "measured", "zero"):
+            raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
+                             f"got {self.initial_velocity!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"planning_host params: solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+
+    @staticmethod
+    def from_dict(raw: dict) -> "PlanningHostParams":
+        return from_dict_strict(PlanningHostParams, raw, "planning_host params")
