@@ -19,6 +19,8 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |
+| `solid_from_ground_m` | 0.2 | a column whose lowest surface was seen within this of the ground threshold stands on the ground (an obstacle); a higher surface whose underside or the space under it was not seen leaves the cell unexplored, with the height seen so far |
+| `solid_seen_fraction` | 0.1 | a column with something overhead and less than `explored_fraction` of the space under it seen is solid (an obstacle) when less than this share was seen (the inside of a box seen from above), unexplored otherwise (rays passed under an overhang's edge) |
 | `overhang_min_m` | 0.6 | a surface not seen from below takes the lowest underside seen from below of the same overhang (connected columns at walkable heights: admissible at least this) |
 | `overhang_close_m` | 0.2 | holes of nothing overhead inside an overhang, up to twice this wide, take the lowest overhang height around (0 = off) |
 | `gap_fill_m` | 0.2 | non-obstacle runs of at most this width between obstacle cells (row, column, diagonal) become obstacles; 0 = off |
@@ -106,6 +108,8 @@ class PerceptionConfig:
     ground_threshold_m: float = 0.15
     underside_gap_m: float = 0.05
     overhang_min_m: float = 0.6
+    solid_from_ground_m: float = 0.2
+    solid_seen_fraction: float = 0.1
     gap_fill_m: float = 0.2
     overhang_close_m: float = 0.2
     sensor_stack_m: float = 0.25
@@ -127,7 +131,8 @@ class PerceptionConfig:
         for name in ("downsample_voxel_m", "recentre_margin_m", "free_stop_before_hit_m",
                      "depth_noise_k_per_m", "edge_spill_band_m", "outlier_depth_tol_m",
                      "hit_push_m", "ground_threshold_m", "obstacle_below_m", "class_tolerance_m",
-                     "underside_gap_m", "overhang_min_m", "gap_fill_m", "overhang_close_m"):
+                     "underside_gap_m", "overhang_min_m", "gap_fill_m", "overhang_close_m",
+                     "solid_from_ground_m", "solid_seen_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")

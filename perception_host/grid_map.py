@@ -134,20 +134,46 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     h_rising = np.full(ny * nx, np.inf)
     np.minimum.at(h_rising, iy[rising] * nx + ix[rising], height_rel[rising])
     bands = _BandCounter(voxel_map, ground_z_m)
-    h_column = _ceiling_at_free_top(voxel_map, ground_z_m, h_column.reshape(ny, nx),
-                                    h_rising.reshape(ny, nx))
-    h_column = _solid_below_unseen(cfg, bands, h_column)
+    h_surface = h_column.reshape(ny, nx)  # the lowest overhead surface seen, before the rules below
+    h_column, ceiling_unseen = _ceiling_at_free_top(voxel_map, ground_z_m, h_surface, h_rising.reshape(ny, nx))
+    h_column, solid_unseen = _solid_below_unseen(cfg, bands, h_column)
+    ceiling_unseen = ceiling_unseen | solid_unseen
+    h_open = h_column
     h_column = _close_overhang_holes(cfg, h_column)
+    # a hole closed from overhang columns whose ceiling is not yet seen is not seen either
+    filled = np.isinf(h_open) & np.isfinite(h_column)
+    if filled.any() and ceiling_unseen.any():
+        size = 2 * int(round(cfg.overhang_close_m / cfg.voxel_size_m)) + 1
+        ceiling_unseen = ceiling_unseen | (filled & ndimage.maximum_filter(ceiling_unseen, size=size))
     h_over = h_column if v == 1 else h_column.reshape(n_cells, v, n_cells, v).min(axis=(1, 3))
 
-    explored = _explored(cfg, bands, h_over, voxel_map, ground_z_m)
+    explored, walk_seen = _explored(cfg, bands, h_over, voxel_map, ground_z_m)
     # to the millimetre: float32 sums put a ceiling at exactly 0.95 m at 0.94999 m, which would
     # flip a 0.70 m admissible height to an obstacle
     admissible = np.round(h_over - cfg.sensor_stack_m, 3).astype(np.float32)
-    admissible = _close_narrow_gaps(admissible, cfg)
+    # seen free up to the head band only: a ceiling is assumed right above what was seen
+    seen_low = walk_seen & ~explored & (h_over >= cfg.free_from_m)
+    admissible[seen_low] = np.float32(round(cfg.free_from_m - cfg.sensor_stack_m, 3))
+    explored = explored | seen_low
+    # an overhang whose underside no ray reached from below is not known to be low: its height is
+    # only bounded by the free space seen under it (reported), and the cell stays unexplored until
+    # the robot looks from below (docs/perception.md, "ceilings not yet seen from below")
+    unsure = ceiling_unseen if v == 1 else ceiling_unseen.reshape(n_cells, v, n_cells, v).any(axis=(1, 3))
+    unsure &= (admissible < cfg.free_from_m) & _unsure_only(cfg, h_surface, v, n_cells)
+    admissible = _close_narrow_gaps(admissible, cfg, unsure)
+    classes = classify(admissible, explored, cfg)
+    classes[unsure] = CellClass.UNEXPLORED
     return GridMapData(origin_xy_m=(float(x0), float(y0)), resolution_m=cfg.cell_size_m,
-                       admissible_height_m=admissible, cell_class=classify(admissible, explored, cfg),
-                       stamp_s=float(stamp_s))
+                       admissible_height_m=admissible, cell_class=classes, stamp_s=float(stamp_s))
+
+
+def _unsure_only(cfg: PerceptionConfig, h_surface: NDArray, v: int, n_cells: int) -> NDArray[np.bool_]:
+    """Cells none of whose columns shows something standing on the ground (a post, a wall, a
+    box seen from the side: a lowest surface seen within ``solid_from_ground_m`` of the ground)."""
+    solid = h_surface < cfg.ground_threshold_m + cfg.solid_from_ground_m
+    if v > 1:
+        solid = solid.reshape(n_cells, v, n_cells, v).any(axis=(1, 3))
+    return ~solid
 
 
 class _BandCounter:
@@ -227,11 +253,13 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     underside behind it however deep the slab is. An underside higher than the column's own surface does not count (the column holds
     something lower). With none, the column takes the top of the free space observed under its
     surface (below it by the terrain's rise across the column and one layer; 0 when none).
-    Returns a new (ny, nx) array."""
+    Returns a new (ny, nx) array and the (ny, nx) mask of the walkable-height columns that got
+    neither their own underside nor one of their overhang's: their ceiling is not yet seen."""
     cfg = voxel_map.config
     rows, cols = np.nonzero(np.isfinite(h_column))
+    ceiling_unseen = np.zeros(h_column.shape, dtype=bool)
     if rows.size == 0:
-        return h_column.copy()
+        return h_column.copy(), ceiling_unseen
     h_s = h_column[rows, cols]
     surface_m = h_s + ground_z_m[cols]
     top_m = _highest_free_layer_below(voxel_map, rows, cols, surface_m)
@@ -257,8 +285,9 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     out = h_column.copy()
     unseen = ~seen_from_below
     out[rows[unseen], cols[unseen]] = fallback[unseen]
+    ceiling_unseen[rows[unseen & walkable], cols[unseen & walkable]] = True
     if not ref.any() or not (unseen & walkable).any():
-        return out
+        return out, ceiling_unseen
 
     member = np.zeros(h_column.shape, dtype=bool)
     member[rows[walkable], cols[walkable]] = True
@@ -273,7 +302,8 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     nearby = lowest[labels[r, c]]
     usable = np.isfinite(nearby) & (nearby <= h_s[pick] + cfg.underside_gap_m)
     out[r[usable], c[usable]] = np.minimum(h_s[pick][usable], nearby[usable])
-    return out
+    ceiling_unseen[r[usable], c[usable]] = False
+    return out, ceiling_unseen
 
 
 def _close_overhang_holes(cfg: PerceptionConfig, h_column: NDArray) -> NDArray:
@@ -312,10 +342,15 @@ def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: ND
     """Columns whose space below their lowest overhead surface was mostly never observed are
     treated as solid from the ground up (h = 0): a surface seen only from above, such as the top of
     a box whose sides were out of view, is not an overhang until the space under it is seen.
-    Returns a new (ny, nx) array."""
+    Returns a new (ny, nx) array and the mask of those columns of which at least
+    ``solid_seen_fraction`` of that space was seen (rays passed under an overhang's edge: the grid
+    keeps them unexplored rather than solid)."""
     seen, volume = bands.counts(cfg.ground_threshold_m, h_column)
     unseen = np.isfinite(h_column) & (seen < cfg.explored_fraction * volume)
-    return np.where(unseen, 0.0, h_column)
+    # some of the space under it seen (rays passed under the edge of something overhead): unsure;
+    # next to none (the inside of a box seen from above): solid
+    partly = unseen & (seen >= cfg.solid_seen_fraction * volume) & (volume > 0)
+    return np.where(unseen, 0.0, h_column), partly
 
 
 def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray[np.bool_]:
@@ -367,19 +402,23 @@ def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray
     return keep
 
 
-def _close_narrow_gaps(admissible: NDArray[np.float32], cfg: PerceptionConfig) -> NDArray[np.float32]:
+def _close_narrow_gaps(admissible: NDArray[np.float32], cfg: PerceptionConfig,
+                       not_obstacle: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:
     """Cells in a run of at most `gap_fill_m` (whole cells) between two obstacle cells along a row,
     a column or a diagonal become obstacles (they take the higher of the two obstacle heights).
 
     Nothing fits through such a gap, and on a fine grid a wall seen from afar or at a grazing
     angle can miss a voxel column: without this, A* would thread a path through the hole. An
-    opening wider than `gap_fill_m` is never touched. Returns a new array."""
+    opening wider than `gap_fill_m` is never touched. Cells of ``not_obstacle`` (unexplored
+    whatever their height) neither close a gap nor are filled. Returns a new array."""
     run = int(math.floor(cfg.gap_fill_m / cfg.cell_size_m + 1e-9))
     out = admissible.copy()
     if run < 1:
         return out
     h = np.asarray(admissible, dtype=np.float64)
     obstacle = h < cfg.obstacle_below_m
+    if not_obstacle is not None:
+        obstacle &= ~not_obstacle
     rows, cols = h.shape
     pad = run + 1
     h_pad = np.pad(h, pad, constant_values=np.inf)
@@ -395,13 +434,16 @@ def _close_narrow_gaps(admissible: NDArray[np.float32], cfg: PerceptionConfig) -
                 value = np.where(both, np.maximum(h_pad[sa], h_pad[sb]), np.inf)
                 np.minimum(fill_value, value, out=fill_value)
     fill = ~obstacle & np.isfinite(fill_value)
+    if not_obstacle is not None:
+        fill &= ~not_obstacle
     out[fill] = fill_value[fill].astype(np.float32)
     return out
 
 
 def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray, voxel_map: VoxelMap,
-              ground_z_m: NDArray) -> NDArray[np.bool_]:
-    """Cells whose robot-height volume below the lowest overhang was observed well enough.
+              ground_z_m: NDArray) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Cells whose robot-height volume below the lowest overhang was observed well enough, and
+    (second) the cells whose walking band alone was.
 
     Two bands are checked separately: the walking band [ground threshold, min(free_from, top))
     needs `explored_fraction` observed, the head band [free_from, top) `explored_head_fraction`,
@@ -414,15 +456,16 @@ def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray, voxel
     top = np.minimum(h_over, cfg.robot_height_m)
     if v > 1:
         top = np.repeat(np.repeat(top, v, axis=0), v, axis=1)
-    explored = np.ones((n_cells, n_cells), dtype=bool)
+    bands_ok = []
     for lo_m, hi_m, fraction in ((cfg.ground_threshold_m, cfg.free_from_m, cfg.explored_fraction),
                                  (cfg.free_from_m, np.inf, cfg.explored_head_fraction)):
         seen, volume = bands.counts(lo_m, np.minimum(top, hi_m))
         if v > 1:
             seen = seen.reshape(n_cells, v, n_cells, v).sum(axis=(1, 3))
             volume = volume.reshape(n_cells, v, n_cells, v).sum(axis=(1, 3))
-        explored &= (volume == 0) | (seen >= fraction * volume)
-    return explored & _head_band_seen_through(voxel_map, ground_z_m, top, cfg)
+        bands_ok.append((volume == 0) | (seen >= fraction * volume))
+    walk_seen, head_seen = bands_ok
+    return walk_seen & head_seen & _head_band_seen_through(voxel_map, ground_z_m, top, cfg), walk_seen
 
 
 def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArray,
