@@ -44,7 +44,10 @@ Policy
   cost has none); ``length_m`` is still the geometric length.
 - No corner cutting: a diagonal move is allowed only if both orthogonal cells it passes are
   passable (so never between two obstacle cells, nor past an obstacle's corner).
-- Unexplored cells are traversable (the robot explores an unknown place), just costlier; they are
+- Unexplored cells are traversable (the robot explores an unknown place), just costlier (eta's
+  weight, and with ``unexplored_step_cost`` a dearer step: the navigator uses 1, so a way round
+  through unknown space, say behind a building's unseen wall, must be about half as long as a
+  known way to win); they are
   inflated away from obstacles like any other cell, so a gap in a seen wall narrower than the
   planning diameter is no shortcut. ``blocked`` (an H x W mask) makes further cells impassable:
   the navigator passes the walls it has seen that the current map no longer shows, and the places
@@ -102,9 +105,13 @@ class AStarConfig:
     r_robot_m: float = 0.0  # footprint radius obstacles are inflated by (0 = the paper's no inflation)
     clearance_m: float = 0.0  # preferred distance from obstacles (<= r_robot_m: no preference)
     w_clearance: float = 1.0
+    # a step into an unexplored cell costs (1 + unexplored_step_cost) times its length (0 = the
+    # paper's cost, where only eta prefers known cells): a way round through unknown space must
+    # be clearly shorter than a known way to be taken
+    unexplored_step_cost: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("r_robot_m", "clearance_m", "w_clearance"):
+        for name in ("r_robot_m", "clearance_m", "w_clearance", "unexplored_step_cost"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a non-negative number, got {v!r}")
@@ -211,15 +218,19 @@ def _search(passable: np.ndarray, eta: np.ndarray, factor: np.ndarray, wp: int, 
 
 
 def plan_path(grid: GridMapData, start_xy_m: np.ndarray, goal_xy_m: np.ndarray,
-              config: AStarConfig = AStarConfig(), blocked: np.ndarray | None = None) -> AStarPath:
+              config: AStarConfig = AStarConfig(), blocked: np.ndarray | None = None,
+              step_factor: np.ndarray | None = None) -> AStarPath:
     """A* from ``start_xy_m`` to ``goal_xy_m`` (world, m) on ``grid``; see the module docstring.
-    ``blocked`` (H x W bool, optional) marks further impassable cells."""
+    ``blocked`` (H x W bool, optional) marks further impassable cells; ``step_factor`` (H x W,
+    positive, optional) multiplies the cost of a step into each cell."""
     start = np.asarray(start_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
         raise ValueError(f"start and goal must be finite, got {start.tolist()}, {goal.tolist()}")
     if blocked is not None and np.shape(blocked) != grid.shape:
         raise ValueError(f"blocked has shape {np.shape(blocked)}, the grid {grid.shape}")
+    if step_factor is not None and (np.shape(step_factor) != grid.shape or not np.all(step_factor > 0.0)):
+        raise ValueError(f"step_factor must be positive and of the grid's shape {grid.shape}")
     s_rc = grid.cell_of(start)
     g_rc = grid.cell_of(goal)
     if grid.cell_class[s_rc] == CellClass.OBSTACLE:
@@ -246,6 +257,10 @@ def plan_path(grid: GridMapData, start_xy_m: np.ndarray, goal_xy_m: np.ndarray,
     if config.clearance_m > config.r_robot_m and config.w_clearance > 0.0:
         span = config.clearance_m - config.r_robot_m
         factor_pad[1:-1, 1:-1] = 1.0 + config.w_clearance * np.clip((config.clearance_m - d) / span, 0.0, 1.0)
+    if config.unexplored_step_cost > 0.0:
+        factor_pad[1:-1, 1:-1] += config.unexplored_step_cost * (grid.cell_class == CellClass.UNEXPLORED)
+    if step_factor is not None:
+        factor_pad[1:-1, 1:-1] *= step_factor
     s_idx = (s_rc[0] + 1) * wp + (s_rc[1] + 1)
     g_idx = (g_rc[0] + 1) * wp + (g_rc[1] + 1)
     g_cost, parent, expanded = _search(passable_pad.ravel(), eta_pad.ravel(), factor_pad.ravel(), wp, s_idx, g_idx,

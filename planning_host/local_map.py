@@ -90,10 +90,14 @@ def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) 
 
 def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m: np.ndarray,
                       robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig(),
-                      more_obstacles: np.ndarray | None = None) -> LocalMap:
+                      more_obstacles: np.ndarray | None = None, suspected_floor_m: float | None = None) -> LocalMap:
     """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``;
     ``more_obstacles`` (H x W bool) marks further cells to treat as obstacles (the navigator's
-    remembered walls and the unexplored cells that continue a seen wall)."""
+    remembered walls and the unexplored cells that continue a seen wall). With
+    ``suspected_floor_m``, unexplored cells that report an admissible height below ``h_cap_m``
+    (something overhead whose underside was not seen yet) count toward h_min too, at no less than
+    ``suspected_floor_m``: the robot crouches before it walks up to a ceiling it has not seen from
+    below."""
     robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
@@ -150,6 +154,11 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
 
     constrained = inside & (cls == CellClass.HEIGHT_CONSTRAINED)
     heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
+    if suspected_floor_m is not None:
+        unseen = inside & (cls == CellClass.UNEXPLORED)
+        suspected = grid.admissible_height_m[rc[unseen, 0], rc[unseen, 1]].astype(np.float64)
+        suspected = suspected[suspected < config.h_cap_m]
+        heights = np.concatenate([heights, np.maximum(suspected, suspected_floor_m)])
     h_min = min(config.h_cap_m, float(heights.min())) if heights.size else config.h_cap_m
     return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)
 

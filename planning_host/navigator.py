@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 import messages as m
 from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope, closed_loop_data_path,
@@ -219,7 +220,8 @@ class Navigator:
                 ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, **common)), options))
         self.active_slope_deg = float(params.slope_deg) if float(params.slope_deg) in self.planner_sets \
             else (next(iter(self.planner_sets)) if self.planner_sets else float(params.slope_deg))
-        self.astar = AStarConfig(r_robot_m=params.r_robot_m, clearance_m=params.astar_clearance_m)
+        self.astar = AStarConfig(r_robot_m=params.r_robot_m, clearance_m=params.astar_clearance_m,
+                                 unexplored_step_cost=params.astar_unexplored_step_cost)
         self.local_map_config = LocalMapConfig(length_m=2.75 + params.local_map_rear_m, rear_m=params.local_map_rear_m,
                                                obstacle_spacing_m=params.obstacle_spacing_m,
                                                max_obstacles=params.max_local_obstacles)
@@ -251,6 +253,8 @@ class Navigator:
         self.frontier_xy: np.ndarray | None = None
         self.explore_detail = ""
         self.more_obstacles: np.ndarray | None = None  # the unseen continuation of walls
+        self._look_xy: np.ndarray | None = None  # where the robot last turned to look
+        self._look_count = 0
         self.stall.reset()
 
     # -- the closed-loop data and planners of the active slope ------------------------------------
@@ -380,9 +384,14 @@ class Navigator:
         goal_local = local_goal(self.path_xy, xy, p.local_goal_ahead_m)
         out_path = self._path_output(m.PathStatus.OK, goal_local, path_cost=float(path.length_m))
         events += self._check_stall(inp.now_s, xy, goal_local)
-        lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles)
+        heading = None
+        if p.look_before_stepping:
+            goal_local, heading = self._look_first(grid, xy, goal_local)
+        lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles,
+                                 self.local.lowest_qz_m + p.s_h_m if p.look_before_stepping else None)
         try:
-            plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s)
+            plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s,
+                                   heading_rad=heading)
         except SolverFailed as exc:
             events += self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {exc}")
             return GlobalOutput(out_path, events=tuple(events))
@@ -393,6 +402,51 @@ class Navigator:
         else:
             events += self._set_outcome(Outcome.PLANNING, "planning again")
         return GlobalOutput(out_path, plan, lmap, tuple(events))
+
+    def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray) -> tuple:
+        """Look before stepping (``look_before_stepping``): (local goal, heading or None).
+
+        The straight way to the local goal is sampled every half cell beyond the robot's own
+        footprint; at its first unexplored cell the local goal is cut back to the last explored
+        point. With less than 0.3 m left, the robot stays where it is and turns toward the
+        original local goal, to see it (crouched, when the cells report something overhead:
+        ``extract_local_map``'s suspected ceilings). The same place looked at for ``look_cycles``
+        cycles in a row is walked to anyway when nothing was seen there (the ground right before
+        the feet is below the camera's view), and given up for this goal otherwise."""
+        way = goal_local - xy
+        length = float(np.hypot(*way))
+        near = self.params.r_robot_m
+        if length <= near:
+            return goal_local, None
+        step = grid.resolution_m / 2
+        s = np.arange(near, length + 1e-9, step)
+        pts = xy + np.outer(s / length, way)
+        rc = grid.world_to_cell(pts)
+        inside = np.asarray(grid.contains(rc), dtype=bool)
+        cls = np.full(len(s), CellClass.UNEXPLORED, dtype=np.uint8)
+        cls[inside] = grid.cell_class[rc[inside, 0], rc[inside, 1]]
+        unknown = np.flatnonzero(cls == CellClass.UNEXPLORED)
+        if unknown.size == 0:
+            self._look_count = 0
+            return goal_local, None
+        reach = float(s[unknown[0]]) - step
+        if reach >= 0.3:
+            self._look_count = 0
+            return xy + way * (reach / length), None
+        if self._look_xy is not None and np.hypot(*(self._look_xy - xy)) <= 0.3:
+            self._look_count += 1
+        else:
+            self._look_xy, self._look_count = xy.copy(), 1
+        if self._look_count > self.params.look_cycles:
+            first = pts[unknown[0]]
+            rc_first = rc[unknown[0]]
+            reported = float(grid.admissible_height_m[rc_first[0], rc_first[1]]) if inside[unknown[0]] else math.inf
+            if not (reported < 1.0):  # nothing seen there: the ground before the feet, walk on
+                return goal_local, None
+            # something overhead or on the ground there that looking did not resolve: not this way
+            self.given_up = (self.given_up + [(float(first[0]), float(first[1]), self.params.r_robot_m)])[-50:]
+            self._look_count = 0
+        return xy.copy(), math.atan2(way[1], way[0])
 
     def _route(self, grid: GridMapData, xy: np.ndarray, now_s: float, events: list) -> tuple:
         """A* to the goal (or the border cell nearest it); failing that, to the frontier nearest
@@ -407,8 +461,9 @@ class Navigator:
         passable = traversable(grid, self.astar, blocked, dist)
         target, _ = goal_within_grid(grid, self.goal, passable)
         exploring = False
+        keep = self._near_previous_path(grid)
         try:
-            path = plan_path(grid, xy, target, self.astar, blocked)
+            path = plan_path(grid, xy, target, self.astar, blocked, keep)
         except NoPath as no_path:
             start_rc = grid.cell_of(xy)
             seeds = passable.copy()
@@ -425,7 +480,7 @@ class Navigator:
                 self.visited_xy.append((float(frontier[0]), float(frontier[1])))
                 self.visited_xy = self.visited_xy[-200:]
                 raise NoPath(f"{no_path}; at the frontier ({frontier[0]:.2f}, {frontier[1]:.2f}), looking again")
-            path = plan_path(grid, xy, frontier, self.astar, blocked)
+            path = plan_path(grid, xy, frontier, self.astar, blocked, keep)
             target, exploring = frontier, True
             if self.target_xy is None or np.hypot(*(self.target_xy - frontier)) > 1.0:
                 # a new place to look (a frontier that moves as the map grows is the same one)
@@ -449,6 +504,26 @@ class Navigator:
             self.stall.reset()  # a new target: progress is measured afresh
         self.path_xy, self.target_xy, self.exploring = path.waypoints_xy_m, np.asarray(target), exploring
         return path, exploring
+
+    def _near_previous_path(self, grid: GridMapData) -> np.ndarray | None:
+        """Step-cost factors (H x W) favouring the cells within 0.3 m of the previous path
+        (``path_hysteresis``); None without one."""
+        h = self.params.path_hysteresis
+        if h <= 0.0 or self.path_xy is None or len(self.path_xy) < 2:
+            return None
+        way = self.path_xy
+        seg = np.linalg.norm(np.diff(way, axis=0), axis=1)
+        n = np.maximum(np.ceil(seg / (grid.resolution_m / 2)).astype(int), 1)
+        pts = np.concatenate([way[i] + np.outer(np.arange(k) / k, way[i + 1] - way[i]) for i, k in enumerate(n)]
+                             + [way[-1:]])
+        rc = grid.world_to_cell(pts)
+        rc = rc[np.asarray(grid.contains(rc), dtype=bool)]
+        if rc.shape[0] == 0:
+            return None
+        on = np.zeros(grid.shape, dtype=bool)
+        on[rc[:, 0], rc[:, 1]] = True
+        near = ndimage.distance_transform_edt(~on, sampling=grid.resolution_m) <= 0.3 + 1e-9
+        return np.where(near, 1.0 - h, 1.0)
 
     def _check_stall(self, now_s: float, xy: np.ndarray, goal_local: np.ndarray) -> tuple[NavEvent, ...]:
         """Stall handling: drop the plans and replan; the ``stall_limit``-th stall near the same

@@ -44,6 +44,21 @@ class PlanningHostParams:
     # to the middle of a doorway or corridor instead of hugging the inflated wall (the local
     # planner wants r_robot + s_obs = 0.4 m from an obstacle's edge).
     astar_clearance_m: float = 0.6
+    # A step into an unexplored cell costs (1 + this) times its length: a way round through
+    # unknown space (behind a building's unseen wall, say) must be clearly shorter than a known way
+    # through an arch or a doorway to be taken (0 = the paper's cost).
+    astar_unexplored_step_cost: float = 1.0
+    # Steps into cells within 0.3 m of the previous global path cost (1 - this) times their
+    # length: the path keeps its side of an obstacle as the map grows instead of flipping to the
+    # other side, which a biped that cannot walk backward fast answers with a loop (0 = off).
+    path_hysteresis: float = 0.2
+    # Look before stepping: when the way to the local goal crosses unexplored cells (beyond the
+    # robot's own footprint), the local goal is cut back to the last explored point and, with
+    # nothing left to walk, the robot turns in place toward the unexplored cells to see them;
+    # after ``look_cycles`` global cycles of looking at the same place it walks on anyway (the
+    # camera cannot see the ground right before its feet).
+    look_before_stepping: bool = True
+    look_cycles: int = 3
     # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
     # no ceiling constraint (paper Table II), to wander up a little under an arch.
     s_h_m: float = 0.05
@@ -109,11 +124,11 @@ class PlanningHostParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
-        for name in ("astar_clearance_m", "unexplored_wall_growth_m"):
+        for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"planning_host params: {name} must be >= 0, got {v!r}")
-        for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles", "frontier_limit"):
+        for name in ("max_local_obstacles", "stall_limit", "unreachable_cycles", "frontier_limit", "look_cycles"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"planning_host params: {name} must be an integer >= 1, got {v!r}")
@@ -121,6 +136,12 @@ class PlanningHostParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 2.0):
                 raise ValueError(f"planning_host params: {name} must be in [0, 2] s, got {v!r}")
+        if not (isinstance(self.path_hysteresis, (int, float)) and not isinstance(self.path_hysteresis, bool)
+                and 0.0 <= self.path_hysteresis < 1.0):
+            raise ValueError(f"planning_host params: path_hysteresis must be in [0, 1), got {self.path_hysteresis!r}")
+        if not isinstance(self.look_before_stepping, bool):
+            raise ValueError(f"planning_host params: look_before_stepping must be true or false, "
+                             f"got {self.look_before_stepping!r}")
         if not isinstance(self.latency_compensation, bool):
             raise ValueError(f"planning_host params: latency_compensation must be true or false, "
                              f"got {self.latency_compensation!r}")

@@ -218,8 +218,9 @@ class LocalPlanner(_Planner):
         self.config = config
 
     def plan(self, x_init: np.ndarray, local_goal_xy_m: np.ndarray, local_map: LocalMap, stamp_s: float,
-             warm: bool | None = None) -> Plan:
-        """Plan from ``x_init`` to ``local_goal_xy_m``; raises :class:`SolverFailed`."""
+             warm: bool | None = None, heading_rad: float | None = None) -> Plan:
+        """Plan from ``x_init`` to ``local_goal_xy_m``, arriving with heading ``heading_rad``
+        (default: facing the goal); raises :class:`SolverFailed`."""
         x0 = np.asarray(x_init, dtype=np.float64)
         goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
         ceiling = local_map.h_min_m - self.ocp.s_h_m if local_map.height_constrained else None
@@ -231,7 +232,10 @@ class LocalPlanner(_Planner):
                                f"lowest feasible walking height {self.lowest_qz_m:.3f} m")
         qz_t = self.config.nominal_qz_m if ceiling is None else min(self.config.nominal_qz_m, ceiling)
         to_goal = goal - x0[:2]
-        heading = math.atan2(to_goal[1], to_goal[0]) if np.hypot(*to_goal) > 0.1 else x0[3]
+        if heading_rad is not None and math.isfinite(heading_rad):
+            heading = float(heading_rad)
+        else:
+            heading = math.atan2(to_goal[1], to_goal[0]) if np.hypot(*to_goal) > 0.1 else x0[3]
         phi_t = x0[3] + _wrap(heading - x0[3])
         target = np.array([goal[0], goal[1], qz_t, phi_t, 0.0, 0.0, 0.0, 0.0])
         obs, r_obs = self._obstacles(local_map, x0[:2])
