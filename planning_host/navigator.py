@@ -17,6 +17,7 @@ which event is raised when the outcome changes:
 | exploring (the path crosses unexplored space, or no path reaches the goal and the robot walks to the frontier nearest it) | as planning | info |
 | goal reached (within ``goal_tolerance_m``) | stop in place | goal_reached |
 | goal in an obstacle | stop in place | goal_rejected |
+| goal cancelled (a ``Goal`` with ``cancel``: ``hcnav goal --cancel``), until a new goal | stop in place | goal_cancelled |
 | no path / start in an obstacle (retried each cycle) | stop in place | no_path |
 | unreachable (no path and no frontier ``unreachable_cycles`` cycles in a row) | stop in place | no_path (error) |
 | solver failure | the fallback plan (tail of the last valid plan, decelerating) | solver_failure |
@@ -74,6 +75,7 @@ class Outcome(enum.Enum):
     EXPLORING = "exploring"
     GOAL_REACHED = "goal_reached"
     GOAL_REJECTED = "goal_rejected"
+    CANCELLED = "cancelled"
     NO_PATH = "no_path"
     UNREACHABLE = "unreachable"
     SOLVER_FAILURE = "solver_failure"
@@ -87,6 +89,7 @@ ON_OUTCOME = {
     Outcome.EXPLORING: (False, m.EventKind.INFO, m.Severity.INFO),
     Outcome.GOAL_REACHED: (True, m.EventKind.GOAL_REACHED, m.Severity.INFO),
     Outcome.GOAL_REJECTED: (True, m.EventKind.GOAL_REJECTED, m.Severity.WARNING),
+    Outcome.CANCELLED: (True, m.EventKind.GOAL_CANCELLED, m.Severity.INFO),
     Outcome.NO_PATH: (True, m.EventKind.NO_PATH, m.Severity.WARNING),
     Outcome.UNREACHABLE: (True, m.EventKind.NO_PATH, m.Severity.ERROR),
     Outcome.SOLVER_FAILURE: (False, m.EventKind.SOLVER_FAILURE, m.Severity.WARNING),
@@ -296,6 +299,17 @@ class Navigator:
         self._clear_goal_state()
         if forget_walls:
             self.walls = WallMemory()
+
+    def cancel_goal(self) -> tuple[NavEvent, ...]:
+        """The operator's cancel: the goal and its plans are dropped and the robot stops in place
+        at every reactive cycle (outcome ``cancelled``) until a new goal, which may be the same one."""
+        if self.goal is None:
+            return (NavEvent(m.EventKind.INFO, m.Severity.INFO, "cancel: no goal to cancel"),)
+        detail = f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) cancelled"
+        self.goal = None
+        self._clear_goal_state()
+        self.outcome = Outcome.CANCELLED
+        return (NavEvent(m.EventKind.GOAL_CANCELLED, m.Severity.INFO, detail),)
 
     def _set_outcome(self, outcome: Outcome, detail: str) -> tuple[NavEvent, ...]:
         if outcome is self.outcome:
@@ -557,6 +571,8 @@ class Navigator:
     # -- 10 Hz: reactive plan and the command -----------------------------------------------------
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
         if self.goal is None:
+            if self.outcome is Outcome.CANCELLED:
+                return self._command(np.array([0.0, 0.0, self._height_now(inp), 0.0]), True)
             return ReactiveOutput()
         events: tuple[NavEvent, ...] = ()
         stale = self._stale(inp)

@@ -44,6 +44,11 @@ class PlanningNode(Node):
         self._grid_depth_stamp: float | None = None
         self._perception_alive = True
 
+    @property
+    def outcome(self):
+        """The navigator's current outcome (``navigator.Outcome``)."""
+        return self.nav.outcome
+
     def apply_params(self, params: PlanningHostParams) -> None:
         """A live parameter change (runtime.params): the core reads its ``live_params`` every cycle."""
         self.params = params
@@ -77,6 +82,10 @@ class PlanningNode(Node):
             self.ctx._log_limited("map", "map refused: %s", exc)
 
     def _on_goal(self, msg: m.Goal, head: m.Header) -> None:
+        if msg.cancel:  # stop at once, not at the next reactive cycle
+            self._emit(self.nav.cancel_goal())
+            self._reactive_cycle(self.ctx.clock.now())
+            return
         self._emit(self.nav.set_goal(np.array([msg.x_m, msg.y_m])))
 
     def _on_host(self, host: str, alive: bool) -> None:
