@@ -151,8 +151,10 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     # to the millimetre: float32 sums put a ceiling at exactly 0.95 m at 0.94999 m, which would
     # flip a 0.70 m admissible height to an obstacle
     admissible = np.round(h_over - cfg.sensor_stack_m, 3).astype(np.float32)
-    # seen free up to the head band only: a ceiling is assumed right above what was seen
-    seen_low = walk_seen & ~explored & (h_over >= cfg.free_from_m)
+    # nothing overhead seen and the space seen free up to the head band only: a ceiling is
+    # assumed right above what was seen (a seen ceiling above the head band keeps the cell
+    # unexplored with that height)
+    seen_low = walk_seen & ~explored & np.isinf(h_over)
     admissible[seen_low] = np.float32(round(cfg.free_from_m - cfg.sensor_stack_m, 3))
     explored = explored | seen_low
     # an overhang whose underside no ray reached from below is not known to be low: its height is
@@ -285,7 +287,10 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     out = h_column.copy()
     unseen = ~seen_from_below
     out[rows[unseen], cols[unseen]] = fallback[unseen]
-    ceiling_unseen[rows[unseen & walkable], cols[unseen & walkable]] = True
+    # unsure only where rays passed under it (free space seen there): a surface seen only from
+    # above, with nothing seen under it, is the top of something solid
+    under_seen = fallback > cfg.ground_threshold_m
+    ceiling_unseen[rows[unseen & walkable & under_seen], cols[unseen & walkable & under_seen]] = True
     if not ref.any() or not (unseen & walkable).any():
         return out, ceiling_unseen
 

@@ -68,8 +68,12 @@ class WallMemory:
 
 def wall_continuation(grid: GridMapData, obstacle: np.ndarray, growth_m: float) -> np.ndarray:
     """Unexplored cells whose centre lies within ``growth_m`` of an ``obstacle`` cell's centre
-    (a wall seen in part is taken to go on through the cells not seen yet)."""
-    unexplored = grid.cell_class == CellClass.UNEXPLORED
+    (a wall seen in part is taken to go on through the cells not seen yet). Unexplored cells that
+    report a height (something overhead seen, its underside not yet: the inside of an arch or a
+    doorway seen from afar) are not a wall's continuation: they are looked at from below."""
+    with np.errstate(invalid="ignore"):
+        seen_something = np.isfinite(grid.admissible_height_m)
+    unexplored = (grid.cell_class == CellClass.UNEXPLORED) & ~seen_something
     if growth_m <= 0.0 or not obstacle.any() or not unexplored.any():
         return np.zeros(grid.shape, dtype=bool)
     d = ndimage.distance_transform_edt(~obstacle, sampling=grid.resolution_m)

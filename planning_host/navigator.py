@@ -211,7 +211,8 @@ class Navigator:
         options = SolverOptions(solver=params.solver)
         # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
         local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
-        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m}
+        common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m,
+                  "knee_radius_m": params.knee_radius_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
         # on a slope must not). A pair's warm start is used only while it is recent.
         self.planner_sets: dict[float, tuple] = {}
@@ -402,7 +403,8 @@ class Navigator:
         if p.look_before_stepping:
             goal_local, heading = self._look_first(grid, xy, goal_local)
         lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles,
-                                 self.local.lowest_qz_m + p.s_h_m if p.look_before_stepping else None)
+                                 max(self.local.lowest_qz_m + p.s_h_m, p.look_crouch_admissible_m)
+                                 if p.look_before_stepping else None)
         try:
             plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s,
                                    heading_rad=heading)

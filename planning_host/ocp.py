@@ -113,6 +113,13 @@ class OcpConfig:
     r_robot_m: float = 0.5
     s_obs_m: float = 0.05
     s_h_m: float = 0.03
+    # The crouched biped's knees reach ahead of the pelvis (thigh and shin 0.55 m: 0.30 m ahead at
+    # q_z = 1.0 m, 0.45 m at 0.7 m), past r_robot. Each obstacle is also kept from a knee point
+    # knee_ahead_m(q_z) = knee_ahead_nominal_m + knee_ahead_per_m (1.0 - q_z) ahead along the heading
+    # by knee_radius_m + s_obs (its own slack); knee_radius_m = 0 turns it off.
+    knee_radius_m: float = 0.0
+    knee_ahead_nominal_m: float = 0.30
+    knee_ahead_per_m: float = 0.55
     # q_z: never below the command box's lowest height (the gate would raise the robot back to it),
     # up to the controller's highest (a measured start above the box stays a feasible node 0)
     x_lower: tuple[float, ...] = (-_INF, -_INF, limits.BOX_Q_Z_M.lo, -_INF, -1.5, -1.5, -1.0, -_INF)
@@ -130,7 +137,7 @@ class OcpConfig:
             raise ValueError(f"step_duration_s must be positive, got {self.step_duration_s!r}")
         if self.n_intervals % 2:
             raise ValueError(f"N = {self.n_intervals} must be even (ceiling on nodes N/2..N)")
-        for name in ("r_robot_m", "s_obs_m", "s_h_m"):
+        for name in ("r_robot_m", "s_obs_m", "s_h_m", "knee_radius_m", "knee_ahead_nominal_m", "knee_ahead_per_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be non-negative, got {v!r}")

@@ -40,6 +40,9 @@ class PlanningHostParams:
     # room between 0.5 m obstacle cells in a 1.5 m passage; this biped is 0.3 m across at the
     # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
     r_robot_m: float = 0.35
+    # The crouched biped's knees reach up to 0.47 m ahead of its pelvis: the planners keep every
+    # obstacle this far (+ s_obs) from the knee point as well (OcpConfig.knee_*; 0 = off).
+    knee_radius_m: float = 0.08
     # A* prefers cells at least this far from obstacles (a cost, not a bound), so its path keeps
     # to the middle of a doorway or corridor instead of hugging the inflated wall (the local
     # planner wants r_robot + s_obs = 0.4 m from an obstacle's edge).
@@ -59,6 +62,11 @@ class PlanningHostParams:
     # camera cannot see the ground right before its feet).
     look_before_stepping: bool = True
     look_cycles: int = 3
+    # Before an overhang whose underside it has not seen, the robot walks no higher than this
+    # admissible height allows (q_z = this - s_h = 0.75 m: the camera, 0.9 m up, then sees an
+    # underside at 0.95 m or higher from below). Lower would put the knees of the crouched biped
+    # 0.45 m ahead of its pelvis, past the planning radius.
+    look_crouch_admissible_m: float = 0.8
     # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
     # no ceiling constraint (paper Table II), to wander up a little under an arch.
     s_h_m: float = 0.05
@@ -83,12 +91,11 @@ class PlanningHostParams:
     # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
     # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
     local_map_rear_m: float = 0.5
-    # Unexplored cells within this distance of an obstacle cell count as obstacles for A*: a wall
-    # seen only in part (a thin wall at a grazing angle leaves cells unexplored) is probably wall
-    # there too. In test_unreachable_room A* routed into a 0.8 m unexplored stretch of a seen wall
-    # and the robot walked into it. A real opening that is still unexplored is looked at from the
-    # frontier next to it when no other way is known.
-    unexplored_wall_growth_m: float = 0.25
+    # Unexplored cells that report no height within this distance of an obstacle cell count as
+    # obstacles for A*: a wall seen only in part (a thin wall at a grazing angle leaves cells
+    # unexplored) is probably wall there too. One fine cell: 0.25 m closed the unseen inside of a
+    # 1.0 m arch between its posts. A real opening still unexplored is looked at from next to it.
+    unexplored_wall_growth_m: float = 0.1
     # Latency compensation (planning_host/latency.py): each planner plans from the state predicted
     # for when its command will act, the odometry's stamp + its age + the lead below (its solve
     # budget plus transport, the budgets of the latency-faithful in-process runs, docs/run.md).
@@ -124,7 +131,8 @@ class PlanningHostParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
-        for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost"):
+        for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost",
+                     "look_crouch_admissible_m", "knee_radius_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"planning_host params: {name} must be >= 0, got {v!r}")

@@ -273,10 +273,17 @@ class TrajectoryOptimizer:
                 con(gait(x_n) - ca.mtimes(ca.DM(self.p_cfeas.T), lam), 0.0, 0.0)
                 con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
+            if n_obs and cfg.knee_radius_m > 0.0:
+                ahead = cfg.knee_ahead_nominal_m + cfg.knee_ahead_per_m * (1.0 - x_n[2])
+                knee_x, knee_y = x_n[0] + ahead * ca.cos(x_n[3]), x_n[1] + ahead * ca.sin(x_n[3])
             for j in range(n_obs):
                 rx = (x_n[0] - obs[j, 0]) / obs[j, 2]
                 ry = (x_n[1] - obs[j, 1]) / obs[j, 2]
                 con(rx ** 4 + ry ** 4 - 1.0 + d_o[j], 0.0, np.inf)
+                if cfg.knee_radius_m > 0.0:  # the knees' point, same slack
+                    r_k = obs[j, 2] - cfg.r_robot_m + cfg.knee_radius_m
+                    kx, ky = (knee_x - obs[j, 0]) / r_k, (knee_y - obs[j, 1]) / r_k
+                    con(kx ** 4 + ky ** 4 - 1.0 + d_o[j], 0.0, np.inf)
                 c += w.D_obs * d_o[j] ** 2 + w.d_obs * d_o[j]
             if cfg.height_constraint and k in cfg.ceiling_nodes():
                 con(x_n[2] - ceiling, -np.inf, 0.0)

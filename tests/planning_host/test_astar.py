@@ -159,17 +159,16 @@ def test_height_cost_grows_as_the_ceiling_drops():
     assert eta_h[3] == 0.0
 
 
-def test_a_100_m_map_plans_well_under_a_second():
+def test_a_100_m_cluttered_map_is_crossed_without_touching_an_obstacle():
+    # its speed is benchmarks/bench_global.py's, not a timed test's
     rng = np.random.default_rng(7)
     cls = np.where(rng.random((200, 200)) < 0.2, OBS, FREE).astype(np.uint8)
     cls[:3, :3] = FREE
     cls[-3:, -3:] = FREE
     grid = grid_from_classes(cls)
-    t0 = time.perf_counter()
     path = plan_path(grid, np.array([0.5, 0.5]), np.array([99.5, 99.5]))
-    elapsed = time.perf_counter() - t0
     assert not np.any(_classes_on_path(grid, path) == OBS)
-    assert elapsed < 1.0, f"A* took {elapsed:.3f} s on a 100 m map"
+    assert np.allclose(path.waypoints_xy_m[[0, -1]], [[0.5, 0.5], [99.5, 99.5]])
 
 
 # --- the robot's footprint on fine grids -------------------------------------------------------
