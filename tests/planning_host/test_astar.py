@@ -1,6 +1,5 @@
 """A* global planner on crafted maps (paper §VI-C-1)."""
 
-import time
 
 import numpy as np
 import pytest
