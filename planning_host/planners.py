@@ -201,6 +201,10 @@ class LocalPlannerConfig:
     # cold by default: a new local goal and local map each second make the previous plan a poor
     # guess (on the benchmark problems warm starts saved few iterations and had worse tails)
     warm_start: bool = False
+    # a ceiling this little below the lowest walking height + s_h is that height: the map measures
+    # admissible heights to about 1 cm and calls a cell height-constrained down to 0.69 m (the
+    # perception host's class_tolerance_m) so that a ceiling at exactly 0.70 m stays passable
+    ceiling_tolerance_m: float = 0.01
 
     def __post_init__(self) -> None:
         if not self.ocp.height_constraint:
@@ -224,8 +228,10 @@ class LocalPlanner(_Planner):
         x0 = np.asarray(x_init, dtype=np.float64)
         goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
         ceiling = local_map.h_min_m - self.ocp.s_h_m if local_map.height_constrained else None
-        if ceiling is not None and abs(ceiling - self.lowest_qz_m) <= 1e-6:
-            # h_min exactly s_h above the lowest height, less float32 map rounding (~6e-8 at 0.7 m)
+        if ceiling is not None and self.lowest_qz_m - self.config.ceiling_tolerance_m - 1e-6 <= ceiling < self.lowest_qz_m:
+            # h_min s_h above the lowest height within the map's measurement tolerance (and float32
+            # rounding, ~6e-8 at 0.7 m): the robot walks at its lowest height, the s_h margin less
+            # at most that tolerance
             ceiling = self.lowest_qz_m
         if ceiling is not None and ceiling < self.lowest_qz_m:
             raise SolverFailed(f"ceiling {ceiling:.3f} m (h_min {local_map.h_min_m:.3f} m - s_h) is below the "

@@ -202,9 +202,19 @@ def test_fallback_decelerates_to_a_stop_inside_X_cfeas(data, model, local_plan):
 
 def test_a_ceiling_below_the_lowest_walking_height_fails_fast(local_planner):
     x0, goal, lm = _scene()
-    low = type(lm)(lm.obstacles_xy_m, lm.r_obs_m, 0.7, True, lm.box_corners_xy_m, lm.stamp_s)
+    h_min = local_planner.lowest_qz_m + local_planner.ocp.s_h_m - 0.02  # 2 cm too low
+    low = type(lm)(lm.obstacles_xy_m, lm.r_obs_m, h_min, True, lm.box_corners_xy_m, lm.stamp_s)
     with pytest.raises(SolverFailed, match="below the lowest"):
         local_planner.plan(x0, goal, low, stamp_s=0.0)
+
+
+def test_a_ceiling_within_the_maps_tolerance_of_the_lowest_height_is_walked_at_it(local_planner):
+    # the map calls a cell height-constrained down to 1 cm below 0.70 m (its measurement accuracy)
+    x0, goal, lm = _scene()
+    h_min = local_planner.lowest_qz_m + local_planner.ocp.s_h_m - 0.009
+    low = type(lm)(lm.obstacles_xy_m, lm.r_obs_m, h_min, True, lm.box_corners_xy_m, lm.stamp_s)
+    plan = local_planner.plan(x0, goal, low, stamp_s=0.0)
+    assert plan.states[-1, 2] <= local_planner.lowest_qz_m + 1e-3  # crouched to it, not refused
 
 
 def _push_problem(model):
