@@ -29,13 +29,15 @@ import math
 
 import numpy as np
 
+import messages as m
+
 from closed_loop_data import ClosedLoopData
 from planning_host.local_map import LocalMap
 from planning_host.ocp import OcpConfig, OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.trajopt import Solution, SolverFailed, SolverOptions, TrajectoryOptimizer
 from planning_host.vslip import NX, VslipModel
 
-__all__ = ["Command", "LocalPlanner", "LocalPlannerConfig", "Plan", "ReactivePlanner", "ReactivePlannerConfig",
+__all__ = ["LocalPlanner", "LocalPlannerConfig", "Plan", "ReactivePlanner", "ReactivePlannerConfig",
            "SolverFailed", "command_from_plan", "fallback_plan", "initial_condition", "reactive_target"]
 
 
@@ -66,19 +68,6 @@ class Plan:
         return np.array([np.interp(time_s, self.t_s, self.states[:, j]) for j in range(NX)])
 
 
-@dataclasses.dataclass(frozen=True)
-class Command:
-    """Walking command c = [vx, vy, q_z, yaw rate] in the heading frame."""
-
-    vx_mps: float
-    vy_mps: float
-    qz_m: float
-    yaw_rate_radps: float
-
-    def as_array(self) -> np.ndarray:
-        return np.array([self.vx_mps, self.vy_mps, self.qz_m, self.yaw_rate_radps])
-
-
 def initial_condition(measured_xy_m: np.ndarray, measured_yaw_rad: float, last_reactive: Plan | None,
                       stamp_s: float, walking_height_m: float = 1.0) -> np.ndarray:
     """x_init: measured x, y, yaw; the rest from ``last_reactive`` at ``stamp_s`` (standing still
@@ -92,11 +81,12 @@ def initial_condition(measured_xy_m: np.ndarray, measured_yaw_rad: float, last_r
     return np.array([xy[0], xy[1], s[2], measured_yaw_rad, s[4], s[5], s[6], s[7]])
 
 
-def command_from_plan(plan: Plan) -> Command:
-    """The walking command from node 1 of ``plan`` (planar velocity in node 1's heading frame)."""
+def command_from_plan(plan: Plan) -> m.WalkCommand:
+    """The walking command from node 1 of ``plan`` (planar velocity in node 1's heading frame), as
+    the one command type of hcnav (``messages.WalkCommand``; the node adds the stamps)."""
     x1 = plan.states[1]
     c, s = math.cos(x1[3]), math.sin(x1[3])
-    return Command(vx_mps=float(c * x1[4] + s * x1[5]), vy_mps=float(-s * x1[4] + c * x1[5]),
+    return m.WalkCommand(vx_mps=float(c * x1[4] + s * x1[5]), vy_mps=float(-s * x1[4] + c * x1[5]),
                    qz_m=float(x1[2]), yaw_rate_radps=float(x1[7]))
 
 
