@@ -151,12 +151,20 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     # to the millimetre: float32 sums put a ceiling at exactly 0.95 m at 0.94999 m, which would
     # flip a 0.70 m admissible height to an obstacle
     admissible = np.round(h_over - cfg.sensor_stack_m, 3).astype(np.float32)
-    # nothing overhead seen and the space seen free up to the head band only: a ceiling is
-    # assumed right above what was seen (a seen ceiling above the head band keeps the cell
-    # unexplored with that height)
+    # nothing overhead seen and the walking band seen, the head band not: the cell stays
+    # unexplored but reports the height the free space seen allows (a ceiling assumed right above
+    # the highest free space seen below 1.0 m), so the planner knows it may walk there crouched
     seen_low = walk_seen & ~explored & np.isinf(h_over)
-    admissible[seen_low] = np.float32(round(cfg.free_from_m - cfg.sensor_stack_m, 3))
-    explored = explored | seen_low
+    if seen_low.any():
+        rows, cols = np.nonzero(np.repeat(np.repeat(seen_low, v, axis=0), v, axis=1) if v > 1 else seen_low)
+        top_m = _highest_free_layer_below(voxel_map, rows, cols, ground_z_m[cols] + cfg.free_from_m)
+        top_rel = top_m + cfg.voxel_size_m / FREE_BINS_PER_VOXEL - ground_z_m[cols]
+        assumed = np.full((ny, nx), np.inf)
+        assumed[rows, cols] = np.minimum(top_rel, cfg.free_from_m) - cfg.sensor_stack_m
+        if v > 1:
+            assumed = assumed.reshape(n_cells, v, n_cells, v).min(axis=(1, 3))
+        low_ok = seen_low & (assumed >= cfg.obstacle_below_m)
+        admissible[low_ok] = np.round(assumed[low_ok], 3).astype(np.float32)
     # an overhang whose underside no ray reached from below is not known to be low: its height is
     # only bounded by the free space seen under it (reported), and the cell stays unexplored until
     # the robot looks from below (docs/perception.md, "ceilings not yet seen from below")

@@ -28,6 +28,9 @@ from planning_host.grid import CellClass, GridMapData
 __all__ = ["StallMonitor", "WallMemory", "disc_mask", "frontier_cells", "frontier_target", "wall_continuation"]
 
 _EIGHT = np.ones((3, 3), dtype=bool)
+PASSABLE_REPORTED_M = 0.69
+"""An unexplored cell reporting at least this admissible height was seen passable up to it (the
+perception host's obstacle threshold, 0.70 m less its 1 cm tolerance)."""
 
 
 class WallMemory:
@@ -52,9 +55,12 @@ class WallMemory:
         i0 = np.floor(grid.cell_center(np.array([0, 0])) / grid.resolution_m).astype(np.int64)  # (ix, iy) of cell (0, 0)
         col, row = self._ij[:, 0] - i0[0], self._ij[:, 1] - i0[1]
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        unexplored = grid.cell_class == CellClass.UNEXPLORED
+        # in the window: only while unexplored with nothing passable seen there (a cell seen free
+        # up to a walkable height, its head band not yet, is new evidence too)
+        with np.errstate(invalid="ignore"):
+            unknown = (grid.cell_class == CellClass.UNEXPLORED) & ~(grid.admissible_height_m >= PASSABLE_REPORTED_M)
         keep = ~inside
-        keep[inside] = unexplored[row[inside], col[inside]]  # in the window: only while unexplored
+        keep[inside] = unknown[row[inside], col[inside]]
         mask = np.zeros(grid.shape, dtype=bool)
         mask[row[inside & keep], col[inside & keep]] = True
         obs_rc = np.argwhere(grid.cell_class == CellClass.OBSTACLE)

@@ -50,7 +50,8 @@ from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope,
                               load_closed_loop_data, measured_slopes)
 from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, obstacle_distance,
                                  plan_path, traversable)
-from planning_host.exploration import StallMonitor, WallMemory, disc_mask, frontier_target, wall_continuation
+from planning_host.exploration import (PASSABLE_REPORTED_M, StallMonitor, WallMemory, disc_mask, frontier_target,
+                                       wall_continuation)
 from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
 from planning_host.latency import predict_state
 from planning_host.local_goal import local_goal, project_onto_path
@@ -63,7 +64,7 @@ from planning_host.trajopt import SolverOptions
 from planning_host.view_cut import limit_to_view
 
 __all__ = ["GlobalOutput", "NavEvent", "NavInputs", "Navigator", "Outcome", "PathOutput", "Pose",
-           "ReactiveOutput", "RobotStatus", "cap_height", "load_planner_data"]
+           "ReactiveOutput", "RobotStatus", "cap_height", "load_planner_data", "slow_into"]
 
 STATS_WINDOW = 1000
 """Solve-time statistics cover the most recent this many solves of each planner."""
@@ -171,14 +172,35 @@ class ReactiveOutput:
     events: tuple[NavEvent, ...] = ()
 
 
-def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float) -> bool:
+def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float, lowest_qz_m: float = 0.0) -> bool:
     """Lower the command's walking height ``c[2]`` to the local planner's ceiling bound
-    h_min - s_h when the local map is height-constrained; True when it was lowered. The reactive
-    planner has no ceiling constraint (paper Table II): on the 10 deg incline its command drifted
-    0.02 m above the local plan and the sensor head met the arch."""
-    if not lmap.height_constrained or c[2] <= lmap.h_min_m - s_h_m:
+    h_min - s_h when the local map is height-constrained, never below ``lowest_qz_m`` (the local
+    planner walks a ceiling within the map's tolerance below it at that height); True when it was
+    lowered. The reactive planner has no ceiling constraint (paper Table II): on the 10 deg
+    incline its command drifted 0.02 m above the local plan and the sensor head met the arch."""
+    bound = max(lmap.h_min_m - s_h_m, lowest_qz_m)
+    if not lmap.height_constrained or c[2] <= bound:
         return False
-    c[2] = lmap.h_min_m - s_h_m
+    c[2] = bound
+    return True
+
+
+def slow_into(c: np.ndarray, data: ClosedLoopData | None, iterations: int = 12) -> bool:
+    """Scale the command's planar velocity ``c[0:2]`` down until (vx, vy, q_z) lies in X_cfeas
+    (``data``), in place; True when it was scaled. A height capped under a ceiling would otherwise
+    leave a fast-and-crouched command, the very thing X_cfeas forbids. X_cfeas is convex, so when
+    standing at that height is inside, the largest inside scale is found by bisection; when it
+    is not, the command is left to the robot host's gate."""
+    if data is None:
+        return False
+    p = np.array([[c[0], c[1], c[2]]])
+    if bool(data.contains(p, tol=1e-9)[0]) or not bool(data.contains(np.array([[0.0, 0.0, c[2]]]), tol=1e-9)[0]):
+        return False
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bool(data.contains(np.array([[mid * c[0], mid * c[1], c[2]]]), tol=1e-9)[0]) else (lo, mid)
+    c[0:2] *= lo
     return True
 
 
@@ -457,7 +479,9 @@ class Navigator:
             first = pts[unknown[0]]
             rc_first = rc[unknown[0]]
             reported = float(grid.admissible_height_m[rc_first[0], rc_first[1]]) if inside[unknown[0]] else math.inf
-            if not (reported < 1.0):  # nothing seen there: the ground before the feet, walk on
+            if not (reported < PASSABLE_REPORTED_M):
+                # nothing seen there (the ground before the feet), or seen passable up to a height
+                # (the local map's h_min holds it): walk on
                 return goal_local, None
             # something overhead or on the ground there that looking did not resolve: not this way
             self.given_up = (self.given_up + [(float(first[0]), float(first[1]), self.params.r_robot_m)])[-50:]
@@ -601,8 +625,9 @@ class Navigator:
         self.last_valid_reactive = plan
         self.reactive_plan = plan
         c = command_from_plan(plan).as_array()
-        if self.local_map is not None and cap_height(c, self.local_map, self.params.s_h_m):
+        if self.local_map is not None and cap_height(c, self.local_map, self.params.s_h_m, self.local.lowest_qz_m):
             counters += ("cmd_height_capped",)
+            slow_into(c, self.data)
         return self._command(c, status is m.PlanStatus.OK, counters, events, plan, status)
 
     def _command(self, c: np.ndarray, valid: bool, counters: tuple = (), events: tuple = (),

@@ -62,11 +62,11 @@ class PlanningHostParams:
     # camera cannot see the ground right before its feet).
     look_before_stepping: bool = True
     look_cycles: int = 3
-    # Before an overhang whose underside it has not seen, the robot walks no higher than this
-    # admissible height allows (q_z = this - s_h = 0.75 m: the camera, 0.9 m up, then sees an
-    # underside at 0.95 m or higher from below). Lower would put the knees of the crouched biped
-    # 0.45 m ahead of its pelvis, past the planning radius.
-    look_crouch_admissible_m: float = 0.8
+    # Unexplored cells that report a height (an overhang whose underside was not seen from below,
+    # or space seen free only up to some height) count toward the local map's h_min at that height,
+    # but no lower than this admissible height (the lowest walking height + s_h): the robot walks
+    # under them crouched, its camera low enough to see an underside from below.
+    look_crouch_admissible_m: float = 0.7
     # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
     # no ceiling constraint (paper Table II), to wander up a little under an arch.
     s_h_m: float = 0.05

@@ -89,7 +89,7 @@ def test_perception_killed_planner_stops_robot(tmp_path):
     assert kill["stale_input_after_s"] is not None and kill["stale_input_after_s"] <= 0.15, summary
     assert kill["watchdog_after_s"] is None, summary
     stale = [e for e in result["events"] if e["kind"] == "stale_input" and e["t_s"] >= kill["t_s"]]
-    assert stale and stale[0]["detail"] == "perception host gone", summary
+    assert stale and stale[0]["detail"] == "stale_input: perception host gone", summary  # outcome: reason
 
 
 def test_commands_lost_20_percent_reach_goal(tmp_path):

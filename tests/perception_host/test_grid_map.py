@@ -70,16 +70,16 @@ def test_slab_at_one_metre_is_height_constrained_at_0_75():
 def test_high_ceiling_cells_are_free_with_finite_height():
     grid = sweep([((3.5, -0.5, 1.4), (4.5, 0.5, 1.5))], np.arange(-0.5, 1.5, 0.1))
     under = cells_inside(grid, 3.5, 4.5, -0.5, 0.5)
-    # free where explored; the far end, 3 m away, is partly unexplored at 0.1 m, or seen free
-    # only up to the head band: height-constrained at the assumed 0.75 m, never lower
+    # free where explored (the far end, 3 m away, is partly unexplored at 0.1 m), never lower
     classes, heights = grid.cell_class[under], grid.admissible_height_m[under]
-    seen_low = (classes == CellClass.HEIGHT_CONSTRAINED) & (heights == np.float32(0.75))
-    assert np.all(np.isin(classes[~seen_low], (CellClass.FREE, CellClass.UNEXPLORED)))
+    assert np.all(np.isin(classes, (CellClass.FREE, CellClass.UNEXPLORED)))
     assert np.mean(classes == CellClass.FREE) >= 0.7
     # the camera below sees most of the underside (0.1 m cells); what it sees is measured
-    measured = heights[~seen_low]
+    explored = classes != CellClass.UNEXPLORED
     assert np.isfinite(heights).mean() >= 0.6
-    assert np.all(np.abs(measured[np.isfinite(measured)] - 1.15) <= 0.06)
+    assert np.all(np.abs(heights[explored & np.isfinite(heights)] - 1.15) <= 0.06)
+    # an unexplored cell reports what the free space seen there allows, never more than the truth
+    assert np.all(heights[~explored & np.isfinite(heights)] <= 1.15 + 0.06)
 
 
 def test_unseen_cells_are_unexplored():

@@ -54,3 +54,20 @@ def test_commands_never_ask_for_more_height_than_the_ceiling_bound():
     assert not cap_height(c, lmap(0.82, True), 0.05) and c[2] == 0.76
     c = np.array([0.35, 0.0, 0.95, 0.0])
     assert not cap_height(c, lmap(1.0, False), 0.05) and c[2] == 0.95
+    # a ceiling within the map's tolerance below the lowest walking height: capped at that height
+    c = np.array([0.35, 0.0, 0.95, 0.0])
+    assert cap_height(c, lmap(0.692, True), 0.05, lowest_qz_m=0.65) and c[2] == pytest.approx(0.65)
+
+
+def test_a_capped_command_is_slowed_into_x_cfeas():
+    from planning_host.navigator import slow_into
+
+    data = load_closed_loop_data(DATA_DIR / "closed_loop_+00.json", expected_slope_deg=0.0)
+    lowest = float(data.p_cfeas[:, 2].min())
+    fast = float(data.p_cfeas[:, 0].max())
+    c = np.array([fast, 0.0, lowest + 0.01, 0.1])  # as fast as the set allows anywhere, crouched
+    assert not data.contains(c[None, :3])[0]
+    assert slow_into(c, data)
+    assert data.contains(c[None, :3])[0] and 0.0 < c[0] < fast and c[3] == 0.1
+    c2 = c.copy()
+    assert not slow_into(c2, data) and np.array_equal(c2, c)  # already inside: unchanged
