@@ -58,7 +58,8 @@ class WallMemory:
         # in the window: only while unexplored with nothing passable seen there (a cell seen free
         # up to a walkable height, its head band not yet, is new evidence too)
         with np.errstate(invalid="ignore"):
-            unknown = (grid.cell_class == CellClass.UNEXPLORED) & ~(grid.admissible_height_m >= PASSABLE_REPORTED_M)
+            h = grid.admissible_height_m
+            unknown = (grid.cell_class == CellClass.UNEXPLORED) & ~(np.isfinite(h) & (h >= PASSABLE_REPORTED_M))
         keep = ~inside
         keep[inside] = unknown[row[inside], col[inside]]
         mask = np.zeros(grid.shape, dtype=bool)

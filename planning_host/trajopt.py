@@ -274,8 +274,10 @@ class TrajectoryOptimizer:
                 con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
             if n_obs and cfg.knee_radius_m > 0.0:
+                # ahead along the heading the plan starts from (a parameter: a node's own heading
+                # in the constraint made the local solves 2-6 times slower), linear in q_z
                 ahead = cfg.knee_ahead_nominal_m + cfg.knee_ahead_per_m * (1.0 - x_n[2])
-                knee_x, knee_y = x_n[0] + ahead * ca.cos(x_n[3]), x_n[1] + ahead * ca.sin(x_n[3])
+                knee_x, knee_y = x_n[0] + ahead * ca.cos(x_init[3]), x_n[1] + ahead * ca.sin(x_init[3])
             for j in range(n_obs):
                 rx = (x_n[0] - obs[j, 0]) / obs[j, 2]
                 ry = (x_n[1] - obs[j, 1]) / obs[j, 2]
