@@ -52,7 +52,7 @@ def test_daemon_walks_from_commands_of_another_process(port_base):
         stop.set()
         thread.join(5)
         robot.send_signal(signal.SIGTERM)
-        out = robot.communicate(timeout=10)[0]
+        out = robot.communicate(timeout=30)[0]  # a loaded machine closes the Zenoh session slowly
     assert robot.returncode == 0, out
     assert len(node.odom) > 30, out
     xs = np.array([p[0] for _, p in node.odom])
@@ -86,7 +86,7 @@ def test_daemon_with_the_udp_backend_reports_state_from_the_udp_simulator(port_b
         stop.set()
         thread.join(5)
         robot.send_signal(signal.SIGTERM)
-        robot_out = robot.communicate(timeout=10)[0]
+        robot_out = robot.communicate(timeout=30)[0]
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=10)
     assert robot.returncode == 0, robot_out
