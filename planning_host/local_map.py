@@ -54,9 +54,12 @@ class LocalMapConfig:
     h_cap_m: float = 1.0
     obstacle_spacing_m: float = 0.2
     max_obstacles: int = 48
+    # unexplored cells reporting a height count toward h_min only this close to the way ahead
+    # (robot radius + 0.1 m): a stray unseen cell beside the way would crouch the whole plan
+    suspected_half_width_m: float = 0.45
 
     def __post_init__(self) -> None:
-        for name in ("width_m", "length_m", "h_cap_m"):
+        for name in ("width_m", "length_m", "h_cap_m", "suspected_half_width_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be positive, got {v!r}")
@@ -96,8 +99,11 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     remembered walls and the unexplored cells that continue a seen wall). With
     ``suspected_floor_m``, unexplored cells that report an admissible height below ``h_cap_m``
     (something overhead whose underside was not seen yet) count toward h_min too, at no less than
-    ``suspected_floor_m``: the robot crouches before it walks up to a ceiling it has not seen from
-    below."""
+    ``suspected_floor_m``, where they lie on the way ahead (within ``suspected_half_width_m`` of
+    the segment from the robot to the local goal, the robot's own footprint included): the robot
+    crouches before it walks up to a ceiling it has not seen from below, and not for an unseen
+    cell beside its way (a crouched camera sees less of the space above, so a crouch for nothing
+    would feed itself)."""
     robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
@@ -155,7 +161,16 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     constrained = inside & (cls == CellClass.HEIGHT_CONSTRAINED)
     heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
     if suspected_floor_m is not None:
-        unseen = inside & (cls == CellClass.UNEXPLORED)
+        seg = float(np.hypot(*(goal - robot)))
+        way = goal - robot
+        if seg > 1e-9:
+            along_w = rel @ (way / seg)
+            across_w = np.abs(rel @ np.array([-way[1], way[0]]) / seg)
+            on_way = (np.abs(along_w - 0.5 * seg) <= 0.5 * seg + config.suspected_half_width_m) \
+                & (across_w <= config.suspected_half_width_m + half)
+        else:
+            on_way = np.hypot(rel[:, 0], rel[:, 1]) <= config.suspected_half_width_m + half
+        unseen = inside & on_way & (cls == CellClass.UNEXPLORED)
         suspected = grid.admissible_height_m[rc[unseen, 0], rc[unseen, 1]].astype(np.float64)
         suspected = suspected[suspected < config.h_cap_m]
         heights = np.concatenate([heights, np.maximum(suspected, suspected_floor_m)])

@@ -138,3 +138,29 @@ def test_local_map_takes_further_obstacle_cells():
     np.testing.assert_allclose(lm.obstacles_xy_m, [[1.45, 1.05]])
     with pytest.raises(ValueError):
         extract_local_map(grid, [0.55, 1.05], [1.55, 1.05], more_obstacles=np.zeros((3, 3), dtype=bool))
+
+
+def test_unseen_ceilings_count_toward_h_min_only_on_the_way_ahead():
+    # 0.1 m cells; robot at (1.05, 2.05) walking +x to (3.05, 2.05). Unexplored cells reporting
+    # 0.75 m (seen free only up to there): on the way they crouch the plan, beside it they do not
+    def lmap(row, col):
+        cls = np.full((40, 60), CellClass.FREE, dtype=np.uint8)
+        h = np.full((40, 60), np.inf, dtype=np.float32)
+        cls[row, col], h[row, col] = CellClass.UNEXPLORED, 0.75
+        grid = grid_from_classes(cls, resolution_m=0.1, admissible_height_m=h)
+        return extract_local_map(grid, [1.05, 2.05], [3.05, 2.05], config=LocalMapConfig(rear_m=0.5),
+                                 suspected_floor_m=0.70)
+
+    assert lmap(20, 25).h_min_m == pytest.approx(0.75)   # on the way, 1.5 m ahead
+    assert lmap(24, 25).h_min_m == pytest.approx(0.75)   # 0.4 m beside it: within the robot's reach
+    assert lmap(20, 8).h_min_m == pytest.approx(0.75)    # 0.2 m behind: under its own footprint
+    assert lmap(20, 5).h_min_m == pytest.approx(1.0)     # 0.5 m behind, at the box's rear edge
+    assert lmap(26, 25).h_min_m == pytest.approx(1.0)    # 0.6 m beside the way, still in the box
+    assert lmap(20, 38).h_min_m == pytest.approx(1.0)    # beyond the local goal
+    # with no suspected floor the unexplored cells never count (look_before_stepping off)
+    cls = np.full((40, 60), CellClass.FREE, dtype=np.uint8)
+    cls[20, 25] = CellClass.UNEXPLORED
+    h = np.full((40, 60), np.inf, dtype=np.float32)
+    h[20, 25] = 0.75
+    grid = grid_from_classes(cls, resolution_m=0.1, admissible_height_m=h)
+    assert extract_local_map(grid, [1.05, 2.05], [3.05, 2.05]).h_min_m == pytest.approx(1.0)
