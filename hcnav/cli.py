@@ -95,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trace", action="store_true", help="also write trace.json and waterfall.png (docs/run.md)")
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
-    p.add_argument("--robot", default="sim", help="robot backend: sim (default) or udp:HOST:PORT")
+    p.add_argument("--robot", default="sim",
+                   help="robot backend: sim (default), biped or cassie (that robot simulated), or udp:HOST:PORT")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
     p.add_argument("--ros2", action="store_true",

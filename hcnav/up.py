@@ -93,8 +93,12 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them."""
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
-    if robot_backend != "sim" and not robot_backend.startswith("udp:"):
-        print(f"hcnav up: robot backend {robot_backend!r}: use sim or udp:HOST:PORT", file=sys.stderr)
+    from robot_host.robots import check_backend
+
+    try:
+        check_backend(robot_backend)
+    except ValueError as exc:
+        print(f"hcnav up: {exc}", file=sys.stderr)
         return 2
     try:
         claim(port_base)

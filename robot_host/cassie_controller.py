@@ -44,7 +44,7 @@ from robot_host import cassie_constants as cc
 from robot_host import cassie_model as cm
 from robot_host.backend import SensorReading
 from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState
-from robot_host.controller import TouchdownRecord, _smooth, check_command
+from robot_host.controller import CommandTargets, TouchdownRecord, _smooth, check_command
 from robot_host.hlip import HlipStepper, nominal_steps
 from robot_host.controller_config import check_gait_timing
 from runtime.config import require_finite
@@ -75,6 +75,7 @@ class CassieControllerConfig:
     lateral_velocity_ki: float = 0.05
     lateral_velocity_bias_limit_mps: float = 0.1
     accel_limit_mps2: float = 0.5
+    brake_accel_limit_mps2: float = 1.5       # vx, vy ramp on a stop (``braking``), as the biped's
     yaw_accel_limit_radps2: float = 0.5
     height_rate_limit_mps: float = 0.12
     yaw_error_limit_rad: float = 0.3
@@ -107,8 +108,12 @@ def _clamp(v: float, bound: float) -> float:
     return bound if v > bound else (-bound if v < -bound else v)
 
 
-class CassieController:
-    """Call ``tick(reading)`` every physics step; it returns the 10 motor torques (N m, motor side)."""
+class CassieController(CommandTargets):
+    """Call ``tick(reading)`` every physics step; it returns the 10 motor torques (N m, motor side).
+
+    The command side is the biped's (``controller.CommandTargets``): the targets follow the command
+    through the same rate limiter, inside the command gate's ``feasible_region`` when one is set,
+    and brake harder on a stop (``braking``)."""
 
     n_motors = cc.NU
 
@@ -117,7 +122,7 @@ class CassieController:
         self.estimator = CassieEstimator()
         self.touchdowns: list[TouchdownRecord] = []
         self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
-        self.feasible_region = None   # the command gate's region: not yet used on Cassie
+        self._init_command_targets()
         self._mass_kg = cm.total_mass_kg()
         gears = np.array([mp.gear for _ in cc.LEG_SIDES for mp in cm.MOTORS])
         self._inv_gear = 1.0 / gears
@@ -153,6 +158,15 @@ class CassieController:
     @property
     def targets(self) -> tuple[float, float, float, float]:
         return self._vx, self._vy, self._z_target, self._yaw_rate
+
+    def estimated_height_m(self) -> float | None:
+        """The last tick's estimated walking height q_z (None before the first tick)."""
+        return None if self.last_state is None else float(self.last_state.q_z_m)
+
+    def estimated_heading_slope_deg(self) -> float | None:
+        """None: Cassie's estimator assumes flat ground and estimates no slope (docs/cassie.md);
+        the command gate then uses its flat-ground X_cfeas."""
+        return None
 
     @property
     def phase(self) -> float:
@@ -204,11 +218,7 @@ class CassieController:
     # -- internals -------------------------------------------------------------------------------
     def _update_targets(self, dt: float, est: CassieState) -> None:
         cfg, cmd = self.config, self.command
-        dv, dz = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
-        self._vx += _clamp(cmd.vx_mps - self._vx, dv)
-        self._vy += _clamp(cmd.vy_mps - self._vy, dv)
-        step_z = _clamp(cmd.qz_m - self._z_target, dz)
-        self._z_target += step_z
+        (self._vx, self._vy, self._z_target), step_z = self._next_targets(self._vx, self._vy, self._z_target, dt)
         self._z_rate = step_z / dt if dt > 0 else 0.0
         self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate, cfg.yaw_accel_limit_radps2 * dt)
         err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)

@@ -31,7 +31,9 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
+from robot_host import biped_constants as bc
 from robot_host import cassie_constants as cc
+from simworld.cameras import optical_rotation
 
 Vec3 = tuple[float, float, float]
 TIMESTEP_S = 0.0005
@@ -80,6 +82,11 @@ PELVIS_INERTIA = (0.085821, 0.049222, 0.08626, 1.276e-05, -0.00016022, -0.000414
 PELVIS_ELLIPSOID = ((0.15, 0.12, 0.13), (0.03, 0.0, 0.03))     # semi-axes, centre
 PELVIS_SIDE_CAPSULE = Capsule(0.095, (-0.04, 0.14, 0.01), (0.02, 0.14, 0.01))   # left; mirrored
 IMU_POS_M = (0.03155, 0.0, -0.07996)
+# The simulated cameras on a bracket at the front of the pelvis (not Cassie's published model: the
+# paper's robot carries its cameras there): depth camera optical frame pitched down by the biped's
+# DEPTH_CAMERA_TILT_RAD, tracking camera in the pelvis axes above it. Massless sites.
+DEPTH_CAMERA_POS_M = (0.17, 0.0, 0.08)
+TRACKING_CAMERA_POS_M = (0.17, 0.0, 0.12)
 
 LEFT_LEG = (
     LinkParams("hip_roll", "pelvis", (0.021, 0.135, 0.0), (0, 0, -1, 0, 1, 0),
@@ -320,6 +327,12 @@ def build_cassie_spec(timestep_s: float = TIMESTEP_S) -> mujoco.MjSpec:
         pelvis.add_geom(name=f"{cc.PREFIX}{side}_hip_cover", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                         fromto=(*a, *b), size=(cap.radius_m, 0, 0), **common)
     pelvis.add_site(name=cc.IMU_SITE, pos=IMU_POS_M, size=(0.01, 0, 0), group=cc.ROBOT_GEOM_GROUP)
+    camera_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(camera_quat, optical_rotation(0.0, bc.DEPTH_CAMERA_TILT_RAD).reshape(-1))
+    pelvis.add_site(name=bc.DEPTH_CAMERA_SITE, pos=DEPTH_CAMERA_POS_M, quat=camera_quat,
+                    size=(0.01, 0, 0), group=cc.ROBOT_GEOM_GROUP)
+    pelvis.add_site(name=bc.TRACKING_CAMERA_SITE, pos=TRACKING_CAMERA_POS_M, size=(0.01, 0, 0),
+                    group=cc.ROBOT_GEOM_GROUP)
 
     for side in cc.LEG_SIDES:
         bodies = {"pelvis": pelvis}

@@ -121,7 +121,81 @@ def _smooth(s: float) -> float:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-class WalkingController:
+class CommandTargets:
+    """The command side both walking controllers share (the biped's ``WalkingController`` and
+    ``CassieController``): the gate's region the targets must stay in, braking on a stop, and one
+    tick of the rate limiter (module docstring, item 1). A subclass sets ``config`` (with
+    ``accel_limit_mps2``, ``brake_accel_limit_mps2``, ``height_rate_limit_mps``), calls
+    ``_init_command_targets()`` and may override ``_limits_changed`` (its compiled copy)."""
+
+    def _init_command_targets(self) -> None:
+        self._region: np.ndarray | None = None
+        self._region_rows: tuple[tuple[float, float, float, float], ...] = ()
+        self._braking = False
+        self._accel_mps2 = self.config.accel_limit_mps2
+
+    def _limits_changed(self) -> None:
+        """Called after ``braking`` or ``feasible_region`` changed."""
+
+    @property
+    def braking(self) -> bool:
+        """vx and vy ramp at ``brake_accel_limit_mps2`` (a stop) instead of ``accel_limit_mps2``;
+        set by the command path every tick (``robot_io.gated_command``)."""
+        return self._braking
+
+    @braking.setter
+    def braking(self, on: bool) -> None:
+        on = bool(on)
+        if on == self._braking:
+            return
+        self._braking = on
+        self._accel_mps2 = self.config.brake_accel_limit_mps2 if on else self.config.accel_limit_mps2
+        self._limits_changed()
+
+    @property
+    def feasible_region(self) -> np.ndarray | None:
+        """Half-spaces n . p + d <= 0 (rows [n_vx, n_vy, n_qz, d]) of the convex set the targets
+        p = [vx, vy, q_z] must stay in (the command gate's X_cfeas ∩ box), or None."""
+        return self._region
+
+    @feasible_region.setter
+    def feasible_region(self, halfspaces: np.ndarray | None) -> None:
+        if halfspaces is self._region:
+            return
+        rows = () if halfspaces is None else tuple(tuple(float(v) for v in row) for row in halfspaces)
+        if any(len(row) != 4 for row in rows):
+            raise ValueError("feasible_region must be rows [n_vx, n_vy, n_qz, d]")
+        self._region, self._region_rows = halfspaces, rows
+        self._limits_changed()
+
+    def _in_region(self, p: tuple[float, float, float]) -> bool:
+        a, b, c = p
+        for nx, ny, nz, d in self._region_rows:
+            if nx * a + ny * b + nz * c + d > REGION_TOL:
+                return False
+        return True
+
+    def _next_targets(self, vx: float, vy: float, z: float, dt: float) -> tuple[tuple[float, float, float], float]:
+        """One tick of the rate limiter from the targets (vx, vy, z) towards the command:
+        the new targets and the height step."""
+        cmd = self.command
+        dv, dz_max = self._accel_mps2 * dt, self.config.height_rate_limit_mps * dt
+        step_z = _clamp(cmd.qz_m - z, dz_max)
+        new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
+        # (a step that arrives at the command, or stays, is in the region: no check needed)
+        if (self._region is not None and new != (cmd.vx_mps, cmd.vy_mps, cmd.qz_m) and new != (vx, vy, z)
+                and not self._in_region(new)):
+            # each axis on its own would leave the region: along the straight segment instead
+            scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z), (dv, dv, dz_max))
+            if scale >= 1.0:
+                new = (cmd.vx_mps, cmd.vy_mps, cmd.qz_m)
+            else:
+                new = (vx + scale * (cmd.vx_mps - vx), vy + scale * (cmd.vy_mps - vy), z + scale * (cmd.qz_m - z))
+            step_z = new[2] - z
+        return new, step_z
+
+
+class WalkingController(CommandTargets):
     """Call ``tick(reading)`` every physics step; it returns the 8 motor torques (N m).
 
     ``implementation``: "compiled" (``kernels.tick``, the default) or "python" (this module);
@@ -146,8 +220,7 @@ class WalkingController:
             self._kernel_tau = np.zeros(bc.N_JOINTS)
             self._state_cache: tuple[float, EstimatedState] | None = None   # (kernels.E_SEQ, state)
             self._kernel_region = np.zeros((0, 4))   # feasible_region as the kernel reads it
-        self._region: np.ndarray | None = None
-        self._region_rows: tuple[tuple[float, float, float, float], ...] = ()
+        self._init_command_targets()
         self._a = geometry.segment_length_m
         self._rho = geometry.foot_radius_m
         self._hips = (geometry.hip_offset_m(1.0), geometry.hip_offset_m(-1.0))
@@ -156,8 +229,6 @@ class WalkingController:
         self._supported_mass_kg = geometry.total_mass_kg - leg_mass
         self._limits = geometry.torque_limits_nm * 2
         self._hlip = HlipStepper(config.step_time_s)
-        self._braking = False
-        self._accel_mps2 = config.accel_limit_mps2
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -226,46 +297,6 @@ class WalkingController:
         return None if e[k.E_SEQ] == 0.0 else math.degrees(math.atan(float(e[k.E_SLOPE])))
 
     @property
-    def braking(self) -> bool:
-        """vx and vy ramp at ``brake_accel_limit_mps2`` (a stop) instead of ``accel_limit_mps2``;
-        set by the command path every tick (``robot_io.gated_command``)."""
-        return self._braking
-
-    @braking.setter
-    def braking(self, on: bool) -> None:
-        on = bool(on)
-        if on == self._braking:
-            return
-        self._braking = on
-        self._accel_mps2 = self.config.brake_accel_limit_mps2 if on else self.config.accel_limit_mps2
-        if self._kernels is not None:
-            self._kernel_params[self._kernels.P_ACCEL] = self._accel_mps2
-
-    @property
-    def feasible_region(self) -> np.ndarray | None:
-        """Half-spaces n . p + d <= 0 (rows [n_vx, n_vy, n_qz, d]) of the convex set the targets
-        p = [vx, vy, q_z] must stay in (the command gate's X_cfeas ∩ box), or None."""
-        return self._region
-
-    @feasible_region.setter
-    def feasible_region(self, halfspaces: np.ndarray | None) -> None:
-        if halfspaces is self._region:
-            return
-        rows = () if halfspaces is None else tuple(tuple(float(v) for v in row) for row in halfspaces)
-        if any(len(row) != 4 for row in rows):
-            raise ValueError("feasible_region must be rows [n_vx, n_vy, n_qz, d]")
-        self._region, self._region_rows = halfspaces, rows
-        if self._kernels is not None:
-            self._kernel_region = np.array(rows, dtype=float).reshape(-1, 4)
-
-    def _in_region(self, p: tuple[float, float, float]) -> bool:
-        a, b, c = p
-        for nx, ny, nz, d in self._region_rows:
-            if nx * a + ny * b + nz * c + d > REGION_TOL:
-                return False
-        return True
-
-    @property
     def targets(self) -> tuple[float, float, float, float]:
         """Rate-limited internal targets (vx, vy, q_z, yaw_rate)."""
         k = self._kernels
@@ -328,6 +359,11 @@ class WalkingController:
                          for t, lim in zip(tau, self._limits)])
 
     # -- internals -------------------------------------------------------------------------------
+    def _limits_changed(self) -> None:
+        if self._kernels is not None:
+            self._kernel_params[self._kernels.P_ACCEL] = self._accel_mps2
+            self._kernel_region = np.array(self._region_rows, dtype=float).reshape(-1, 4)
+
     def _set_kernel_command(self, command: WalkCommand) -> None:
         s, i = self._kernel_state, self._kernels.CS_CMD
         s[i], s[i + 1], s[i + 2], s[i + 3] = command.vx_mps, command.vy_mps, command.qz_m, command.yaw_rate_radps
@@ -354,20 +390,7 @@ class WalkingController:
 
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
         cfg, cmd = self.config, self.command
-        vx, vy, z = self._vx, self._vy, self._z_target
-        dv, dz_max = self._accel_mps2 * dt, cfg.height_rate_limit_mps * dt
-        step_z = _clamp(cmd.qz_m - z, dz_max)
-        new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
-        # (a step that arrives at the command, or stays, is in the region: no check needed)
-        if (self._region is not None and new != (cmd.vx_mps, cmd.vy_mps, cmd.qz_m) and new != (vx, vy, z)
-                and not self._in_region(new)):
-            # each axis on its own would leave the region: along the straight segment instead
-            scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z), (dv, dv, dz_max))
-            if scale >= 1.0:
-                new = (cmd.vx_mps, cmd.vy_mps, cmd.qz_m)
-            else:
-                new = (vx + scale * (cmd.vx_mps - vx), vy + scale * (cmd.vy_mps - vy), z + scale * (cmd.qz_m - z))
-            step_z = new[2] - z
+        new, step_z = self._next_targets(self._vx, self._vy, self._z_target, dt)
         self._vx, self._vy, self._z_target = new
         self._z_rate = step_z / dt if dt > 0 else 0.0
         self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate,

@@ -1,6 +1,11 @@
-"""The robot_host daemon: the simulated biped (or, later, a real-robot bridge) on the bus.
+"""The robot_host daemon: the simulated robot, or the bridge to a robot's UDP interface, on the bus.
 
     python -m robot_host [--config FILE] [--scenario NAME|FILE] [--clock sim --rtf R]
+                         [--robot sim|biped|cassie|udp:HOST:PORT]
+
+``--robot``: the backend (``robot_host.robots``): ``sim`` (default) simulates the config's
+``params.robot``; ``biped`` or ``cassie`` simulates that robot; ``udp:HOST:PORT`` bridges to a
+robot behind the biped's UDP packets.
 
 On the wall clock the 2 kHz loop runs in real time. With ``--clock sim`` this host owns the
 simulation clock, publishes it on ``clock`` and runs at ``--rtf`` times real time (0 = as fast as
@@ -16,22 +21,25 @@ from runtime.config import HostConfig
 from runtime.daemon import daemon_main
 from robot_host.bridge_node import RobotBridgeNode
 from robot_host.robot_node import RobotHostParams, RobotSimNode
+from robot_host.robots import ROBOTS, check_backend
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="world: a scenario file or shipped name (default: params or flat)")
     parser.add_argument("--rtf", type=float, default=None, help="real-time factor on the sim clock (0 = as fast as possible)")
     parser.add_argument("--robot", default="sim",
-                        help="backend: sim (MuJoCo in this process, default) or udp:HOST:PORT (a robot's low-level UDP interface)")
+                        help="backend: sim (MuJoCo in this process, the config's robot, default), biped or cassie "
+                             "(that robot simulated), udp:HOST:PORT (a robot's low-level UDP interface)")
 
 
 def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode | RobotBridgeNode:
+    check_backend(args.robot)
     if args.robot.startswith("udp:"):
         gate = dict(config.params).get("gate", {})
         return RobotBridgeNode(args.robot, gate=gate)
-    if args.robot != "sim":
-        raise ValueError(f"robot backend {args.robot!r}: use sim or udp:HOST:PORT")
     params = RobotHostParams.from_dict(dict(config.params))
+    if args.robot in ROBOTS:
+        params = dataclasses.replace(params, robot=args.robot)
     if args.scenario is not None:
         params = dataclasses.replace(params, scenario=args.scenario)
     if args.rtf is not None:

@@ -8,7 +8,6 @@ watchdog) to the controller's command, which the controller follows through its 
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import deque
@@ -20,7 +19,6 @@ import messages as m
 from robot_host import biped_constants as bc
 from robot_host.command_gate import CommandGate, GatedCommand
 from robot_host.controller import WalkingController
-from robot_host.estimator import EstimatedState
 from runtime.stats import RecentSamples
 
 
@@ -101,11 +99,6 @@ def gated_command(path: CommandPath, controller: WalkingController, t_s: float, 
 AGE_WINDOW = 2000  # applied commands whose age the health report covers (200 s at 10 Hz)
 
 
-def heading_slope_deg(est: EstimatedState) -> float:
-    """The estimator's ground slope along the heading, degrees (+ uphill)."""
-    return math.degrees(math.atan(est.ground_slope[0]))
-
-
 def state_message(controller: WalkingController, fallen: bool, path: CommandPath,
                   default_yaw_rad: float = 0.0, damping: bool = False) -> m.RobotState:
     est = controller.last_state
@@ -114,7 +107,8 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
     if est is not None:
         yaw, yaw_rate, height = float(est.yaw_rad), float(est.yaw_rate_radps), float(est.q_z_m)
         vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
-        slope_deg = heading_slope_deg(est)
+        slope = controller.estimated_heading_slope_deg()   # None: no slope estimate (Cassie), flat
+        slope_deg = 0.0 if slope is None else slope
     if fallen:
         mode = m.ControllerMode.FALLEN
     elif damping:

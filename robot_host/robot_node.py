@@ -1,4 +1,9 @@
-"""The robot host node: the simulated biped's 2 kHz loop on the wire.
+"""The robot host node: the simulated robot's 2 kHz loop on the wire.
+
+``RobotHostParams.robot`` picks the simulated robot (``sim.ROBOTS``: "biped", the default, or
+"cassie"); ``ClosedLoopSim`` builds its model, backend, estimator and controller, the command gate
+sits in front of either, and the cameras ride on the model's ``robot/depth_camera`` site and the
+pelvis (the biped's sensor head, Cassie's pelvis bracket).
 
 Inputs: ``control/cmd`` (latest value). Outputs: ``state/robot`` (100 Hz), ``state/odom`` (30 Hz,
 tracking camera), ``sensors/depth`` (30 Hz, depth camera), ``events`` (falls, collisions, watchdog)
@@ -32,7 +37,7 @@ from simworld import worlds
 from simworld.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
-from robot_host.sim import ClosedLoopSim
+from robot_host.sim import ROBOTS, ClosedLoopSim
 from runtime.config import from_dict_strict
 from runtime.stats import RecentSamples
 
@@ -55,6 +60,7 @@ def resolve_scenario(name_or_path: str | None) -> worlds.Scenario:
 @dataclass(frozen=True)
 class RobotHostParams:
     scenario: str | None = None
+    robot: str = ROBOTS[0]  # the simulated robot: one of sim.ROBOTS
     real_time_factor: float = 1.0  # on the sim clock: 0 = as fast as possible
     state_rate_hz: float = 100.0
     odom_rate_hz: float = 30.0
@@ -66,6 +72,8 @@ class RobotHostParams:
     start_offset: tuple = (0.0, 0.0, 0.0)  # perturbation of the scenario's start: dx m, dy m, dyaw deg
 
     def __post_init__(self) -> None:
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {ROBOTS}, got {self.robot!r}")
         if len(self.start_offset) != 3 or not all(math.isfinite(v) for v in self.start_offset):
             raise ValueError(f"start_offset must be three finite numbers (dx m, dy m, dyaw deg), got {self.start_offset!r}")
         if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0):
@@ -81,7 +89,7 @@ class RobotHostParams:
 
 
 class RobotSimNode(Node):
-    """The simulated robot: MuJoCo biped, controller, command gate, cameras, monitors."""
+    """The simulated robot (``params.robot``): MuJoCo model, controller, command gate, cameras, monitors."""
 
     host = "robot_host"
     live_params = frozenset()  # rates, cameras, gate and world are all built at start-up
@@ -97,7 +105,7 @@ class RobotSimNode(Node):
             st = self.scenario.start
             self.scenario = dataclasses.replace(self.scenario, start=dataclasses.replace(
                 st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
-        self.sim = ClosedLoopSim(self.scenario)
+        self.sim = ClosedLoopSim(self.scenario, robot=params.robot)
         self.model, self.data = self.sim.model, self.sim.data
         h0 = self.sim.controller.command.qz_m
         self.commands = CommandPath(CommandGate(GateConfig.from_dict(params.gate), h0), h0)

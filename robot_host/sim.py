@@ -35,6 +35,7 @@ from robot_host.controller import WalkingController, check_command
 from robot_host.controller_config import ControllerConfig
 from robot_host.hlip import lip_lambda
 from robot_host.monitors import MonitorEvent, SafetyMonitor
+from robot_host.robots import ROBOTS
 from simworld import worlds
 
 
@@ -104,8 +105,6 @@ class WalkSummary:
         d["events"] = [asdict(e) for e in self.events]
         return d
 
-
-ROBOTS = ("biped", "cassie")   # the first is the default robot
 
 
 class ClosedLoopSim:

@@ -1,12 +1,13 @@
 """``hcnav run SCENARIO_OR_FILE``: a scenario end to end, with a result, plots and a message log.
 
     hcnav run height_constrained [--inproc] [--seed N] [--no-feasible-set] [--rtf R] [--out DIR]
-              [--fault SPEC ...] [--time-limit S] [--trace]
+              [--fault SPEC ...] [--time-limit S] [--trace] [--robot biped|cassie]
               [--no-compute-delay | --measured-compute-delay] [--compute-budget HOST/NAME=S ...]
 
 By default robot_host, perception_host and planning_host run as three processes over Zenoh on
 loopback, on the simulation clock owned by the robot host (``--rtf``: real-time factor, 0 = as fast
-as possible). ``--inproc`` runs the same hosts in one process in lockstep, latency-faithful: the
+as possible). ``--robot`` picks the simulated robot (the knee biped, the default, or Cassie;
+docs/cassie.md). ``--inproc`` runs the same hosts in one process in lockstep, latency-faithful: the
 planners and the map cost their compute budgets of simulated time (``runner.COMPUTE_BUDGETS_S``;
 ``--no-compute-delay`` for plain lockstep). ``--trace`` adds ``trace.json`` and ``waterfall.png``
 (docs/run.md). The output folder gets
@@ -32,6 +33,7 @@ from hcnav.run.metrics import (GAIT_CYCLE_S, clearances, fault_figures, path_len
 from hcnav.run.plots import plot_speeds_height, plot_topdown
 from hcnav.run.runner import RunOptions, run_inproc, run_zenoh, start_offset
 from hcnav.run.supervisor import Supervisor
+from robot_host.robots import ROBOTS
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -80,7 +82,7 @@ def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) ->
                              run_info.pop("applied_faults", []), sup.end_s, sup.outcome == "goal_reached",
                              np.array(log.robot_loop, dtype=float).reshape(-1, 3))
     return {
-        "scenario": scenario.name, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
+        "scenario": scenario.name, "robot": opts.robot, "seed": opts.seed, "start_offset": list(start_offset(opts.seed)),
         "faults": list(opts.faults), "fault_response": response,
         "use_feasible_set": opts.use_feasible_set, "success": success, "outcome": sup.outcome,
         "time_to_goal_s": (sup.end_s - sent) if success and sent is not None else None,
@@ -139,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("scenario", help="a shipped scenario name (scenarios/*.toml) or a scenario file")
     parser.add_argument("--inproc", action="store_true", help="all hosts in one process on the simulated clock")
+    parser.add_argument("--robot", choices=ROBOTS, default=ROBOTS[0], help="simulated robot (default biped)")
     parser.add_argument("--seed", type=int, default=0, help="0 = nominal start; others perturb the start pose")
     parser.add_argument("--no-feasible-set", action="store_true", help="plan without X_cfeas (the paper's ablation)")
     parser.add_argument("--rtf", type=float, default=1.0, help="real-time factor over Zenoh (0 = as fast as possible)")
@@ -171,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hcnav run: {exc}", file=sys.stderr)
         return 2
-    tag = f"{scenario.name}-s{args.seed}" + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
+    tag = f"{scenario.name}-s{args.seed}" + ("" if args.robot == ROBOTS[0] else f"-{args.robot}") + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
         "-nodelay" if args.inproc and args.no_compute_delay else "")
     out = Path(args.out) if args.out else REPO / "out" / f"run-{tag}"
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
@@ -180,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
                       planning_overrides=tuple(_override(kv) for kv in args.planner),
                       compute_delay="off" if args.no_compute_delay else (
                           "measured" if args.measured_compute_delay else "budget"),
-                      compute_budgets=tuple(args.compute_budget), trace=args.trace)
+                      compute_budgets=tuple(args.compute_budget), trace=args.trace, robot=args.robot)
     if args.no_compute_delay and (args.measured_compute_delay or args.compute_budget):
         print("hcnav run: --no-compute-delay contradicts --measured-compute-delay / --compute-budget", file=sys.stderr)
         return 2
@@ -208,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.inproc:
         mode += {"off": " (no compute delay)", "measured": " (measured compute delay)",
                  "budget": " (compute budgets)"}[opts.compute_delay]
-    print(f"hcnav run: {scenario.name} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "
+    print(f"hcnav run: {scenario.name} on the {args.robot} (seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}) {mode}; "
           f"goal {scenario.goal_xy_m}, limit {time_limit_s:.0f} s", flush=True)
     started = time.monotonic()
     try:

@@ -41,6 +41,7 @@ class RunOptions:
     compute_delay: str = "budget"  # in-process: "budget" (COMPUTE_BUDGETS_S), "measured" or "off"
     compute_budgets: tuple[str, ...] = ()  # HOST/TASK=S or HOST/TOPIC=S over the table
     trace: bool = False  # write trace.json and waterfall.png (runtime.trace)
+    robot: str = "biped"  # the simulated robot (robot_host.sim.ROBOTS)
 
 
 # Compute budgets of the latency-faithful in-process runs (runtime.inproc.ComputeDelay), seconds per
@@ -96,7 +97,7 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     else:
         gate = {"feasible_set": str(opts.data_dir)} if opts.data_dir else {}
     return {
-        "robot_host": {"scenario": opts.scenario, "depth_rate_hz": opts.depth_rate_hz, "gate": gate,
+        "robot_host": {"scenario": opts.scenario, "robot": opts.robot, "depth_rate_hz": opts.depth_rate_hz, "gate": gate,
                        "start_offset": list(start_offset(opts.seed)),
                        "tracking_camera": {"seed": opts.seed, "pos_drift_m_per_sqrt_s": plan.odom_drift,
                                            "yaw_drift_rad_per_sqrt_s": plan.odom_drift},

@@ -1,0 +1,21 @@
+"""Which robot the robot host runs: the simulated robots and the ``--robot`` backends (light: no
+MuJoCo, so ``hcnav up`` can check its argument before starting anything).
+
+| ``--robot`` | backend |
+|---|---|
+| ``sim`` | the config's ``params.robot`` simulated in the robot host (default: the biped) |
+| ``biped``, ``cassie`` | that robot simulated in the robot host, whatever the config says |
+| ``udp:HOST:PORT`` | a robot (or ``robot_host.udp_sim``) behind the biped's UDP packets |
+"""
+
+from __future__ import annotations
+
+ROBOTS = ("biped", "cassie")   # the simulated robots; the first is the default
+BACKENDS = "sim, " + ", ".join(ROBOTS) + " or udp:HOST:PORT"
+
+
+def check_backend(text: str) -> str:
+    """``text`` if it names a robot backend (table above), else ValueError."""
+    if text != "sim" and text not in ROBOTS and not text.startswith("udp:"):
+        raise ValueError(f"robot backend {text!r}: use {BACKENDS}")
+    return text
