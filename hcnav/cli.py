@@ -2,7 +2,8 @@
 
     hcnav demo [--port-base N] [--out DIR] [--rtf R] [--trace]  the main job: height_constrained over Zenoh
     hcnav up [--port-base N] [--robot sim]       start the three hosts on loopback (logs, state for ps/down;
-                                                 --ros2: and the ROS 2 gateway)
+                                                 --ros2: and the ROS 2 gateway; --robot biped|cassie|
+                                                 udp:HOST:PORT|cassie-udp:HOST:PORT, robot_host/robots.py)
     hcnav ps [--port-base N] [--json]            what `up` started: pid, state, uptime, RSS, loop rates
     hcnav down [--port-base N]                   stop what `up` started, from any terminal
     hcnav logs HOST [-f] [-n N]                  a host's log as `up` wrote it
@@ -14,6 +15,7 @@
     hcnav param get|set|dump HOST [KEY [VALUE]]  a running host's parameters (set: live keys, validated)
     hcnav params dump HOST                       a parameter file: every key with its default, documented
     hcnav run SCENARIO [--inproc] [--seed N]     a scenario end to end: result.json, plots, messages.mcap
+              [--robot biped|cassie]             (the simulated robot; docs/cassie.md)
     hcnav eval [--seeds 3]                       every paper scenario over seeds + the ablation, a table
     hcnav worlds --seed S --count N --out DIR    random scenario files, each solvable on the ground truth
     hcnav eval --worlds DIR [--limit K]          run every world of a folder, a table per world class
@@ -96,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("up", help="start robot_host, perception_host and planning_host on loopback")
     p.add_argument("--port-base", type=int, default=7447, help="first of three loopback ports (default 7447)")
     p.add_argument("--robot", default="sim",
-                   help="robot backend: sim (default), biped or cassie (that robot simulated), or udp:HOST:PORT")
+                   help="robot backend: sim (default), biped or cassie (that robot simulated), "
+                        "udp:HOST:PORT or cassie-udp:HOST:PORT (robot_host/robots.py)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
     p.add_argument("--ros2", action="store_true",

@@ -1,5 +1,10 @@
 """The robot host node on a real robot's low-level UDP interface (or ``robot_host.udp_sim``).
 
+``target`` ``udp:HOST:PORT``: the biped's packets (``udp_packets``) and ``WalkingController``;
+``cassie-udp:HOST:PORT``: Cassie's ``cassie_out_t`` / ``cassie_user_in_t`` (``cassie_udp``, the
+robot or ``robot_host.cassie_udp_sim`` at HOST:PORT, this end on ``local_port``, 25001 by default)
+and ``CassieController``, its estimator reading the unpacked ``cassie_out_t``.
+
 The 2 kHz loop is paced by the robot: each tick waits for its sensor packet, runs the estimator
 and controller and answers with a motor packet (``robot_host.udp_bridge``). Commands arrive as a
 latest value through the same command gate as in simulation; ``state/robot`` is published from the
@@ -19,22 +24,31 @@ import messages as m
 from runtime.node import Context, Node
 from robot_host.closed_loop import ControlLoop
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.controller import WalkingController
-from robot_host.controller_config import ControllerConfig
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
-from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_udp_target
+from robot_host.sim import build_controller
+from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_target
+from robot_host.udp_sim import make_wire
+
+# target prefix -> robot
+TARGETS = {"udp": "biped", "cassie-udp": "cassie"}
 
 
 class RobotBridgeNode(Node):
     host = "robot_host"
 
     def __init__(self, target: str, gate: dict | None = None, state_rate_hz: float = 100.0,
-                 link: UdpBridgeConfig = UdpBridgeConfig()) -> None:
-        self.robot_addr = parse_udp_target(target)
+                 link: UdpBridgeConfig = UdpBridgeConfig(), local_port: int | None = None) -> None:
+        kind = target.partition(":")[0]
+        if kind not in TARGETS:
+            raise ValueError(f"robot address must look like udp:HOST:PORT or cassie-udp:HOST:PORT, got {target!r}")
+        self.robot = TARGETS[kind]
+        self.robot_addr = parse_target(target, kind)
+        self.wire = make_wire(self.robot)
+        self.local_port = self.wire.default_local_port if local_port is None else local_port
         if self.robot_addr[0] in ("127.0.0.1", "localhost") and link.local_host == "0.0.0.0":
             link = UdpBridgeConfig(link.link_timeout_s, link.control_period_s, link.late_after_s, "127.0.0.1")
         self.link_config = link
-        self.controller = WalkingController(config=ControllerConfig())
+        self.controller = build_controller(self.robot)
         h0 = self.controller.command.qz_m
         self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate or {}), h0), h0)
         self.state_rate_hz = state_rate_hz
@@ -52,7 +66,8 @@ class RobotBridgeNode(Node):
             self.commands.on_applied = lambda seq, now_s: ctx.trace_mark("applied", topic="control/cmd", seq=seq)
         ctx.periodic("state", self.state_rate_hz, self._publish_state)
         ctx.periodic("events", 50.0, self._publish_events)
-        self.backend = UdpBridgeBackend(self.robot_addr, 0, self.link_config, on_event=self._events.append)
+        self.backend = UdpBridgeBackend(self.robot_addr, self.local_port, self.link_config,
+                                        on_event=self._events.append, wire=self.wire)
         self._thread = threading.Thread(target=self._loop, name="control-udp", daemon=True)
         self._thread.start()
 

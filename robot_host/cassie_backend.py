@@ -46,6 +46,7 @@ class CassieBackend:
         self.no_load_radps = np.array([mp.no_load_rpm * 2 * math.pi / 60.0
                                        for _ in cc.LEG_SIDES for mp in cm.MOTORS])
         self._qvel_idx = np.array([model.jnt_dofadr[model.joint(j).id] for j in cc.MOTOR_JOINTS])
+        self.qvel_motor_idx = self._qvel_idx   # qvel index of each motor's joint
         adr = lambda names: np.concatenate([np.arange(_sensor_slice(model, n).start,
                                                       _sensor_slice(model, n).stop) for n in names])
         self._pos_idx = adr(cc.SENSOR_MOTOR_POS + cc.SENSOR_JOINT_POS)
@@ -54,6 +55,7 @@ class CassieBackend:
         self._quat = _sensor_slice(model, cc.SENSOR_IMU_QUAT)
         self._gyro = _sensor_slice(model, cc.SENSOR_IMU_GYRO)
         self._accel = _sensor_slice(model, cc.SENSOR_IMU_ACCEL)
+        self._mag = _sensor_slice(model, cc.SENSOR_IMU_MAG)
         self._sensor_stamp_s = float(data.time)
 
     def read_sensors(self) -> SensorReading:
@@ -65,6 +67,10 @@ class CassieBackend:
             joint_pos_rad=sd[self._pos_idx] * self._scale,
             joint_vel_radps=sd[self._vel_idx] * self._scale,
             motor_torque_nm=self.data.ctrl[:cc.NU].copy())
+
+    def read_magnetometer(self) -> np.ndarray:
+        """The IMU's magnetic field, pelvis axes (MuJoCo's field, in its units)."""
+        return self.data.sensordata[self._mag].copy()
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
         tau = np.asarray(tau_nm, dtype=float)

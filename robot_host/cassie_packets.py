@@ -149,9 +149,7 @@ class Layout:
     # -- public ---------------------------------------------------------------------------------
     def pack(self, value: Mapping[str, Any]) -> bytes:
         """The packed bytes of ``value`` (a nested dict with every field of this layout)."""
-        flat: list = []
-        self._flatten(value, "", flat)
-        return self._struct.pack(*flat)
+        return self._struct.pack(*self.flatten(value))
 
     def unpack(self, data: bytes) -> dict:
         """The nested dict of a packed struct; non-finite floats are rejected."""
@@ -163,6 +161,41 @@ class Layout:
                 raise CassiePacketError(f"{self.name}: {path} is not finite ({item})")
         value, _ = self._nest(flat, 0)
         return value
+
+    # -- the flat form: every scalar in wire order (a fast path for the 2 kHz link) ---------------
+    def leaf_index(self, path: str) -> int:
+        """Position of the scalar at dotted ``path`` in the flat form (``leaf_paths``)."""
+        if not hasattr(self, "_index"):
+            self._index = {p: i for i, (p, _) in enumerate(self._leaves)}
+            self._f32 = [i for i, (_, k) in enumerate(self._leaves) if k == "f32"]
+        try:
+            return self._index[path]
+        except KeyError:
+            raise CassiePacketError(f"{self.name}: no field {path}") from None
+
+    def pack_flat(self, flat: list) -> bytes:
+        """The packed bytes of the flat form; the caller has checked the values (floats finite)."""
+        try:
+            return self._struct.pack(*flat)
+        except struct.error as exc:
+            raise CassiePacketError(f"{self.name}: {exc}") from None
+
+    def unpack_flat(self, data: bytes) -> tuple:
+        """The flat form of packed bytes; a wrong length or a non-finite float is an error."""
+        if len(data) != self.size:
+            raise CassiePacketError(f"{self.name}: {len(data)} bytes, expected {self.size}")
+        flat = self._struct.unpack(data)
+        self.leaf_index(self._leaves[0][0])
+        if not math.isfinite(sum([flat[i] for i in self._f32])):   # inf or nan anywhere: not finite
+            bad = next(p for (p, k), v in zip(self._leaves, flat) if k == "f32" and not math.isfinite(v))
+            raise CassiePacketError(f"{self.name}: {bad} is not finite")
+        return flat
+
+    def flatten(self, value: Mapping[str, Any]) -> list:
+        """The flat form of a nested value (checked as ``pack`` checks it)."""
+        flat: list = []
+        self._flatten(value, "", flat)
+        return flat
 
     def zero(self) -> dict:
         """A value of this layout with every field zero / False."""

@@ -1,11 +1,13 @@
 """The robot_host daemon: the simulated robot, or the bridge to a robot's UDP interface, on the bus.
 
     python -m robot_host [--config FILE] [--scenario NAME|FILE] [--clock sim --rtf R]
-                         [--robot sim|biped|cassie|udp:HOST:PORT]
+                         [--robot sim|biped|cassie|udp:HOST:PORT|cassie-udp:HOST:PORT] [--udp-port N]
 
 ``--robot``: the backend (``robot_host.robots``): ``sim`` (default) simulates the config's
 ``params.robot``; ``biped`` or ``cassie`` simulates that robot; ``udp:HOST:PORT`` bridges to a
-robot behind the biped's UDP packets.
+robot behind the biped's UDP packets, ``cassie-udp:HOST:PORT`` to Cassie (or
+``python -m robot_host.cassie_udp_sim``) behind its own, this end listening on ``--udp-port``
+(default: any free port for udp:, Cassie's controller port 25001 for cassie-udp:).
 
 On the wall clock the 2 kHz loop runs in real time. With ``--clock sim`` this host owns the
 simulation clock, publishes it on ``clock`` and runs at ``--rtf`` times real time (0 = as fast as
@@ -21,7 +23,7 @@ from runtime.config import HostConfig
 from runtime.daemon import daemon_main
 from robot_host.bridge_node import RobotBridgeNode
 from robot_host.robot_node import RobotHostParams, RobotSimNode
-from robot_host.robots import ROBOTS, check_backend
+from robot_host.robots import ROBOTS, UDP_PREFIXES, check_backend
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,14 +31,19 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rtf", type=float, default=None, help="real-time factor on the sim clock (0 = as fast as possible)")
     parser.add_argument("--robot", default="sim",
                         help="backend: sim (MuJoCo in this process, the config's robot, default), biped or cassie "
-                             "(that robot simulated), udp:HOST:PORT (a robot's low-level UDP interface)")
+                             "(that robot simulated), udp:HOST:PORT (a robot's low-level UDP interface), "
+                             "cassie-udp:HOST:PORT (Cassie's)")
+    parser.add_argument("--udp-port", type=int, default=None,
+                        help="with udp: or cassie-udp:, this end's UDP port (default any for udp:, 25001 for cassie-udp:)")
 
 
 def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode | RobotBridgeNode:
     check_backend(args.robot)
-    if args.robot.startswith("udp:"):
+    if args.robot.startswith(UDP_PREFIXES):
         gate = dict(config.params).get("gate", {})
-        return RobotBridgeNode(args.robot, gate=gate)
+        return RobotBridgeNode(args.robot, gate=gate, local_port=args.udp_port)
+    if args.udp_port is not None:
+        raise ValueError("--udp-port needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT")
     params = RobotHostParams.from_dict(dict(config.params))
     if args.robot in ROBOTS:
         params = dataclasses.replace(params, robot=args.robot)

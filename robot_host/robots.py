@@ -6,16 +6,18 @@ MuJoCo, so ``hcnav up`` can check its argument before starting anything).
 | ``sim`` | the config's ``params.robot`` simulated in the robot host (default: the biped) |
 | ``biped``, ``cassie`` | that robot simulated in the robot host, whatever the config says |
 | ``udp:HOST:PORT`` | a robot (or ``robot_host.udp_sim``) behind the biped's UDP packets |
+| ``cassie-udp:HOST:PORT`` | Cassie (or ``robot_host.cassie_udp_sim``) behind its ``cassie_out_t`` / ``cassie_user_in_t`` packets |
 """
 
 from __future__ import annotations
 
 ROBOTS = ("biped", "cassie")   # the simulated robots; the first is the default
-BACKENDS = "sim, " + ", ".join(ROBOTS) + " or udp:HOST:PORT"
+BACKENDS = "sim, " + ", ".join(ROBOTS) + ", udp:HOST:PORT or cassie-udp:HOST:PORT"
+UDP_PREFIXES = ("udp:", "cassie-udp:")
 
 
 def check_backend(text: str) -> str:
     """``text`` if it names a robot backend (table above), else ValueError."""
-    if text != "sim" and text not in ROBOTS and not text.startswith("udp:"):
+    if text != "sim" and text not in ROBOTS and not text.startswith(UDP_PREFIXES):
         raise ValueError(f"robot backend {text!r}: use {BACKENDS}")
     return text

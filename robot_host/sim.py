@@ -107,6 +107,18 @@ class WalkSummary:
 
 
 
+def build_controller(robot: str, geometry: BipedGeometry = DEFAULT_GEOMETRY,
+                     controller_config: ControllerConfig = ControllerConfig(),
+                     cassie_config: CassieControllerConfig = CassieControllerConfig()):
+    """The 2 kHz controller (with its estimator) of ``robot`` (``ROBOTS``): the one place a robot
+    name picks it, for the simulator and the UDP bridges alike."""
+    if robot not in ROBOTS:
+        raise ValueError(f"robot must be one of {ROBOTS}, got {robot!r}")
+    if robot == "biped":
+        return WalkingController(geometry, controller_config)
+    return CassieController(cassie_config)
+
+
 class ClosedLoopSim:
     """One robot in one world; call ``set_command`` / ``set_schedule`` then ``run``.
 
@@ -136,11 +148,10 @@ class ClosedLoopSim:
         self.monitor = SafetyMonitor(self.model, ground_height_fn=self._ground_height)
         self._monitor_every = monitor_every_steps
         self._pelvis_id = self.model.body(bc.PELVIS_BODY).id
+        self.controller = build_controller(robot, geometry, controller_config, cassie_config)
         if robot == "biped":
-            self.controller = WalkingController(geometry, controller_config)
             self._place_robot(controller_config)
         else:
-            self.controller = CassieController(cassie_config)
             self._place_cassie(cassie_config)
         self.loop = ControlLoop(self.backend, self.controller)
         self._acc = np.zeros(5)   # vx, vy, yaw rate, height, samples

@@ -3,7 +3,9 @@
 The robot drives the timing: ``step()`` waits for the next valid sensor packet, ``read_sensors()``
 returns the newest one, ``write_torques()`` answers it with a motor packet (``udp_packets``).
 Start with ``connect()``: it sends hello packets (damping mode, ``NO_SENSOR_SEQ``) until the
-first sensor packet arrives.
+first sensor packet arrives.  The packets are the ``wire``'s (``udp_wire``: the biped's by default,
+``cassie_udp.CassieWire`` for Cassie's ``cassie_out_t`` / ``cassie_user_in_t``, which has no
+hellos, no status and computes damping torques itself).
 
 Every datagram is checked in this order and counted in ``LinkCounters`` (docs/udp_packets.md):
 
@@ -40,11 +42,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
-from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, LinkCounts, MotorMode,
-                                    MotorPacket, PacketError, pack_motor, seq_delta,
-                                    unpack_sensor)
+from robot_host.udp_packets import STATUS_DAMPING, LinkCounts, MotorMode, PacketError
+from robot_host.udp_wire import BipedWire
 from runtime.config import require_positive
 
 _RECV_BYTES = 2048
@@ -87,10 +87,15 @@ class LinkCounters(LinkCounts):
 
 def parse_udp_target(text: str) -> tuple[str, int]:
     """``"udp:HOST:PORT"`` (as in ``hcnav up --robot udp:10.10.10.3:25000``) -> (HOST, PORT)."""
-    kind, sep, rest = text.partition(":")
+    return parse_target(text, "udp")
+
+
+def parse_target(text: str, kind: str) -> tuple[str, int]:
+    """``"KIND:HOST:PORT"`` -> (HOST, PORT)."""
+    head, sep, rest = text.partition(":")
     host, sep2, port = rest.rpartition(":")
-    if kind != "udp" or not sep or not sep2 or not host or not port.isdigit():
-        raise ValueError(f"robot address must look like udp:HOST:PORT, got {text!r}")
+    if head != kind or not sep or not sep2 or not host or not port.isdigit():
+        raise ValueError(f"robot address must look like {kind}:HOST:PORT, got {text!r}")
     if not 0 < int(port) < 65536:
         raise ValueError(f"robot port must be in 1..65535, got {text!r}")
     return host, int(port)
@@ -112,9 +117,11 @@ class UdpBridgeBackend:
 
     def __init__(self, robot_addr: tuple[str, int], local_port: int = 0,
                  config: UdpBridgeConfig = UdpBridgeConfig(),
-                 on_event: Callable[[LinkEvent], None] | None = None) -> None:
+                 on_event: Callable[[LinkEvent], None] | None = None, wire=None) -> None:
         if not isinstance(local_port, int) or not 0 <= local_port < 65536:
             raise ValueError(f"local_port must be in 0..65535, got {local_port!r}")
+        self.wire = BipedWire() if wire is None else wire
+        self.n_motors = self.wire.n_motors
         self.config = config
         self.robot_addr = _resolve(robot_addr)
         self.on_event = on_event
@@ -133,7 +140,7 @@ class UdpBridgeBackend:
         self.damping_since_s: float | None = None
         self.last_rx_s = time.monotonic()     # the link-loss clock starts at construction
         self._last_damping_tx_s = -math.inf
-        self._zero = np.zeros(bc.N_JOINTS)
+        self._zero = np.zeros(self.n_motors)
 
     # -- state ----------------------------------------------------------------------------------
     @property
@@ -157,7 +164,7 @@ class UdpBridgeBackend:
             now = time.monotonic()
             if now >= deadline:
                 raise LinkTimeout(f"no sensor packet from {self.robot_addr} in {timeout_s} s")
-            self._send(MotorMode.DAMPING, self._zero, NO_SENSOR_SEQ)
+            self._send(MotorMode.DAMPING, self._zero, None)
             self._wait_and_drain(min(0.05, deadline - now))
         self.last_rx_s = time.monotonic()
         return self._reading
@@ -171,8 +178,8 @@ class UdpBridgeBackend:
         """Answer the newest sensor packet: torques, or damping (nothing while the link is down:
         ``step()`` then sends the damping packets)."""
         tau = np.asarray(tau_nm, dtype=float)
-        if tau.shape != (bc.N_JOINTS,) or not all(map(math.isfinite, tau.tolist())):
-            raise ValueError(f"torques must be {bc.N_JOINTS} finite values, got {tau!r}")
+        if tau.shape != (self.n_motors,) or not all(map(math.isfinite, tau.tolist())):
+            raise ValueError(f"torques must be {self.n_motors} finite values, got {tau!r}")
         if self.last_seq is None:
             raise LinkTimeout(f"no sensor packet from {self.robot_addr} to answer; call connect()")
         if not self._damping:
@@ -200,7 +207,7 @@ class UdpBridgeBackend:
                 next_tx_s = self._last_damping_tx_s + cfg.control_period_s
                 if self._wait_and_drain(max(0.0, next_tx_s - now)):
                     return
-                self._send(MotorMode.DAMPING, self._zero, NO_SENSOR_SEQ)
+                self._send(MotorMode.DAMPING, self._zero, None)
                 return
 
     def resume(self) -> None:
@@ -222,12 +229,17 @@ class UdpBridgeBackend:
         self.close()
 
     # -- internals ------------------------------------------------------------------------------
-    def _answer_seq(self) -> int:
-        return NO_SENSOR_SEQ if self.last_seq is None else self.last_seq
+    def _answer_seq(self) -> int | None:
+        return self.last_seq
 
-    def _send(self, mode: MotorMode, tau: np.ndarray, sensor_seq: int) -> None:
-        buf = pack_motor(MotorPacket(self._motor_seq, sensor_seq, mode, tau))
-        self._motor_seq = (self._motor_seq + 1) % SEQ_MODULUS
+    def _send(self, mode: MotorMode, tau: np.ndarray, sensor_seq: int | None) -> None:
+        """A motor packet answering ``sensor_seq`` (None: a hello, while the link is down)."""
+        if mode == MotorMode.DAMPING:
+            self._last_damping_tx_s = time.monotonic()
+        buf = self.wire.encode_motor(self._motor_seq, sensor_seq, mode, tau, self._reading)
+        if buf is None:
+            return   # the wire has no hello (Cassie): the robot's own timeout damps it
+        self._motor_seq = (self._motor_seq + 1) % self.wire.seq_modulus
         try:
             self._sock.sendto(buf, self.robot_addr)
         except OSError:
@@ -235,14 +247,13 @@ class UdpBridgeBackend:
         self.counters.motor_sent += 1
         if mode == MotorMode.DAMPING:
             self.counters.damping_sent += 1
-            self._last_damping_tx_s = time.monotonic()
 
     def _lose_link(self, now: float) -> None:
         self._link_up = False
         self.counters.link_losses += 1
         was_damping = self._damping
         self._damping = True
-        self._send(MotorMode.DAMPING, self._zero, NO_SENSOR_SEQ)
+        self._send(MotorMode.DAMPING, self._zero, None)
         if not was_damping:
             self.damping_since_s = self._last_damping_tx_s
         self._emit("link_lost", f"no valid sensor packet for {now - self.last_rx_s:.4f} s; "
@@ -274,15 +285,16 @@ class UdpBridgeBackend:
         c = self.counters
         c.received += 1
         try:
-            packet = unpack_sensor(buf)
+            packet = self.wire.decode_sensor(buf)
         except PacketError as exc:
             c.count_malformed(exc)
             return False
         if addr[:2] != self.robot_addr:
             c.foreign += 1
             return False
+        d = None
         if self.last_seq is not None:
-            d = seq_delta(packet.seq, self.last_seq)
+            d = self.wire.seq_delta(packet.seq, self.last_seq)
             if d == 0:
                 c.duplicate += 1
                 return False
@@ -299,7 +311,7 @@ class UdpBridgeBackend:
         c.accepted += 1
         first = self._reading is None
         self.last_seq = packet.seq
-        self._reading = packet.reading
+        self._reading = self.wire.stamp(packet, d)
         self.last_rx_s = now
         self.robot_motor_rejects = packet.motor_rejects
         was_robot_damping = self.robot_damping

@@ -2,7 +2,13 @@
 
     python -m robot_host.udp_sim --port P [--bind HOST] [--world FILE]
                                  [--lockstep | --realtime (default)] [--duration S]
-                                 [--motor-timeout-ms 20] [--stats-json FILE] [--truth-log FILE.npz]
+                                 [--motor-timeout-ms 20] [--drop-sensor P] [--seed N]
+                                 [--stats-json FILE] [--truth-log FILE.npz]
+
+``UdpRobotSim`` serves any robot of ``robots.ROBOTS`` with its own packets (``UdpSimConfig.robot``,
+``udp_wire``); ``python -m robot_host.cassie_udp_sim`` is the same simulator for Cassie.
+``--drop-sensor P`` leaves a share P of the sensor packets unsent (seeded; counted
+``sensor_dropped``): a lossy link, for tests.
 
 The world is ``ClosedLoopSim``'s (biped spec + ``worlds.add_world``, robot at the scenario's
 start pose, mid-step of its first stance); its ``MujocoBackend`` produces the sensor packets.
@@ -56,22 +62,32 @@ from robot_host import biped_constants as bc
 from simworld import worlds
 from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 from robot_host.controller_config import ControllerConfig
+from robot_host.robots import ROBOTS
 from robot_host.sim import ClosedLoopSim
-from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, STATUS_FALLEN,
-                                    STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED, LinkCounts, MotorMode,
-                                    PacketError, SensorPacket, pack_sensor, seq_delta,
-                                    unpack_motor)
+from robot_host.udp_packets import (STATUS_DAMPING, STATUS_FALLEN, STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED,
+                                    LinkCounts, MotorMode, PacketError)
+from robot_host.udp_wire import BipedWire
 
 _RING = 256
 _MAX_RTT_SAMPLES = 1_000_000
 _POLL_S = 0.05
+_RESEND_S = 0.005   # lockstep, a robot that sends unasked (Cassie): repeat an unanswered sensor packet
+
+
+def make_wire(robot: str):
+    """The packets of ``robot`` (``robots.ROBOTS``)."""
+    if robot == "cassie":
+        from robot_host.cassie_udp import CassieWire
+
+        return CassieWire()
+    return BipedWire()
 
 
 @dataclass(frozen=True)
 class UdpSimConfig:
     mode: str = "lockstep"                 # "lockstep" or "realtime"
     motor_timeout_s: float = 0.020
-    damping_kd_nm_s_per_rad: tuple[float, float, float, float] = (20.0, 20.0, 30.0, 30.0)
+    damping_kd_nm_s_per_rad: tuple[float, ...] | None = None   # per leg motor; None: the robot's own
     monitor_every_steps: int = 4
     bind_host: str = "127.0.0.1"
     port: int = 0                          # 0: any free port (see UdpRobotSim.address)
@@ -80,19 +96,29 @@ class UdpSimConfig:
     # controller may come back on a new port; its hello is then taken as the new peer).
     peer_host: str = "127.0.0.1"
     peer_port: int | None = None
+    robot: str = "biped"                   # robots.ROBOTS; its packets (make_wire)
+    drop_sensor: float = 0.0               # share of sensor packets not sent (a lossy link), seeded
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.robot not in ROBOTS:
+            raise ValueError(f"UdpSimConfig.robot must be one of {ROBOTS}, got {self.robot!r}")
+        if not (isinstance(self.drop_sensor, (int, float)) and 0.0 <= self.drop_sensor < 1.0):
+            raise ValueError(f"UdpSimConfig.drop_sensor must be in [0, 1), got {self.drop_sensor!r}")
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"UdpSimConfig.mode must be 'lockstep' or 'realtime', "
                              f"got {self.mode!r}")
         if not (math.isfinite(self.motor_timeout_s) and self.motor_timeout_s > 0):
             raise ValueError(f"UdpSimConfig.motor_timeout_s must be > 0, "
                              f"got {self.motor_timeout_s!r}")
-        if len(self.damping_kd_nm_s_per_rad) != bc.N_LEG_JOINTS or not all(
+        n_leg = make_wire(self.robot).n_motors // 2
+        if self.damping_kd_nm_s_per_rad is not None and (len(self.damping_kd_nm_s_per_rad) != n_leg or not all(
                 isinstance(k, (int, float)) and math.isfinite(k) and k >= 0
-                for k in self.damping_kd_nm_s_per_rad):
-            raise ValueError(f"UdpSimConfig.damping_kd_nm_s_per_rad must be 4 values >= 0, "
-                             f"got {self.damping_kd_nm_s_per_rad!r}")
+                for k in self.damping_kd_nm_s_per_rad)):
+            raise ValueError(f"UdpSimConfig.damping_kd_nm_s_per_rad must be {n_leg} values >= 0 "
+                             f"(one per leg motor), got {self.damping_kd_nm_s_per_rad!r}")
+        if make_wire(self.robot).fixed_peer and self.peer_port is None:
+            raise ValueError(f"UdpSimConfig.peer_port: the {self.robot} sends to a fixed controller port; give one")
         if not (isinstance(self.monitor_every_steps, int) and self.monitor_every_steps >= 1):
             raise ValueError(f"UdpSimConfig.monitor_every_steps must be an int >= 1, "
                              f"got {self.monitor_every_steps!r}")
@@ -112,6 +138,7 @@ class SimCounters(LinkCounts):
     damping_commanded: int = 0
     motor_timeouts: int = 0
     sensor_sent: int = 0
+    sensor_dropped: int = 0   # not sent: drop_sensor
     steps: int = 0
     overruns: int = 0
 
@@ -124,8 +151,9 @@ class UdpRobotSim:
                  geometry: BipedGeometry = DEFAULT_GEOMETRY,
                  controller_config: ControllerConfig = ControllerConfig()) -> None:
         self.config = config
+        self.wire = make_wire(config.robot)
         world = ClosedLoopSim(scenario, geometry, controller_config,
-                              monitor_every_steps=config.monitor_every_steps)
+                              monitor_every_steps=config.monitor_every_steps, robot=config.robot)
         self.scenario = world.scenario
         self.model, self.data = world.model, world.data
         self.backend, self.monitor = world.backend, world.monitor
@@ -133,13 +161,15 @@ class UdpRobotSim:
         self.counters = SimCounters()
         self.on_step: Callable[[int, mujoco.MjData], None] | None = None
         self.rtt_s: list[float] = []
-        self._kd = np.array(tuple(config.damping_kd_nm_s_per_rad) * 2)
+        self._kd = np.array(tuple(config.damping_kd_nm_s_per_rad or self.wire.default_kd) * 2)
+        self._drop_rng = np.random.default_rng(config.seed)
         self._peer_ip = socket.getaddrinfo(config.peer_host, None, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0]
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((config.bind_host, config.port))
         self._sock.setblocking(False)
         self._stop = threading.Event()
-        self.peer: tuple[str, int] | None = None
+        # the controller's address: learnt from its hello, or configured (a wire with a fixed peer)
+        self.peer: tuple[str, int] | None = (self._peer_ip, config.peer_port) if self.wire.fixed_peer else None
         self._sensor_seq = 0
         self._published: bytes | None = None
         self._published_seq: int | None = None
@@ -147,7 +177,7 @@ class UdpRobotSim:
         self._sent_seq = np.full(_RING, -1, dtype=np.int64)
         self._motor_seq: int | None = None
         self._mode = MotorMode.DAMPING
-        self._tau = np.zeros(bc.N_JOINTS)
+        self._tau = np.zeros(self.wire.n_motors)
         self.timed_out = False
         self.timeout_since_s: float | None = None
         self.last_motor_rx_s: float | None = None
@@ -181,16 +211,21 @@ class UdpRobotSim:
         return self.counters
 
     def _serve_lockstep(self, max_steps: int | None) -> None:
+        unasked = self.wire.fixed_peer   # sends first and repeats an unanswered packet
+        if unasked and self._published is None:
+            self._publish()
         while not self._stop.is_set():
             if max_steps is not None and self.counters.steps >= max_steps:
                 return
             self._check_timeout(time.monotonic())
-            wait_s = _POLL_S
+            wait_s = _RESEND_S if unasked else _POLL_S
             if self.last_motor_rx_s is not None and not self.timed_out:
                 wait_s = min(wait_s, max(0.0, self.last_motor_rx_s + self.config.motor_timeout_s
                                          - time.monotonic()))
             readable, _, _ = select.select([self._sock], [], [], wait_s)
             if not readable:
+                if unasked:
+                    self._resend()
                 continue
             for packet in self._drain():
                 if packet is None:
@@ -220,7 +255,9 @@ class UdpRobotSim:
                         if packet is not None and packet.sensor_seq != self._published_seq:
                             self.counters.late += 1
             now = time.monotonic()
-            if self.peer is None:
+            if self.peer is None or (self.wire.fixed_peer and self.last_motor_rx_s is None):
+                if self.peer is not None:
+                    self._publish()   # a robot that sends unasked: sensor packets until answered
                 next_s = now + period
                 continue
             self._check_timeout(now)
@@ -249,14 +286,14 @@ class UdpRobotSim:
         c = self.counters
         c.received += 1
         try:
-            packet = unpack_motor(buf)
+            packet = self.wire.decode_motor(buf)
         except PacketError as exc:
             c.count_malformed(exc)
             return None
         if addr[0] != self._peer_ip or (self.config.peer_port is not None and addr[1] != self.config.peer_port):
             c.foreign += 1  # only the configured controller may connect or drive
             return None
-        if packet.sensor_seq == NO_SENSOR_SEQ:
+        if packet.sensor_seq == self.wire.hello_seq:
             c.hellos += 1
             self.peer, self._motor_seq = addr, packet.seq
             self._take(replace(packet, mode=MotorMode.DAMPING), now)   # a hello never drives
@@ -269,7 +306,7 @@ class UdpRobotSim:
             c.foreign += 1
             return None
         if self._motor_seq is not None:
-            d = seq_delta(packet.seq, self._motor_seq)
+            d = self.wire.seq_delta(packet.seq, self._motor_seq)
             if d == 0:
                 c.duplicate += 1
                 return None
@@ -314,13 +351,16 @@ class UdpRobotSim:
 
     def _publish(self) -> None:
         seq = self._sensor_seq
-        self._sensor_seq = (seq + 1) % SEQ_MODULUS
-        self._published = pack_sensor(SensorPacket(seq, self._status(), self.counters.rejected,
-                                                   self.backend.read_sensors()))
+        self._sensor_seq = (seq + 1) % self.wire.seq_modulus
+        self._published = self.wire.encode_sensor(seq, self._motor_seq, self._status(), self.counters.rejected,
+                                                  self.backend)
         self._published_seq = seq
         slot = seq % _RING
         self._sent_seq[slot] = seq
         self._sent_at[slot] = time.monotonic()
+        if self.config.drop_sensor and self._drop_rng.random() < self.config.drop_sensor:
+            self.counters.sensor_dropped += 1   # lost on the way
+            return
         self._send(self._published)
 
     def _resend(self) -> None:
@@ -336,8 +376,8 @@ class UdpRobotSim:
 
     # -- physics --------------------------------------------------------------------------------
     def damping_torques_nm(self) -> np.ndarray:
-        """tau = -K_d qdot on the current joint velocities."""
-        return -self._kd * self.data.qvel[bc.QVEL_JOINTS]
+        """tau = -K_d qdot on the current joint velocities (motor side)."""
+        return self.wire.damping_torques(self._kd, self.backend)
 
     def _physics_step(self) -> None:
         tau = self.damping_torques_nm() if self.damping else self._tau
@@ -364,15 +404,20 @@ class TruthLog:
 
     def __init__(self, sim: UdpRobotSim) -> None:
         self._pelvis = sim.model.body(bc.PELVIS_BODY).id
-        self._feet = [sim.model.site(name).id for name in bc.FOOT_SITES]
+        if sim.wire.robot == "cassie":   # a foot's centre: the middle of its toe and heel
+            from robot_host import cassie_constants as cc
+
+            self._feet = [[sim.model.site(n).id for n in pair] for pair in zip(cc.TOE_SITES, cc.HEEL_SITES)]
+        else:
+            self._feet = [[sim.model.site(name).id] for name in bc.FOOT_SITES]
         self.steps: list[int] = []
         self.rows: list[np.ndarray] = []
         sim.on_step = self._record
 
     def _record(self, step: int, data: mujoco.MjData) -> None:
         self.steps.append(step)
-        self.rows.append(np.concatenate((data.xpos[self._pelvis],
-                                         data.site_xpos[self._feet].ravel())))
+        feet = [data.site_xpos[ids].mean(axis=0) for ids in self._feet]
+        self.rows.append(np.concatenate((data.xpos[self._pelvis], *feet)))
 
     def save(self, path: Path) -> None:
         rows = np.array(self.rows).reshape(-1, 9)
@@ -381,13 +426,18 @@ class TruthLog:
                  feet_m=rows[:, 3:].reshape(-1, 2, 3))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m robot_host.udp_sim",
-                                description=__doc__.split("\n")[0])
-    p.add_argument("--port", type=int, required=True, help="UDP port (0: any free port)")
+def build_parser(prog: str = "python -m robot_host.udp_sim", description: str | None = None,
+                 port: int | None = None, peer: str = "127.0.0.1") -> argparse.ArgumentParser:
+    """The simulator's command line (``port`` None: --port is required; ``peer`` the default
+    --peer)."""
+    p = argparse.ArgumentParser(prog=prog, description=description or __doc__.split("\n")[0])
+    if port is None:
+        p.add_argument("--port", type=int, required=True, help="UDP port (0: any free port)")
+    else:
+        p.add_argument("--port", type=int, default=port, help=f"UDP port (default {port}; 0: any free port)")
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on")
-    p.add_argument("--peer", default="127.0.0.1",
-                   help="the controller's HOST or HOST:PORT; datagrams from anywhere else are dropped")
+    p.add_argument("--peer", default=peer,
+                   help=f"the controller's HOST or HOST:PORT (default {peer}); datagrams from anywhere else are dropped")
     p.add_argument("--world", type=Path, default=None, help="scenario TOML (default: flat)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep")
@@ -395,13 +445,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(mode="realtime")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
     p.add_argument("--motor-timeout-ms", type=float, default=20.0)
+    p.add_argument("--drop-sensor", type=float, default=0.0,
+                   help="share of sensor packets not sent (a lossy link; seeded by --seed)")
+    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--stats-json", type=Path, default=None, help="write counters and RTT here")
     p.add_argument("--truth-log", type=Path, default=None, help="write ground truth here (.npz)")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: list[str] | None = None, robot: str = "biped", parser: argparse.ArgumentParser | None = None) -> int:
+    prog = "udp_sim" if robot == "biped" else f"{robot}_udp_sim"
+    args = (parser or build_parser()).parse_args(argv)
     try:
         scenario = worlds.load_scenario(args.world) if args.world else None
         peer_host, _, peer_port = args.peer.partition(":")
@@ -409,15 +463,16 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--peer wants HOST or HOST:PORT, got {args.peer!r}")
         config = UdpSimConfig(mode=args.mode, motor_timeout_s=args.motor_timeout_ms / 1e3,
                               bind_host=args.bind, port=args.port, peer_host=peer_host,
-                              peer_port=int(peer_port) if peer_port else None)
+                              peer_port=int(peer_port) if peer_port else None, robot=robot,
+                              drop_sensor=args.drop_sensor, seed=args.seed)
         sim = UdpRobotSim(config, scenario)
     except (ValueError, OSError) as exc:
-        print(f"udp_sim: {exc}", file=sys.stderr)
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, lambda *_: sim.stop())
     truth = TruthLog(sim) if args.truth_log is not None else None
     host, port = sim.address
-    print(f"udp_sim: serving {sim.scenario.name} on {host}:{port} ({config.mode})", flush=True)
+    print(f"{prog}: serving {sim.scenario.name} on {host}:{port} ({config.mode})", flush=True)
     try:
         sim.serve(args.duration)
     except KeyboardInterrupt:
@@ -426,7 +481,7 @@ def main(argv: list[str] | None = None) -> int:
         sim.close()
     stats = {"counters": asdict(sim.counters), "rtt": sim.rtt_percentiles_ms(),
              "sim_time_s": float(sim.data.time), "fell": sim.monitor.fallen}
-    print(f"udp_sim: {json.dumps(stats)}", flush=True)
+    print(f"{prog}: {json.dumps(stats)}", flush=True)
     if truth is not None:
         truth.save(args.truth_log)
     if args.stats_json is not None:

@@ -14,6 +14,7 @@ import messages as m
 from runtime.config import loopback_config, loopback_endpoints
 from runtime.node import Node
 from runtime.zenoh_runtime import run_node
+from tests.robot_host.udp_helpers import watch_states
 
 pytestmark = pytest.mark.serial
 
@@ -71,28 +72,28 @@ def test_daemon_with_the_udp_backend_reports_state_from_the_udp_simulator(port_b
     sim = subprocess.Popen([sys.executable, "-m", "robot_host.udp_sim", "--port", str(sim_port), "--lockstep"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     robot = _start_robot(port_base, "--robot", f"udp:127.0.0.1:{sim_port}")
-    states = []
-
-    class Watcher(Node):
-        host = "planning_host"
-
-        def setup(self, ctx):
-            ctx.subscribe("state/robot", lambda msg, h: states.append(msg))
-
-    stop, thread = _run_in_thread(Watcher(), port_base)
-    try:
-        time.sleep(8.0)
-    finally:
-        stop.set()
-        thread.join(5)
-        robot.send_signal(signal.SIGTERM)
-        robot_out = robot.communicate(timeout=30)[0]
-        sim.send_signal(signal.SIGTERM)
-        sim.communicate(timeout=10)
+    states, robot_out = watch_states(port_base, 8.0, robot, sim)
     assert robot.returncode == 0, robot_out
     assert len(states) > 100, robot_out  # ~100 Hz once the link is up
     # the first second stands at the start height; later a load spike on this shared machine may
     # (correctly) trip the bridge's 10 ms link timeout into damping, which the state then reports
     assert 0.9 < states[10].walking_height_m < 1.1
+    assert all(s.mode in (m.ControllerMode.STOPPING, m.ControllerMode.WALKING, m.ControllerMode.DAMPING)
+               for s in states)
+
+
+def test_daemon_with_the_cassie_udp_backend_reports_state_from_the_cassie_simulator(port_base):
+    # UDP ports: the simulator on port_base + 3, the daemon's end on port_base + 2 (a UDP port: the
+    # hosts' Zenoh listeners are TCP)
+    sim_port, ctl_port = port_base + 3, port_base + 2
+    sim = subprocess.Popen([sys.executable, "-m", "robot_host.cassie_udp_sim", "--port", str(sim_port), "--lockstep",
+                            "--peer", f"127.0.0.1:{ctl_port}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True)
+    robot = _start_robot(port_base, "--robot", f"cassie-udp:127.0.0.1:{sim_port}", "--udp-port", str(ctl_port))
+    states, robot_out = watch_states(port_base, 8.0, robot, sim)
+    assert robot.returncode == 0, robot_out
+    assert len(states) > 100, robot_out
+    # Cassie steps in place at its start height (no planner: the gate's watchdog)
+    assert 0.95 < states[10].walking_height_m < 1.05, states[10]
     assert all(s.mode in (m.ControllerMode.STOPPING, m.ControllerMode.WALKING, m.ControllerMode.DAMPING)
                for s in states)

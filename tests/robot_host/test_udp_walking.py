@@ -7,10 +7,7 @@ import json
 import math
 import os
 import signal
-import subprocess
-import sys
 import time
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -23,6 +20,7 @@ from messages import WalkCommand
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 from robot_host.udp_bridge import UdpBridgeBackend, UdpBridgeConfig
 from robot_host.udp_packets import STATUS_DAMPING, STATUS_FALLEN, STATUS_MOTOR_TIMEOUT
+from tests.robot_host.udp_helpers import sim_process
 
 LOOPBACK = UdpBridgeConfig(local_host="127.0.0.1")
 # In lockstep the simulator, not a wall clock, sets the pace: on a loaded test machine a round trip
@@ -36,22 +34,9 @@ SCHEDULE = CommandSchedule((
 DURATION_S = 5.0
 
 
-@contextmanager
 def udp_sim(*args: str):
     """Run the simulator on a free loopback port; yield (process, port)."""
-    proc = subprocess.Popen([sys.executable, "-m", "robot_host.udp_sim", "--port", "0", *args],
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        if not line.startswith("udp_sim: serving"):
-            raise RuntimeError(f"udp_sim did not start: {line!r}")
-        yield proc, int(line.split()[4].rsplit(":", 1)[1])
-    finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGCONT)
-            proc.terminate()
-        proc.wait(timeout=20)
-        proc.stdout.close()
+    return sim_process("robot_host.udp_sim", *args)
 
 
 def _footholds(truth_by_tick, result) -> np.ndarray:
