@@ -60,7 +60,7 @@ def resolve_scenario(name_or_path: str | None) -> worlds.Scenario:
 @dataclass(frozen=True)
 class RobotHostParams:
     scenario: str | None = None
-    robot: str = ROBOTS[0]  # the simulated robot: one of sim.ROBOTS
+    robot: str = ROBOTS[0]  # the simulated robot: "biped" or "cassie" (robots.ROBOTS)
     real_time_factor: float = 1.0  # on the sim clock: 0 = as fast as possible
     state_rate_hz: float = 100.0
     odom_rate_hz: float = 30.0

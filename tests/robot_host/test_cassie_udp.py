@@ -93,7 +93,10 @@ def test_lockstep_cassie_walks_over_udp_and_recovers_lost_packets(tmp_path, port
             assert not bridge.damping and counters.link_losses == 0
     stats = json.loads(stats_file.read_text())
     truth = np.load(truth_file)
-    summary = {"bridge": counters.as_dict(), "sim": stats["counters"], "steps": result.steps_taken}
+    summary = {"bridge": counters.as_dict(), "sim": stats["counters"], "rtt_ms": stats["rtt"],
+               "steps": result.steps_taken, "wall_s": result.wall_time_s,
+               "x_m": float(truth["pelvis_m"][-1, 0] - truth["pelvis_m"][0, 0])}
+    print(json.dumps(summary))   # the figures, in the test log (-s)
     assert not stats["fell"], summary
     assert stats["counters"]["steps"] == result.ticks == 6000, summary
     assert stats["counters"]["sensor_dropped"] >= 20, summary     # about 1 % of 6000 lost on the way...
