@@ -53,3 +53,31 @@ def test_robot_choice_is_checked_and_cassie_carries_the_cameras_on_its_pelvis():
     np.testing.assert_allclose(offset, (0.17, 0.0, 0.08), atol=1e-9)
     # looking forward, 20 degrees down
     assert cam[:3, 2] @ (1.0, 0.0, 0.0) == pytest.approx(np.cos(np.radians(20.0)), abs=1e-6)
+
+
+def test_the_daemon_builds_cassie_from_its_robot_flag():
+    import argparse
+
+    import pytest
+
+    from robot_host.bridge_node import RobotBridgeNode
+    from robot_host.daemon import make_node
+    from robot_host.robot_node import RobotSimNode
+    from runtime.config import HostConfig
+
+    def args(robot, udp_port=None):
+        return argparse.Namespace(robot=robot, scenario=None, rtf=None, udp_port=udp_port)
+
+    config = HostConfig("robot_host", params={"robot": "biped"})
+    node = make_node(config, args("cassie"))   # the flag overrides the config's robot
+    assert isinstance(node, RobotSimNode) and node.sim.robot == "cassie"
+    assert make_node(HostConfig("robot_host", params={"robot": "cassie"}), args("sim")).sim.robot == "cassie"
+    bridge = make_node(config, args("cassie-udp:127.0.0.1:25000"))
+    assert isinstance(bridge, RobotBridgeNode)
+    assert (bridge.robot, bridge.robot_addr, bridge.local_port, bridge.controller.n_motors) == (
+        "cassie", ("127.0.0.1", 25000), 25001, 10)
+    assert make_node(config, args("udp:127.0.0.1:25000", udp_port=26001)).local_port == 26001
+    with pytest.raises(ValueError, match="--udp-port needs"):
+        make_node(config, args("cassie", udp_port=26001))
+    with pytest.raises(ValueError, match="cassie-udp:HOST:PORT"):
+        make_node(config, args("cassie-udp:127.0.0.1"))
