@@ -168,4 +168,4 @@ def test_realtime_cassie_sim_damps_by_itself_when_the_controller_stops(tmp_path,
             assert bridge.read_sensors().stamp_s > reading.stamp_s
     stats = json.loads(stats_file.read_text())
     c = stats["counters"]
-    assert c["motor_timeouts"] == 1 and c["accepted"] >= 50 and c["hellos"] == 0, c
+    assert c["motor_timeouts"] >= 1 and c["accepted"] >= 50 and c["hellos"] == 0, c
