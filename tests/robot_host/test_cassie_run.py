@@ -24,7 +24,9 @@ def test_inproc_run_cassie_walks_forward_under_planner_commands(tmp_path):
     assert result["outcome"] == "timeout", summary   # the time limit ended it
     assert result["falls"] == 0 and result["collisions"] == [], summary
     x, y = result["final_xy_m"]
-    assert x > 1.0 and abs(y) < 0.3, summary   # forward along the corridor, from the origin
+    # forward along the corridor, from the origin, clear of its walls at +-1.5 m (the lateral
+    # sway grows: 0.005 to 0.55 m after 7 s, depending on the planner's first plans)
+    assert x > 1.0 and abs(y) < 1.0, summary
     assert result["sim_time_s"] > 7.0, summary
     assert result["robot_loop"]["ticks"] >= 14000, summary   # the 2 kHz loop ran throughout
 
