@@ -483,8 +483,8 @@ def _explored(cfg: PerceptionConfig, bands: _BandCounter, h_over: NDArray, voxel
 
 def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArray,
                             cfg: PerceptionConfig) -> NDArray[np.bool_]:
-    """Cells with nothing overhead below the robot's height whose head band [free_from,
-    robot height) was seen free in at least `explored_layer_fraction` of its 1.25 cm layers (per
+    """Cells (``top``: the height of the lowest overhang over each voxel column) with nothing
+    overhead below the robot's height whose head band [free_from, robot height) was seen free in at least `explored_layer_fraction` of its 1.25 cm layers (per
     voxel column; a 0.5 m cell needs it in half of its columns). Other cells pass.
 
     A voxel is observed once any ray crossed part of it: a slab lying inside two voxels, seen
@@ -495,7 +495,9 @@ def _head_band_seen_through(voxel_map: VoxelMap, ground_z_m: NDArray, top: NDArr
     s = cfg.voxel_size_m
     per = FREE_BINS_PER_VOXEL
     v = cfg.voxels_per_cell
-    top_col = np.repeat(np.repeat(top, v, axis=0), v, axis=1) if v > 1 else top
+    top_col = top  # per voxel column (``_explored`` spreads the cells' tops)
+    if top_col.shape != (ny, nx):
+        raise ValueError(f"top has shape {top_col.shape}, the voxel columns {(ny, nx)}")
     check = top_col >= cfg.robot_height_m  # nothing overhead below the robot's height
     ok = np.ones((ny, nx), dtype=bool)
     if check.any():

@@ -217,3 +217,16 @@ def test_wall_has_no_holes_and_a_doorway_keeps_its_width(opening_y_m):
     # the free run through the wall is the opening, to within a voxel on each side
     passable = column != CellClass.OBSTACLE
     assert 0.9 - 0.2 - 1e-9 <= passable.sum() * grid.resolution_m <= 0.9 + 1e-9
+
+
+def test_the_papers_half_metre_cells_map_a_box_and_a_slab():
+    # the 0.5 m grid (five voxels a side) takes the same rules: it raised an IndexError in the
+    # head-band check, which spread the cells' heights to the voxel columns twice
+    boxes = [((3.0, -1.0, 0.0), (3.5, 0.0, 0.8)), ((4.0, 0.5, 1.0), (5.0, 1.5, 1.1))]
+    grid = sweep(boxes, np.arange(-0.5, 2.5, 0.1), camera_height_m=0.9, cell_size_m=0.5)
+    assert grid.resolution_m == 0.5
+    assert np.all(grid.cell_class[cells_inside(grid, 3.0, 3.5, -1.0, 0.0)] == CellClass.OBSTACLE)
+    assert np.all(grid.cell_class[cells_inside(grid, 1.0, 2.5, -1.0, 0.0)] == CellClass.FREE)
+    under = cells_inside(grid, 4.0, 4.5, 0.5, 1.5)  # the slab's near half (its far corner is off the view)
+    assert np.all(grid.cell_class[under] == CellClass.HEIGHT_CONSTRAINED)
+    assert np.all(np.abs(grid.admissible_height_m[under] - 0.75) <= 0.03), grid.admissible_height_m[under]
