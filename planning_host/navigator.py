@@ -59,7 +59,8 @@ from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map
 from planning_host.ocp import local_ocp_config, reactive_ocp_config
 from planning_host.params import PlanningHostParams
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
-                                    SolverFailed, command_from_plan, fallback_plan, initial_condition)
+                                    SolverFailed, command_from_plan, fallback_plan, initial_condition,
+                                    wrap_angle)
 from planning_host.trajopt import SolverOptions
 from planning_host.view_cut import limit_to_view
 
@@ -423,7 +424,7 @@ class Navigator:
         events += self._check_stall(inp.now_s, xy, goal_local)
         heading = None
         if p.look_before_stepping:
-            goal_local, heading = self._look_first(grid, xy, goal_local)
+            goal_local, heading = self._look_first(grid, xy, goal_local, yaw)
         lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles,
                                  max(self.local.lowest_qz_m + p.s_h_m, p.look_crouch_admissible_m)
                                  if p.look_before_stepping else None)
@@ -441,16 +442,19 @@ class Navigator:
             events += self._set_outcome(Outcome.PLANNING, "planning again")
         return GlobalOutput(out_path, plan, lmap, tuple(events))
 
-    def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray) -> tuple:
+    def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray, yaw: float = 0.0) -> tuple:
         """Look before stepping (``look_before_stepping``): (local goal, heading or None).
 
         The straight way to the local goal is sampled every half cell beyond the robot's own
-        footprint; at its first unexplored cell the local goal is cut back to the last explored
-        point. With less than 0.3 m left, the robot stays where it is and turns toward the
-        original local goal, to see it (crouched, when the cells report something overhead:
-        ``extract_local_map``'s suspected ceilings). The same place looked at for ``look_cycles``
-        cycles in a row is walked to anyway when nothing was seen there (the ground right before
-        the feet is below the camera's view), and given up for this goal otherwise."""
+        footprint; at its first unexplored cell the local goal is cut back so that the robot's
+        footprint ends at the last explored point. With less than 0.3 m left, the robot stays where
+        it is and turns toward the original local goal, to see it (crouched, when the cells report
+        something overhead: ``extract_local_map``'s suspected ceilings). The same place looked at
+        for ``look_cycles`` cycles in a row is walked to anyway when nothing was seen there (the
+        ground right before the feet is below the camera's view), and given up for this goal
+        otherwise. A cycle counts only once the robot faces the place (within
+        ``look_facing_deg``): turning at the command box's 20 deg/s, a robot asked to look behind
+        itself had not turned yet after three cycles."""
         way = goal_local - xy
         length = float(np.hypot(*way))
         near = self.params.r_robot_m
@@ -467,14 +471,18 @@ class Navigator:
         if unknown.size == 0:
             self._look_count = 0
             return goal_local, None
-        reach = float(s[unknown[0]]) - step
+        # the robot's front edge, not its centre, stops at the last explored point: a local goal
+        # cut back only to the first unexplored cell put half the robot into what it had not
+        # seen (a wall 0.63 m beside the start was side-stepped into)
+        reach = float(s[unknown[0]]) - step - near
         if reach >= 0.3:
             self._look_count = 0
             return xy + way * (reach / length), None
+        facing = abs(wrap_angle(math.atan2(way[1], way[0]) - yaw)) <= math.radians(self.params.look_facing_deg)
         if self._look_xy is not None and np.hypot(*(self._look_xy - xy)) <= 0.3:
-            self._look_count += 1
+            self._look_count += 1 if facing else 0
         else:
-            self._look_xy, self._look_count = xy.copy(), 1
+            self._look_xy, self._look_count = xy.copy(), 1 if facing else 0
         if self._look_count > self.params.look_cycles:
             first = pts[unknown[0]]
             rc_first = rc[unknown[0]]

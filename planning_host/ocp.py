@@ -122,9 +122,13 @@ class OcpConfig:
     knee_ahead_nominal_m: float = 0.30
     knee_ahead_per_m: float = 0.55
     # q_z: never below the command box's lowest height (the gate would raise the robot back to it),
-    # up to the controller's highest (a measured start above the box stays a feasible node 0)
-    x_lower: tuple[float, ...] = (-_INF, -_INF, limits.BOX_Q_Z_M.lo, -_INF, -1.5, -1.5, -1.0, -_INF)
-    x_upper: tuple[float, ...] = (_INF, _INF, limits.CONTROLLER_Q_Z_M.hi, _INF, 1.5, 1.5, 1.0, _INF)
+    # up to the controller's highest (a measured start above the box stays a feasible node 0); the
+    # yaw rate inside the box's turning rate, which the gate clips to (planned faster, the robot
+    # turned slower than its plan: 40 % of a generated tunnel world's commands were clipped)
+    x_lower: tuple[float, ...] = (-_INF, -_INF, limits.BOX_Q_Z_M.lo, -_INF, -1.5, -1.5, -1.0,
+                                  limits.BOX_YAW_RATE_RADPS.lo)
+    x_upper: tuple[float, ...] = (_INF, _INF, limits.CONTROLLER_Q_Z_M.hi, _INF, 1.5, 1.5, 1.0,
+                                  limits.BOX_YAW_RATE_RADPS.hi)
     u_lower: tuple[float, ...] = (-100.0, -100.0, -100.0, -20.0)
     u_upper: tuple[float, ...] = (100.0, 100.0, 100.0, 20.0)
     weights: OcpWeights = OcpWeights()

@@ -62,6 +62,9 @@ class PlanningHostParams:
     # camera cannot see the ground right before its feet).
     look_before_stepping: bool = True
     look_cycles: int = 3
+    # a look cycle counts only with the robot's heading this close to the place looked at (the
+    # depth camera's half field of view is 43.5 deg): it turns at 20 deg/s at most
+    look_facing_deg: float = 30.0
     # Unexplored cells that report a height (an overhang whose underside was not seen from below,
     # or space seen free only up to some height) count toward the local map's h_min at that height,
     # but no lower than this admissible height (the lowest walking height + s_h): the robot walks

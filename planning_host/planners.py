@@ -38,10 +38,12 @@ from planning_host.trajopt import Solution, SolverFailed, SolverOptions, Traject
 from planning_host.vslip import NX, VslipModel
 
 __all__ = ["LocalPlanner", "LocalPlannerConfig", "Plan", "ReactivePlanner", "ReactivePlannerConfig",
-           "SolverFailed", "command_from_plan", "fallback_plan", "initial_condition", "reactive_target"]
+           "SolverFailed", "command_from_plan", "fallback_plan", "initial_condition", "reactive_target",
+           "wrap_angle"]
 
 
-def _wrap(angle_rad: float) -> float:
+def wrap_angle(angle_rad: float) -> float:
+    """The angle in [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -232,7 +234,7 @@ class LocalPlanner(_Planner):
             heading = float(heading_rad)
         else:
             heading = math.atan2(to_goal[1], to_goal[0]) if np.hypot(*to_goal) > 0.1 else x0[3]
-        phi_t = x0[3] + _wrap(heading - x0[3])
+        phi_t = x0[3] + wrap_angle(heading - x0[3])
         target = np.array([goal[0], goal[1], qz_t, phi_t, 0.0, 0.0, 0.0, 0.0])
         obs, r_obs = self._obstacles(local_map, x0[:2])
         problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling)
@@ -263,7 +265,7 @@ class ReactivePlanner(_Planner):
         """Plan from ``x_init`` toward ``local_plan``; raises :class:`SolverFailed`."""
         x0 = np.asarray(x_init, dtype=np.float64)
         target = reactive_target(local_plan, x0[:2], self.config.lookahead_m)
-        target[3] = x0[3] + _wrap(target[3] - x0[3])
+        target[3] = x0[3] + wrap_angle(target[3] - x0[3])
         obs, r_obs = self._obstacles(local_map, x0[:2])
         problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, None)
         return self._solve(problem, stamp_s, target, local_map.h_min_m, warm)

@@ -87,12 +87,14 @@ def test_with_no_path_it_walks_to_the_frontier_nearest_the_goal():
     assert target is not None and cls[grid.cell_of(target)] == FREE
     assert np.min(np.hypot(*(pocket - target).T)) <= 1.0 + 1e-9  # a place to look into the pocket from
     nav = Navigator(frontier_params)
-    result = drive(nav, grid, [1.0, 3.0], [9.5, 3.0], duration_s=60.0,
+    # bounded: the frontiers around the pocket are each walked to and looked into, facing them
+    # (turning at 20 deg/s); about 75 s of simulated time
+    result = drive(nav, grid, [1.0, 3.0], [9.5, 3.0], duration_s=120.0,
                    until=lambda n, r: n.outcome is Outcome.UNREACHABLE)
     kinds = [(e.kind, e.severity) for _, e in result.events]
     assert (m.EventKind.INFO, m.Severity.INFO) in kinds  # exploring
     assert nav.counts["frontiers"] >= 1 and nav.visited_xy
-    assert nav.outcome is Outcome.UNREACHABLE and result.t_s < 60.0
+    assert nav.outcome is Outcome.UNREACHABLE and result.t_s < 120.0
 
 
 def test_an_unreachable_goal_is_reported_within_a_bounded_number_of_cycles(nav):
