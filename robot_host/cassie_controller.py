@@ -44,9 +44,10 @@ from robot_host import cassie_constants as cc
 from robot_host import cassie_model as cm
 from robot_host.backend import SensorReading
 from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState
-from robot_host.controller import TouchdownRecord, _smooth, check_command
-from robot_host.hlip import HlipStepper, nominal_steps
+from robot_host.controller import TouchdownRecord, check_command
 from robot_host.controller_config import check_gait_timing
+from robot_host.gait import GaitController, clamp as _clamp, smooth
+from robot_host.hlip import HlipStepper
 from runtime.config import require_finite
 
 GRAVITY_MPS2 = 9.81
@@ -103,11 +104,7 @@ class CassieControllerConfig:
         check_gait_timing(self)
 
 
-def _clamp(v: float, bound: float) -> float:
-    return bound if v > bound else (-bound if v < -bound else v)
-
-
-class CassieController:
+class CassieController(GaitController):
     """Call ``tick(reading)`` every physics step; it returns the 10 motor torques (N m, motor side)."""
 
     n_motors = cc.NU
@@ -130,20 +127,10 @@ class CassieController:
         cfg = self.config
         self.estimator.reset()
         self.touchdowns.clear()
-        self.stance_leg = cc.LEFT
-        self.steps_taken = 0
-        self._step_start_s: float | None = None
-        self._last_stamp_s: float | None = None
-        self._vx = self._vy = self._yaw_rate = 0.0
-        self._z_target = cfg.initial_height_m
-        self._z_rate = 0.0
+        self._reset_gait(cc.LEFT, cfg.initial_height_m)
         self._z_int = 0.0
-        self._yaw_target: float | None = None
-        self._swing_start: tuple[float, float] | None = None
-        self._step_u = (0.0, 0.0)
         self._swing_prev: np.ndarray | None = None
         self._vel_sum = np.zeros(2)
-        self._vel_count = 0
         self._vel_bias = np.zeros(2)
         self.last_state: CassieState | None = None
 
@@ -152,29 +139,19 @@ class CassieController:
 
     @property
     def targets(self) -> tuple[float, float, float, float]:
-        return self._vx, self._vy, self._z_target, self._yaw_rate
+        """Rate-limited internal targets (vx, vy, q_z, yaw_rate)."""
+        return self._python_targets()
 
     @property
     def phase(self) -> float:
-        if self._step_start_s is None or self._last_stamp_s is None:
-            return 0.0
-        return (self._last_stamp_s - self._step_start_s) / self.config.step_time_s
+        """Fraction of the current step elapsed, in [0, 1)."""
+        return self._python_phase()
 
     def tick(self, reading: SensorReading) -> np.ndarray:
         cfg = self.config
         t = reading.stamp_s
-        period = cfg.step_time_s
-        if self._step_start_s is None:
-            self._step_start_s = t - cfg.initial_phase * period
-            self._last_stamp_s = t
-        dt = max(t - self._last_stamp_s, 0.0)
-        self._last_stamp_s = t
         standing = cfg.mode == "stand"
-        switched = not standing and t - self._step_start_s >= period
-        if switched:
-            self.stance_leg = 1 - self.stance_leg
-            self._step_start_s += period * math.floor((t - self._step_start_s) / period)
-            self.steps_taken += 1
+        dt, switched = self._advance_clock(t, walking=not standing)
         self._reading_pos, self._reading_vel = reading.joint_pos_rad, reading.joint_vel_radps
         self._foot_rate = (float(reading.joint_vel_radps[cc.NU + 2]),
                            float(reading.joint_vel_radps[cc.NU + 5]))
@@ -182,7 +159,7 @@ class CassieController:
         self.last_state = est
         if self._yaw_target is None:
             self._yaw_target = est.yaw_rad
-        self._update_targets(dt, est)
+        self._follow_command(dt, est.yaw_rad, cfg.accel_limit_mps2)
         tau = np.zeros(cc.NU)
         if standing:
             self._standing_torques(est, tau)
@@ -202,18 +179,6 @@ class CassieController:
         return tau * self._inv_gear
 
     # -- internals -------------------------------------------------------------------------------
-    def _update_targets(self, dt: float, est: CassieState) -> None:
-        cfg, cmd = self.config, self.command
-        dv, dz = cfg.accel_limit_mps2 * dt, cfg.height_rate_limit_mps * dt
-        self._vx += _clamp(cmd.vx_mps - self._vx, dv)
-        self._vy += _clamp(cmd.vy_mps - self._vy, dv)
-        step_z = _clamp(cmd.qz_m - self._z_target, dz)
-        self._z_target += step_z
-        self._z_rate = step_z / dt if dt > 0 else 0.0
-        self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate, cfg.yaw_accel_limit_radps2 * dt)
-        err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
-        self._yaw_target = est.yaw_rad + _clamp(err, cfg.yaw_error_limit_rad)
-
     def _to_pelvis(self, est: CassieState, v_heading) -> np.ndarray:
         c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
         vw = np.array((c * v_heading[0] - s * v_heading[1], s * v_heading[0] + c * v_heading[1],
@@ -308,40 +273,19 @@ class CassieController:
         self._foot_flat(est, leg, tau, 0.3 * cfg.foot_kp, cfg.foot_kd)
 
     def _plan_step(self, est: CassieState, swing: int, t_left_s: float) -> tuple[float, float]:
-        cfg = self.config
+        """The H-LIP step from the CoM; the inner step of the lateral orbit (w - |v| T) is kept at
+        least ``narrow_step_m``."""
         com = est.pelvis_rel_stance_m + est.com_rel_pelvis_m
         self._hlip.set_height(max(float(com[2]), 0.3))
         x, y = float(com[0]), float(com[1])
         vx, vy = float(est.vel_mps[0]), float(est.vel_mps[1])
-        period = cfg.step_time_s
-        u = (self._vx + self._vel_bias[0]) * period
-        ux = self._hlip.step(x, vx, t_left_s, u, u)
-        sign = 1.0 if swing == cc.LEFT else -1.0
-        v_lat = self._vy + self._vel_bias[1]
-        # the inner step of the lateral orbit is w - |v| T: keep it at least narrow_step_m
-        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.narrow_step_m)
-        ua, ub = nominal_steps(v_lat, period, width, sign)
-        uy = self._hlip.step(y, vy, t_left_s, ua, ub)
-        ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
-        if sign > 0:
-            uy = min(max(uy, cfg.min_step_width_m), cfg.max_step_m)
-        else:
-            uy = max(min(uy, -cfg.min_step_width_m), -cfg.max_step_m)
-        return ux, uy
+        return self._hlip_steps(x, vx, y, vy, swing == cc.LEFT, t_left_s, self._vel_bias,
+                                self.config.narrow_step_m)
 
     def _swing_torques(self, est: CassieState, leg: int, t_in_step: float, tau: np.ndarray) -> None:
         cfg = self.config
         period = cfg.step_time_s
-        s = t_in_step / period
-        if s < cfg.plan_freeze_phase:
-            self._step_u = self._plan_step(est, leg, period - t_in_step)
-        blend = _smooth(s / cfg.swing_land_phase)
-        x0, y0 = self._swing_start
-        fx = x0 + (self._step_u[0] - x0) * blend
-        fy = y0 + (self._step_u[1] - y0) * blend
-        s_c = min(s, 1.0)
-        lift = cfg.swing_height_m * 16.0 * s_c * s_c * (1 - s_c) * (1 - s_c)
-        lift -= cfg.landing_depth_m * s_c * s_c * s_c
+        s, fx, fy, lift = self._swing_curve(est, leg, t_in_step)
         stance_foot = est.feet_rel_pelvis_m[1 - leg]
         target = self._to_pelvis(est, (stance_foot[0] + fx, stance_foot[1] + fy, stance_foot[2] + lift))
         prev = self._swing_prev
@@ -352,7 +296,7 @@ class CassieController:
         o = 5 * leg
         tau[o:o + 4] += ls.jac_motor[:, :4].T @ force + ls.gravity_motor_nm[:4]
         # the swing hip turns the foot ahead of the pelvis by yaw_rate T / 2 about the pelvis' z
-        yaw_joint = 0.5 * self._yaw_rate * period * _smooth(s) / float(ls.hip_axes[1, 2])
+        yaw_joint = 0.5 * self._yaw_rate * period * smooth(s) / float(ls.hip_axes[1, 2])
         jp, jv = self._reading_pos, self._reading_vel
         tau[o + cc.HIP_YAW] = (cfg.swing_yaw_kp * (yaw_joint - jp[o + cc.HIP_YAW])
                                - cfg.swing_yaw_kd * jv[o + cc.HIP_YAW] + ls.gravity_motor_nm[1])
@@ -363,19 +307,16 @@ class CassieController:
         leg = self.stance_leg
         foot = est.feet_rel_pelvis_m[leg]
         n = max(self._vel_count, 1)
-        cfg, cmd = self.config, self.command
+        cfg = self.config
         mean = self._vel_sum / n
-        gains = ((cfg.velocity_ki, cfg.velocity_bias_limit_mps),
-                 (cfg.lateral_velocity_ki, cfg.lateral_velocity_bias_limit_mps))
-        for i, (target, (ki, limit)) in enumerate(zip((self._vx, self._vy), gains)):
-            self._vel_bias[i] = _clamp(self._vel_bias[i] + ki * (target - mean[i]), limit)
+        self._update_velocity_bias(mean, ((cfg.velocity_ki, cfg.velocity_bias_limit_mps),
+                                          (cfg.lateral_velocity_ki, cfg.lateral_velocity_bias_limit_mps)))
         length = float(np.linalg.norm(foot))
         self.touchdowns.append(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg, leg_length_m=length,
             leg_angle_rad=math.atan2(float(foot[0]), -float(foot[2])),
             abduction_rad=math.atan2(float(foot[1]), -float(foot[2])),
             foot_rel_pelvis_m=tuple(float(v) for v in foot), vx_mps=float(mean[0]),
-            vy_mps=float(mean[1]), q_z_m=est.q_z_m,
-            command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
+            vy_mps=float(mean[1]), q_z_m=est.q_z_m, command=self._command_tuple()))
         self._vel_sum[:] = 0.0
         self._vel_count = 0

@@ -57,7 +57,8 @@ from robot_host.biped_model import DEFAULT_GEOMETRY, BipedGeometry
 from robot_host.compiled import resolve_implementation
 from robot_host.controller_config import ControllerConfig
 from robot_host.estimator import EstimatedState, StateEstimator, rot_apply_t
-from robot_host.hlip import HlipStepper, nominal_steps
+from robot_host.gait import GaitController, smooth
+from robot_host.hlip import HlipStepper
 from robot_host.leg_kinematics import inverse_kinematics
 from runtime.config import require_finite
 
@@ -86,11 +87,6 @@ class TouchdownRecord:
     command: tuple[float, float, float, float]
 
 
-def _clamp(value: float, bound: float) -> float:
-    """value limited to [-bound, bound] (bound >= 0)."""
-    return bound if value > bound else (-bound if value < -bound else value)
-
-
 def check_command(command: WalkCommand) -> WalkCommand:
     """``command`` if the controller can follow it; ValueError (naming the field) for a non-finite
     component or a height outside ``messages.limits.CONTROLLER_Q_Z_M``."""
@@ -106,22 +102,7 @@ def check_command(command: WalkCommand) -> WalkCommand:
     return command
 
 
-def segment_step_scale(delta: tuple[float, ...], max_step: tuple[float, ...]) -> float:
-    """The fraction of ``delta`` to move this tick: the largest s <= 1 with |s delta_i| <= max_step_i
-    for every component, so the point moves along the straight segment to its target."""
-    scale = 1.0
-    for d, step in zip(delta, max_step):
-        if abs(d) > step:
-            scale = min(scale, step / abs(d))
-    return scale
-
-
-def _smooth(s: float) -> float:
-    s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
-class WalkingController:
+class WalkingController(GaitController):
     """Call ``tick(reading)`` every physics step; it returns the 8 motor torques (N m).
 
     ``implementation``: "compiled" (``kernels.tick``, the default) or "python" (this module);
@@ -165,19 +146,9 @@ class WalkingController:
         cfg = self.config
         self.estimator.reset()
         self.touchdowns.clear()
-        self.stance_leg = bc.LEFT
-        self.steps_taken = 0
-        self._step_start_s: float | None = None
-        self._last_stamp_s: float | None = None
-        self._vx = self._vy = self._yaw_rate = 0.0
-        self._z_target = cfg.initial_height_m
-        self._z_rate = 0.0
-        self._yaw_target: float | None = None
-        self._swing_start: tuple[float, float] | None = None
-        self._step_u = (0.0, 0.0)
+        self._reset_gait(bc.LEFT, cfg.initial_height_m)
         self._q_swing_prev: tuple[float, ...] | None = None
         self._vel_sum = [0.0, 0.0]
-        self._vel_count = 0
         self._vel_bias = [0.0, 0.0]
         self._last_state = None
         if self._kernels is not None:
@@ -272,7 +243,7 @@ class WalkingController:
         if k is not None:
             s = self._kernel_state
             return float(s[k.CS_VX]), float(s[k.CS_VY]), float(s[k.CS_Z_TARGET]), float(s[k.CS_YAW_RATE])
-        return self._vx, self._vy, self._z_target, self._yaw_rate
+        return self._python_targets()
 
     @property
     def phase(self) -> float:
@@ -283,27 +254,13 @@ class WalkingController:
             if math.isnan(s[k.CS_STEP_START]):
                 return 0.0
             return float(s[k.CS_LAST_STAMP] - s[k.CS_STEP_START]) / self.config.step_time_s
-        if self._step_start_s is None or self._last_stamp_s is None:
-            return 0.0
-        return (self._last_stamp_s - self._step_start_s) / self.config.step_time_s
+        return self._python_phase()
 
     def tick(self, reading: SensorReading) -> np.ndarray:
         if self._kernels is not None:
             return self._tick_compiled(reading)
-        cfg = self.config
         t = reading.stamp_s
-        period = cfg.step_time_s
-        if self._step_start_s is None:
-            self._step_start_s = t - cfg.initial_phase * period
-            self._last_stamp_s = t
-        dt = max(t - self._last_stamp_s, 0.0)
-        self._last_stamp_s = t
-        switched = t - self._step_start_s >= period
-        if switched:
-            self.stance_leg = 1 - self.stance_leg
-            # whole periods, so a late reading keeps the phase grid
-            self._step_start_s += period * math.floor((t - self._step_start_s) / period)
-            self.steps_taken += 1
+        dt, switched = self._advance_clock(t)
         est = self.estimator.update(reading, self.stance_leg)
         self._last_state = est
         stance, swing = self.stance_leg, 1 - self.stance_leg
@@ -343,37 +300,19 @@ class WalkingController:
         if switched:
             self.stance_leg = 1 - self.stance_leg
             self.steps_taken += 1
-            k, td, cmd = self._kernels, self._kernel_td.tolist(), self.command
+            k, td = self._kernels, self._kernel_td.tolist()
             self.touchdowns.append(TouchdownRecord(
                 stamp_s=reading.stamp_s, stance_leg=self.stance_leg, leg_length_m=td[k.T_LENGTH],
                 leg_angle_rad=td[k.T_ANGLE], abduction_rad=td[k.T_ABDUCTION],
                 foot_rel_pelvis_m=tuple(td[k.T_FOOT:k.T_FOOT + 3]), vx_mps=td[k.T_VX],
                 vy_mps=td[k.T_VY], q_z_m=td[k.T_QZ],
-                command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
+                command=self._command_tuple()))
         return tau.copy()
 
     def _update_targets(self, dt: float, est: EstimatedState) -> None:
-        cfg, cmd = self.config, self.command
-        vx, vy, z = self._vx, self._vy, self._z_target
-        dv, dz_max = self._accel_mps2 * dt, cfg.height_rate_limit_mps * dt
-        step_z = _clamp(cmd.qz_m - z, dz_max)
-        new = (vx + _clamp(cmd.vx_mps - vx, dv), vy + _clamp(cmd.vy_mps - vy, dv), z + step_z)
-        # (a step that arrives at the command, or stays, is in the region: no check needed)
-        if (self._region is not None and new != (cmd.vx_mps, cmd.vy_mps, cmd.qz_m) and new != (vx, vy, z)
-                and not self._in_region(new)):
-            # each axis on its own would leave the region: along the straight segment instead
-            scale = segment_step_scale((cmd.vx_mps - vx, cmd.vy_mps - vy, cmd.qz_m - z), (dv, dv, dz_max))
-            if scale >= 1.0:
-                new = (cmd.vx_mps, cmd.vy_mps, cmd.qz_m)
-            else:
-                new = (vx + scale * (cmd.vx_mps - vx), vy + scale * (cmd.vy_mps - vy), z + scale * (cmd.qz_m - z))
-            step_z = new[2] - z
-        self._vx, self._vy, self._z_target = new
-        self._z_rate = step_z / dt if dt > 0 else 0.0
-        self._yaw_rate += _clamp(cmd.yaw_rate_radps - self._yaw_rate,
-                                 cfg.yaw_accel_limit_radps2 * dt)
-        err = math.remainder(self._yaw_target + self._yaw_rate * dt - est.yaw_rad, 2 * math.pi)
-        self._yaw_target = est.yaw_rad + _clamp(err, cfg.yaw_error_limit_rad)
+        """One tick of the rate limiter: ``GaitController._follow_command`` at this tick's vx/vy
+        rate (``braking``) inside ``feasible_region`` (``kernels._update_targets`` in numba)."""
+        self._follow_command(dt, est.yaw_rad, self._accel_mps2, None if self._region is None else self._in_region)
 
     def _to_leg_frame(self, est: EstimatedState, v_heading: tuple[float, float, float]):
         cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
@@ -404,48 +343,25 @@ class WalkingController:
                                 + cfg.yaw_kd * (est.yaw_rate_radps - self._yaw_rate))
 
     def _plan_step(self, est: EstimatedState, swing: int, t_left_s: float) -> tuple[float, float]:
+        """The H-LIP step from the pelvis (the CoM ``com_below_pelvis_m`` below the height target)."""
         cfg = self.config
-        hlip = self._hlip
-        hlip.set_height(max(self._z_target - cfg.com_below_pelvis_m, 0.3))
+        self._hlip.set_height(max(self._z_target - cfg.com_below_pelvis_m, 0.3))
         x, y, _ = est.pelvis_rel_stance_m
         vx, vy, _ = est.vel_mps
-        period = cfg.step_time_s
-        u = (self._vx + self._vel_bias[0]) * period
-        ux = hlip.step(x, vx, t_left_s, u, u)
-        sign = 1.0 if swing == bc.LEFT else -1.0
-        v_lat = self._vy + self._vel_bias[1]
-        width = max(cfg.step_width_m, abs(v_lat) * period + cfg.min_step_width_m)
-        ua, ub = nominal_steps(v_lat, period, width, sign)
-        uy = hlip.step(y, vy, t_left_s, ua, ub)
-        ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
-        # the swing foot must not cross under the stance foot
-        if sign > 0:
-            uy = min(max(uy, cfg.min_step_width_m), cfg.max_step_m)
-        else:
-            uy = max(min(uy, -cfg.min_step_width_m), -cfg.max_step_m)
-        return ux, uy
+        return self._hlip_steps(x, vx, y, vy, swing == bc.LEFT, t_left_s, self._vel_bias, cfg.min_step_width_m)
 
     def _swing_torques(self, est: EstimatedState, leg: int, t_in_step: float,
                        tau: list[float]) -> None:
         cfg = self.config
         period = cfg.step_time_s
-        s = t_in_step / period
-        if s < cfg.plan_freeze_phase:
-            self._step_u = self._plan_step(est, leg, period - t_in_step)
-        blend = _smooth(s / cfg.swing_land_phase)
-        x0, y0 = self._swing_start
-        fx = x0 + (self._step_u[0] - x0) * blend
-        fy = y0 + (self._step_u[1] - y0) * blend
-        s_c = min(s, 1.0)
-        lift = cfg.swing_height_m * 16.0 * s_c * s_c * (1 - s_c) * (1 - s_c)
-        lift -= cfg.landing_depth_m * s_c * s_c * s_c
+        s, fx, fy, lift = self._swing_curve(est, leg, t_in_step)
         x, y, _ = est.pelvis_rel_stance_m
         gx, gy = est.ground_slope
         stance_z = est.foot_rel_pelvis_m[1 - leg][2]
         target = (fx - x, fy - y, stance_z + gx * fx + gy * fy + lift)
         p = self._to_leg_frame(est, target)
         hip = self._hips[leg]
-        yaw_joint = 0.5 * self._yaw_rate * period * _smooth(s)
+        yaw_joint = 0.5 * self._yaw_rate * period * smooth(s)
         q_des = inverse_kinematics((p[0] - hip[0], p[1] - hip[1], p[2] - hip[2]), yaw_joint,
                                    self._a)
         prev = self._q_swing_prev
@@ -465,20 +381,16 @@ class WalkingController:
         hip_heading = self._pelvis_to_heading(est, self._hips[leg])
         dx, dy, dz = foot[0] - hip_heading[0], foot[1] - hip_heading[1], foot[2] - hip_heading[2]
         n = max(self._vel_count, 1)
-        cmd = self.command
         cfg = self.config
-        for i, target in enumerate((self._vx, self._vy)):
-            err = target - self._vel_sum[i] / n
-            bias = self._vel_bias[i] + cfg.velocity_ki * err
-            self._vel_bias[i] = min(max(bias, -cfg.velocity_bias_limit_mps),
-                                    cfg.velocity_bias_limit_mps)
+        mean = (self._vel_sum[0] / n, self._vel_sum[1] / n)
+        gain = (cfg.velocity_ki, cfg.velocity_bias_limit_mps)
+        self._update_velocity_bias(mean, (gain, gain))
         self.touchdowns.append(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg,
             leg_length_m=math.sqrt(dx * dx + dy * dy + dz * dz),
             leg_angle_rad=math.atan2(dx, -dz), abduction_rad=math.atan2(dy, -dz),
             foot_rel_pelvis_m=foot,
-            vx_mps=self._vel_sum[0] / n, vy_mps=self._vel_sum[1] / n, q_z_m=est.q_z_m,
-            command=(cmd.vx_mps, cmd.vy_mps, cmd.qz_m, cmd.yaw_rate_radps)))
+            vx_mps=mean[0], vy_mps=mean[1], q_z_m=est.q_z_m, command=self._command_tuple()))
         self._vel_sum = [0.0, 0.0]
         self._vel_count = 0
 

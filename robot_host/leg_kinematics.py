@@ -16,6 +16,13 @@ All three hip axes meet at the hip centre h (pelvis frame), so with joint angles
 The Jacobian columns are axis_i x (foot - joint_i) (rotation axes of the chain, pelvis frame).
 Everything here is scalar ``math`` on tuples: it runs inside the 2 kHz loop, where small numpy
 arrays cost more than the arithmetic.
+
+``robot_host/compiled/kernels.py`` repeats ``foot_jacobian`` (inside ``estimate``) and
+``inverse_kinematics`` (``_inverse_kinematics``) operation for operation, on purpose: this module is
+the reference the compiled path is tested against to 1e-9 N m, it must run without numba (the
+``HCNAV_2KHZ=python`` path), and numba's cache would not notice an edit here if the kernels compiled
+these functions from this file (the kernels' module docstring). A change here goes into the kernels
+too, and ``tests/robot_host/test_compiled_controller.py`` fails until it does.
 """
 
 from __future__ import annotations

@@ -1,10 +1,22 @@
 """The compiled 2 kHz path: estimator + walking controller in one numba call, and the simulated motor drivers.
 
-The Python modules (``estimator.py``, ``controller.py``, ``hlip.py``, ``leg_kinematics.py``,
-``backend.py``) are the reference; this file is the same arithmetic, operation for operation
-and in the same order, written as scalar code on preallocated float64 arrays so that numba
-compiles it to machine code.  ``tests/robot_host/test_compiled_controller.py`` replays a recorded
-walk through both and requires the same torques to 1e-9 N m.
+The Python modules (``estimator.py``, ``controller.py``, ``gait.py``, ``hlip.py``,
+``leg_kinematics.py``, ``backend.py``) are the reference; this file is the same arithmetic, operation
+for operation and in the same order, written as scalar code on preallocated float64 arrays so that
+numba compiles it to machine code.  ``tests/robot_host/test_compiled_controller.py`` replays a
+recorded walk through both and requires the same torques to 1e-9 N m.
+
+Why the arithmetic is written twice instead of one function serving both (the pairs a duplicate
+finder lists, e.g. ``_inverse_kinematics`` and the stance Jacobian in ``estimate`` against
+``leg_kinematics``): the reference must run where numba does not (``robot_host.compiled`` imports
+no numba; ``HCNAV_2KHZ=python`` is the way round a numba that cannot load), so it cannot call the
+njit functions here; and the kernels cannot call plain Python functions, while compiling the
+reference's functions into these kernels would make the cached machine code depend on another
+file, which numba's ``cache=True`` does not track (its cache is invalidated when the compiled
+function's own file changes, not when a function it calls from another file does): an edit of the
+reference would leave stale kernels.  The copy here is also what the 1e-9 test checks the reference
+against, so it is kept as an independent writing of the same operations, with the reference named
+in each function's docstring.
 
 One tick is one call: ``tick(stamp, quat, gyro, accel, q, dq, tau_meas, est_state, ctl_state,
 params, region, est, td, tau)`` reads the six sensor arrays of a ``SensorReading``, updates the estimator
@@ -238,7 +250,8 @@ def _hlip_step(cs, x, v, t_left, u_a, u_b):
 
 @_jit
 def _inverse_kinematics(px, py, pz, psi, a):
-    """leg_kinematics.inverse_kinematics (min length 0.3 m)."""
+    """leg_kinematics.inverse_kinematics (min length 0.3 m), written again for numba: see the
+    module docstring for why the kernels do not call the reference."""
     length = math.sqrt(px * px + py * py + pz * pz)
     max_length = 2.0 * a * 0.999
     length = 0.3 if length < 0.3 else (max_length if length > max_length else length)
@@ -283,6 +296,8 @@ def estimate(stamp, quat, gyro, accel, q, dq, tau_meas, stance_leg, es, p, e):
         rr, psi, theta, kappa = q[o], q[o + 1], q[o + 2], q[o + 3]
         h = P_HIPS + 3 * leg
         if leg == stance_leg:
+            # leg_kinematics.foot_jacobian written out into e (the module docstring says why the
+            # reference and this kernel do not share one function)
             cp, sp = math.cos(psi), math.sin(psi)
             cr, sr = math.cos(rr), math.sin(rr)
             s_th, c_th = math.sin(theta), math.cos(theta)
@@ -450,7 +465,7 @@ def _record_touchdown(cs, p, e, leg, td):
 
 @_jit
 def _segment_step_scale(d0, d1, d2, s0, s1, s2):
-    """controller.segment_step_scale for three components."""
+    """gait.segment_step_scale for three components."""
     scale = 1.0
     if abs(d0) > s0:
         scale = min(scale, s0 / abs(d0))
@@ -472,7 +487,7 @@ def _in_region(region, a, b, c):
 
 @_jit
 def _update_targets(cs, p, e, region, dt):
-    """WalkingController._update_targets: each of vx, vy, q_z at its own rate unless that step
+    """GaitController._follow_command (gait.py): each of vx, vy, q_z at its own rate unless that step
     leaves ``region`` (rows [n_vx, n_vy, n_qz, d]; none: no check), then along the straight
     segment to the command; the yaw rate on its own; the yaw target."""
     cmd = CS_CMD
@@ -521,6 +536,7 @@ def _stance_torques(cs, p, e, leg, tau):
 
 @_jit
 def _plan_step(cs, p, e, swing, t_left):
+    """WalkingController._plan_step and GaitController._hlip_steps: the H-LIP step into CS_STEP_U."""
     _hlip_set_height(cs, max(cs[CS_Z_TARGET] - p[P_COM_BELOW], 0.3), p[P_PERIOD])
     x, y = e[E_PELVIS_REL], e[E_PELVIS_REL + 1]
     vx, vy = e[E_VEL], e[E_VEL + 1]
@@ -544,6 +560,7 @@ def _plan_step(cs, p, e, swing, t_left):
 
 @_jit
 def _swing_torques(cs, p, e, q, dq, leg, t_in_step, tau):
+    """WalkingController._swing_torques with GaitController._swing_curve (the swing foot's point)."""
     period = p[P_PERIOD]
     s = t_in_step / period
     if s < p[P_FREEZE_PHASE]:
@@ -576,7 +593,8 @@ def _swing_torques(cs, p, e, q, dq, leg, t_in_step, tau):
 
 @numba.njit(_TICK_SIG, cache=True, error_model="numpy")
 def tick(stamp, quat, gyro, accel, q, dq, tau_meas, es, cs, p, region, e, td, tau):
-    """WalkingController.tick on one reading; returns True when the stance leg changed."""
+    """WalkingController.tick on one reading (the phase clock of GaitController._advance_clock);
+    returns True when the stance leg changed."""
     period = p[P_PERIOD]
     if math.isnan(cs[CS_STEP_START]):
         cs[CS_STEP_START] = stamp - p[P_INITIAL_PHASE] * period
