@@ -43,8 +43,7 @@ import numpy as np
 from robot_host import biped_constants as bc
 from robot_host.backend import SensorReading
 from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, LinkCounts, MotorMode,
-                                    MotorPacket, PacketError, pack_motor, seq_delta,
-                                    unpack_sensor)
+                                    MotorPacket, pack_motor, unpack_sensor)
 from runtime.config import require_positive
 
 _RECV_BYTES = 2048
@@ -272,27 +271,18 @@ class UdpBridgeBackend:
 
     def _accept(self, buf: bytes, addr) -> bool:
         c = self.counters
-        c.received += 1
-        try:
-            packet = unpack_sensor(buf)
-        except PacketError as exc:
-            c.count_malformed(exc)
+        packet = c.unpack(unpack_sensor, buf)
+        if packet is None:
             return False
         if addr[:2] != self.robot_addr:
             c.foreign += 1
             return False
         if self.last_seq is not None:
-            d = seq_delta(packet.seq, self.last_seq)
-            if d == 0:
-                c.duplicate += 1
-                return False
-            if d < 0 and self._link_up:
-                c.out_of_order += 1
+            d = c.check_sequence(packet.seq, self.last_seq, older_ok=not self._link_up)
+            if d is None:
                 return False
             if d < 0:
                 c.robot_restarts += 1   # after an outage, a sequence that starts over
-            else:
-                c.lost += d - 1
         now = time.monotonic()
         if self._reading is not None and now - self.last_rx_s > self.config.late_after_s:
             c.late += 1

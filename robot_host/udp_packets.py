@@ -32,6 +32,7 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 
@@ -105,6 +106,32 @@ class LinkCounts:
     def count_malformed(self, exc: PacketError) -> None:
         self.malformed += 1
         self.malformed_by_reason[exc.reason] = self.malformed_by_reason.get(exc.reason, 0) + 1
+
+    def unpack(self, unpack: Callable[[bytes], Any], buf: bytes):
+        """A received datagram counted and decoded by ``unpack``; None (counted malformed, by
+        reason) when it is not a valid packet."""
+        self.received += 1
+        try:
+            return unpack(buf)
+        except PacketError as exc:
+            self.count_malformed(exc)
+            return None
+
+    def check_sequence(self, seq: int, last_seq: int, older_ok: bool = False) -> int | None:
+        """``seq_delta(seq, last_seq)`` for a packet to accept, None (counted) for one to reject: the
+        same sequence again (duplicate) or, unless ``older_ok``, an older one (out of order). A
+        gap of d > 1 counts d - 1 lost packets."""
+        d = seq_delta(seq, last_seq)
+        if d == 0:
+            self.duplicate += 1
+            return None
+        if d < 0:
+            if not older_ok:
+                self.out_of_order += 1
+                return None
+        else:
+            self.lost += d - 1
+        return d
 
     @property
     def rejected(self) -> int:

@@ -59,8 +59,7 @@ from robot_host.controller_config import ControllerConfig
 from robot_host.sim import ClosedLoopSim
 from robot_host.udp_packets import (NO_SENSOR_SEQ, SEQ_MODULUS, STATUS_DAMPING, STATUS_FALLEN,
                                     STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED, LinkCounts, MotorMode,
-                                    PacketError, SensorPacket, pack_sensor, seq_delta,
-                                    unpack_motor)
+                                    SensorPacket, pack_sensor, unpack_motor)
 
 _RING = 256
 _MAX_RTT_SAMPLES = 1_000_000
@@ -247,11 +246,8 @@ class UdpRobotSim:
 
     def _accept(self, buf: bytes, addr: tuple[str, int], now: float):
         c = self.counters
-        c.received += 1
-        try:
-            packet = unpack_motor(buf)
-        except PacketError as exc:
-            c.count_malformed(exc)
+        packet = c.unpack(unpack_motor, buf)
+        if packet is None:
             return None
         if addr[0] != self._peer_ip or (self.config.peer_port is not None and addr[1] != self.config.peer_port):
             c.foreign += 1  # only the configured controller may connect or drive
@@ -268,15 +264,8 @@ class UdpRobotSim:
         if addr != self.peer:
             c.foreign += 1
             return None
-        if self._motor_seq is not None:
-            d = seq_delta(packet.seq, self._motor_seq)
-            if d == 0:
-                c.duplicate += 1
-                return None
-            if d < 0:
-                c.out_of_order += 1
-                return None
-            c.lost += d - 1
+        if self._motor_seq is not None and c.check_sequence(packet.seq, self._motor_seq) is None:
+            return None
         self._motor_seq = packet.seq
         c.accepted += 1
         slot = packet.sensor_seq % _RING
