@@ -58,11 +58,11 @@ def percentiles(values_ms) -> dict[str, float]:
 
 def worker(world: str, frames: int, config_json: str) -> dict:
     """Run one variant in this process (perception_host as found on sys.path); timings in ms."""
-    from hcnav.map_tool import DEFAULT_HEIGHT_M, DEFAULT_TILT_DEG, resolve_world, world_model
+    from hcnav.map_tool import DEFAULT_HEIGHT_M, DEFAULT_TILT_DEG, resolve_world
     from perception_host.config import PerceptionConfig
     from perception_host.mapper import Mapper
     from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
-    from simworld.worlds import load_scenario, terrain_profile
+    from simworld.worlds import load_scenario, terrain_profile, world_model
 
     scenario = load_scenario(resolve_world(world))
     model, data = world_model(scenario)

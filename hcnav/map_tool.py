@@ -22,7 +22,6 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from perception_host.config import PerceptionConfig
@@ -30,7 +29,7 @@ from perception_host.grid_json import grid_to_json_dict
 from perception_host.grid_map import GridMapData
 from perception_host.mapper import Mapper
 from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
-from simworld.worlds import Scenario, add_world, load_scenario, terrain_profile
+from simworld.worlds import Scenario, load_scenario, terrain_profile, world_model
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_HEIGHT_M = 0.95
@@ -72,15 +71,6 @@ def perception_config_for(scenario: Scenario, **overrides) -> PerceptionConfig:
                   terrain_profile=tuple(tuple(p) for p in terrain_profile(scenario)))
     values.update(overrides)
     return PerceptionConfig(**values)
-
-
-def world_model(scenario: Scenario) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = mujoco.MjSpec()
-    add_world(spec, scenario)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data
 
 
 def sweep(scenario: Scenario, path_xy_m: Sequence[Sequence[float]] | None = None, *,

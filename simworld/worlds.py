@@ -273,6 +273,17 @@ def add_world(spec: mujoco.MjSpec, scenario: Scenario) -> None:
                    pos=[0.0, 0.0, 10.0], dir=[0.3, 0.2, -1.0], castshadow=False)
 
 
+def world_model(scenario: Scenario) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The scenario's world alone (``add_world``, no robot) compiled, with its data after one
+    ``mj_forward`` (geometry poses set, ready for ray casts)."""
+    spec = mujoco.MjSpec()
+    add_world(spec, scenario)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
 # ---------------------------------------------------------------------------------------- checks
 
 def _inside(poly, x: float, y: float, margin_m: float = 0.0) -> bool:

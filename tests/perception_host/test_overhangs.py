@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hcnav.map_tool import perception_config_for, world_model
+from hcnav.map_tool import perception_config_for
 from messages import CellClass
 from perception_host.mapper import Mapper
 from simworld.cameras import DepthCamera, DepthCameraConfig, optical_rotation
 from simworld.world_truth import ground_truth
-from simworld.worlds import parse_scenario, terrain_profile
+from simworld.worlds import parse_scenario, terrain_profile, world_model
 
 WORLDS = Path(__file__).resolve().parents[2] / "scenarios" / "test"
 TILT_DEG = 15.0

@@ -19,14 +19,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from hcnav.map_tool import perception_config_for, resolve_world, world_model
+from hcnav.map_tool import perception_config_for, resolve_world
 from messages import CellClass
 from perception_host.mapper import Mapper
 from robot_host import biped_constants as bc
 from robot_host.biped_model import build_biped_spec
 from simworld.cameras import DepthCamera, DepthCameraConfig, pose_from_site
 from simworld.world_truth import ground_truth
-from simworld.worlds import load_scenario, terrain_profile
+from simworld.worlds import load_scenario, terrain_profile, world_model
 
 SPEED_MPS = 0.35
 FRAME_RATE_HZ = 15.0

@@ -12,23 +12,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from simworld.worlds import (ScenarioError, add_world, flat_scenario, load_scenario,
-                               parse_scenario, scenario_solids, terrain_height, terrain_profile)
+from simworld.worlds import (ScenarioError, flat_scenario, load_scenario, parse_scenario, scenario_solids,
+                             terrain_height, terrain_profile)
+from simworld.worlds import world_model
 
 REPO = Path(__file__).resolve().parents[2]
 PAPER_SCENARIOS = ("sim_validation", "maze_2d", "height_constrained", "multiple_arches",
                    "obstructed_door", "slopes")
 ALL_FILES = sorted((REPO / "scenarios").glob("**/*.toml"))
 ROUTE_CLEARANCE_M = 0.5
-
-
-def compile_world(scenario) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = mujoco.MjSpec()
-    add_world(spec, scenario)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data
 
 
 def geom_names(model) -> list[str]:
@@ -55,7 +47,7 @@ def test_paper_scenarios_are_shipped():
 @pytest.mark.parametrize("path", ALL_FILES, ids=lambda p: p.stem)
 def test_every_scenario_loads_and_compiles(path):
     scenario = load_scenario(path)
-    model, _ = compile_world(scenario)
+    model, _ = world_model(scenario)
     names = geom_names(model)
     assert all(n == "ground" or n.startswith(("ground/", "world/")) for n in names)
     assert set(model.geom_group) == {0}
@@ -117,7 +109,7 @@ def test_paper_dimensions():
 
 def test_flat_scenario_is_empty_flat_world():
     scenario = flat_scenario()
-    model, _ = compile_world(scenario)
+    model, _ = world_model(scenario)
     assert geom_names(model) == ["ground"]
     assert terrain_profile(scenario) == [[0.0, 0.0]]
     assert terrain_height(scenario, 3.0, -2.0) == 0.0
@@ -133,7 +125,7 @@ def _ray_down(model, data, x, y) -> tuple[float, str]:
 def test_slope_ground_surface_matches_terrain_height():
     scenario = load_scenario(REPO / "scenarios/slopes.toml")
     ground_only = dataclasses.replace(scenario, boxes=(), walls=(), overhangs=(), doors=())
-    model, data = compile_world(ground_only)
+    model, data = world_model(ground_only)
     for x in np.linspace(-20.0, 30.0, 201):
         for y in (-15.0, 0.3, 7.0):
             z, name = _ray_down(model, data, x, y)
@@ -143,7 +135,7 @@ def test_slope_ground_surface_matches_terrain_height():
 
 def test_slab_on_slope_keeps_constant_clearance():
     scenario = load_scenario(REPO / "scenarios/slopes.toml")
-    model, data = compile_world(scenario)
+    model, data = world_model(scenario)
     geomid = np.zeros(1, dtype=np.int32)
     for arch in scenario.overhangs:
         for dx in (-0.45, 0.0, 0.45):
@@ -156,7 +148,7 @@ def test_slab_on_slope_keeps_constant_clearance():
 
 def test_arch_underside_at_clearance_on_flat_ground():
     scenario = load_scenario(REPO / "scenarios/test/overhang.toml")
-    model, data = compile_world(scenario)
+    model, data = world_model(scenario)
     geomid = np.zeros(1, dtype=np.int32)
     dist = mujoco.mj_ray(model, data, np.array([2.0, 0.0, 0.5]), np.array([0.0, 0.0, 1.0]),
                          None, 1, -1, geomid)
