@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.astar import AStarConfig, plan_path
 from planning_host.exploration import WallMemory
-from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_map import LocalMapConfig, extract_local_map
 
 RESULTS = Path(__file__).resolve().parent / "results" / "global.json"

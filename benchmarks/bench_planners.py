@@ -38,9 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.astar import plan_path
 from closed_loop_data import load_closed_loop_data
-from planning_host.grid import CellClass, grid_from_classes
 from planning_host.local_goal import local_goal
 from planning_host.local_map import LocalMap, extract_local_map
 from planning_host.ocp import OcpProblem, local_ocp_config, reactive_ocp_config

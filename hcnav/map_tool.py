@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from messages.grid import GridMapData
 from perception_host.config import PerceptionConfig
 from perception_host.grid_json import grid_to_json_dict
-from perception_host.grid_map import GridMapData
 from perception_host.mapper import Mapper
 from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
 from simworld.worlds import Scenario, load_scenario, terrain_profile, world_model

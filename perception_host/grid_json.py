@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from perception_host.grid_map import GridMapData
+from messages.grid import GridMapData
 
 FORMAT = "hcnav.grid"
 FORMAT_VERSION = 1

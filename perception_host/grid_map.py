@@ -38,7 +38,6 @@ or nothing overhead). An unexplored cell still reports the h_adm measured so far
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -46,53 +45,10 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from messages import CellClass
+from messages.grid import GridMapData
 from perception_host.config import PerceptionConfig
 from perception_host.terrain import terrain_height_m
 from perception_host.voxel_map import FREE_BINS_PER_VOXEL, VoxelMap
-
-
-@dataclasses.dataclass(frozen=True)
-class GridMapData:
-    """The 2.5D grid (see module docstring for the row/column convention)."""
-
-    origin_xy_m: tuple[float, float]
-    resolution_m: float
-    admissible_height_m: NDArray[np.float32]  # (H, W), +inf where nothing is overhead
-    cell_class: NDArray[np.uint8]  # (H, W), messages.CellClass values
-    stamp_s: float
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.resolution_m) and self.resolution_m > 0):
-            raise ValueError(f"resolution_m must be positive, got {self.resolution_m!r}")
-        if len(self.origin_xy_m) != 2 or not np.all(np.isfinite(self.origin_xy_m)):
-            raise ValueError(f"origin_xy_m must be two finite numbers, got {self.origin_xy_m!r}")
-        heights, classes = self.admissible_height_m, self.cell_class
-        if heights.ndim != 2 or heights.dtype != np.float32:
-            raise ValueError(f"admissible_height_m must be 2-D float32, got {heights.dtype} "
-                             f"{heights.shape}")
-        if classes.shape != heights.shape or classes.dtype != np.uint8:
-            raise ValueError(f"cell_class must be uint8 of shape {heights.shape}, got "
-                             f"{classes.dtype} {classes.shape}")
-        if np.any(np.isnan(heights)) or np.any(heights == -np.inf):
-            raise ValueError("admissible_height_m must be finite or +inf")
-        if classes.size and int(classes.max()) > max(CellClass):
-            raise ValueError(f"cell_class holds unknown class {int(classes.max())}")
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.cell_class.shape
-
-    def cell_of(self, x_m: float, y_m: float) -> tuple[int, int] | None:
-        """(row, col) of the cell holding world (x, y), or None outside the grid."""
-        col = int(np.floor((x_m - self.origin_xy_m[0]) / self.resolution_m))
-        row = int(np.floor((y_m - self.origin_xy_m[1]) / self.resolution_m))
-        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
-            return row, col
-        return None
-
-    def cell_centre_xy_m(self, row: int, col: int) -> tuple[float, float]:
-        return (self.origin_xy_m[0] + (col + 0.5) * self.resolution_m,
-                self.origin_xy_m[1] + (row + 0.5) * self.resolution_m)
 
 
 def classify(admissible_height_m: NDArray, explored: NDArray[np.bool_],

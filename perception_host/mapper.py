@@ -18,9 +18,10 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
+from messages.grid import GridMapData
 from perception_host.config import PerceptionConfig
 from perception_host.depth_cloud import depth_to_cloud
-from perception_host.grid_map import GridMapData, build_grid
+from perception_host.grid_map import build_grid
 from perception_host.voxel_export import OccupiedVoxels, nearest_occupied_voxels
 from perception_host.voxel_map import VoxelMap
 

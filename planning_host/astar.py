@@ -55,7 +55,7 @@ Policy
 - Waypoints are cell centres, except the first and last, which are the exact start and goal.
 
 Errors: :class:`StartOccupied`, :class:`GoalOccupied`, :class:`NoPath` (all :class:`AStarError`);
-start or goal outside the grid raise :class:`planning_host.grid.OutsideMap`.
+start or goal outside the grid raise :class:`messages.grid.OutsideMap`.
 
 Goals beyond the map: the perception map is a ~20 m window that follows the robot, so a goal can
 lie outside it. :func:`goal_within_grid` then gives the passable border cell nearest the goal; the
@@ -72,7 +72,8 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from planning_host.grid import CellClass, GridMapData
+from messages import CellClass
+from messages.grid import GridMapData
 
 __all__ = ["AStarConfig", "AStarError", "AStarPath", "GoalOccupied", "NoPath", "StartOccupied",
            "goal_within_grid", "height_cost", "obstacle_distance", "path_blocked", "plan_path", "traversable"]

@@ -23,7 +23,8 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from planning_host.grid import CellClass, GridMapData
+from messages import CellClass
+from messages.grid import GridMapData
 
 __all__ = ["StallMonitor", "WallMemory", "disc_mask", "frontier_cells", "frontier_target", "wall_continuation"]
 

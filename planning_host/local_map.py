@@ -41,7 +41,8 @@ import math
 
 import numpy as np
 
-from planning_host.grid import CellClass, GridMapData
+from messages import CellClass
+from messages.grid import GridMapData
 
 __all__ = ["LocalMap", "LocalMapConfig", "extract_local_map"]
 

@@ -46,13 +46,14 @@ import numpy as np
 from scipy import ndimage
 
 import messages as m
+from messages import CellClass
+from messages.grid import GridMapData, OutsideMap, grid_from_classes
 from closed_loop_data import (ClosedLoopData, ClosedLoopDataError, choose_slope, closed_loop_data_path,
                               load_closed_loop_data, measured_slopes)
 from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, obstacle_distance,
                                  plan_path, traversable)
 from planning_host.exploration import (PASSABLE_REPORTED_M, StallMonitor, WallMemory, disc_mask, frontier_target,
                                        wall_continuation)
-from planning_host.grid import CellClass, GridMapData, OutsideMap, grid_from_classes
 from planning_host.latency import predict_state
 from planning_host.local_goal import local_goal, project_onto_path
 from planning_host.local_map import LocalMap, LocalMapConfig, extract_local_map

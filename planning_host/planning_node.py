@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 import messages as m
-from planning_host.grid import GridMapData
+from messages.grid import GridMapData
 from planning_host.navigator import GlobalOutput, NavInputs, Navigator, Pose, ReactiveOutput, RobotStatus
 from planning_host.params import PlanningHostParams
 from planning_host.planners import Plan

@@ -6,7 +6,7 @@ import numpy as np
 from scipy import ndimage
 
 from messages import CellClass
-from perception_host.grid_map import GridMapData
+from messages.grid import GridMapData
 from simworld.world_truth import ground_truth
 
 VOXEL_M = 0.1

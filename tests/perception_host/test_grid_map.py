@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from messages import CellClass
+from messages.grid import GridMapData, OutsideMap
 from perception_host.config import PerceptionConfig
-from perception_host.grid_map import GridMapData, classify
+from perception_host.grid_map import classify
 from perception_host.mapper import Mapper
 from synthetic_world import camera_pose, intrinsics, render_depth
 
@@ -137,8 +138,10 @@ def test_grid_data_validates_shapes_and_values():
                 admissible_height_m=np.full((2, 3), np.inf, dtype=np.float32),
                 cell_class=np.zeros((2, 3), dtype=np.uint8), stamp_s=0.0)
     grid = GridMapData(**good)
-    assert grid.cell_of(1.2, 0.7) == (1, 2) and grid.cell_of(-0.1, 0.0) is None
-    assert grid.cell_centre_xy_m(1, 2) == (1.25, 0.75)
+    assert grid.cell_of((1.2, 0.7)) == (1, 2)
+    with pytest.raises(OutsideMap):
+        grid.cell_of((-0.1, 0.0))
+    assert tuple(grid.cell_center((1, 2))) == (1.25, 0.75)
     with pytest.raises(ValueError, match="cell_class"):
         GridMapData(**{**good, "cell_class": np.zeros((3, 2), dtype=np.uint8)})
     with pytest.raises(ValueError, match="finite or"):
@@ -170,7 +173,7 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
     none = np.zeros((0, 3))
     for _ in range(3):  # looked at from above only
         vmap.integrate(DepthCloud(np.array([0.25, 0.25, 2.5]), top, none))
-    cell = build_grid(vmap, 0.0).cell_of(2.25, 0.25)
+    cell = build_grid(vmap, 0.0).cell_of((2.25, 0.25))
     assert build_grid(vmap, 0.0).cell_class[cell] == CellClass.OBSTACLE
 
     zs, ys2 = np.meshgrid(np.arange(0.05, 1.0, 0.02), np.arange(-0.2, 0.7, 0.02))

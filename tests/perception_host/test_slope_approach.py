@@ -127,7 +127,7 @@ def test_approach_never_over_estimates_the_arch(start_qz_m, noise):
     # finite height that is no over-estimate: the planner crouches and looks before it walks on
     grid = grids[-1][1]
     for y_m in (-0.25, 0.25):
-        cell = grid.cell_of(3.25, y_m)
+        cell = grid.cell_of((3.25, y_m))
         assert grid.cell_class[cell] in (CellClass.HEIGHT_CONSTRAINED, CellClass.UNEXPLORED)
         if grid.cell_class[cell] == CellClass.HEIGHT_CONSTRAINED:
             assert grid.admissible_height_m[cell] >= truth.admissible_height_m[cell] - 0.05

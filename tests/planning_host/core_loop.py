@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planning_host.grid import CellClass, GridMapData
+from messages import CellClass
+from messages.grid import GridMapData
 from planning_host.navigator import NavInputs, Navigator, Pose, RobotStatus
 
 

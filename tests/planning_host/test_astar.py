@@ -4,9 +4,10 @@
 import numpy as np
 import pytest
 
+from messages import CellClass
+from messages.grid import OutsideMap, grid_from_classes
 from planning_host.astar import (AStarConfig, GoalOccupied, NoPath, StartOccupied, goal_within_grid, height_cost,
                                  path_blocked, plan_path)
-from planning_host.grid import CellClass, OutsideMap, grid_from_classes
 
 FREE, HC, OBS, UNX = CellClass.FREE, CellClass.HEIGHT_CONSTRAINED, CellClass.OBSTACLE, CellClass.UNEXPLORED
 

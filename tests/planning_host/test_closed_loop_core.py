@@ -4,7 +4,8 @@ local goal -> local map -> local -> reactive -> command, the robot doing exactly
 import numpy as np
 import pytest
 
-from planning_host.grid import CellClass, grid_from_classes
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.navigator import Navigator, Outcome
 from planning_host.params import PlanningHostParams
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import messages as m
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.exploration import StallMonitor, WallMemory, frontier_target
-from planning_host.grid import CellClass, grid_from_classes
 from planning_host.navigator import NavInputs, Navigator, Outcome, Pose, RobotStatus
 from planning_host.params import PlanningHostParams
 

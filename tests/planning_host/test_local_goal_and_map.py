@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from planning_host.grid import CellClass, grid_from_classes
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.local_goal import local_goal, project_onto_path
 from planning_host.local_map import LocalMapConfig, extract_local_map
 

@@ -10,7 +10,8 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
 from closed_loop_data import load_closed_loop_data
-from planning_host.grid import CellClass, grid_from_classes
+from messages import CellClass
+from messages.grid import grid_from_classes
 from planning_host.local_map import extract_local_map
 from planning_host.ocp import OcpProblem, local_ocp_config
 from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,

@@ -66,6 +66,6 @@ def test_a_live_parameter_change_reaches_the_core(two_slopes):
     assert node.nav.params.goal_tolerance_m == 0.8 and node.params.goal_tolerance_m == 0.8
     node.nav.set_goal(np.array([0.7, 0.0]))
     grid_cls = np.ones((20, 20), dtype=np.uint8)
-    from planning_host.grid import grid_from_classes
+    from messages.grid import grid_from_classes
     out = node.nav.global_cycle(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95), grid_from_classes(grid_cls)))
     assert [e.kind for e in out.events] == [m.EventKind.GOAL_REACHED]  # 0.7 m away, within the new 0.8 m
