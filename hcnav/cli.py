@@ -38,6 +38,13 @@ import sys
 import messages as m
 
 
+def fail(verb: str, message: object, code: int = 2) -> int:
+    """Report a verb's error as ``hcnav VERB: MESSAGE`` on stderr and give its exit code (2: bad
+    input, 1: the verb could not do its work), for ``return fail(...)``."""
+    print(f"hcnav {verb}: {message}", file=sys.stderr)
+    return code
+
+
 def _bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot-id", default="cassie", help="robot id in the key expressions (default cassie)")
     p.add_argument("--port-base", type=int, default=None,

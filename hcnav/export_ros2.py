@@ -19,6 +19,7 @@ from typing import Callable
 
 from mcap.reader import make_reader
 
+from hcnav.cli import fail
 import messages as m
 from hcnav.record import RAW_PREFIX
 from hcnav.replay import _UNREADABLE, RecordingError, read_recording
@@ -98,8 +99,7 @@ def export_main(argv: list[str]) -> int:
                   disable=args.quiet) as bar:
             summary = export(args.input, args.output, args.namespace, progress=bar.update)
     except (ValueError, OSError) as exc:
-        print(f"hcnav export-ros2: {exc}", file=sys.stderr)
-        return 2
+        return fail("export-ros2", exc, 2)
     written = sum(summary.written.values())
     print(f"wrote {args.output}: {written} ROS 2 messages from {summary.read} recorded")
     for topic, n in sorted(summary.written.items()):

@@ -29,6 +29,7 @@ import threading
 import time
 from pathlib import Path
 
+from hcnav.cli import fail
 import messages as m
 
 
@@ -154,8 +155,7 @@ def live_main(argv: list[str]) -> int:
             count = export_scene(args.snapshot, args.scene)
             print(f"wrote {args.scene} ({count} messages converted)")
     except (RecordingError, OSError, ValueError) as exc:
-        print(f"hcnav view: {exc}", file=sys.stderr)
-        return 2
+        return fail("view", exc, 2)
     return 0
 
 

@@ -17,13 +17,13 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from hcnav.cli import fail
 from messages.grid import GridMapData
 from perception_host.config import PerceptionConfig
 from perception_host.grid_json import grid_to_json_dict
@@ -166,11 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(resolve_world(args.world))
     except (FileNotFoundError, ValueError) as exc:
-        print(f"hcnav map: {exc}", file=sys.stderr)
-        return 2
+        return fail("map", exc, 2)
     if args.path is not None and len(args.path) < 2:
-        print("hcnav map: --path needs at least two points", file=sys.stderr)
-        return 2
+        return fail("map", "--path needs at least two points", 2)
 
     def progress(done: int, total: int) -> None:
         if done == total or done % 25 == 0:
@@ -182,8 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         result = sweep(scenario, args.path, noise=args.noise, height_m=args.height,
                        tilt_deg=args.tilt_deg, spacing_m=args.spacing, progress=progress)
     except ValueError as exc:
-        print(f"hcnav map: {exc}", file=sys.stderr)
-        return 2
+        return fail("map", exc, 2)
     timing = result.mapper.timing()
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"{scenario.name}_grid"

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import zenoh
 
+from hcnav.cli import fail
 import messages as m
 from runtime.config import load_host_config, loopback_endpoints, default_config_path
 from runtime.secure import with_certificates
@@ -235,8 +236,7 @@ def hz_main(robot: str, topic_name: str, window_s: float, duration_s: float | No
         print(exc.args[0], file=sys.stderr)
         return 2
     if not (window_s > 0 and math.isfinite(window_s)):
-        print(f"hcnav topics: --window must be > 0 s, got {window_s}", file=sys.stderr)
-        return 2
+        return fail("topics", f"--window must be > 0 s, got {window_s}", 2)
     session = operator_session(port_base, config)
     arrivals: deque[tuple[float, int]] = deque(maxlen=100_000)
     lock = threading.Lock()

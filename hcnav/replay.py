@@ -35,6 +35,7 @@ import msgpack
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
+from hcnav.cli import fail
 import messages as m
 from runtime.inproc import InProcessRuntime, StepKey
 from hcnav.record import RAW_PREFIX, STEP_PREFIX, parse_topics
@@ -219,11 +220,9 @@ def replay_main(argv: list[str]) -> int:
             raise ValueError(f"--rate must be positive, got {args.rate}")
         records = [Recorded(*r) for r in read_recording(args.file, topics)]
     except (ValueError, OSError) as exc:
-        print(f"hcnav replay: {exc}", file=sys.stderr)
-        return 2
+        return fail("replay", exc, 2)
     if not records:
-        print(f"hcnav replay: no recorded messages in {args.file}", file=sys.stderr)
-        return 1
+        return fail("replay", f"no recorded messages in {args.file}", 1)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -235,8 +234,7 @@ def replay_main(argv: list[str]) -> int:
             if rec.key not in pubs:
                 pubs[rec.key] = declare_publisher(session, m.topic(rec.topic_name), rec.key)
         if not wait_for_peers(session):
-            print("hcnav replay: no hcnav host reachable; nothing sent", file=sys.stderr)
-            return 1
+            return fail("replay", "no hcnav host reachable; nothing sent", 1)
         time.sleep(0.3)  # let subscriptions propagate after the link comes up
         span_s = (records[-1].t_s - records[0].t_s) / args.rate
         print(f"replaying {len(records)} messages on {len(pubs)} keys over {span_s:.1f} s", flush=True)

@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from hcnav.cli import fail
 from runtime.config import LOOPBACK_PORTS, default_config_path, loopback_endpoints
 
 HOST_ORDER = ("robot_host", "perception_host", "planning_host")
@@ -94,13 +95,11 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
     if robot_backend != "sim" and not robot_backend.startswith("udp:"):
-        print(f"hcnav up: robot backend {robot_backend!r}: use sim or udp:HOST:PORT", file=sys.stderr)
-        return 2
+        return fail("up", f"robot backend {robot_backend!r}: use sim or udp:HOST:PORT", 2)
     try:
         claim(port_base)
     except OpsError as exc:
-        print(f"hcnav up: {exc}", file=sys.stderr)
-        return 1
+        return fail("up", exc, 1)
     log_dir = run_dir(port_base) / "logs"
     ports = {h: port_base + p - 7447 for h, p in LOOPBACK_PORTS.items()}
     hosts = HOST_ORDER + (("ros2_gateway",) if ros2 else ())

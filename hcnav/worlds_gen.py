@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hcnav.cli import fail
 from hcnav.world_check import MIN_ADMISSIBLE_M, MIN_OPENING_M, Unsolvable, check_world, opening_width, polygon_distance
 from simworld.scenario import ScenarioError
 from simworld.worlds import SENSOR_STACK_M, _rect, parse_scenario, scenario_solids
@@ -554,8 +555,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         generate(args.seed, args.count, Path(args.out), classes, args.max_length)
     except RuntimeError as exc:
-        print(f"hcnav worlds: {exc}", file=sys.stderr)
-        return 1
+        return fail("worlds", exc, 1)
     print(f"wrote {args.count} worlds to {args.out}")
     return 0
 

@@ -37,6 +37,7 @@ from closed_loop_data import DATA_DIR
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
+from hcnav.cli import fail
 from hcnav.cluster import ClusterError, check_address, raising, worker_pool
 
 TOOL_VERSION = "hcnav-characterize 1"
@@ -329,8 +330,7 @@ def main(argv: list[str] | None = None) -> int:
         with trial_pool(args.workers, cache, args.cluster) as pool:
             _characterize(slopes, settings, pool, args.seed, out, mass)
     except ClusterError as exc:
-        print(f"hcnav characterize: {exc}", file=sys.stderr)
-        return 2
+        return fail("characterize", exc, 2)
     print(f"wrote {out} in {time.monotonic() - started:.0f} s")
     return 0
 

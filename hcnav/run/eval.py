@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hcnav.cli import fail
 from hcnav.cluster import ClusterError, check_address
 from hcnav.run.batch import Trial, run_trials
 
@@ -180,8 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         done = run_trials([t for t, _ in jobs], out, args.workers, args.cluster, describe)
     except ClusterError as exc:
-        print(f"hcnav eval: {exc}", file=sys.stderr)
-        return 2
+        return fail("eval", exc, 2)
     results = [{**(done[t.name] or did_not_run(w)), "run_dir": t.name} for t, w in jobs]
     rows = summarize(results)
     summary = {"rows": rows, "runs": results}
@@ -201,15 +201,13 @@ def report_only(out: Path) -> int:
     try:
         summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        print(f"hcnav eval: cannot read {path}: {exc}", file=sys.stderr)
-        return 2
+        return fail("eval", f"cannot read {path}: {exc}", 2)
     from hcnav.run.report import write_report
 
     try:
         write_report(out, summary)
     except ValueError as exc:
-        print(f"hcnav eval: {path}: {exc}", file=sys.stderr)
-        return 2
+        return fail("eval", f"{path}: {exc}", 2)
     print(f"wrote {out / 'summary.png'} and {out / 'report.html'}")
     return 0
 

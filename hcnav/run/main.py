@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hcnav.cli import fail
 from hcnav.run.metrics import (GAIT_CYCLE_S, clearances, fault_figures, path_length, percentiles, share_inside,
                                solve_samples)
 from hcnav.run.plots import plot_speeds_height, plot_topdown
@@ -169,8 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = resolve_scenario(args.scenario)
     except ValueError as exc:
-        print(f"hcnav run: {exc}", file=sys.stderr)
-        return 2
+        return fail("run", exc, 2)
     tag = f"{scenario.name}-s{args.seed}" + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
         "-nodelay" if args.inproc and args.no_compute_delay else "")
     out = Path(args.out) if args.out else REPO / "out" / f"run-{tag}"
@@ -182,27 +182,23 @@ def main(argv: list[str] | None = None) -> int:
                           "measured" if args.measured_compute_delay else "budget"),
                       compute_budgets=tuple(args.compute_budget), trace=args.trace)
     if args.no_compute_delay and (args.measured_compute_delay or args.compute_budget):
-        print("hcnav run: --no-compute-delay contradicts --measured-compute-delay / --compute-budget", file=sys.stderr)
-        return 2
+        return fail("run", "--no-compute-delay contradicts --measured-compute-delay / --compute-budget", 2)
     from hcnav.run.runner import compute_delay
 
     try:
         compute_delay(opts)
     except ValueError as exc:
-        print(f"hcnav run: {exc}", file=sys.stderr)
-        return 2
+        return fail("run", exc, 2)
     out.mkdir(parents=True, exist_ok=True)
     from runtime.faults import FaultError, parse_faults
 
     try:
         parse_faults(list(args.fault))
     except FaultError as exc:
-        print(f"hcnav run: {exc}", file=sys.stderr)
-        return 2
+        return fail("run", exc, 2)
     time_limit_s = scenario.time_limit_s if args.time_limit is None else args.time_limit
     if not (math.isfinite(time_limit_s) and time_limit_s > 0):
-        print(f"hcnav run: --time-limit must be a positive number of seconds, got {args.time_limit!r}", file=sys.stderr)
-        return 2
+        return fail("run", f"--time-limit must be a positive number of seconds, got {args.time_limit!r}", 2)
     sup = Supervisor(scenario.goal_xy_m, time_limit_s)
     mode = "in one process" if args.inproc else "as three processes over Zenoh"
     if args.inproc:
@@ -214,8 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         info = run_inproc(opts, scenario, sup) if args.inproc else run_zenoh(opts, scenario, sup)
     except (RuntimeError, ValueError) as exc:
-        print(f"hcnav run: failed: {exc}", file=sys.stderr)
-        return 2
+        return fail("run", f"failed: {exc}", 2)
     result = build_result(opts, scenario, sup, info)
     (out / "result.json").write_text(json.dumps(result, indent=2, default=float))
     title = f"{scenario.name}, seed {args.seed}{', no X_cfeas' if args.no_feasible_set else ''}: {sup.outcome}"
