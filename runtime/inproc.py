@@ -5,6 +5,13 @@ the real codec and are delivered in publish order before time advances, so a run
 the same nodes with the same seeds give the same message log. This is what tests and offline
 sweeps drive; the Zenoh runtime runs the same nodes one process per host.
 
+The message log (``log``, one ``LogEntry`` per message published: time, topic, source, sequence,
+size, sha1 of the bytes) is a ring buffer of the newest ``log_max_entries`` (default
+``LOG_MAX_ENTRIES``: 4.3 minutes of simulated time of the three hosts at their topic rates, ~390
+messages/s, ~31 MB at ~310 bytes an entry): tests compare and count it; a long run that does not
+read it (``hcnav run --inproc``, ``benchmarks/soak.py``) passes ``keep_log=False``. Unbounded, it
+grew by ~7 MB per simulated minute.
+
 Order at equal simulated times. Periodic tasks run in the order of their :class:`StepKey`: due time,
 then the time the task was scheduled (the task that has waited longest, i.e. the slower one, goes
 first), then the host's registration order, then the task's creation order within its host. The
@@ -64,6 +71,9 @@ class StepKey(NamedTuple):
 
 
 BEFORE_FIRST_STEP = -1  # host_rank/task_rank of ``step`` before any task has run
+
+
+LOG_MAX_ENTRIES = 100_000  # the message log's ring buffer (~390 messages per simulated second)
 
 
 @dataclass(frozen=True)
@@ -252,7 +262,9 @@ class InProcessRuntime:
     def __init__(self, nodes: Iterable[Node], robot: str = "cassie", start_s: float = 0.0,
                  health_rate_hz: float | None = 1.0, keep_log: bool = True,
                  compute_delay: ComputeDelay | None = None, trace: bool = False,
-                 trace_max_events: int = DEFAULT_MAX_EVENTS) -> None:
+                 trace_max_events: int = DEFAULT_MAX_EVENTS, log_max_entries: int = LOG_MAX_ENTRIES) -> None:
+        if not (isinstance(log_max_entries, int) and log_max_entries >= 1):
+            raise ValueError(f"log_max_entries must be an integer >= 1, got {log_max_entries!r}")
         self.robot = robot
         self.compute_delay = compute_delay
         self.trace = trace  # record every host's hops (runtime.trace) on the simulated clock
@@ -260,7 +272,7 @@ class InProcessRuntime:
         self.clock = ManualClock(start_s)
         self.health_rate_hz = health_rate_hz
         self.keep_log = keep_log
-        self.log: list[LogEntry] = []
+        self.log: deque[LogEntry] = deque(maxlen=log_max_entries)  # the newest messages, oldest first
         self.taps: list[Callable[[str, bytes], None]] = []  # observers of every message
         self._subscribers: dict[str, list[InProcContext]] = {}
         self._timers: list[tuple[StepKey, int, InProcContext, Periodic | _Job]] = []

@@ -134,7 +134,7 @@ def run_inproc(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     params = host_params(opts, scenario)
     delay = compute_delay(opts)
     runtime = InProcessRuntime([_node(h, params) for h in ("robot_host", "perception_host", "planning_host")]
-                               + [supervisor], compute_delay=delay, trace=opts.trace)
+                               + [supervisor], compute_delay=delay, trace=opts.trace, keep_log=False)
     plan = parse_faults(list(opts.faults), opts.seed)
 
     def install_faults(ctx) -> None:

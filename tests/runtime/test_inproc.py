@@ -4,6 +4,7 @@ import random
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 import messages as m
 from runtime.inproc import InProcessRuntime
@@ -55,6 +56,19 @@ def test_two_runs_give_identical_logs_and_seed_matters():
     assert len(rt_a.log) > 50
     assert rt_a.log == rt_b.log
     assert rt_a.log != rt_c.log
+
+
+def test_the_message_log_keeps_the_newest_entries_and_can_be_off():
+    full, _ = _run(4)
+    ring = InProcessRuntime([NoisyTalker(seed=4), Echoer(), ProbePublisher("perception_host", {"map/grid": 1.0})],
+                            log_max_entries=20)
+    ring.run(5.0)
+    assert len(full.log) > 100 and list(ring.log) == list(full.log)[-20:]
+    off = InProcessRuntime([NoisyTalker(seed=4), Echoer()], keep_log=False)
+    off.run(5.0)
+    assert len(off.log) == 0
+    with pytest.raises(ValueError, match="log_max_entries"):
+        InProcessRuntime([Echoer()], log_max_entries=0)
 
 
 def test_rates_are_exact_in_simulated_time():
