@@ -312,7 +312,7 @@ class CassieController(GaitController):
         self._update_velocity_bias(mean, ((cfg.velocity_ki, cfg.velocity_bias_limit_mps),
                                           (cfg.lateral_velocity_ki, cfg.lateral_velocity_bias_limit_mps)))
         length = float(np.linalg.norm(foot))
-        self.touchdowns.append(TouchdownRecord(
+        self._keep_touchdown(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg, leg_length_m=length,
             leg_angle_rad=math.atan2(float(foot[0]), -float(foot[2])),
             abduction_rad=math.atan2(float(foot[1]), -float(foot[2])),

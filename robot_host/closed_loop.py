@@ -65,7 +65,7 @@ class LoopResult:
     robot_time_s: float             # last reading's stamp minus the first one's
     wall_time_s: float
     steps_taken: int                # controller.steps_taken at the end
-    touchdowns: tuple[TouchdownRecord, ...]   # those recorded during this run
+    touchdowns: tuple[TouchdownRecord, ...]   # those recorded during this run (the controller's newest)
     touchdown_ticks: tuple[int, ...]          # tick index of each, same order
 
 
@@ -81,7 +81,7 @@ def run_controller(backend: Backend, controller: WalkingController,
     n_ticks = round(duration_s / controller.config.control_period_s)
     if n_ticks < 1:
         raise ValueError(f"duration_s {duration_s!r} is shorter than one control period")
-    first_touchdown = len(controller.touchdowns)
+    first_step = controller.steps_taken
     td_ticks: list[int] = []
     t0_s = backend.read_sensors().stamp_s
     loop = ControlLoop(backend, controller, lambda reading: command_fn(reading.stamp_s - t0_s))
@@ -96,5 +96,5 @@ def run_controller(backend: Backend, controller: WalkingController,
     return LoopResult(ticks=n_ticks, robot_time_s=float(reading.stamp_s - t0_s),
                       wall_time_s=time.perf_counter() - wall0_s,
                       steps_taken=controller.steps_taken,
-                      touchdowns=tuple(controller.touchdowns[first_touchdown:]),
+                      touchdowns=tuple(controller.touchdowns_since(first_step)),
                       touchdown_ticks=tuple(td_ticks))

@@ -301,7 +301,7 @@ class WalkingController(GaitController):
             self.stance_leg = 1 - self.stance_leg
             self.steps_taken += 1
             k, td = self._kernels, self._kernel_td.tolist()
-            self.touchdowns.append(TouchdownRecord(
+            self._keep_touchdown(TouchdownRecord(
                 stamp_s=reading.stamp_s, stance_leg=self.stance_leg, leg_length_m=td[k.T_LENGTH],
                 leg_angle_rad=td[k.T_ANGLE], abduction_rad=td[k.T_ABDUCTION],
                 foot_rel_pelvis_m=tuple(td[k.T_FOOT:k.T_FOOT + 3]), vx_mps=td[k.T_VX],
@@ -385,7 +385,7 @@ class WalkingController(GaitController):
         mean = (self._vel_sum[0] / n, self._vel_sum[1] / n)
         gain = (cfg.velocity_ki, cfg.velocity_bias_limit_mps)
         self._update_velocity_bias(mean, (gain, gain))
-        self.touchdowns.append(TouchdownRecord(
+        self._keep_touchdown(TouchdownRecord(
             stamp_s=est.stamp_s, stance_leg=leg,
             leg_length_m=math.sqrt(dx * dx + dy * dy + dz * dz),
             leg_angle_rad=math.atan2(dx, -dz), abduction_rad=math.atan2(dy, -dz),

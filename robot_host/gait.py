@@ -12,7 +12,10 @@ and ``cassie_controller.CassieController``. It owns what the two do alike, in on
 - the H-LIP step (``hlip.HlipStepper``: sagittal period-1, lateral period-2 with a nominal width
   that keeps the inner step at least a given length) and the swing foot's curve (quintic blend
   to the step, bell-shaped lift, landing depth);
-- the per-step velocity bias (an integral of the step-mean velocity error, clamped per axis).
+- the per-step velocity bias (an integral of the step-mean velocity error, clamped per axis);
+- the touchdown records (``touchdowns``, a list of the newest ``TOUCHDOWN_HISTORY`` to
+  ``2 TOUCHDOWN_HISTORY``: trimmed so that a robot host walking for days keeps a bounded history;
+  ``steps_taken`` counts every touchdown, so ``steps_taken - n`` records are new since it was n).
 
 What differs stays in the controllers: the estimators, the legs' Jacobians and torques, the
 height and CoM they step from. The biped's compiled path (``compiled/kernels.py``) is the same
@@ -25,6 +28,9 @@ import math
 from typing import Callable
 
 from robot_host.hlip import HlipStepper, nominal_steps
+
+
+TOUCHDOWN_HISTORY = 4096  # touchdown records kept at least (27 min of 0.4 s steps), 2x at most
 
 
 def clamp(value: float, bound: float) -> float:
@@ -175,6 +181,21 @@ class GaitController:
         (``gains``: (ki, limit) for vx and vy)."""
         for i, (target, (ki, limit)) in enumerate(zip((self._vx, self._vy), gains)):
             self._vel_bias[i] = clamp(self._vel_bias[i] + ki * (target - mean[i]), limit)
+
+    def _keep_touchdown(self, record) -> None:
+        """Append a touchdown record; past 2 ``TOUCHDOWN_HISTORY`` the oldest are dropped down to
+        ``TOUCHDOWN_HISTORY`` (a list stays a list: slices and indices work, amortised O(1))."""
+        self.touchdowns.append(record)
+        if len(self.touchdowns) > 2 * TOUCHDOWN_HISTORY:
+            del self.touchdowns[:-TOUCHDOWN_HISTORY]
+
+    def touchdowns_since(self, steps_taken: int) -> list:
+        """The records of the touchdowns after ``steps_taken`` was the given count (the newest
+        ``len(touchdowns)`` at most)."""
+        new = self.steps_taken - steps_taken
+        if new < 0:
+            raise ValueError(f"steps_taken {steps_taken} is ahead of the controller's {self.steps_taken}")
+        return self.touchdowns[len(self.touchdowns) - min(new, len(self.touchdowns)):]
 
     def _command_tuple(self) -> tuple[float, float, float, float]:
         cmd = self.command

@@ -122,7 +122,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     settle = int(round(spec.settle_s / dt))
     touchdowns: list = []
     stance: list = []
-    seen = len(sim.controller.touchdowns)
+    seen = sim.controller.steps_taken   # one touchdown record per step
     prev_p = data.xpos[pelvis].copy()
     acc = np.zeros(4)  # sums of vx dt, vy dt, height dt, dt (heading frame, after settling)
     done = 0
@@ -136,7 +136,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         p = data.xpos[pelvis].copy()
         if done <= settle:
             prev_p = p
-            seen = len(sim.controller.touchdowns)
+            seen = sim.controller.steps_taken
             continue
         span = chunk * dt
         vel = (p - prev_p) / span
@@ -154,8 +154,8 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         foot[2] -= foot_r
         if len(stance) < spec.max_stance_samples:
             stance.append([float(data.time), *map(float, p), *map(float, foot), leg])
-        if len(sim.controller.touchdowns) > seen:
-            seen = len(sim.controller.touchdowns)
+        if sim.controller.steps_taken > seen:
+            seen = sim.controller.steps_taken
             d = foot - p
             touchdowns.append([float(v_head[0]), float(v_head[1]), height,
                                float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1]), float(d[2]), leg])

@@ -66,6 +66,24 @@ def test_touchdown_records_for_foot_placement_fits():
         assert math.copysign(1.0, r.abduction_rad) == (1.0 if r.stance_leg == 0 else -1.0)
 
 
+def test_touchdown_history_is_bounded_and_steps_count_every_record():
+    from robot_host import gait
+    from robot_host.controller import WalkingController
+
+    ctl = WalkingController(implementation="python")
+    n = 2 * gait.TOUCHDOWN_HISTORY + 10
+    for i in range(n):    # one record per step, as the controllers make them (integers stand in)
+        ctl.steps_taken += 1
+        ctl._keep_touchdown(i)
+    kept = len(ctl.touchdowns)
+    assert gait.TOUCHDOWN_HISTORY <= kept <= 2 * gait.TOUCHDOWN_HISTORY
+    assert ctl.touchdowns == list(range(n - kept, n))           # the newest, in order
+    assert ctl.touchdowns_since(n - 3) == [n - 3, n - 2, n - 1]
+    assert ctl.touchdowns_since(n) == [] and ctl.touchdowns_since(0) == ctl.touchdowns
+    with pytest.raises(ValueError, match="ahead"):
+        ctl.touchdowns_since(n + 1)
+
+
 def test_command_changes_are_smooth_and_keep_the_robot_up():
     sim = ClosedLoopSim()
     sim.set_schedule(CommandSchedule((
