@@ -12,7 +12,10 @@ it shows in RSS). It stops early on a fall or a collision.
 Writes ``benchmarks/results/soak_inproc.json`` (every sample and the summary) and
 ``soak_inproc.png`` (RSS and retained items against wall time). The summary's ``rss_growth_pct``
 compares the last sample with the first sample taken after ``--warmup-min`` minutes (CasADi,
-MuJoCo and Open3D allocate their working memory in the first laps).
+MuJoCo and Open3D allocate their working memory in the first laps). The run passes (exit 0) when
+the RSS grew by at most ``RSS_GROWTH_MAX_PCT`` (5 %) after the warm-up, at least one lap was
+walked and nothing fell or collided; a criterion that fails is named in ``failed`` and printed.
+The runtime keeps no message log (``keep_log=False``: a test facility, not the hosts' memory).
 
 Over Zenoh (``--zenoh``): the three hosts run as their own processes on loopback (own ports,
 ``--port-base``) at ``--rtf`` (default 1.0, real time) and the shuttle is an operator node of this
@@ -134,7 +137,7 @@ def soak_inproc(scenario_name: str, minutes: float, sample_s: float, warmup_min:
     params = host_params(opts, scenario)
     hosts = [_node(h, params) for h in ("robot_host", "perception_host", "planning_host")]
     shuttle = Shuttle([tuple(scenario.goal_xy_m), (0.0, 0.0)])
-    runtime = InProcessRuntime(hosts + [shuttle])
+    runtime = InProcessRuntime(hosts + [shuttle], keep_log=False)   # the test log is not the hosts' memory
     samples = []
     started = time.monotonic()
     next_sample = 0.0
@@ -158,12 +161,23 @@ def soak_inproc(scenario_name: str, minutes: float, sample_s: float, warmup_min:
     after = [s for s in samples if s["wall_s"] >= warmup_min * 60.0] or samples
     base, last = after[0], samples[-1]
     retained_growth = {h: last["retained"][h] - base["retained"][h] for h in last["retained"]}
+    growth = round(100.0 * (last["rss_mib"] - base["rss_mib"]) / base["rss_mib"], 2)
+    failed = []
+    if base is last:
+        failed.append(f"no sample after the {warmup_min} min warm-up to compare RSS with")
+    elif growth > RSS_GROWTH_MAX_PCT:
+        failed.append(f"RSS grew {growth:+.1f} % after the warm-up (max {RSS_GROWTH_MAX_PCT} %)")
+    if shuttle.fell or shuttle.collisions:
+        failed.append(f"fall {shuttle.fell}, collisions {shuttle.collisions[:3]} at "
+                      f"{runtime.clock.now():.1f} s simulated")
+    if shuttle.laps < 1:
+        failed.append("no lap walked")
     return {"mode": "inproc", "scenario": scenario_name, "seed": seed, "minutes": minutes,
-            "sim_minutes": round(runtime.clock.now() / 60.0, 2), "laps": shuttle.laps,
+            "warmup_min": warmup_min, "sim_minutes": round(runtime.clock.now() / 60.0, 2), "laps": shuttle.laps,
             "fell": shuttle.fell, "collisions": shuttle.collisions,
             "rss_mib_after_warmup": base["rss_mib"], "rss_mib_end": last["rss_mib"],
-            "rss_growth_pct": round(100.0 * (last["rss_mib"] - base["rss_mib"]) / base["rss_mib"], 2),
-            "retained_growth": retained_growth, "samples": samples}
+            "rss_growth_pct": growth, "retained_growth": retained_growth,
+            "passed": not failed, "failed": failed, "samples": samples}
 
 
 RSS_GROWTH_MAX_PCT = 5.0
@@ -356,7 +370,8 @@ def plot(result: dict, path: Path) -> None:
     a.plot(t, [x["rss_mib"] for x in s], "k.-")
     a.set_ylabel("RSS (MiB)")
     a.set_title(f"soak, {result['mode']}: {result['scenario']}, {result['laps']} laps in "
-                f"{result['sim_minutes']} min simulated; RSS {result['rss_growth_pct']:+.1f} % after warm-up")
+                f"{result['sim_minutes']} min simulated; RSS {result['rss_growth_pct']:+.1f} % after warm-up; "
+                f"{'passed' if result['passed'] else 'FAILED'}", fontsize=9)
     for host in s[0]["retained"]:
         b.plot(t, [x["retained"][host] for x in s], ".-", label=host)
     b.set_ylabel("items retained")
@@ -405,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     plot(result, RESULTS / "soak_inproc.png")
     print(json.dumps({k: v for k, v in result.items() if k != "samples"}, indent=1))
     print(f"wrote {RESULTS / 'soak_inproc.json'} and soak_inproc.png")
-    return 0 if not (result["fell"] or result["collisions"]) else 1
+    return 0 if result["passed"] else 1
 
 
 if __name__ == "__main__":
