@@ -94,6 +94,10 @@ class HlipStepper:
 
     X*_a is linear in (u_a, u_b): X*_a = [c1 u_a + c2 u_b, c3 u_a + c4 u_b]; the coefficients,
     the deadbeat gain and cosh/sinh for the prediction are recomputed only when lambda changes.
+
+    ``compiled/kernels.py`` writes ``orbit_pre_impact`` and this stepper again for numba
+    (``_orbit_pre_impact``, ``_hlip_set_height``, ``_hlip_step``), on purpose: this is the
+    reference it is tested against, and it runs without numba (the kernels' module docstring).
     """
 
     def __init__(self, t_step_s: float) -> None:
