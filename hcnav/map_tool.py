@@ -17,20 +17,19 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
+from hcnav.cli import fail
+from messages.grid import GridMapData
 from perception_host.config import PerceptionConfig
 from perception_host.grid_json import grid_to_json_dict
-from perception_host.grid_map import GridMapData
 from perception_host.mapper import Mapper
 from simworld.cameras import DepthCamera, DepthCameraConfig, kinematic_sweep_poses
-from simworld.worlds import Scenario, add_world, load_scenario, terrain_profile
+from simworld.worlds import Scenario, load_scenario, terrain_profile, world_model
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DEFAULT_HEIGHT_M = 0.95
@@ -72,15 +71,6 @@ def perception_config_for(scenario: Scenario, **overrides) -> PerceptionConfig:
                   terrain_profile=tuple(tuple(p) for p in terrain_profile(scenario)))
     values.update(overrides)
     return PerceptionConfig(**values)
-
-
-def world_model(scenario: Scenario) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = mujoco.MjSpec()
-    add_world(spec, scenario)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    return model, data
 
 
 def sweep(scenario: Scenario, path_xy_m: Sequence[Sequence[float]] | None = None, *,
@@ -176,11 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(resolve_world(args.world))
     except (FileNotFoundError, ValueError) as exc:
-        print(f"hcnav map: {exc}", file=sys.stderr)
-        return 2
+        return fail("map", exc, 2)
     if args.path is not None and len(args.path) < 2:
-        print("hcnav map: --path needs at least two points", file=sys.stderr)
-        return 2
+        return fail("map", "--path needs at least two points", 2)
 
     def progress(done: int, total: int) -> None:
         if done == total or done % 25 == 0:
@@ -192,8 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         result = sweep(scenario, args.path, noise=args.noise, height_m=args.height,
                        tilt_deg=args.tilt_deg, spacing_m=args.spacing, progress=progress)
     except ValueError as exc:
-        print(f"hcnav map: {exc}", file=sys.stderr)
-        return 2
+        return fail("map", exc, 2)
     timing = result.mapper.timing()
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"{scenario.name}_grid"

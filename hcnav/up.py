@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from hcnav.cli import fail
 from runtime.config import LOOPBACK_PORTS, default_config_path, loopback_endpoints
 
 HOST_ORDER = ("robot_host", "perception_host", "planning_host")
@@ -98,13 +99,11 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     try:
         check_backend(robot_backend)
     except ValueError as exc:
-        print(f"hcnav up: {exc}", file=sys.stderr)
-        return 2
+        return fail("up", exc, 2)
     try:
         claim(port_base)
     except OpsError as exc:
-        print(f"hcnav up: {exc}", file=sys.stderr)
-        return 1
+        return fail("up", exc, 1)
     log_dir = run_dir(port_base) / "logs"
     ports = {h: port_base + p - 7447 for h, p in LOOPBACK_PORTS.items()}
     hosts = HOST_ORDER + (("ros2_gateway",) if ros2 else ())

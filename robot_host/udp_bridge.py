@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_host.backend import SensorReading
-from robot_host.udp_packets import STATUS_DAMPING, LinkCounts, MotorMode, PacketError
+from robot_host.udp_packets import STATUS_DAMPING, LinkCounts, MotorMode
 from robot_host.udp_wire import BipedWire
 from runtime.config import require_positive
 
@@ -283,28 +283,20 @@ class UdpBridgeBackend:
 
     def _accept(self, buf: bytes, addr) -> bool:
         c = self.counters
-        c.received += 1
-        try:
-            packet = self.wire.decode_sensor(buf)
-        except PacketError as exc:
-            c.count_malformed(exc)
+        packet = c.unpack(self.wire.decode_sensor, buf)
+        if packet is None:
             return False
         if addr[:2] != self.robot_addr:
             c.foreign += 1
             return False
         d = None
         if self.last_seq is not None:
-            d = self.wire.seq_delta(packet.seq, self.last_seq)
-            if d == 0:
-                c.duplicate += 1
-                return False
-            if d < 0 and self._link_up:
-                c.out_of_order += 1
+            d = c.check_sequence(packet.seq, self.last_seq, older_ok=not self._link_up,
+                                 delta=self.wire.seq_delta)
+            if d is None:
                 return False
             if d < 0:
                 c.robot_restarts += 1   # after an outage, a sequence that starts over
-            else:
-                c.lost += d - 1
         now = time.monotonic()
         if self._reading is not None and now - self.last_rx_s > self.config.late_after_s:
             c.late += 1

@@ -65,7 +65,7 @@ from robot_host.controller_config import ControllerConfig
 from robot_host.robots import ROBOTS
 from robot_host.sim import ClosedLoopSim
 from robot_host.udp_packets import (STATUS_DAMPING, STATUS_FALLEN, STATUS_MOTOR_TIMEOUT, STATUS_SIMULATED,
-                                    LinkCounts, MotorMode, PacketError)
+                                    LinkCounts, MotorMode)
 from robot_host.udp_wire import BipedWire
 
 _RING = 256
@@ -284,11 +284,8 @@ class UdpRobotSim:
 
     def _accept(self, buf: bytes, addr: tuple[str, int], now: float):
         c = self.counters
-        c.received += 1
-        try:
-            packet = self.wire.decode_motor(buf)
-        except PacketError as exc:
-            c.count_malformed(exc)
+        packet = c.unpack(self.wire.decode_motor, buf)
+        if packet is None:
             return None
         if addr[0] != self._peer_ip or (self.config.peer_port is not None and addr[1] != self.config.peer_port):
             c.foreign += 1  # only the configured controller may connect or drive
@@ -305,15 +302,9 @@ class UdpRobotSim:
         if addr != self.peer:
             c.foreign += 1
             return None
-        if self._motor_seq is not None:
-            d = self.wire.seq_delta(packet.seq, self._motor_seq)
-            if d == 0:
-                c.duplicate += 1
-                return None
-            if d < 0:
-                c.out_of_order += 1
-                return None
-            c.lost += d - 1
+        if self._motor_seq is not None and c.check_sequence(packet.seq, self._motor_seq,
+                                                            delta=self.wire.seq_delta) is None:
+            return None
         self._motor_seq = packet.seq
         c.accepted += 1
         slot = packet.sensor_seq % _RING

@@ -19,14 +19,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from hcnav.map_tool import perception_config_for, resolve_world, world_model
+from hcnav.map_tool import perception_config_for, resolve_world
 from messages import CellClass
 from perception_host.mapper import Mapper
 from robot_host import biped_constants as bc
 from robot_host.biped_model import build_biped_spec
 from simworld.cameras import DepthCamera, DepthCameraConfig, pose_from_site
 from simworld.world_truth import ground_truth
-from simworld.worlds import load_scenario, terrain_profile
+from simworld.worlds import load_scenario, terrain_profile, world_model
 
 SPEED_MPS = 0.35
 FRAME_RATE_HZ = 15.0
@@ -127,7 +127,7 @@ def test_approach_never_over_estimates_the_arch(start_qz_m, noise):
     # finite height that is no over-estimate: the planner crouches and looks before it walks on
     grid = grids[-1][1]
     for y_m in (-0.25, 0.25):
-        cell = grid.cell_of(3.25, y_m)
+        cell = grid.cell_of((3.25, y_m))
         assert grid.cell_class[cell] in (CellClass.HEIGHT_CONSTRAINED, CellClass.UNEXPLORED)
         if grid.cell_class[cell] == CellClass.HEIGHT_CONSTRAINED:
             assert grid.admissible_height_m[cell] >= truth.admissible_height_m[cell] - 0.05

@@ -1,19 +1,25 @@
-"""The 2.5D admissible-height grid as the planning host sees it (docs/design.md §6, paper §VI-B).
+"""The 2.5D admissible-height grid in memory (docs/design.md §6, paper §VI-B): ``GridMapData``.
 
-The perception host publishes the same fields on the wire (``messages.MapGrid``); the planning
-daemon converts that message into a :class:`GridMapData` and the pure planners work on this.
+One type for both hosts: the perception host builds it (``perception_host.grid_map.build_grid``)
+and publishes its fields as ``messages.MapGrid`` on ``map/grid``; the planning host turns that
+message back into a ``GridMapData`` (``planning_host.planning_node.grid_from_message``) and its
+pure planners work on it. It is not a wire message itself (the wire form is ``MapGrid``); it lives
+beside the messages so that neither host imports the other (docs/ARCHITECTURE.md).
 
 Layout
 ------
 - ``admissible_height_m[row, col]`` and ``cell_class[row, col]``, shape ``(H, W)``;
   row = y index, col = x index.
-- ``origin_xy_m`` is the world xy of the lower-left corner of cell (0, 0), so cell ``(r, c)``
-  covers ``[ox + c res, ox + (c+1) res) x [oy + r res, oy + (r+1) res)`` and its centre is
-  ``(ox + (c + 0.5) res, oy + (r + 0.5) res)``.
+- ``origin_xy_m`` is the world xy of the lower-left corner of cell (0, 0) (its smallest x and y),
+  so cell ``(r, c)`` covers ``[ox + c res, ox + (c+1) res) x [oy + r res, oy + (r+1) res)`` and its
+  centre is ``(ox + (c + 0.5) res, oy + (r + 0.5) res)``.
 - Admissible height = lowest overhanging surface above the cell - 0.25 m (the sensor head);
   ``+inf`` means nothing overhead.
 - Classes (``messages.CellClass``): 0 unexplored, 1 free (admissible >= 1.0 m),
   2 height-constrained (0.7 m .. 1.0 m), 3 obstacle (< 0.7 m, not traversable).
+
+A ``GridMapData`` holds its own read-only copies: ``origin_xy_m`` a tuple of two floats,
+``admissible_height_m`` float32, ``cell_class`` uint8.
 """
 
 from __future__ import annotations
@@ -22,9 +28,9 @@ import dataclasses
 
 import numpy as np
 
-from messages import CellClass
+from messages.types import CellClass
 
-__all__ = ["CellClass", "GridMapData", "OutsideMap", "grid_from_classes"]
+__all__ = ["GridMapData", "OutsideMap", "grid_from_classes"]
 
 
 class OutsideMap(ValueError):
@@ -35,10 +41,10 @@ class OutsideMap(ValueError):
 class GridMapData:
     """A 2.5D grid map (see the module docstring for the layout)."""
 
-    origin_xy_m: np.ndarray
+    origin_xy_m: tuple[float, float]
     resolution_m: float
-    admissible_height_m: np.ndarray
-    cell_class: np.ndarray
+    admissible_height_m: np.ndarray  # (H, W) float32, +inf where nothing is overhead
+    cell_class: np.ndarray  # (H, W) uint8, messages.CellClass values
     stamp_s: float
 
     def __post_init__(self) -> None:
@@ -55,8 +61,8 @@ class GridMapData:
             raise ValueError(f"cell_class shape {cls.shape} differs from admissible_height_m {height.shape}")
         if np.any(np.isnan(height)) or np.any(height == -np.inf):
             raise ValueError("admissible_height_m must be finite or +inf")
-        if not np.issubdtype(cls.dtype, np.integer) or cls.min() < 0 or cls.max() > 3:
-            raise ValueError(f"cell_class must hold integers 0..3, got dtype {cls.dtype}, "
+        if not np.issubdtype(cls.dtype, np.integer) or cls.min() < 0 or cls.max() > max(CellClass):
+            raise ValueError(f"cell_class must hold integers 0..{int(max(CellClass))}, got dtype {cls.dtype}, "
                              f"range [{cls.min()}, {cls.max()}]")
         if not np.isfinite(self.stamp_s):
             raise ValueError(f"stamp_s must be finite, got {self.stamp_s!r}")
@@ -64,7 +70,8 @@ class GridMapData:
         height.setflags(write=False)
         cls = cls.astype(np.uint8)
         cls.setflags(write=False)
-        object.__setattr__(self, "origin_xy_m", origin)
+        object.__setattr__(self, "origin_xy_m", (float(origin[0]), float(origin[1])))
+        object.__setattr__(self, "_origin", origin)  # the same as an array, for the vector methods
         object.__setattr__(self, "resolution_m", float(self.resolution_m))
         object.__setattr__(self, "admissible_height_m", height)
         object.__setattr__(self, "cell_class", cls)
@@ -81,13 +88,13 @@ class GridMapData:
         Points outside the grid get indices outside ``[0, H) x [0, W)``; use :meth:`contains`.
         """
         xy = np.asarray(xy_m, dtype=np.float64)
-        col_row = np.floor((xy - self.origin_xy_m) / self.resolution_m).astype(np.int64)
+        col_row = np.floor((xy - self._origin) / self.resolution_m).astype(np.int64)
         return col_row[..., ::-1].copy()
 
     def cell_center(self, row_col: np.ndarray) -> np.ndarray:
         """World xy (..., 2) of the centres of cells ``row_col`` (..., 2)."""
         rc = np.asarray(row_col, dtype=np.float64)
-        return self.origin_xy_m + (rc[..., ::-1] + 0.5) * self.resolution_m
+        return self._origin + (rc[..., ::-1] + 0.5) * self.resolution_m
 
     def contains(self, row_col: np.ndarray) -> np.ndarray:
         """Whether each (row, col) lies inside the grid."""
@@ -100,7 +107,7 @@ class GridMapData:
         rc = self.world_to_cell(np.asarray(xy_m, dtype=np.float64).reshape(2))
         if not bool(self.contains(rc)):
             raise OutsideMap(f"point {np.asarray(xy_m).tolist()} is outside the grid "
-                             f"(origin {self.origin_xy_m.tolist()}, shape {self.shape}, "
+                             f"(origin {list(self.origin_xy_m)}, shape {self.shape}, "
                              f"resolution {self.resolution_m} m)")
         return int(rc[0]), int(rc[1])
 
@@ -127,4 +134,4 @@ def grid_from_classes(cell_class: np.ndarray, *, resolution_m: float = 0.5,
     if admissible_height_m is None:
         table = np.array([np.inf, np.inf, 0.85, 0.0], dtype=np.float32)
         admissible_height_m = table[cls]
-    return GridMapData(np.asarray(origin_xy_m, dtype=np.float64), resolution_m, admissible_height_m, cls, stamp_s)
+    return GridMapData(origin_xy_m, resolution_m, admissible_height_m, cls, stamp_s)
