@@ -447,10 +447,11 @@ class Navigator:
         """Look before stepping (``look_before_stepping``): (local goal, heading or None).
 
         The straight way to the local goal is sampled every half cell beyond the robot's own
-        footprint; at its first unexplored cell the local goal is cut back so that the robot's
-        footprint ends at the last explored point. With less than 0.3 m left, the robot stays where
-        it is and turns toward the original local goal, to see it (crouched, when the cells report
-        something overhead: ``extract_local_map``'s suspected ceilings). The same place looked at
+        footprint; at its first unexplored cell the local goal is cut back to the last explored
+        point (off the heading, so that the robot's footprint ends there). With less than 0.3 m
+        left, the robot stays where it is and turns toward the original local goal, to see it
+        (crouched, when the cells report something overhead: ``extract_local_map``'s suspected
+        ceilings). The same place looked at
         for ``look_cycles`` cycles in a row is walked to anyway when nothing was seen there (the
         ground right before the feet is below the camera's view), and given up for this goal
         otherwise. A cycle counts only once the robot faces the place (within
@@ -472,14 +473,16 @@ class Navigator:
         if unknown.size == 0:
             self._look_count = 0
             return goal_local, None
-        # the robot's front edge, not its centre, stops at the last explored point: a local goal
-        # cut back only to the first unexplored cell put half the robot into what it had not
-        # seen (a wall 0.63 m beside the start was side-stepped into)
-        reach = float(s[unknown[0]]) - step - near
+        # off the heading (a side-step, a step back: where the camera has not looked), the robot's
+        # edge, not its centre, stops at the last explored point: a local goal cut back only to the
+        # first unexplored cell put half the robot into what it had not seen (a wall 0.63 m beside
+        # the start was side-stepped into). Ahead, the unexplored cells right before the feet are
+        # below the camera's view, and the centre rule keeps the robot walking.
+        facing = abs(wrap_angle(math.atan2(way[1], way[0]) - yaw)) <= math.radians(self.params.look_facing_deg)
+        reach = float(s[unknown[0]]) - step - (0.0 if facing else near)
         if reach >= 0.3:
             self._look_count = 0
             return xy + way * (reach / length), None
-        facing = abs(wrap_angle(math.atan2(way[1], way[0]) - yaw)) <= math.radians(self.params.look_facing_deg)
         if self._look_xy is not None and np.hypot(*(self._look_xy - xy)) <= 0.3:
             self._look_count += 1 if facing else 0
         else:
