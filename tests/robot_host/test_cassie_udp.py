@@ -25,6 +25,9 @@ from tests.robot_host.udp_helpers import sim_process
 # In lockstep the simulator sets the pace: a round trip on a loaded machine may exceed 10 ms.
 LOCKSTEP = UdpBridgeConfig(local_host="127.0.0.1", link_timeout_s=1.0)
 LOOPBACK = UdpBridgeConfig(local_host="127.0.0.1")
+# the cut test's link timeout: 10 ms (the default) is less than one tick of the Python Cassie
+# controller takes now and then on a loaded machine, which damped the link before the cut
+CUT = UdpBridgeConfig(local_host="127.0.0.1", link_timeout_s=0.05)
 WALK = CommandSchedule(((0.0, WalkCommand(0.0, 0.0, 1.0, 0.0)), (1.0, WalkCommand(0.4, 0.0, 1.0, 0.0))))
 
 
@@ -114,9 +117,11 @@ def test_lockstep_cassie_walks_over_udp_and_recovers_lost_packets(tmp_path, port
 @pytest.mark.serial
 def test_cutting_the_link_damps_cassie(port_base):
     with cassie_udp_sim(port_base, "--lockstep") as (proc, port):
-        with UdpBridgeBackend(("127.0.0.1", port), port_base, LOOPBACK, wire=CassieWire()) as bridge:
-            bridge.connect(timeout_s=10.0)
+        with UdpBridgeBackend(("127.0.0.1", port), port_base, CUT, wire=CassieWire()) as bridge:
+            # the controller is built before the link comes up: building it takes longer than
+            # the bridge's 10 ms link timeout, which then damped before the first tick
             controller = build_controller("cassie")
+            bridge.connect(timeout_s=10.0)
             stand = WalkCommand(0.0, 0.0, 1.0, 0.0)
             run_controller(bridge, controller, lambda t: stand, 0.2)
             assert not bridge.damping
@@ -126,7 +131,7 @@ def test_cutting_the_link_damps_cassie(port_base):
                 bridge.write_torques(controller.tick(bridge.read_sensors()))
                 bridge.step()
             assert bridge.damping and not bridge.link_up
-            assert bridge.damping_since_s - cut_s <= 0.020
+            assert bridge.damping_since_s - cut_s <= CUT.link_timeout_s + 0.010
             sent = bridge.counters.motor_sent
             t_end = time.monotonic() + 0.03
             while time.monotonic() < t_end:                # nothing to answer: nothing sent
@@ -156,9 +161,9 @@ def test_realtime_cassie_sim_damps_by_itself_when_the_controller_stops(tmp_path,
     stats_file = tmp_path / "stats.json"
     with cassie_udp_sim(port_base, "--realtime", "--stats-json", str(stats_file)) as (proc, port):
         with UdpBridgeBackend(("127.0.0.1", port), port_base, LOOPBACK, wire=CassieWire()) as bridge:
+            controller = build_controller("cassie")           # before the link comes up (above)
             reading = bridge.connect(timeout_s=10.0)
             assert bridge.counters.motor_sent == 0            # Cassie's robot sends first, unasked
-            controller = build_controller("cassie")
             stand = WalkCommand(0.0, 0.0, 1.0, 0.0)
             run_controller(bridge, controller, lambda t: stand, 0.05)
             silent_from_s = time.monotonic()                 # the controller stops answering
