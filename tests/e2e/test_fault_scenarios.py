@@ -78,8 +78,10 @@ def test_planner_killed_robot_stops_restarted_planner_reaches_goal(tmp_path):
 
 
 def test_perception_killed_planner_stops_robot(tmp_path):
-    # 12 s after the goal the run ends as a timeout; the robot must be standing by then.
-    proc, result = _run(tmp_path, "--inproc", "--fault", "kill:perception_host@8", "--time-limit", "12")
+    # 14 s after the goal the run ends as a timeout; the robot must be standing by then. At 10.5 s
+    # it walks at about 0.3 m/s past obstacle 1 (at 8 s it was still turning toward it, 0.13 m/s,
+    # since it looks before stepping off its heading).
+    proc, result = _run(tmp_path, "--inproc", "--fault", "kill:perception_host@10.5", "--time-limit", "14")
     summary = _summary(result)
     _assert_safe(result)
     assert result["outcome"] == "timeout" and not result["success"] and proc.returncode == 1, summary
