@@ -1,7 +1,11 @@
 """The shell every host daemon shares: arguments, config, signals, one node on one session.
 
 ``python -m <host> --config FILE [--listen EP,...] [--connect EP,...]``. SIGINT and SIGTERM stop the
-node loop; everything is undeclared, the session closed, and the process exits 0.
+node loop; everything is undeclared, the session closed, and the process exits 0. The shutdown is
+bounded: a process still there ``SHUTDOWN_GRACE_S`` after the signal (the Zenoh session's close
+now and then waits for more than 10 s on a link whose peer is already gone) logs a warning and
+exits with code 0: the node was closed and everything undeclared before the session's close, so
+the stop that was asked for is done; only the transport's teardown is cut short.
 """
 
 from __future__ import annotations
@@ -20,6 +24,23 @@ from runtime.node import Node
 from runtime.params import with_params_file
 from runtime.secure import with_certificates
 from runtime.zenoh_runtime import run_node
+
+SHUTDOWN_GRACE_S = 5.0  # from the stop signal to a forced exit
+
+
+def _bounded_shutdown(log: logging.Logger, grace_s: float = SHUTDOWN_GRACE_S) -> None:
+    """A daemon thread that ends the process ``grace_s`` after it starts unless the process has
+    ended by then."""
+    def expire() -> None:
+        log.warning("shutdown took more than %.1f s (closing the session): exiting", grace_s)
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+    timer = threading.Timer(grace_s, expire)
+    timer.daemon = True
+    timer.start()
 
 
 def _build(make: Callable[[], Node], stop: threading.Event, log: logging.Logger) -> Node:
@@ -78,6 +99,8 @@ def daemon_main(host: str, make_node: Callable[[HostConfig, argparse.Namespace],
 
     def on_signal(signum: int, _frame: object) -> None:
         log.info("signal %d: shutting down", signum)
+        if not stop.is_set():
+            _bounded_shutdown(log)
         stop.set()
 
     # Installed before the node is built (a planner takes seconds to build its problems, one pair
