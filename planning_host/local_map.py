@@ -163,12 +163,9 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     heights = grid.admissible_height_m[rc[constrained, 0], rc[constrained, 1]].astype(np.float64)
     if suspected_floor_m is not None:
         seg = float(np.hypot(*(goal - robot)))
-        way = goal - robot
-        if seg > 1e-9:
-            along_w = rel @ (way / seg)
-            across_w = np.abs(rel @ np.array([-way[1], way[0]]) / seg)
-            on_way = (np.abs(along_w - 0.5 * seg) <= 0.5 * seg + config.suspected_half_width_m) \
-                & (across_w <= config.suspected_half_width_m + half)
+        if seg >= 1e-6:  # the box's axes are the way's (_box_frame): a_c along it, b_c across
+            on_way = (np.abs(a_c - 0.5 * seg) <= 0.5 * seg + config.suspected_half_width_m) \
+                & (np.abs(b_c) <= config.suspected_half_width_m + half)
         else:
             on_way = np.hypot(rel[:, 0], rel[:, 1]) <= config.suspected_half_width_m + half
         unseen = inside & on_way & (cls == CellClass.UNEXPLORED)

@@ -443,7 +443,7 @@ class Navigator:
             events += self._set_outcome(Outcome.PLANNING, "planning again")
         return GlobalOutput(out_path, plan, lmap, tuple(events))
 
-    def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray, yaw: float = 0.0) -> tuple:
+    def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray, yaw: float) -> tuple:
         """Look before stepping (``look_before_stepping``): (local goal, heading or None).
 
         The straight way to the local goal is sampled every half cell beyond the robot's own
@@ -451,10 +451,9 @@ class Navigator:
         point (off the heading, so that the robot's footprint ends there). With less than 0.3 m
         left, the robot stays where it is and turns toward the original local goal, to see it
         (crouched, when the cells report something overhead: ``extract_local_map``'s suspected
-        ceilings). The same place looked at
-        for ``look_cycles`` cycles in a row is walked to anyway when nothing was seen there (the
-        ground right before the feet is below the camera's view), and given up for this goal
-        otherwise. A cycle counts only once the robot faces the place (within
+        ceilings). The same place looked at for ``look_cycles`` cycles in a row is walked to
+        anyway when nothing was seen there (the ground right before the feet is below the camera's
+        view), and given up for this goal otherwise. A cycle counts only once the robot faces the place (within
         ``look_facing_deg``): turning at the command box's 20 deg/s, a robot asked to look behind
         itself had not turned yet after three cycles."""
         way = goal_local - xy

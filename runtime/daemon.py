@@ -28,15 +28,20 @@ from runtime.zenoh_runtime import run_node
 SHUTDOWN_GRACE_S = 5.0  # from the stop signal to a forced exit
 
 
+def _exit_now(code: int) -> None:
+    """End the process at once (no interpreter teardown), the logs and streams flushed."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _bounded_shutdown(log: logging.Logger, grace_s: float = SHUTDOWN_GRACE_S) -> None:
     """A daemon thread that ends the process ``grace_s`` after it starts unless the process has
     ended by then."""
     def expire() -> None:
         log.warning("shutdown took more than %.1f s (closing the session): exiting", grace_s)
-        logging.shutdown()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
+        _exit_now(0)
 
     timer = threading.Timer(grace_s, expire)
     timer.daemon = True
@@ -61,10 +66,7 @@ def _build(make: Callable[[], Node], stop: threading.Event, log: logging.Logger)
         worker.join(0.05)
         if stop.is_set():
             log.info("stopped before start")
-            logging.shutdown()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(0)
+            _exit_now(0)
     if "error" in result:
         raise result["error"]
     return result["node"]
