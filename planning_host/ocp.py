@@ -116,7 +116,8 @@ class OcpConfig:
     # The crouched biped's knees reach ahead of the pelvis (thigh and shin 0.55 m: 0.30 m ahead at
     # q_z = 1.0 m, 0.45 m at 0.7 m), past r_robot. Each obstacle is also kept from a knee point
     # knee_ahead_m(q_z) = knee_ahead_nominal_m + knee_ahead_per_m (1.0 - q_z) ahead along the heading
-    # of x_init (replanned every cycle; the node's own heading made the solves much slower)
+    # of the node in the solver's guess (the previous plan's, a parameter; the node's own yaw
+    # variable made the solves much slower)
     # by knee_radius_m + s_obs (its own slack); knee_radius_m = 0 turns it off.
     knee_radius_m: float = 0.0
     knee_ahead_nominal_m: float = 0.30

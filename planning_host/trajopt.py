@@ -2,7 +2,8 @@
 
 The problem is built once per planner as a parametric CasADi SX NLP (SX graphs: the same as
 ``expand: True`` on an MX build) and re-solved with new parameters:
-``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]), ceiling (1)]``.
+``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]), ceiling (1),
+knee heading of nodes 1..N (N)]``; the knee headings are the guess's yaws (see ``parameters``).
 Per node i >= 1 it carries lambda_i (S; none with ``cfeas_form = "facets"``), delta_cfeas_i,
 delta_obs_i (n_obs_max); delta_final belongs to node N. Two layouts of the same problem:
 
@@ -221,10 +222,11 @@ class TrajectoryOptimizer:
         hull = ConvexHull(self.p_cfeas).equations if facets else None  # rows [n (3), c], unit n
         rhs, foothold, gait, leg_sq = (self._fn[k] for k in ("rhs", "foothold", "gait", "leg_sq"))
         l0_sq = self.model.l0_m ** 2
-        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 1)
+        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 1 + n)
         x_init, f_init, x_final = par[0:8], par[8:10], par[10:18]
         obs = ca.reshape(par[18:18 + 3 * n_obs], 3, n_obs).T if n_obs else None
         ceiling = par[18 + 3 * n_obs]
+        knee_heading = par[19 + 3 * n_obs:19 + 3 * n_obs + n]
         xl, xu = np.array(cfg.x_lower), np.array(cfg.x_upper)
         xl[7] = max(xl[7], self.yaw_rate_range_radps[0])
         xu[7] = min(xu[7], self.yaw_rate_range_radps[1])
@@ -274,10 +276,11 @@ class TrajectoryOptimizer:
                 con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
             if n_obs and cfg.knee_radius_m > 0.0:
-                # ahead along the heading the plan starts from (a parameter: a node's own heading
-                # in the constraint made the local solves 2-6 times slower), linear in q_z
+                # ahead along the node's heading in the guess (a parameter: the node's own yaw
+                # variable in the constraint made the local solves 2-6 times slower), linear in q_z
                 ahead = cfg.knee_ahead_nominal_m + cfg.knee_ahead_per_m * (1.0 - x_n[2])
-                knee_x, knee_y = x_n[0] + ahead * ca.cos(x_init[3]), x_n[1] + ahead * ca.sin(x_init[3])
+                heading = knee_heading[k - 1]
+                knee_x, knee_y = x_n[0] + ahead * ca.cos(heading), x_n[1] + ahead * ca.sin(heading)
             for j in range(n_obs):
                 rx = (x_n[0] - obs[j, 0]) / obs[j, 2]
                 ry = (x_n[1] - obs[j, 1]) / obs[j, 2]
@@ -410,11 +413,14 @@ class TrajectoryOptimizer:
         return ca.nlpsol("trajopt", plugin, compiled_dependencies(solver), opts)
 
     # ---- parameters and guesses -----------------------------------------------------------
-    def parameters(self, problem: OcpProblem) -> np.ndarray:
+    def parameters(self, problem: OcpProblem, guess: Guess) -> np.ndarray:
+        """The NLP's parameter vector; the knees' point of node k lies along the guess's yaw at
+        node k (a turning plan's knees turn with it, a node behind in the turn by one solve)."""
         cfg = self.config
         ceiling = _NO_CEILING_M if problem.ceiling_m is None else problem.ceiling_m
+        knee_heading = [guess.flat[self._idx["x"][k][3]] for k in range(1, cfg.n_intervals + 1)]
         return np.concatenate([problem.x_init, problem.foothold_init_xy, problem.x_final,
-                               problem.obstacle_table(cfg).ravel(), [ceiling]])
+                               problem.obstacle_table(cfg).ravel(), [ceiling], knee_heading])
 
     def _pack(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray, dc: np.ndarray, d_o: np.ndarray,
               x_final: np.ndarray, foot0: np.ndarray) -> np.ndarray:
@@ -480,7 +486,7 @@ class TrajectoryOptimizer:
             pinned = np.concatenate([problem.x_init, problem.foothold_init_xy])
             index = np.concatenate([self._idx["x"][0], self._idx["f"][0]])
             lbx[index] = ubx[index] = pinned
-        args = {"x0": guess.flat, "p": self.parameters(problem), "lbx": lbx, "ubx": ubx,
+        args = {"x0": guess.flat, "p": self.parameters(problem, guess), "lbx": lbx, "ubx": ubx,
                 "lbg": self._lbg, "ubg": self._ubg}
         t0 = time.perf_counter()
         out, stats, name, iterations = None, {}, self.options.solver, 0

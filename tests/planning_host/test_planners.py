@@ -16,7 +16,7 @@ from planning_host.local_map import extract_local_map
 from planning_host.ocp import OcpProblem, local_ocp_config
 from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,
                                     fallback_plan, initial_condition, reactive_target)
-from planning_host.trajopt import SolverOptions, TrajectoryOptimizer
+from planning_host.trajopt import Guess, SolverOptions, TrajectoryOptimizer
 from planning_host.vslip import VslipModel, rk4_rollout
 
 FIXTURE = Path(__file__).parent / "fixtures" / "closed_loop_test_fixture.json"
@@ -316,3 +316,33 @@ def test_compiled_functions_give_the_same_plan(data, model, tmp_path, monkeypatc
     np.testing.assert_allclose(compiled.solve(problem).x, plain.x, atol=1e-9)
     TrajectoryOptimizer(cfg, data, SolverOptions(compiled=True))  # the second build reuses the libraries
     assert len(list(tmp_path.glob("trajopt_*.so"))) == 1
+
+
+def test_the_crouched_knees_turn_with_the_plan(data, model):
+    """The knees' point lies along each node's heading in the guess: a crouched robot that turns
+    50 deg keeps it clear of an obstacle ahead of its final heading, where the knees of its starting
+    heading never go. Re-solved from its own plan, every node's knee (along that node's yaw) keeps
+    knee_radius + s_obs from the obstacle's square."""
+    cfg = local_ocp_config(n_obs_max=1, knee_radius_m=0.08)
+    opt = TrajectoryOptimizer(cfg, data)
+    x0 = np.array([0.0, 0.0, 0.72, math.radians(50.0), 0.0, 0.0, 0.0, 0.0])
+    x_final = np.array([0.9, 0.0, 0.72, 0.0, 0.0, 0.0, 0.0, 0.0])
+    obstacle, r_obs = np.array([1.45, 0.1]), 0.05
+    problem = OcpProblem(x0, model.next_foothold(x0), x_final, obstacles_xy_m=[obstacle], r_obs_m=[r_obs],
+                         ceiling_m=0.72)
+    first = opt.solve(problem)
+    params = opt.parameters(problem, Guess(first.flat))
+    np.testing.assert_allclose(params[-cfg.n_intervals:], first.x[1:, 3])
+    again = opt.solve(problem, Guess(first.flat))
+    assert again.delta_obs.max() < 1e-6
+    assert again.x[-1, 3] < x0[3] - 0.3  # it turned
+    ahead = cfg.knee_ahead_nominal_m + cfg.knee_ahead_per_m * (1.0 - again.x[1:, 2])
+    knee = again.x[1:, :2] + ahead[:, None] * np.stack([np.cos(again.x[1:, 3]), np.sin(again.x[1:, 3])], axis=1)
+    r = r_obs + cfg.knee_radius_m + cfg.s_obs_m
+    rel = (knee - obstacle) / r
+    heading_fixed = again.x[1:, :2] + ahead[:, None] * np.array([math.cos(x0[3]), math.sin(x0[3])])
+    # the starting heading's knees would have missed the obstacle everywhere: the test is the turn's
+    assert (((heading_fixed - obstacle) / r) ** 4).sum(axis=1).min() > 1.0
+    assert ((rel ** 4).sum(axis=1)).min() >= 1.0 - 1e-3
+    # and the knees came near: the constraint shaped the plan
+    assert ((rel ** 4).sum(axis=1)).min() < 1.5
