@@ -24,7 +24,9 @@ which event is raised when the outcome changes:
 | stale odometry, stale map, perception host gone | stop in place | stale_input |
 
 "Stop in place" is the command [0, 0, current walking height, 0]: the robot never rises into a
-ceiling when it stops. Goal reached, goal rejected and unreachable are final until a new goal.
+ceiling when it stops. Once settled (3 s) it holds that place: stepping in place drifts, and a
+drift of more than 5 cm is walked back at up to 0.05 m/s (``PlaceHold``; not while the
+odometry is stale). Goal reached, goal rejected and unreachable are final until a new goal.
 
 Going to look (``exploration.py``): A* crosses unexplored cells (the paper's cost makes them
 dearer), so a path through unknown space walks the robot toward it; when no path reaches the
@@ -222,6 +224,54 @@ def load_planner_data(params: PlanningHostParams) -> tuple[dict[float, ClosedLoo
     return loaded, None
 
 
+class PlaceHold:
+    """Holding the place where a stopped robot settled.
+
+    A biped told to stop steps in place, and stepping in place drifts: 5-8 cm a minute on the
+    simulated biped (forward standing, backward crouched), enough to touch an obstacle it
+    stopped beside within minutes. ``settle_s`` after a stop began, the pelvis position (averaged
+    over steps: ``average_s``, the sway is +-5 cm) is the place; while the averaged position is
+    more than ``start_m`` from it, the stop command carries a walk back at ``gain_per_s`` times the
+    error, at most ``max_speed_mps``, until within ``done_m``. ``release`` ends the hold (the robot
+    moves on, or the odometry is stale)."""
+
+    def __init__(self, settle_s: float = 3.0, average_s: float = 0.8, start_m: float = 0.05,
+                 done_m: float = 0.02, gain_per_s: float = 0.5, max_speed_mps: float = 0.05) -> None:
+        self.settle_s, self.average_s, self.start_m, self.done_m = settle_s, average_s, start_m, done_m
+        self.gain_per_s, self.max_speed_mps = gain_per_s, max_speed_mps
+        self.release()
+
+    def release(self) -> None:
+        self._since_s: float | None = None
+        self._last_s: float | None = None
+        self._mean_xy: np.ndarray | None = None
+        self.place_xy: np.ndarray | None = None
+        self.correcting = False
+
+    def velocity(self, now_s: float, xy_m: np.ndarray, yaw_rad: float) -> np.ndarray:
+        """(vx, vy) in the heading frame for a stop command at ``now_s``."""
+        xy = np.asarray(xy_m, dtype=np.float64)
+        if self._since_s is None:
+            self._since_s, self._last_s, self._mean_xy = now_s, now_s, xy.copy()
+            return np.zeros(2)
+        dt = max(now_s - self._last_s, 0.0)
+        self._last_s = now_s
+        self._mean_xy += min(dt / self.average_s, 1.0) * (xy - self._mean_xy)
+        if self.place_xy is None:
+            if now_s - self._since_s >= self.settle_s:
+                self.place_xy = self._mean_xy.copy()
+            return np.zeros(2)
+        error = self.place_xy - self._mean_xy
+        distance = float(np.hypot(*error))
+        self.correcting = distance > (self.done_m if self.correcting else self.start_m)
+        if not self.correcting:
+            return np.zeros(2)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        body = np.array([c * error[0] + s * error[1], -s * error[0] + c * error[1]]) * self.gain_per_s
+        speed = float(np.hypot(*body))
+        return body * (self.max_speed_mps / speed) if speed > self.max_speed_mps else body
+
+
 class Navigator:
     """The planning host's state between cycles and the two cycles (see the module docstring)."""
 
@@ -263,6 +313,7 @@ class Navigator:
         self.goal: np.ndarray | None = None
         self.outcome = Outcome.IDLE
         self.last_command: np.ndarray | None = None
+        self._hold = PlaceHold()
         self._clear_goal_state()
 
     def _clear_goal_state(self) -> None:
@@ -394,6 +445,10 @@ class Navigator:
             return GlobalOutput()
         stale = self._stale(inp)
         if stale is not None:
+            # stopped for its inputs, not stuck: the time stopped is no stall (a CPU hog that held
+            # the odometry back for 20 s made two stalls under an arch, which gave the arch up and
+            # left the way home unreachable)
+            self.stall.reset()
             return GlobalOutput(events=self._set_outcome(Outcome.STALE_INPUT, stale))
         events = list(self._follow_slope(inp))
         grid, xy, yaw = inp.grid, np.asarray(inp.pose.xy_m, dtype=np.float64), float(inp.pose.yaw_rad)
@@ -411,6 +466,7 @@ class Navigator:
             # cell or off the map is a map or odometry glitch, retried every cycle
             self._failed_cycles += 1 if isinstance(exc, NoPath) else 0
             self.path_xy = self.local_plan = None
+            self.stall.reset()  # stopped without a path: no stall either
             if self._failed_cycles >= p.unreachable_cycles:
                 events += self._set_outcome(
                     Outcome.UNREACHABLE, f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}) unreachable: {exc} "
@@ -609,7 +665,7 @@ class Navigator:
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
         if self.goal is None:
             if self.outcome is Outcome.CANCELLED:
-                return self._command(np.array([0.0, 0.0, self._height_now(inp), 0.0]), True)
+                return self._stop_in_place(inp, None)
             return ReactiveOutput()
         events: tuple[NavEvent, ...] = ()
         stale = self._stale(inp)
@@ -617,7 +673,8 @@ class Navigator:
             events = self._set_outcome(Outcome.STALE_INPUT, stale)
         stop, _, _ = ON_OUTCOME[self.outcome]
         if stop:
-            return self._command(np.array([0.0, 0.0, self._height_now(inp), 0.0]), True, events=events)
+            return self._stop_in_place(inp, stale, events)
+        self._hold.release()
         if self.local_plan is None or inp.pose is None:
             return ReactiveOutput(events=events)
         try:
@@ -640,6 +697,16 @@ class Navigator:
             counters += ("cmd_height_capped",)
             slow_into(c, self.data)
         return self._command(c, status is m.PlanStatus.OK, counters, events, plan, status)
+
+    def _stop_in_place(self, inp: NavInputs, stale: str | None, events: tuple = ()) -> ReactiveOutput:
+        """[0, 0, current walking height, 0], and once the robot has settled, the slow walk back
+        to where it settled that ``PlaceHold`` asks for (none while the odometry is stale)."""
+        c = np.array([0.0, 0.0, self._height_now(inp), 0.0])
+        if stale is None and inp.pose is not None:
+            c[:2] = self._hold.velocity(inp.now_s, inp.pose.xy_m, inp.pose.yaw_rad)
+        else:
+            self._hold.release()
+        return self._command(c, True, events=events)
 
     def _command(self, c: np.ndarray, valid: bool, counters: tuple = (), events: tuple = (),
                  plan: Plan | None = None, status: m.PlanStatus | None = None) -> ReactiveOutput:

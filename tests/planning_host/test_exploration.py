@@ -1,5 +1,7 @@
 """Going to look: frontiers, the walls the robot has seen, unreachable goals, stalls."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -165,3 +167,58 @@ def test_an_unexplored_stretch_of_a_seen_wall_is_taken_for_wall(nav):
     stretch = grid.cell_center(np.array([[20, c] for c in range(61, 69)]))
     assert frontier[1] < 2.0 and np.min(np.hypot(*(stretch - frontier).T)) <= 1.0 + 1e-9, f"looks from {frontier}"
     assert np.all(out.path.waypoints_xy_m[:, 1] < 2.0)  # it stays outside the room
+
+
+def test_time_stopped_for_stale_inputs_is_no_stall():
+    # the odometry held back for 8 s (a CPU hog on the robot host): the robot stops in place, and
+    # once the odometry is back it has made no progress over the window, yet it did not stall
+    cls = np.full((40, 80), FREE, dtype=np.uint8)
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    params = PlanningHostParams(slope_switching=False, stall_window_s=4.0)
+    nav = Navigator(params)
+    nav.set_goal(np.array([7.0, 2.0]))
+    nav.global_cycle(_inputs(0.0, [1.0, 2.0], grid))
+    for t in range(1, 9):
+        stale = NavInputs(float(t), Pose(np.array([1.0, 2.0]), 0.0), RobotStatus(0.95, 0.0), grid,
+                          odom_age_s=params.stale_odom_s + 1.0)
+        nav.global_cycle(stale)
+        assert nav.outcome is Outcome.STALE_INPUT
+    for t in (9.0, 10.0):
+        out = nav.global_cycle(_inputs(t, [1.0, 2.0], grid))
+        assert not any("stalled" in e.detail for e in out.events), [e.detail for e in out.events]
+    assert nav.counts["stalls"] == 0
+    # and a robot that really stays put after that does stall, one window later
+    nav.global_cycle(_inputs(14.0, [1.0, 2.0], grid))
+    assert nav.counts["stalls"] == 1
+
+
+def test_a_stopped_robot_holds_the_place_where_it_settled():
+    # stepping in place drifts (5-8 cm a minute on the simulated biped): once the robot has
+    # settled after reaching its goal, a drift past 5 cm is walked back slowly, in the heading frame
+    grid = grid_from_classes(np.full((40, 80), FREE, dtype=np.uint8), resolution_m=0.1)
+    nav = Navigator(PlanningHostParams(slope_switching=False))
+    nav.set_goal(np.array([3.0, 2.0]))
+    nav.global_cycle(_inputs(0.0, [3.0, 2.0], grid))
+    assert nav.outcome is Outcome.GOAL_REACHED
+
+    def command(t, xy, yaw=0.0):
+        inp = NavInputs(t, Pose(np.asarray(xy, dtype=float), yaw), RobotStatus(0.95, 0.0), grid)
+        return nav.reactive_cycle(inp).command
+
+    for k in range(40):  # 4 s at rest: settled at (3.0, 2.0), stop commands only
+        assert np.all(command(k * 0.1, [3.0, 2.0])[[0, 1, 3]] == 0.0)
+    for k in range(40, 100):  # drifting forward 8 cm, slowly
+        c = command(k * 0.1, [3.0 + min(k - 40, 40) * 0.002, 2.0])
+    # 8 cm ahead of the place, heading +x: walk back along -x, at most 0.05 m/s
+    assert c[0] < -0.02 and abs(c[1]) < 1e-9 and np.hypot(c[0], c[1]) <= 0.05 + 1e-9
+    # the same drift with the robot turned 90 deg left: the way back is to its right
+    c = command(10.1, [3.08, 2.0], yaw=math.pi / 2)
+    assert c[1] > 0.02 and abs(c[0]) < 1e-9
+    # back at the place: stop commands again
+    for k in range(30):
+        c = command(10.2 + k * 0.1, [3.0, 2.0])
+    assert np.all(c[[0, 1, 3]] == 0.0)
+    # stale odometry: no hold, plain stop
+    stale = NavInputs(14.0, Pose(np.array([3.2, 2.0]), 0.0), RobotStatus(0.95, 0.0), grid,
+                      odom_age_s=nav.params.stale_odom_s + 1.0)
+    assert np.all(nav.reactive_cycle(stale).command[[0, 1, 3]] == 0.0)
