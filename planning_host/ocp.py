@@ -14,7 +14,8 @@ dt = T / N, with x_i, u_i of :mod:`planning_host.vslip`::
          sum_j lambda_ij = 1 + delta_cfeas_i,  lambda_ij, delta_cfeas_i >= 0      x_i in X_cfeas
          ((q_x,i - x_o)/r)^4 + ((q_y,i - y_o)/r)^4 >= 1 - delta_obs_io,  delta_obs >= 0
                                    r = r_obs + r_robot + s_obs, every local obstacle o
-         q_z,i <= h_min - s_h   for i in [N/2, N]                           local planner only
+         q_z,i <= h_min - s_h   for i in [N/2, N]                           local planner
+         q_z,i <= max(h_min - s_h, q_z,0)  for i in [1, N/2)  once already under the ceiling
          x_0 = x_init,  x_N = x_final + delta_final
 
 | symbol           | meaning                                              | unit     |
@@ -43,6 +44,13 @@ Choices fixed here (the paper leaves them open):
 - delta_obs has one entry per node and obstacle (the paper writes one per obstacle). Besides
   suiting fatrop's stage structure, on the benchmark problems the per-obstacle form took more
   IPOPT iterations (mean 26 vs 24, worst 85 vs 38 for the local planner).
+- The ceiling holds from node 1 when the robot is already under it (q_z of x_init at most
+  h_min - s_h + ``UNDER_CEILING_TOL_M``), bounded by the higher of the ceiling and q_z of x_init
+  (a node can always stay where it is). The paper bounds nodes N/2..N only, so a plan made under
+  a slab rose in its first half; the command was capped to the ceiling anyway, but the plan's
+  velocities and the knees' reach were those of a robot 0.1-0.2 m higher (a door jamb met by the
+  crouched robot's knee). The reactive planner carries this part only (``ceiling_ahead`` False):
+  the paper gives it no ceiling at all.
 - Inactive obstacle slots (the problem has a fixed maximum number) are parked
   ``PARK_DISTANCE_M`` from the start, where no 3 s plan can reach.
 """
@@ -60,6 +68,7 @@ from planning_host.vslip import NU, NX
 __all__ = ["OcpConfig", "OcpProblem", "OcpWeights", "PARK_DISTANCE_M", "local_ocp_config", "reactive_ocp_config"]
 
 PARK_DISTANCE_M = 25.0
+UNDER_CEILING_TOL_M = 0.02  # a start this far above the ceiling is under it (docstring)
 _INF = math.inf
 
 
@@ -105,6 +114,9 @@ class OcpConfig:
     nodes_per_step: int
     step_duration_s: float
     height_constraint: bool
+    # the ceiling on nodes N/2..N whatever the start (the local planner; the reactive one bounds
+    # the height only once the robot is under the ceiling)
+    ceiling_ahead: bool = True
     use_cfeas: bool = True  # False drops x in X_cfeas (the paper's ablation)
     # how x in X_cfeas is written: "vertices" (the paper's convex weights lambda over the vertices)
     # or "facets" (the hull's half-spaces, n . p + c <= delta_cfeas; no lambda)
@@ -178,8 +190,22 @@ class OcpConfig:
         return node % self.nodes_per_step == 0
 
     def ceiling_nodes(self) -> range:
-        """Nodes under the ceiling constraint: N/2 .. N."""
-        return range(self.n_intervals // 2, self.n_intervals + 1)
+        """Nodes under the ceiling constraint whatever the start: N/2 .. N (none without
+        ``ceiling_ahead``)."""
+        return range(self.n_intervals // 2 if self.ceiling_ahead else self.n_intervals + 1, self.n_intervals + 1)
+
+    def node_ceilings(self, ceiling_m: float | None, qz_init_m: float, none_m: float) -> np.ndarray:
+        """The bound on q_z of nodes 1..N (``none_m``: no bound): the ceiling on
+        :meth:`ceiling_nodes`, and on every node once the start is under it (at most
+        ``UNDER_CEILING_TOL_M`` above), there no lower than the start's own height."""
+        out = np.full(self.n_intervals, none_m)
+        if ceiling_m is None or not self.height_constraint:
+            return out
+        if qz_init_m <= ceiling_m + UNDER_CEILING_TOL_M:
+            out[:] = max(ceiling_m, qz_init_m)
+        for k in self.ceiling_nodes():
+            out[k - 1] = ceiling_m
+        return out
 
 
 def local_ocp_config(**overrides) -> OcpConfig:
@@ -189,9 +215,10 @@ def local_ocp_config(**overrides) -> OcpConfig:
 
 
 def reactive_ocp_config(**overrides) -> OcpConfig:
-    """Reactive planner (paper Table II): 1 step, 0.5 s, N = 6, no ceiling constraint."""
+    """Reactive planner (paper Table II): 1 step, 0.5 s, N = 6; the ceiling only once under it
+    (the paper's has none)."""
     return OcpConfig(**{"n_steps": 1, "nodes_per_step": 6, "step_duration_s": 0.5,
-                        "height_constraint": False, **overrides})
+                        "height_constraint": True, "ceiling_ahead": False, **overrides})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,7 +226,7 @@ class OcpProblem:
     """The data of one solve.
 
     ``obstacles_xy_m`` (M x 2) with their half sides ``r_obs_m`` (M,); M <= n_obs_max.
-    ``ceiling_m`` = h_min - s_h, or None for no ceiling (reactive planner, or nothing overhead).
+    ``ceiling_m`` = h_min - s_h, or None for no ceiling (nothing overhead).
     """
 
     x_init: np.ndarray

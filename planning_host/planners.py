@@ -174,6 +174,21 @@ class _Planner:
             r_obs = np.clip(d4 - extra, 0.0, r_obs)
         return obs, r_obs
 
+    def _ceiling(self, local_map: LocalMap, tolerance_m: float) -> float | None:
+        """h_min - s_h of a height-constrained local map (None otherwise); a ceiling within
+        ``tolerance_m`` below the lowest walking height is that height; lower raises
+        :class:`SolverFailed` at once."""
+        ceiling = local_map.h_min_m - self.ocp.s_h_m if local_map.height_constrained else None
+        if ceiling is not None and self.lowest_qz_m - tolerance_m - 1e-6 <= ceiling < self.lowest_qz_m:
+            # h_min s_h above the lowest height within the map's measurement tolerance (and float32
+            # rounding, ~6e-8 at 0.7 m): the robot walks at its lowest height, the s_h margin less
+            # at most that tolerance
+            ceiling = self.lowest_qz_m
+        if ceiling is not None and ceiling < self.lowest_qz_m:
+            raise SolverFailed(f"ceiling {ceiling:.3f} m (h_min {local_map.h_min_m:.3f} m - s_h) is below the "
+                               f"lowest feasible walking height {self.lowest_qz_m:.3f} m")
+        return ceiling
+
     def _solve(self, problem: OcpProblem, stamp_s: float, target: np.ndarray, h_min_m: float,
                warm: bool | None) -> Plan:
         use_warm = self.warm_start if warm is None else warm
@@ -186,6 +201,9 @@ class _Planner:
         return _plan_from(solution, stamp_s, target, h_min_m)
 
 
+CEILING_TOLERANCE_M = 0.01  # LocalPlannerConfig.ceiling_tolerance_m's default, and the reactive planner's
+
+
 @dataclasses.dataclass(frozen=True)
 class LocalPlannerConfig:
     ocp: OcpConfig = dataclasses.field(default_factory=local_ocp_config)
@@ -196,7 +214,7 @@ class LocalPlannerConfig:
     # a ceiling this little below the lowest walking height + s_h is that height: the map measures
     # admissible heights to about 1 cm and calls a cell height-constrained down to 0.69 m (the
     # perception host's class_tolerance_m) so that a ceiling at exactly 0.70 m stays passable
-    ceiling_tolerance_m: float = 0.01
+    ceiling_tolerance_m: float = CEILING_TOLERANCE_M
 
     def __post_init__(self) -> None:
         if not self.ocp.height_constraint:
@@ -219,15 +237,7 @@ class LocalPlanner(_Planner):
         (default: facing the goal); raises :class:`SolverFailed`."""
         x0 = np.asarray(x_init, dtype=np.float64)
         goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
-        ceiling = local_map.h_min_m - self.ocp.s_h_m if local_map.height_constrained else None
-        if ceiling is not None and self.lowest_qz_m - self.config.ceiling_tolerance_m - 1e-6 <= ceiling < self.lowest_qz_m:
-            # h_min s_h above the lowest height within the map's measurement tolerance (and float32
-            # rounding, ~6e-8 at 0.7 m): the robot walks at its lowest height, the s_h margin less
-            # at most that tolerance
-            ceiling = self.lowest_qz_m
-        if ceiling is not None and ceiling < self.lowest_qz_m:
-            raise SolverFailed(f"ceiling {ceiling:.3f} m (h_min {local_map.h_min_m:.3f} m - s_h) is below the "
-                               f"lowest feasible walking height {self.lowest_qz_m:.3f} m")
+        ceiling = self._ceiling(local_map, self.config.ceiling_tolerance_m)
         qz_t = self.config.nominal_qz_m if ceiling is None else min(self.config.nominal_qz_m, ceiling)
         to_goal = goal - x0[:2]
         if heading_rad is not None and math.isfinite(heading_rad):
@@ -267,5 +277,7 @@ class ReactivePlanner(_Planner):
         target = reactive_target(local_plan, x0[:2], self.config.lookahead_m)
         target[3] = x0[3] + wrap_angle(target[3] - x0[3])
         obs, r_obs = self._obstacles(local_map, x0[:2])
-        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, None)
+        # the local map's ceiling: bounds the plan's height once the robot is under it (OcpConfig)
+        ceiling = self._ceiling(local_map, CEILING_TOLERANCE_M) if self.ocp.height_constraint else None
+        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling)
         return self._solve(problem, stamp_s, target, local_map.h_min_m, warm)

@@ -2,8 +2,9 @@
 
 The problem is built once per planner as a parametric CasADi SX NLP (SX graphs: the same as
 ``expand: True`` on an MX build) and re-solved with new parameters:
-``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]), ceiling (1),
-knee heading of nodes 1..N (N)]``; the knee headings are the guess's yaws (see ``parameters``).
+``[x_init (8), foothold_init (2), x_final (8), obstacles (n_obs_max x [x, y, r]),
+ceiling of nodes 1..N (N), knee heading of nodes 1..N (N)]``; the ceilings follow
+``OcpConfig.node_ceilings``, the knee headings are the guess's yaws (see ``parameters``).
 Per node i >= 1 it carries lambda_i (S; none with ``cfeas_form = "facets"``), delta_cfeas_i,
 delta_obs_i (n_obs_max); delta_final belongs to node N. Two layouts of the same problem:
 
@@ -222,11 +223,11 @@ class TrajectoryOptimizer:
         hull = ConvexHull(self.p_cfeas).equations if facets else None  # rows [n (3), c], unit n
         rhs, foothold, gait, leg_sq = (self._fn[k] for k in ("rhs", "foothold", "gait", "leg_sq"))
         l0_sq = self.model.l0_m ** 2
-        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 1 + n)
+        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 2 * n)
         x_init, f_init, x_final = par[0:8], par[8:10], par[10:18]
         obs = ca.reshape(par[18:18 + 3 * n_obs], 3, n_obs).T if n_obs else None
-        ceiling = par[18 + 3 * n_obs]
-        knee_heading = par[19 + 3 * n_obs:19 + 3 * n_obs + n]
+        ceiling = par[18 + 3 * n_obs:18 + 3 * n_obs + n]
+        knee_heading = par[18 + 3 * n_obs + n:18 + 3 * n_obs + 2 * n]
         xl, xu = np.array(cfg.x_lower), np.array(cfg.x_upper)
         xl[7] = max(xl[7], self.yaw_rate_range_radps[0])
         xu[7] = min(xu[7], self.yaw_rate_range_radps[1])
@@ -290,8 +291,8 @@ class TrajectoryOptimizer:
                     kx, ky = (knee_x - obs[j, 0]) / r_k, (knee_y - obs[j, 1]) / r_k
                     con(kx ** 4 + ky ** 4 - 1.0 + d_o[j], 0.0, np.inf)
                 c += w.D_obs * d_o[j] ** 2 + w.d_obs * d_o[j]
-            if cfg.height_constraint and k in cfg.ceiling_nodes():
-                con(x_n[2] - ceiling, -np.inf, 0.0)
+            if cfg.height_constraint:
+                con(x_n[2] - ceiling[k - 1], -np.inf, 0.0)
             if df is not None:
                 con(x_n - x_final - df, 0.0, 0.0)
                 c += ca.dot(ca.DM(w.D_final), df ** 2)
@@ -417,10 +418,10 @@ class TrajectoryOptimizer:
         """The NLP's parameter vector; the knees' point of node k lies along the guess's yaw at
         node k (a turning plan's knees turn with it, a node behind in the turn by one solve)."""
         cfg = self.config
-        ceiling = _NO_CEILING_M if problem.ceiling_m is None else problem.ceiling_m
+        ceiling = cfg.node_ceilings(problem.ceiling_m, float(problem.x_init[2]), _NO_CEILING_M)
         knee_heading = [guess.flat[self._idx["x"][k][3]] for k in range(1, cfg.n_intervals + 1)]
         return np.concatenate([problem.x_init, problem.foothold_init_xy, problem.x_final,
-                               problem.obstacle_table(cfg).ravel(), [ceiling], knee_heading])
+                               problem.obstacle_table(cfg).ravel(), ceiling, knee_heading])
 
     def _pack(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray, dc: np.ndarray, d_o: np.ndarray,
               x_final: np.ndarray, foot0: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from closed_loop_data import load_closed_loop_data
 from messages import CellClass
 from messages.grid import grid_from_classes
 from planning_host.local_map import extract_local_map
-from planning_host.ocp import OcpProblem, local_ocp_config
+from planning_host.ocp import OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,
                                     fallback_plan, initial_condition, reactive_target)
 from planning_host.trajopt import Guess, SolverOptions, TrajectoryOptimizer
@@ -343,6 +343,28 @@ def test_the_crouched_knees_turn_with_the_plan(data, model):
     heading_fixed = again.x[1:, :2] + ahead[:, None] * np.array([math.cos(x0[3]), math.sin(x0[3])])
     # the starting heading's knees would have missed the obstacle everywhere: the test is the turn's
     assert (((heading_fixed - obstacle) / r) ** 4).sum(axis=1).min() > 1.0
-    assert ((rel ** 4).sum(axis=1)).min() >= 1.0 - 1e-3
+    # (along the node's own yaw, not the guess's it was planned on: 1 % of the l4 measure, 0.5 mm)
+    assert ((rel ** 4).sum(axis=1)).min() >= 1.0 - 1e-2
     # and the knees came near: the constraint shaped the plan
     assert ((rel ** 4).sum(axis=1)).min() < 1.5
+
+
+@pytest.mark.parametrize("config", [local_ocp_config(n_obs_max=0), reactive_ocp_config(n_obs_max=0)],
+                         ids=["local", "reactive"])
+def test_a_plan_started_under_the_ceiling_stays_under_it_from_node_1(data, model, config):
+    """Already under a 0.72 m ceiling, toward a target at 1.0 m beyond it: every node stays at
+    the ceiling (the paper bounds nodes N/2..N only, and the first half of a plan made under a
+    slab rose toward the target: its velocities and knee reach were those of a taller robot)."""
+    x0 = np.array([0.0, 0.0, 0.72, 0.0, 0.3, 0.0, 0.0, 0.0])
+    far = 2.4 if config.ceiling_ahead else 0.3
+    problem = OcpProblem(x0, model.next_foothold(x0), np.array([far, 0.0, 1.0, 0.0, 0.3, 0.0, 0.0, 0.0]),
+                         ceiling_m=0.72)
+    sol = TrajectoryOptimizer(config, data).solve(problem)
+    assert sol.x[1:, 2].max() <= 0.72 + TOL
+    # started above the ceiling (still on the way down to it): the reactive planner does not bound
+    # the height, the local planner from N/2 only
+    high = dataclasses.replace(problem, x_init=np.array([0.0, 0.0, 0.9, 0.0, 0.3, 0.0, 0.0, 0.0]))
+    ceilings = config.node_ceilings(0.72, 0.9, 10.0)
+    assert np.all(ceilings[:config.n_intervals // 2 - 1] == 10.0)
+    assert np.all(ceilings[config.n_intervals // 2 - 1:] == (0.72 if config.ceiling_ahead else 10.0))
+    TrajectoryOptimizer(config, data).solve(high)
