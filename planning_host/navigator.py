@@ -671,6 +671,7 @@ class Navigator:
         stale = self._stale(inp)
         if stale is not None:
             events = self._set_outcome(Outcome.STALE_INPUT, stale)
+            self.stall.reset()  # stopped for its inputs between two global cycles: no stall either
         stop, _, _ = ON_OUTCOME[self.outcome]
         if stop:
             return self._stop_in_place(inp, stale, events)

@@ -187,8 +187,19 @@ def test_time_stopped_for_stale_inputs_is_no_stall():
         out = nav.global_cycle(_inputs(t, [1.0, 2.0], grid))
         assert not any("stalled" in e.detail for e in out.events), [e.detail for e in out.events]
     assert nav.counts["stalls"] == 0
-    # and a robot that really stays put after that does stall, one window later
+    # stale only between two global cycles (the 10 Hz reactive cycle saw it): stopped, no stall
+    for k in range(1, 40):
+        t = 10.0 + 0.1 * k
+        if k % 10 == 0:
+            nav.global_cycle(_inputs(t, [1.0, 2.0], grid))
+        else:
+            nav.reactive_cycle(NavInputs(t, Pose(np.array([1.0, 2.0]), 0.0), RobotStatus(0.95, 0.0), grid,
+                                         odom_age_s=params.stale_odom_s + 0.1))
     nav.global_cycle(_inputs(14.0, [1.0, 2.0], grid))
+    assert nav.counts["stalls"] == 0
+    # and a robot that really stays put after that does stall, one window later
+    for t in (15.0, 16.0, 17.0, 18.0):
+        nav.global_cycle(_inputs(t, [1.0, 2.0], grid))
     assert nav.counts["stalls"] == 1
 
 
