@@ -178,6 +178,16 @@ class ZenohContext(Context):
         self._zpubs.clear()
 
 
+def run_due_tasks(ctx: ZenohContext, clock: Clock) -> None:
+    """Run the node's due periodic tasks, earliest first, each after the messages that arrived
+    while the one before it ran: a planning host whose 1 Hz cycle took 0.3 s ran its 10 Hz cycle
+    right after it on odometry 0.3 s old, called it stale and stopped the robot once a second."""
+    for task in sorted(ctx.periodics, key=lambda p: p.next_s):
+        if task.due(clock.now()):
+            ctx.process_inbox(0.0)
+            ctx._run_periodic(task)
+
+
 def make_clock(config: HostConfig) -> Clock:
     return SimClock() if config.clock == "sim" else WallClock()
 
@@ -207,9 +217,7 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
             ready.set()
         while not stop.is_set():
             now = clock.now()
-            for task in sorted(ctx.periodics, key=lambda p: p.next_s):
-                if task.due(clock.now()):
-                    ctx._run_periodic(task)
+            run_due_tasks(ctx, clock)
             next_s = min((p.next_s for p in ctx.periodics), default=now + 0.05)
             wait = next_s - clock.now()
             if clock.is_simulated:

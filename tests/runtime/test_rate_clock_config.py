@@ -87,3 +87,42 @@ def test_loopback_layout():
     assert listen == ["tcp/127.0.0.1:30001"]
     assert connect == ["tcp/127.0.0.1:30000", "tcp/127.0.0.1:30002"]
     assert loopback_endpoints("operator", 30000)[0] == []
+
+
+def test_each_due_task_runs_after_the_messages_that_arrived_while_the_one_before_ran():
+    # a 1 Hz task that takes 0.3 s and a 10 Hz task due right after it: odometry that arrived
+    # during the slow task reaches the fast one (the node thread delivers it in between)
+    from runtime.rate import Periodic
+    from runtime.zenoh_runtime import run_due_tasks
+
+    class Clock:
+        t = 1.0
+
+        def now(self):
+            return self.t
+
+    class Ctx:
+        def __init__(self):
+            self.inbox, self.delivered, self.seen_by_fast = [], [], None
+            self.periodics = [Periodic("slow", 1.0, self.slow, next_s=1.0),
+                              Periodic("fast", 10.0, self.fast, next_s=1.0)]
+
+        def slow(self, now_s):
+            clock.t += 0.3
+            self.inbox.append(("odom", clock.t - 0.01))  # arrives while the slow task runs
+
+        def fast(self, now_s):
+            self.seen_by_fast = list(self.delivered)
+
+        def process_inbox(self, timeout_s):
+            assert timeout_s == 0.0  # never blocks between tasks
+            self.delivered += self.inbox
+            self.inbox.clear()
+
+        def _run_periodic(self, task):
+            task.callback(clock.now())
+            task.finish(clock.now())
+
+    clock, ctx = Clock(), Ctx()
+    run_due_tasks(ctx, clock)
+    assert ctx.seen_by_fast == [("odom", pytest.approx(1.29))]
