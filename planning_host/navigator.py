@@ -189,6 +189,28 @@ def cap_height(c: np.ndarray, lmap: LocalMap, s_h_m: float, lowest_qz_m: float =
     return True
 
 
+def crouched_caution(c: np.ndarray, lmap: LocalMap | None, xy_m: np.ndarray, yaw_rad: float,
+                     params: PlanningHostParams, knee_ahead_m: float) -> bool:
+    """Hold the command's planar speed to ``params.caution_speed_mps`` (in place, direction kept)
+    when it is crouched (height below ``caution_below_m``) and a local obstacle's square lies
+    within ``caution_distance_m`` of the knee point ``knee_ahead_m`` ahead (beyond knee_radius);
+    True when it was slowed. Only the knees' point: walls beside the pelvis in a straight tunnel
+    do not slow it."""
+    limit = params.caution_speed_mps
+    if limit <= 0.0 or lmap is None or c[2] >= params.caution_below_m or lmap.obstacles_xy_m.shape[0] == 0:
+        return False
+    speed = float(np.hypot(c[0], c[1]))
+    if speed <= limit:
+        return False
+    knee = np.asarray(xy_m, dtype=np.float64) + knee_ahead_m * np.array([math.cos(yaw_rad), math.sin(yaw_rad)])
+    # l-infinity distance to each obstacle cell's square, less the knees' radius
+    gap = float((np.max(np.abs(lmap.obstacles_xy_m - knee), axis=1) - lmap.r_obs_m - params.knee_radius_m).min())
+    if gap > params.caution_distance_m:
+        return False
+    c[0:2] *= limit / speed
+    return True
+
+
 def slow_into(c: np.ndarray, data: ClosedLoopData | None, iterations: int = 12) -> bool:
     """Scale the command's planar velocity ``c[0:2]`` down until (vx, vy, q_z) lies in X_cfeas
     (``data``), in place; True when it was scaled. A height capped under a ceiling would otherwise
@@ -286,7 +308,7 @@ class Navigator:
         # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
         local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m,
-                  "knee_radius_m": params.knee_radius_m}
+                  "s_obs_m": params.s_obs_m, "knee_radius_m": params.knee_radius_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
         # on a slope must not). A pair's warm start is used only while it is recent.
         self.planner_sets: dict[float, tuple] = {}
@@ -697,6 +719,10 @@ class Navigator:
         if self.local_map is not None and cap_height(c, self.local_map, self.params.s_h_m, self.local.lowest_qz_m):
             counters += ("cmd_height_capped",)
             slow_into(c, self.data)
+        ocp = self.local.ocp
+        if crouched_caution(c, self.local_map, inp.pose.xy_m, inp.pose.yaw_rad, self.params,
+                            ocp.knee_ahead_nominal_m + ocp.knee_ahead_per_m * (1.0 - c[2])):
+            counters += ("cmd_caution",)
         return self._command(c, status is m.PlanStatus.OK, counters, events, plan, status)
 
     def _stop_in_place(self, inp: NavInputs, stale: str | None, events: tuple = ()) -> ReactiveOutput:

@@ -43,9 +43,17 @@ class PlanningHostParams:
     # The crouched biped's knees reach up to 0.47 m ahead of its pelvis: the planners keep every
     # obstacle this far (+ s_obs) from the knee point as well (OcpConfig.knee_*; 0 = off).
     knee_radius_m: float = 0.08
+    # Crouched near an obstacle, the command's planar speed is held to ``caution_speed_mps``
+    # (0 = off): the crouched biped carries on 0.15-0.5 m after its commands slow or turn and its
+    # knees reach 0.5 m ahead. Near: the nearest local obstacle's square within
+    # ``caution_distance_m`` of the pelvis's inflated disc or of the knee point; crouched: the
+    # command's height below ``caution_below_m``.
+    caution_speed_mps: float = 0.15
+    caution_distance_m: float = 0.15
+    caution_below_m: float = 0.8
     # A* prefers cells at least this far from obstacles (a cost, not a bound), so its path keeps
     # to the middle of a doorway or corridor instead of hugging the inflated wall (the local
-    # planner wants r_robot + s_obs = 0.4 m from an obstacle's edge).
+    # planner wants r_robot + s_obs = 0.35 m from an obstacle's edge).
     astar_clearance_m: float = 0.6
     # A step into an unexplored cell costs (1 + this) times its length: a way round through
     # unknown space (behind a building's unseen wall, say) must be clearly shorter than a known way
@@ -70,9 +78,16 @@ class PlanningHostParams:
     # but no lower than this admissible height (the lowest walking height + s_h): the robot walks
     # under them crouched, its camera low enough to see an underside from below.
     look_crouch_admissible_m: float = 0.7
-    # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which has
-    # no ceiling constraint (paper Table II), to wander up a little under an arch.
+    # s_h, the ceiling margin below h_min: 0.05 m leaves room for the reactive planner, which
+    # bounds the height only once under the ceiling (the paper's has no ceiling constraint), to
+    # wander up a little on its way under an arch.
     s_h_m: float = 0.05
+    # the obstacle margin s_obs of the planners (OcpConfig.s_obs_m), on top of r_robot and the
+    # obstacle cell's half side. 0: r_robot already holds 0.15 m of margin over the biped's hips
+    # and swinging feet, and with 0.05 m a 0.9 m opening (0.8 m of whole free cells when its edges
+    # fall inside cells) left the centre line no room: the solves leaned on the obstacle slacks
+    # and the robot swerved into a 0.92 m tunnel's side (docs/planners.md).
+    s_obs_m: float = 0.0
     # The depth camera looks forward: walking backward fast goes into space the map has not seen
     # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
     max_backward_mps: float = 0.2
@@ -135,7 +150,8 @@ class PlanningHostParams:
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
         for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost",
-                     "look_crouch_admissible_m", "knee_radius_m"):
+                     "look_crouch_admissible_m", "knee_radius_m", "s_obs_m", "caution_speed_mps", "caution_distance_m",
+                     "caution_below_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"planning_host params: {name} must be >= 0, got {v!r}")

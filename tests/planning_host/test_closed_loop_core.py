@@ -55,10 +55,15 @@ def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, 
     assert nav.outcome in (Outcome.PLANNING, Outcome.GOAL_REACHED)
     trail = np.array(out.trail)
     obstacle_xy = np.stack([X[grid.cell_class == OBS], Y[grid.cell_class == OBS]], axis=1)
-    # clearance from every obstacle cell's square: at least r_robot (0.35 m) less 5 cm of tracking slack
+    # clearance from every obstacle cell's square: the planners' l4 square of radius
+    # r = r_obs + r_robot + s_obs reaches 2^(-1/4) r along a diagonal, so past a cell's corner the
+    # l-inf clearance is 2^(-1/4) r - r_obs (0.29 m on 0.1 m cells, 0.25 m on 0.5 m ones; r_robot
+    # on a cell's side), less 1 cm of tracking slack
+    p = nav.params
+    bound = 2 ** -0.25 * (res / 2 + p.r_robot_m + p.s_obs_m) - res / 2 - 0.01
     d = np.abs(trail[:, None, 1:3] - obstacle_xy[None]) - res / 2
     l_inf = np.max(np.maximum(d, 0.0), axis=2).min(axis=1)
-    assert l_inf.min() >= 0.3, f"came {l_inf.min():.2f} m from an obstacle cell"
+    assert l_inf.min() >= bound, f"came {l_inf.min():.2f} m from an obstacle cell (bound {bound:.3f} m)"
     under = (trail[:, 1] > 7.0) & (trail[:, 1] < 8.5)
     assert under.any() and trail[under, 3].max() <= 0.8 - 0.05 + 1e-6  # below the arch less s_h
     assert all(valid for _, _, valid in out.commands[5:])

@@ -165,3 +165,28 @@ def test_unseen_ceilings_count_toward_h_min_only_on_the_way_ahead():
     h[20, 25] = 0.75
     grid = grid_from_classes(cls, resolution_m=0.1, admissible_height_m=h)
     assert extract_local_map(grid, [1.05, 2.05], [3.05, 2.05]).h_min_m == pytest.approx(1.0)
+
+
+def test_a_crouched_command_near_an_obstacle_is_slowed_to_the_caution_speed():
+    from planning_host.local_map import LocalMap
+    from planning_host.navigator import crouched_caution
+    from planning_host.params import PlanningHostParams
+
+    params = PlanningHostParams(caution_speed_mps=0.15)
+    # a door jamb cell 0.6 m ahead and 0.1 m to the right of a robot heading +x: near the
+    # crouched knee's point 0.49 m ahead
+    lmap = LocalMap(np.array([[0.6, -0.1]]), 0.05, 0.7, True, np.zeros((4, 2)), 0.0)
+    crouched = np.array([0.3, 0.2, 0.66, 0.0])
+    assert crouched_caution(crouched, lmap, np.zeros(2), 0.0, params, knee_ahead_m=0.49)
+    assert np.hypot(*crouched[:2]) == pytest.approx(0.15) and crouched[1] / crouched[0] == pytest.approx(0.2 / 0.3)
+    standing = np.array([0.3, 0.2, 0.95, 0.0])  # its knees are under it: no caution
+    assert not crouched_caution(standing, lmap, np.zeros(2), 0.0, params, knee_ahead_m=0.32)
+    # the robot turned away (heading -x): its knees point away from the jamb
+    away = np.array([0.3, 0.2, 0.66, 0.0])
+    assert not crouched_caution(away, lmap, np.zeros(2), math.pi, params, knee_ahead_m=0.49)
+    assert not crouched_caution(np.array([0.3, 0.2, 0.66, 0.0]), lmap, np.zeros(2), 0.0,
+                                PlanningHostParams(caution_speed_mps=0.0), knee_ahead_m=0.49)  # 0: off
+    # walls 0.51 m to either side of a crouched robot in a 1.02 m tunnel: not near its knees
+    tunnel = LocalMap(np.array([[x, y] for x in (0.0, 0.3, 0.6, 0.9) for y in (-0.56, 0.56)]), 0.05, 0.78, True,
+                      np.zeros((4, 2)), 0.0)
+    assert not crouched_caution(np.array([0.3, 0.0, 0.73, 0.0]), tunnel, np.zeros(2), 0.0, params, knee_ahead_m=0.45)
