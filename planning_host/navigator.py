@@ -355,6 +355,7 @@ class Navigator:
         self.explore_detail = ""
         self.more_obstacles: np.ndarray | None = None  # the unseen continuation of walls
         self._look_xy: np.ndarray | None = None  # where the robot last turned to look
+        self._kept_way: np.ndarray | None = None  # the way walked on toward a far block (_keep_going)
         self._look_count = 0
         self.stall.reset()
 
@@ -615,7 +616,11 @@ class Navigator:
                 # a new place to look (a frontier that moves as the map grows is the same one)
                 self.counts["frontiers"] += 1
                 self.counts_goal["frontiers"] += 1
-        if exploring:
+        kept = self._keep_going(grid, xy, passable, blocked, keep, path)
+        if kept is not None:
+            path, target, self.explore_detail = kept
+            exploring, self.frontier_xy = True, target
+        elif exploring:
             self.frontier_xy = frontier
             self.explore_detail = (f"no path to the goal on the map: walking to the frontier at "
                                    f"({frontier[0]:.2f}, {frontier[1]:.2f})")
@@ -633,6 +638,48 @@ class Navigator:
             self.stall.reset()  # a new target: progress is measured afresh
         self.path_xy, self.target_xy, self.exploring = path.waypoints_xy_m, np.asarray(target), exploring
         return path, exploring
+
+    def _keep_going(self, grid: GridMapData, xy: np.ndarray, passable: np.ndarray, blocked: np.ndarray,
+                    keep: np.ndarray | None, path) -> tuple | None:
+        """(path, target, detail) walking on along the way being followed, or None.
+
+        When A*'s new path is more than ``detour_jump_m`` longer than what is left of the way
+        being followed, and that way is blocked (cells no longer traversable) only farther than
+        ``far_block_m`` ahead, the robot walks on toward the block (to 1 m before it) instead of
+        turning round: what blocks it was seen near the edge of the depth range, and walking on
+        is how it gets a better look. Within ``far_block_m``, or once the way is clear or given up,
+        the map decides again."""
+        p = self.params
+        way = self._kept_way if self._kept_way is not None else self.path_xy
+        self._kept_way = None
+        if p.far_block_m <= 0.0 or way is None or len(way) < 2:
+            return None
+        seg = np.linalg.norm(np.diff(way, axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        s0 = project_onto_path(way, xy)
+        if path.length_m <= arc[-1] - s0 + p.detour_jump_m:
+            return None
+        s = np.arange(s0, arc[-1], grid.resolution_m / 2)
+        pts = np.stack([np.interp(s, arc, way[:, 0]), np.interp(s, arc, way[:, 1])], axis=1)
+        rc = grid.world_to_cell(pts)
+        inside = np.asarray(grid.contains(rc), dtype=bool)
+        stop = np.zeros(len(s), dtype=bool)
+        stop[inside] = ~passable[rc[inside, 0], rc[inside, 1]]
+        hit = np.flatnonzero(stop)
+        if hit.size == 0 or s[hit[0]] - s0 < p.far_block_m:
+            return None
+        at = pts[hit[0]]
+        if disc_mask(grid, self.given_up)[tuple(rc[hit[0]])]:
+            return None
+        target = np.array([np.interp(s[hit[0]] - 1.0, arc, way[:, 0]), np.interp(s[hit[0]] - 1.0, arc, way[:, 1])])
+        try:
+            short = plan_path(grid, xy, target, self.astar, blocked, keep)
+        except NoPath:
+            return None
+        self._kept_way = way
+        return short, target, (f"the way ahead looks blocked at ({at[0]:.2f}, {at[1]:.2f}), "
+                               f"{s[hit[0]] - s0:.1f} m away (the other way is {path.length_m:.1f} m): "
+                               f"walking on to look")
 
     def _near_previous_path(self, grid: GridMapData) -> np.ndarray | None:
         """Step-cost factors (H x W) favouring the cells within 0.3 m of the previous path

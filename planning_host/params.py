@@ -63,6 +63,13 @@ class PlanningHostParams:
     # length: the path keeps its side of an obstacle as the map grows instead of flipping to the
     # other side, which a biped that cannot walk backward fast answers with a loop (0 = off).
     path_hysteresis: float = 0.2
+    # A way blocked only farther ahead than this (m), by what the map shows there, is walked on
+    # toward the block when the new path is more than ``detour_jump_m`` longer: obstacles seen
+    # near the edge of the depth range (a tunnel's far exit at 6 m, its posts widened by depth
+    # noise) turned the robot round to look for a way outside the building. Within this distance
+    # the map decides (0 = off).
+    far_block_m: float = 4.0
+    detour_jump_m: float = 3.0
     # Look before stepping: when the way to the local goal crosses unexplored cells (beyond the
     # robot's own footprint), the local goal is cut back to the last explored point and, with
     # nothing left to walk, the robot turns in place toward the unexplored cells to see them;
@@ -83,11 +90,11 @@ class PlanningHostParams:
     # wander up a little on its way under an arch.
     s_h_m: float = 0.05
     # the obstacle margin s_obs of the planners (OcpConfig.s_obs_m), on top of r_robot and the
-    # obstacle cell's half side. 0: r_robot already holds 0.15 m of margin over the biped's hips
-    # and swinging feet, and with 0.05 m a 0.9 m opening (0.8 m of whole free cells when its edges
-    # fall inside cells) left the centre line no room: the solves leaned on the obstacle slacks
-    # and the robot swerved into a 0.92 m tunnel's side (docs/planners.md).
-    s_obs_m: float = 0.0
+    # obstacle cell's half side. With 0.05 m a 0.9 m opening (0.8 m of whole free cells when its
+    # edges fall inside cells) leaves the centre line no room (a 0.92 m tunnel is not passed); 0
+    # passes it but brought the crouched robot nearer a door leaf (a fall) and a wall on a slope
+    # (the sensor head touched it): docs/planners.md.
+    s_obs_m: float = 0.05
     # The depth camera looks forward: walking backward fast goes into space the map has not seen
     # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
     max_backward_mps: float = 0.2
@@ -151,6 +158,7 @@ class PlanningHostParams:
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
         for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost",
                      "look_crouch_admissible_m", "knee_radius_m", "s_obs_m", "caution_speed_mps", "caution_distance_m",
+                     "far_block_m", "detour_jump_m",
                      "caution_below_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

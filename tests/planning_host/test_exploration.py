@@ -233,3 +233,30 @@ def test_a_stopped_robot_holds_the_place_where_it_settled():
     stale = NavInputs(14.0, Pose(np.array([3.2, 2.0]), 0.0), RobotStatus(0.95, 0.0), grid,
                       odom_age_s=nav.params.stale_odom_s + 1.0)
     assert np.all(nav.reactive_cycle(stale).command[[0, 1, 3]] == 0.0)
+
+
+def test_a_way_blocked_only_far_ahead_is_walked_on_toward_the_block():
+    # a corridor 1.2 m wide and 10 m long inside a building; the robot walks it. Then the map shows
+    # its far end closed 6 m ahead (posts widened by depth noise at the edge of the depth range):
+    # the way round outside is 14 m longer, so the robot walks on toward the block (to look) rather
+    # than turn round; with the block 3 m ahead the map decides and it turns round
+    cls = np.full((60, 160), UNX, dtype=np.uint8)
+    cls[28:41, 0:120] = FREE  # the corridor, y in [2.8, 4.1), x in [0, 12)
+    cls[27, 12:120] = cls[41, 0:120] = OBS  # its right wall leaves x < 1.2 open to a room
+    cls[0:27, 0:20] = FREE  # the room, open to the unexplored space beyond x = 2
+    grid = grid_from_classes(cls, resolution_m=0.1)
+    nav = Navigator(PlanningHostParams(slope_switching=False))
+    nav.set_goal(np.array([14.0, 3.45]))
+    out = nav.global_cycle(_inputs(0.0, [2.0, 3.45], grid))
+    assert out.path.status is m.PathStatus.OK and np.all(np.abs(out.path.waypoints_xy_m[:, 1] - 3.45) < 0.4)
+    closed = cls.copy()
+    closed[28:41, 80:82] = OBS  # x = 8.0-8.2: 6 m ahead of the robot
+    out = nav.global_cycle(_inputs(1.0, [2.0, 3.45], grid_from_classes(closed, resolution_m=0.1, stamp_s=1.0)))
+    assert out.path.status is m.PathStatus.OK and out.path.exploring
+    assert "walking on to look" in nav.explore_detail
+    ahead = out.path.waypoints_xy_m
+    assert ahead[-1][0] > 6.0 and np.all(np.abs(ahead[:, 1] - 3.45) < 0.4), ahead[-1]
+    # 3 m from the block: the map decides, the robot turns round to the way outside
+    out = nav.global_cycle(_inputs(2.0, [5.0, 3.45], grid_from_classes(closed, resolution_m=0.1, stamp_s=2.0)))
+    assert "walking on to look" not in nav.explore_detail
+    assert out.path.waypoints_xy_m[1:, 0].min() < 4.0  # back toward the start
