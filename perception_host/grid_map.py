@@ -26,8 +26,7 @@ was seen may be the top of a slab whose underside the camera never saw, and the 
 lowest walkable ceiling seen from below within `underside_reach_m` (if lower than z_s), else the
 top of the observed free space under z_s (0 when there is none). A column whose space
 below its lowest overhead surface was mostly (more than 1 - `explored_fraction`) never observed
-counts as solid from the ground (h = 0): the top of a box seen only from above is not an overhang
-(a surface of an overhang seen from below stays unexplored with its height instead).
+counts as solid from the ground (h = 0): the top of a box seen only from above is not an overhang.
 
 Classes (`messages.CellClass`), in this order of precedence:
 obstacle if h_adm < 0.7 - `class_tolerance_m` (1 cm, the measurement's accuracy: a ceiling at
@@ -92,9 +91,8 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     np.minimum.at(h_rising, iy[rising] * nx + ix[rising], height_rel[rising])
     bands = _BandCounter(voxel_map, ground_z_m)
     h_surface = h_column.reshape(ny, nx)  # the lowest overhead surface seen, before the rules below
-    h_column, ceiling_unseen, from_below = _ceiling_at_free_top(voxel_map, ground_z_m, h_surface,
-                                                                h_rising.reshape(ny, nx))
-    h_column, solid_unseen = _solid_below_unseen(cfg, bands, h_column, from_below)
+    h_column, ceiling_unseen = _ceiling_at_free_top(voxel_map, ground_z_m, h_surface, h_rising.reshape(ny, nx))
+    h_column, solid_unseen = _solid_below_unseen(cfg, bands, h_column)
     ceiling_unseen = ceiling_unseen | solid_unseen
     h_open = h_column
     h_column = _close_overhang_holes(cfg, h_column)
@@ -221,16 +219,13 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     underside behind it however deep the slab is. An underside higher than the column's own surface does not count (the column holds
     something lower). With none, the column takes the top of the free space observed under its
     surface (below it by the terrain's rise across the column and one layer; 0 when none).
-    Returns a new (ny, nx) array, the (ny, nx) mask of the walkable-height columns that got
-    neither their own underside nor one of their overhang's (their ceiling is not yet seen), and
-    the (ny, nx) mask of the columns whose surface was seen from below or that took their
-    overhang's underside."""
+    Returns a new (ny, nx) array and the (ny, nx) mask of the walkable-height columns that got
+    neither their own underside nor one of their overhang's: their ceiling is not yet seen."""
     cfg = voxel_map.config
     rows, cols = np.nonzero(np.isfinite(h_column))
     ceiling_unseen = np.zeros(h_column.shape, dtype=bool)
-    from_below = np.zeros(h_column.shape, dtype=bool)
     if rows.size == 0:
-        return h_column.copy(), ceiling_unseen, from_below
+        return h_column.copy(), ceiling_unseen
     h_s = h_column[rows, cols]
     surface_m = h_s + ground_z_m[cols]
     top_m = _highest_free_layer_below(voxel_map, rows, cols, surface_m)
@@ -241,7 +236,6 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     # column's mean surface, and on a slab's side outline free space beside it reaches its top
     seen_from_below = ((top_m >= surface_m - cfg.underside_gap_m)
                        & (h_rising[rows, cols] <= h_s + cfg.underside_gap_m))
-    from_below[rows[seen_from_below], cols[seen_from_below]] = True
     walkable = h_s - cfg.sensor_stack_m >= cfg.overhang_min_m
     ref = seen_from_below & walkable
     # the fallback: the top of the free space under the surface, leaving out the free space that
@@ -262,7 +256,7 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     under_seen = fallback > cfg.ground_threshold_m
     ceiling_unseen[rows[unseen & walkable & under_seen], cols[unseen & walkable & under_seen]] = True
     if not ref.any() or not (unseen & walkable).any():
-        return out, ceiling_unseen, from_below
+        return out, ceiling_unseen
 
     member = np.zeros(h_column.shape, dtype=bool)
     member[rows[walkable], cols[walkable]] = True
@@ -278,8 +272,7 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     usable = np.isfinite(nearby) & (nearby <= h_s[pick] + cfg.underside_gap_m)
     out[r[usable], c[usable]] = np.minimum(h_s[pick][usable], nearby[usable])
     ceiling_unseen[r[usable], c[usable]] = False
-    from_below[r[usable], c[usable]] = True  # part of an overhang whose underside was seen
-    return out, ceiling_unseen, from_below
+    return out, ceiling_unseen
 
 
 def _close_overhang_holes(cfg: PerceptionConfig, h_column: NDArray) -> NDArray:
@@ -314,23 +307,19 @@ def _square_filter(values: NDArray, size: int, filter1d, outside) -> NDArray:
     return filter1d(once, size, axis=1, mode="constant", cval=outside)
 
 
-def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: NDArray,
-                        from_below: NDArray[np.bool_]) -> NDArray:
+def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: NDArray) -> NDArray:
     """Columns whose space below their lowest overhead surface was mostly never observed are
     treated as solid from the ground up (h = 0): a surface seen only from above, such as the top of
     a box whose sides were out of view, is not an overhang until the space under it is seen.
     Returns a new (ny, nx) array and the mask of those columns of which at least
-    ``solid_seen_fraction`` of that space was seen (rays passed under an overhang's edge), or
-    whose surface belongs to an overhang seen from below (``from_below``: a ceiling far ahead, hit
-    by rays rising to it near the edge of the depth range while the floor under it was out of
-    range, is no box top): the grid keeps those unexplored rather than solid, the latter with the
-    height of the surface seen (the cell reports what is overhead, not a solid column)."""
+    ``solid_seen_fraction`` of that space was seen (rays passed under an overhang's edge: the grid
+    keeps them unexplored rather than solid)."""
     seen, volume = bands.counts(cfg.ground_threshold_m, h_column)
     unseen = np.isfinite(h_column) & (seen < cfg.explored_fraction * volume)
-    # some of the space under it seen (rays passed under the edge of something overhead), or the
-    # surface seen from below: unsure; next to none (the inside of a box seen from above): solid
-    partly = unseen & ((seen >= cfg.solid_seen_fraction * volume) | from_below) & (volume > 0)
-    return np.where(unseen & ~from_below, 0.0, h_column), partly
+    # some of the space under it seen (rays passed under the edge of something overhead): unsure;
+    # next to none (the inside of a box seen from above): solid
+    partly = unseen & (seen >= cfg.solid_seen_fraction * volume) & (volume > 0)
+    return np.where(unseen, 0.0, h_column), partly
 
 
 def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray[np.bool_]:

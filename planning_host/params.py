@@ -49,7 +49,7 @@ class PlanningHostParams:
     # ``caution_distance_m`` of the pelvis's inflated disc or of the knee point; crouched: the
     # command's height below ``caution_below_m``.
     caution_speed_mps: float = 0.15
-    caution_distance_m: float = 0.15
+    caution_distance_m: float = 0.3
     caution_below_m: float = 0.8
     # A* prefers cells at least this far from obstacles (a cost, not a bound), so its path keeps
     # to the middle of a doorway or corridor instead of hugging the inflated wall (the local

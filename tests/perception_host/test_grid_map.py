@@ -202,31 +202,6 @@ def test_surface_seen_only_from_above_is_an_obstacle_until_the_space_below_is_se
     assert np.all(np.abs(grid.admissible_height_m[patch] - 0.75) < 0.02)
 
 
-@pytest.mark.parametrize("solid_seen_fraction", [0.1, 0.3])
-def test_a_ceiling_seen_from_below_at_range_is_unexplored_and_reports_its_height(solid_seen_fraction):
-    """A 1.1 m ceiling 5.5-6.5 m ahead, hit by rays rising to it from a crouched camera (0.85 m)
-    while the floor under it is out of range: no box top seen from above, so the cells are
-    unexplored, not obstacles, and report the 0.85 m admissible height seen so far (a tunnel's far
-    end seen from its entrance). Before, whether such a column counted as solid hung on the share
-    of the space under it that rays grazed (about the 10 % of ``solid_seen_fraction``), and the
-    far end of a tunnel flickered between obstacle and unexplored."""
-    from perception_host.depth_cloud import DepthCloud
-    from perception_host.grid_map import build_grid
-    from perception_host.voxel_map import VoxelMap
-
-    cfg = PerceptionConfig(extent_m=12.0, centre_xy_m=(4.0, 0.0), recentre_margin_m=0.0,
-                           solid_seen_fraction=solid_seen_fraction)
-    vmap = VoxelMap(cfg)
-    xs, ys = np.meshgrid(np.arange(6.02, 7.0, 0.04), np.arange(-0.3, 0.3, 0.04))
-    ceiling = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 1.1)], axis=1)
-    for _ in range(4):
-        vmap.integrate(DepthCloud(np.array([0.5, 0.0, 0.85]), ceiling, np.zeros((0, 3))))
-    grid = build_grid(vmap, 0.0)
-    under = cells_inside(grid, 6.1, 6.9, -0.2, 0.2)
-    assert np.all(grid.cell_class[under] == CellClass.UNEXPLORED)
-    np.testing.assert_allclose(grid.admissible_height_m[under], 0.85, atol=0.01)
-
-
 @pytest.mark.parametrize("opening_y_m", [(0.25, 1.15), (0.3, 1.2)])  # edges inside / on voxels
 def test_wall_has_no_holes_and_a_doorway_keeps_its_width(opening_y_m):
     # a 0.1 m wall across the view at x = 3.0-3.1 m with a 0.9 m opening, seen with noise from
