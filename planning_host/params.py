@@ -92,8 +92,7 @@ class PlanningHostParams:
     # the obstacle margin s_obs of the planners (OcpConfig.s_obs_m), on top of r_robot and the
     # obstacle cell's half side. With 0.05 m a 0.9 m opening (0.8 m of whole free cells when its
     # edges fall inside cells) leaves the centre line no room (a 0.92 m tunnel is not passed); 0
-    # passes it but brought the crouched robot nearer a door leaf (a fall) and a wall on a slope
-    # (the sensor head touched it): docs/planners.md.
+    # passes it but brought the crouched robot nearer a door leaf (a fall): docs/planners.md.
     s_obs_m: float = 0.05
     # The depth camera looks forward: walking backward fast goes into space the map has not seen
     # (an unobserved wall is no obstacle to the planner). X_cfeas is cut to vx >= -max_backward_mps.
