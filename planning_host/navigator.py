@@ -669,8 +669,9 @@ class Navigator:
         if hit.size == 0 or s[hit[0]] - s0 < p.far_block_m:
             return None
         at = pts[hit[0]]
-        if disc_mask(grid, self.given_up)[tuple(rc[hit[0]])]:
-            return None
+        centre = grid.cell_center(rc[hit[0]])
+        if any(math.hypot(centre[0] - x, centre[1] - y) <= r for x, y, r in self.given_up):
+            return None  # a place given up after stalls, not what the map shows
         target = np.array([np.interp(s[hit[0]] - 1.0, arc, way[:, 0]), np.interp(s[hit[0]] - 1.0, arc, way[:, 1])])
         try:
             short = plan_path(grid, xy, target, self.astar, blocked, keep)
@@ -766,9 +767,8 @@ class Navigator:
         if self.local_map is not None and cap_height(c, self.local_map, self.params.s_h_m, self.local.lowest_qz_m):
             counters += ("cmd_height_capped",)
             slow_into(c, self.data)
-        ocp = self.local.ocp
         if crouched_caution(c, self.local_map, inp.pose.xy_m, inp.pose.yaw_rad, self.params,
-                            ocp.knee_ahead_nominal_m + ocp.knee_ahead_per_m * (1.0 - c[2])):
+                            self.local.ocp.knee_ahead_m(c[2])):
             counters += ("cmd_caution",)
         return self._command(c, status is m.PlanStatus.OK, counters, events, plan, status)
 

@@ -194,6 +194,11 @@ class OcpConfig:
         ``ceiling_ahead``)."""
         return range(self.n_intervals // 2 if self.ceiling_ahead else self.n_intervals + 1, self.n_intervals + 1)
 
+    def knee_ahead_m(self, qz_m):
+        """How far ahead of the pelvis the knees' point lies at walking height ``qz_m`` (a number
+        or a CasADi expression)."""
+        return self.knee_ahead_nominal_m + self.knee_ahead_per_m * (1.0 - qz_m)
+
     def node_ceilings(self, ceiling_m: float | None, qz_init_m: float, none_m: float) -> np.ndarray:
         """The bound on q_z of nodes 1..N (``none_m``: no bound): the ceiling on
         :meth:`ceiling_nodes`, and on every node once the start is under it (at most

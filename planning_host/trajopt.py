@@ -279,7 +279,7 @@ class TrajectoryOptimizer:
             if n_obs and cfg.knee_radius_m > 0.0:
                 # ahead along the node's heading in the guess (a parameter: the node's own yaw
                 # variable in the constraint made the local solves 2-6 times slower), linear in q_z
-                ahead = cfg.knee_ahead_nominal_m + cfg.knee_ahead_per_m * (1.0 - x_n[2])
+                ahead = cfg.knee_ahead_m(x_n[2])
                 heading = knee_heading[k - 1]
                 knee_x, knee_y = x_n[0] + ahead * ca.cos(heading), x_n[1] + ahead * ca.sin(heading)
             for j in range(n_obs):
