@@ -1,8 +1,7 @@
 """`python -m ros2_gateway`: the ROS 2 gateway daemon."""
 
-import sys
-
 from ros2_gateway.daemon import main
+from runtime.daemon import exit_now
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

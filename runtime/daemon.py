@@ -1,17 +1,19 @@
 """The shell every host daemon shares: arguments, config, signals, one node on one session.
 
 ``python -m <host> --config FILE [--listen EP,...] [--connect EP,...]``. SIGINT and SIGTERM stop the
-node loop; everything is undeclared, the session closed, and the process exits 0. The shutdown is
-bounded: a process still there ``SHUTDOWN_GRACE_S`` after the signal (the Zenoh session's close
-now and then waits for more than 10 s on a link whose peer is already gone) logs a warning and
-exits with code 0: the node was closed and everything undeclared before the session's close, so
-the stop that was asked for is done; only the transport's teardown is cut short.
+node loop; the node is closed, everything undeclared, the session closed, and the process exits 0
+without the interpreter's teardown (``exit_now``). The shutdown is bounded twice: the session's
+close, which now and then waits for more than 10 s on a link whose peer is gone, is waited for at
+most ``runtime.zenoh_runtime.SESSION_CLOSE_S`` (everything is undeclared by then, so only the
+transport's teardown is cut short); and a process still there ``SHUTDOWN_GRACE_S`` after the signal
+(a node whose close hangs) logs a warning and exits with code 0.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import faulthandler
 import logging
 import os
 import signal
@@ -28,8 +30,13 @@ from runtime.zenoh_runtime import run_node
 SHUTDOWN_GRACE_S = 5.0  # from the stop signal to a forced exit
 
 
-def _exit_now(code: int) -> None:
-    """End the process at once (no interpreter teardown), the logs and streams flushed."""
+def exit_now(code: int) -> None:
+    """End the process at once (no interpreter teardown), the logs and streams flushed.
+
+    The daemons' ``__main__`` ends with it: by the time ``daemon_main`` returns the node is closed,
+    everything undeclared and the session closed, and what the interpreter's teardown would add
+    (finalizing the Zenoh, MuJoCo and numba runtimes, whose threads may still be retrying a
+    connect to an absent peer) takes from under a second to several on a loaded machine."""
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
@@ -40,8 +47,9 @@ def _bounded_shutdown(log: logging.Logger, grace_s: float = SHUTDOWN_GRACE_S) ->
     """A daemon thread that ends the process ``grace_s`` after it starts unless the process has
     ended by then."""
     def expire() -> None:
-        log.warning("shutdown took more than %.1f s (closing the session): exiting", grace_s)
-        _exit_now(0)
+        log.warning("shutdown took more than %.1f s: exiting; the threads were at:", grace_s)
+        faulthandler.dump_traceback(all_threads=True)
+        exit_now(0)
 
     timer = threading.Timer(grace_s, expire)
     timer.daemon = True
@@ -66,7 +74,7 @@ def _build(make: Callable[[], Node], stop: threading.Event, log: logging.Logger)
         worker.join(0.05)
         if stop.is_set():
             log.info("stopped before start")
-            _exit_now(0)
+            exit_now(0)
     if "error" in result:
         raise result["error"]
     return result["node"]

@@ -10,6 +10,7 @@ receivers measure publish-to-receive latency whatever clock the stamps use.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
 import struct
@@ -76,7 +77,10 @@ class ZenohContext(Context):
     def __init__(self, session: zenoh.Session, host: str, robot: str, clock: Clock,
                  health_rate_hz: float | None = 1.0) -> None:
         self._session = session
-        self._inbox: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        # queue.Queue, not SimpleQueue: CPython 3.11's SimpleQueue.get(timeout=...) blocks for good
+        # when a signal handler that runs inside it (SIGTERM's, on this the main thread) outlasts
+        # the timeout, and a host with nothing arriving then never saw its stop.
+        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._pending_latest: dict[str, bytes] = {}
         self._lock = threading.Lock()
         self._zpubs: dict[str, zenoh.Publisher] = {}
@@ -192,6 +196,21 @@ def make_clock(config: HostConfig) -> Clock:
     return SimClock() if config.clock == "sim" else WallClock()
 
 
+SESSION_CLOSE_S = 1.0  # how long a stopping host waits for its session's close
+
+
+def close_session(session: zenoh.Session, timeout_s: float) -> bool:
+    """``session.close()`` on a daemon thread, waited for at most ``timeout_s``; True if it ended.
+
+    By then everything the host declared is undeclared, so what is left is the transport's
+    teardown; it now and then waits for seconds on a link whose peer is gone, which must not hold
+    up a stop that was asked for."""
+    closer = threading.Thread(target=session.close, name="session-close", daemon=True)
+    closer.start()
+    closer.join(timeout_s)
+    return not closer.is_alive()
+
+
 def run_node(node: Node, config: HostConfig, stop: threading.Event,
              ready: threading.Event | None = None, trace_dir: str | None = None) -> ZenohContext:
     """Run ``node`` on a fresh session until ``stop`` is set; undeclare and close on the way out.
@@ -224,11 +243,19 @@ def run_node(node: Node, config: HostConfig, stop: threading.Event,
                 wait = min(wait, 0.005)  # sim time moves under us; poll the clock
             ctx.process_inbox(min(wait, 0.05))
     finally:
+        log = logging.getLogger(f"hcnav.{config.host}")
+        t0 = time.monotonic()
         try:
             node.close()
         finally:
+            t1 = time.monotonic()
             ctx.undeclare_all()
-            session.close()
+            t2 = time.monotonic()
+            if not close_session(session, SESSION_CLOSE_S):
+                log.warning("the Zenoh session did not close within %.1f s (a link to a peer that is "
+                            "gone or never came): left to the process exit", SESSION_CLOSE_S)
+            log.debug("shutdown: node closed in %.3f s, undeclared in %.3f s, session closed in %.3f s",
+                      t1 - t0, t2 - t1, time.monotonic() - t2)
             if ctx.tracer is not None:
                 ctx.tracer.write(trace_dir)
     return ctx

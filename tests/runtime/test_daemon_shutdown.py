@@ -28,3 +28,37 @@ def test_the_daemon_uses_a_few_seconds_of_grace():
     from runtime.daemon import SHUTDOWN_GRACE_S
 
     assert 1.0 <= SHUTDOWN_GRACE_S <= 10.0   # longer than a normal close, shorter than the tests' 10 s wait
+
+
+def test_a_stop_signal_during_the_inbox_wait_ends_the_wait():
+    """The node loop waits on its inbox on the main thread, where SIGTERM's handler runs. A handler
+    that outlasts the wait's timeout (logging and starting the grace timer on a loaded machine) left
+    the wait blocked until the next message; a host with no peers never stopped."""
+    import signal
+    import threading
+
+    from runtime.clock import WallClock
+    from runtime.zenoh_runtime import ZenohContext
+
+    ctx = ZenohContext(None, "planning_host", "cassie", WallClock(), health_rate_hz=None)
+    handled = threading.Event()
+
+    def slow_handler(_signum, _frame):
+        time.sleep(0.6)  # longer than the wait's 0.5 s
+        handled.set()
+
+    before = signal.signal(signal.SIGUSR1, slow_handler)
+    main = threading.main_thread().ident
+    sender = threading.Timer(0.1, lambda: signal.pthread_kill(main, signal.SIGUSR1))
+    rescue = threading.Timer(8.0, lambda: ctx.call_soon(lambda: None))  # unblocks a wait that hangs
+    sender.start()
+    rescue.start()
+    try:
+        started = time.monotonic()
+        ctx.process_inbox(0.5)
+        took = time.monotonic() - started
+    finally:
+        rescue.cancel()
+        signal.signal(signal.SIGUSR1, before)
+    assert handled.is_set()
+    assert took < 4.0, f"the inbox wait returned after {took:.1f} s, only when a message arrived"
