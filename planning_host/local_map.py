@@ -44,7 +44,7 @@ import numpy as np
 from messages import CellClass
 from messages.grid import GridMapData
 
-__all__ = ["LocalMap", "LocalMapConfig", "extract_local_map"]
+__all__ = ["LocalMap", "LocalMapConfig", "extract_local_map", "way_room"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +82,9 @@ class LocalMap:
     height_constrained: bool  # True when some height-constrained cell lies in the box
     box_corners_xy_m: np.ndarray
     stamp_s: float
+    # (M,) the room the global path leaves beside each obstacle (``way_room``; None: no path
+    # given); the planners never inflate an obstacle over it (_Planner._obstacles)
+    way_room_m: np.ndarray | None = None
 
 
 def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) -> np.ndarray:
@@ -94,7 +97,8 @@ def _box_frame(robot_xy: np.ndarray, goal_xy: np.ndarray, robot_yaw_rad: float) 
 
 def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m: np.ndarray,
                       robot_yaw_rad: float = 0.0, config: LocalMapConfig = LocalMapConfig(),
-                      more_obstacles: np.ndarray | None = None, suspected_floor_m: float | None = None) -> LocalMap:
+                      more_obstacles: np.ndarray | None = None, suspected_floor_m: float | None = None,
+                      way_xy_m: np.ndarray | None = None, nominal_radius_m: float | None = None) -> LocalMap:
     """Obstacles and h_min of the box from ``robot_xy_m`` toward ``local_goal_xy_m``;
     ``more_obstacles`` (H x W bool) marks further cells to treat as obstacles (the navigator's
     remembered walls and the unexplored cells that continue a seen wall). With
@@ -104,7 +108,9 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     the segment from the robot to the local goal, the robot's own footprint included): the robot
     crouches before it walks up to a ceiling it has not seen from below, and not for an unseen
     cell beside its way (a crouched camera sees less of the space above, so a crouch for nothing
-    would feed itself)."""
+    would feed itself). With ``way_xy_m`` (the global path, K x 2) and ``nominal_radius_m`` (the
+    planners' r_obs + r_robot + s_obs) each kept obstacle also carries the room the path leaves
+    beside it (``way_room``)."""
     robot = np.asarray(robot_xy_m, dtype=np.float64).reshape(2)
     goal = np.asarray(local_goal_xy_m, dtype=np.float64).reshape(2)
     if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal)) and math.isfinite(robot_yaw_rad)):
@@ -173,7 +179,57 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
         suspected = suspected[suspected < config.h_cap_m]
         heights = np.concatenate([heights, np.maximum(suspected, suspected_floor_m)])
     h_min = min(config.h_cap_m, float(heights.min())) if heights.size else config.h_cap_m
-    return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s)
+    room = None if way_xy_m is None or nominal_radius_m is None else \
+        way_room(obs_xy, way_xy_m, robot, config.length_m + config.width_m, nominal_radius_m)
+    return LocalMap(obs_xy, half, h_min, bool(heights.size) and h_min < config.h_cap_m, corners, grid.stamp_s,
+                    room)
+
+
+def way_room(obstacles_xy_m: np.ndarray, way_xy_m: np.ndarray, robot_xy_m: np.ndarray, reach_m: float,
+             nominal_m: float, side_m: float = 0.2, step_m: float = 0.1) -> np.ndarray:
+    """(M,) for each obstacle, the room the way leaves beside it; +inf where the way is roomy.
+
+    A* keeps its path ``r_robot`` (Euclidean) from every obstacle cell centre, the planners want
+    ``nominal_m`` = r_obs + r_robot + s_obs (l4), 0.1 m more: between two walls whose cells leave
+    the way less than that, the planners' constraints had no feasible point, their solves leaned
+    on the slacks and the robot swerved. The room at a point p of the way (sampled every
+    ``step_m`` within ``reach_m`` of the robot) is the largest l4 clearance from the obstacles
+    found within ``side_m`` of p: what the planners could reach by leaving the way a little.
+    An obstacle within ``nominal_m + side_m`` of a point whose room is under ``nominal_m`` gets
+    that room (the least over such points); where the way only hugs a wall, the room beside it is
+    ample and nothing changes."""
+    obs = np.asarray(obstacles_xy_m, dtype=np.float64).reshape(-1, 2)
+    out = np.full(obs.shape[0], np.inf)
+    way = np.asarray(way_xy_m, dtype=np.float64).reshape(-1, 2)
+    if obs.shape[0] == 0 or way.shape[0] == 0:
+        return out
+    if way.shape[0] > 1:
+        seg = np.diff(way, axis=0)
+        n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step_m).astype(int))
+        pieces = [way[i] + np.linspace(0.0, 1.0, k, endpoint=False)[:, None] * seg[i] for i, k in enumerate(n)]
+        way = np.vstack(pieces + [way[-1:]])
+    way = way[np.hypot(*(way - np.asarray(robot_xy_m, dtype=np.float64).reshape(1, 2)).T) <= reach_m]
+    if way.shape[0] == 0:
+        return out
+    ticks = np.arange(-side_m, side_m + 1e-9, 0.05)
+    offsets = np.array([(dx, dy) for dx in ticks for dy in ticks if dx * dx + dy * dy <= side_m * side_m + 1e-12])
+    near = _l4(way[:, None, :], obs[None, :, :])                       # (P, M)
+    pinched = near.min(axis=1) < nominal_m + side_m                    # only these can lack room
+    if not np.any(pinched):
+        return out
+    q = way[pinched][:, None, :] + offsets[None, :, :]                  # (P', Q, 2)
+    room = _l4(q[:, :, None, :], obs[None, None, :, :]).min(axis=2).max(axis=1)   # (P',)
+    tight = room < nominal_m
+    if not np.any(tight):
+        return out
+    beside = near[pinched][tight] <= nominal_m + side_m                 # (T, M)
+    rooms = np.where(beside, room[tight][:, None], np.inf)
+    return rooms.min(axis=0)
+
+
+def _l4(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The l4 norm of a - b over the last axis (the planners' obstacle metric)."""
+    return np.sum(np.abs(a - b) ** 4, axis=-1) ** 0.25
 
 
 def _exposure(solid: np.ndarray) -> np.ndarray:

@@ -507,7 +507,9 @@ class Navigator:
             goal_local, heading = self._look_first(grid, xy, goal_local, yaw)
         lmap = extract_local_map(grid, xy, goal_local, yaw, self.local_map_config, self.more_obstacles,
                                  max(self.local.lowest_qz_m + p.s_h_m, p.look_crouch_admissible_m)
-                                 if p.look_before_stepping else None)
+                                 if p.look_before_stepping else None, way_xy_m=self.path_xy,
+                                 nominal_radius_m=0.5 * grid.resolution_m + max(
+                                     o.r_robot_m + o.s_obs_m for o in (self.local.ocp, self.reactive.ocp)))
         try:
             plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s,
                                    heading_rad=heading)

@@ -230,7 +230,9 @@ def reactive_ocp_config(**overrides) -> OcpConfig:
 class OcpProblem:
     """The data of one solve.
 
-    ``obstacles_xy_m`` (M x 2) with their half sides ``r_obs_m`` (M,); M <= n_obs_max.
+    ``obstacles_xy_m`` (M x 2) with their half sides ``r_obs_m`` (M,); M <= n_obs_max. A half
+    side may be negative (a margin given up in a tight passage: ``_Planner._obstacles``) as long
+    as the inflated radius r_obs + r_robot + s_obs stays positive (``obstacle_table``).
     ``ceiling_m`` = h_min - s_h, or None for no ceiling (nothing overhead).
     """
 
@@ -249,7 +251,7 @@ class OcpProblem:
             object.__setattr__(self, name, arr)
         obs = np.array(self.obstacles_xy_m, dtype=np.float64).reshape(-1, 2)
         r = np.array(self.r_obs_m, dtype=np.float64).reshape(-1)
-        if r.shape[0] != obs.shape[0] or not (np.all(np.isfinite(obs)) and np.all(r >= 0)):
+        if r.shape[0] != obs.shape[0] or not (np.all(np.isfinite(obs)) and np.all(np.isfinite(r))):
             raise ValueError(f"obstacles ({obs.shape}) and r_obs_m ({r.shape}) must match and be finite")
         object.__setattr__(self, "obstacles_xy_m", obs)
         object.__setattr__(self, "r_obs_m", r)
@@ -270,4 +272,7 @@ class OcpProblem:
         m = self.obstacles_xy_m.shape[0]
         table[:m, :2] = self.obstacles_xy_m
         table[:m, 2] = self.r_obs_m + r_extra
+        if m and float(table[:m, 2].min()) <= 0.0:
+            raise ValueError(f"an obstacle's inflated radius r_obs + r_robot + s_obs is {table[:m, 2].min():.3f} m; "
+                             f"it must be positive")
         return table

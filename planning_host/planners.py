@@ -41,6 +41,12 @@ __all__ = ["LocalPlanner", "LocalPlannerConfig", "Plan", "ReactivePlanner", "Rea
            "SolverFailed", "command_from_plan", "fallback_plan", "initial_condition", "reactive_target",
            "wrap_angle"]
 
+# An obstacle's inflated radius stays WAY_TOLERANCE_M under the room the global path leaves, and
+# at least WAY_FLOOR r_robot (2^-1/4: the l4 norm of a diagonal step of Euclidean length 1)
+WAY_TOLERANCE_M = 0.02
+WAY_FLOOR = 2.0 ** -0.25
+INSIDE_FLOOR_M = 0.05  # the least inflated radius the robot-inside rule shrinks an obstacle to
+
 
 def wrap_angle(angle_rad: float) -> float:
     """The angle in [-pi, pi)."""
@@ -158,9 +164,17 @@ class _Planner:
     def _obstacles(self, local_map: LocalMap, robot_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ``n_obs_max`` local obstacles nearest the robot (a plan stays within ~1.5 m of it).
 
+        An obstacle is never inflated over the room the global path leaves beside it
+        (``LocalMap.way_room_m``) less ``WAY_TOLERANCE_M``: where A* found a way between two walls
+        with less room than r_obs + r_robot + s_obs, the margins s_obs and r_obs are given up there
+        (down to ``WAY_FLOOR`` r_robot, the l4 distance A*'s Euclidean r_robot leaves along a
+        diagonal), so the way stays feasible; elsewhere nothing changes.
+
         When the robot already stands inside an obstacle's inflated square (tracking error), that
-        obstacle's radius shrinks to the robot's present l4 distance: the plan may not go deeper,
-        but it is not forced to leap out (which would command a violent escape).
+        obstacle's radius shrinks to the robot's present l4 distance (at least ``INSIDE_FLOOR_M``):
+        the plan may not go deeper, but it is not forced to leap out. (Bounded at r_robot + s_obs
+        before, a robot swayed 0.37 m from a tunnel's wall cell was asked for 0.40 m at node 1:
+        the solve took the slack and commanded 1.1 m/s, and the robot swerved into the far wall.)
         """
         all_obs = local_map.obstacles_xy_m
         order = np.argsort(np.linalg.norm(all_obs - robot_xy_m, axis=1), kind="stable")
@@ -168,10 +182,11 @@ class _Planner:
         r_obs = np.full(obs.shape[0], local_map.r_obs_m)
         if obs.shape[0]:
             extra = self.ocp.r_robot_m + self.ocp.s_obs_m
+            if local_map.way_room_m is not None:
+                cap = np.asarray(local_map.way_room_m)[order[: self.ocp.n_obs_max]] - WAY_TOLERANCE_M - extra
+                r_obs = np.minimum(r_obs, np.maximum(cap, WAY_FLOOR * self.ocp.r_robot_m - extra))
             d4 = np.sum(np.abs(obs - np.asarray(robot_xy_m).reshape(1, 2)) ** 4, axis=1) ** 0.25
-            # never below 0 (OcpProblem's bound): on 0.1 m cells the robot can stand within
-            # r_robot + s_obs of a cell's centre, and a negative half side was refused
-            r_obs = np.clip(d4 - extra, 0.0, r_obs)
+            r_obs = np.minimum(r_obs, np.maximum(d4 - extra, INSIDE_FLOOR_M - extra))
         return obs, r_obs
 
     def _ceiling(self, local_map: LocalMap, tolerance_m: float) -> float | None:

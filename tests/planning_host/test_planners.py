@@ -368,3 +368,72 @@ def test_a_plan_started_under_the_ceiling_stays_under_it_from_node_1(data, model
     assert np.all(ceilings[:config.n_intervals // 2 - 1] == 10.0)
     assert np.all(ceilings[config.n_intervals // 2 - 1:] == (0.72 if config.ceiling_ahead else 10.0))
     TrajectoryOptimizer(config, data).solve(high)
+
+
+
+R_ROBOT_HOST_M = 0.35  # the planning host's r_robot (PlanningHostParams), not the paper's 0.5
+
+
+@pytest.fixture(scope="module")
+def host_planners(data):
+    """The planning host's pair: r_robot 0.35 m, the reactive planner with 6 obstacles."""
+    from planning_host.planners import LocalPlannerConfig, ReactivePlannerConfig
+
+    return (LocalPlanner(data, LocalPlannerConfig(ocp=local_ocp_config(r_robot_m=R_ROBOT_HOST_M))),
+            ReactivePlanner(data, ReactivePlannerConfig(ocp=reactive_ocp_config(n_obs_max=6, r_robot_m=R_ROBOT_HOST_M))))
+
+
+def _tunnel_map(half_gap_m, length_m=2.4, way=True):
+    """Obstacle cells (0.1 m) on both sides of a straight tunnel along +x, their centres
+    ``half_gap_m`` off the centre line; the global path runs down the middle."""
+    from planning_host.local_map import LocalMap, way_room
+
+    xs = np.arange(-0.2, length_m, 0.1)
+    obs = np.array([[x, s * half_gap_m] for x in xs for s in (-1.0, 1.0)])
+    nominal = 0.05 + R_ROBOT_HOST_M + local_ocp_config().s_obs_m
+    room = way_room(obs, np.array([[0.0, 0.0], [length_m, 0.0]]), np.zeros(2), 4.0, nominal) if way else None
+    return LocalMap(obs, 0.05, 1.0, False, np.zeros((4, 2)), 0.0, room)
+
+
+def test_the_way_room_is_what_a_tight_passage_leaves_and_nothing_elsewhere():
+    from planning_host.local_map import way_room
+
+    tight = _tunnel_map(0.41)
+    assert np.allclose(tight.way_room_m, 0.41, atol=1e-3)  # every wall cell beside the way: 0.41 m of room
+    assert np.all(np.isinf(_tunnel_map(0.46).way_room_m))  # roomy enough: unchanged
+    # one wall hugged 0.38 m off the way: the planner can leave the way, the room is ample
+    wall = np.array([[x, 0.38] for x in np.arange(0.0, 2.0, 0.1)])
+    assert np.all(np.isinf(way_room(wall, np.array([[0.0, 0.0], [2.0, 0.0]]), np.zeros(2), 4.0, 0.45)))
+    # a pinch far from an obstacle leaves that obstacle alone
+    far = np.vstack([wall, [[1.0, -0.38], [1.0, -1.5]]])
+    room = way_room(far, np.array([[0.0, 0.0], [2.0, 0.0]]), np.zeros(2), 4.0, 0.45)
+    assert np.isfinite(room[:-1]).any() and np.isinf(room[-1])
+
+
+@pytest.mark.parametrize("planner_kind", ["local", "reactive"])
+def test_a_passage_that_a_star_passes_is_feasible_for_the_planners(host_planners, planner_kind):
+    """Wall cells 0.41 m either side of the way (a 0.9 m tunnel whose walls fall inside cells),
+    the robot 0.8 m before its mouth: with the nominal inflated radius 0.45 m there was no feasible
+    point in the tunnel and the solve leaned on the obstacle slacks. Capped at the room the way
+    leaves, the plan goes in down the middle with its obstacle slack at zero."""
+    local_planner, reactive_planner = host_planners
+    x0 = np.array([-0.8, 0.0, 0.95, 0.0, 0.3, 0.0, 0.0, 0.0])
+    goal = np.array([1.0, 0.0])
+    tight, uncapped = _tunnel_map(0.41), _tunnel_map(0.41, way=False)
+    for lmap in (tight, uncapped):
+        local_planner.reset()
+        plan = local_planner.plan(x0, goal, lmap, stamp_s=1.0, warm=False)
+        if planner_kind == "reactive":
+            plan = reactive_planner.plan(x0, plan, lmap, 1.0)
+        if lmap is uncapped:
+            if planner_kind == "local":  # (the reactive plan's 1 s does not reach the tunnel)
+                assert plan.max_slack_obs > 1e-3  # the class of failure: no feasible way in
+            continue
+        assert plan.max_slack_obs < 1e-6
+        assert np.abs(plan.states[:, 1]).max() < 0.03
+        assert plan.states[-1, 0] > x0[0] + 0.2  # it went on toward the tunnel
+    _, r_obs = local_planner._obstacles(tight, x0[:2])
+    _, r_nominal = local_planner._obstacles(uncapped, x0[:2])
+    assert np.allclose(r_obs + R_ROBOT_HOST_M + local_ocp_config().s_obs_m, 0.41 - 0.02, atol=1e-3)
+    assert np.allclose(r_nominal, 0.05)
+    local_planner.reset()
