@@ -266,12 +266,35 @@ def measured_slopes(data_dir: Path = DATA_DIR) -> list[float]:
     return sorted(float(m.group(1)) for m in found if m)
 
 
+# How much flatter than the ground the controller's slope estimate can read: on an 8.3 deg
+# slope it read 6.6-7.1 deg while the crouched robot walked up under an arch (047_slope, docs/worlds.md)
+SLOPE_ESTIMATE_ERROR_DEG = 3.0
+
+
+def _steep_enough(slopes: list[float], measured_deg: float, error_deg: float) -> float:
+    """The flattest slope of ``slopes`` on the measurement's side (or 0) that is at least as steep
+    as ``|measured| - error``; the steepest on that side when none is."""
+    side = 1.0 if measured_deg >= 0.0 else -1.0
+    same_side = [s for s in slopes if s * side >= 0.0] or slopes
+    need = abs(measured_deg) - error_deg
+    steep = [s for s in same_side if s * side >= need - 1e-9]
+    if steep:
+        return min(steep, key=lambda s: (abs(s), s))
+    return max(same_side, key=lambda s: (s * side, -abs(s)))
+
+
 def choose_slope(available_deg, measured_deg: float, current_deg: float | None = None,
-                 hysteresis_deg: float = 0.0) -> float:
-    """The measured slope (one of ``available_deg``) whose closed-loop data fits a robot on ground
-    of slope ``measured_deg``: the nearest one (ties: the flatter). With ``current_deg`` (the slope
-    in use) it changes only once the measurement is ``hysteresis_deg`` nearer the new slope than
-    the current one, so a measurement hovering at the midpoint does not flip the choice each cycle.
+                 hysteresis_deg: float = 0.0, estimate_error_deg: float = SLOPE_ESTIMATE_ERROR_DEG) -> float:
+    """The measured slope (one of ``available_deg``) whose closed-loop data a robot on ground of
+    estimated slope ``measured_deg`` walks on: the flattest one at least as steep as the estimate
+    less ``estimate_error_deg`` (on the estimate's side; the steepest there when none is). So with
+    data at 0 and +-10 deg, an estimate beyond +-3 deg walks on the 10 deg data: between two
+    characterized slopes the steeper one's X_cfeas is the one the robot is known to keep (an 8.3 deg
+    slope read as 6.6-7.1 deg stayed on the flat data, where a crouched robot may walk 0.26 m/s
+    that on the slope's data is 0.17 m/s at most, and ran away). With ``current_deg`` (the slope
+    in use) it changes only once the estimate is ``hysteresis_deg`` past the boundary (the choice
+    is the same for the estimate plus and minus ``hysteresis_deg``), so an estimate hovering at
+    a boundary does not flip the choice each cycle.
 
     Both the planning host (which data it plans on) and the robot host's command gate (which
     X_cfeas it keeps commands in) use this rule. Raises ``ValueError`` for an empty ``available_deg``
@@ -282,15 +305,18 @@ def choose_slope(available_deg, measured_deg: float, current_deg: float | None =
         raise ValueError(f"available_deg must be finite slopes, at least one, got {available_deg!r}")
     if not (math.isfinite(hysteresis_deg) and hysteresis_deg >= 0.0):
         raise ValueError(f"hysteresis_deg must be >= 0, got {hysteresis_deg!r}")
+    if not (math.isfinite(estimate_error_deg) and estimate_error_deg >= 0.0):
+        raise ValueError(f"estimate_error_deg must be >= 0, got {estimate_error_deg!r}")
     if current_deg is not None and not math.isfinite(current_deg):
         raise ValueError(f"current_deg must be finite, got {current_deg!r}")
     if not math.isfinite(measured_deg):
         if current_deg is not None:
             return float(current_deg)
         raise ValueError(f"measured_deg must be finite, got {measured_deg!r}")
-    nearest = min(slopes, key=lambda s: (abs(s - measured_deg), abs(s)))
-    if current_deg is None or nearest == current_deg:
-        return nearest
-    if abs(measured_deg - nearest) + hysteresis_deg < abs(measured_deg - current_deg):
-        return nearest
+    chosen = _steep_enough(slopes, measured_deg, estimate_error_deg)
+    if current_deg is None or chosen == current_deg:
+        return chosen
+    if all(_steep_enough(slopes, measured_deg + d, estimate_error_deg) == chosen
+           for d in (-hysteresis_deg, hysteresis_deg)):
+        return chosen
     return float(current_deg)

@@ -112,6 +112,7 @@ class Pose:
     yaw_rad: float
     vel_world_mps: np.ndarray = field(default_factory=lambda: np.zeros(2))
     yaw_rate_radps: float = 0.0
+    z_m: float = math.nan  # pelvis height in the world (nan: not given)
 
 
 @dataclass(frozen=True)
@@ -246,6 +247,50 @@ def load_planner_data(params: PlanningHostParams) -> tuple[dict[float, ClosedLoo
     return loaded, None
 
 
+class WalkedSlope:
+    """The ground slope along the way walked, from the odometry: the stance foot's height (pelvis
+    z less the estimated walking height q_z) against the distance walked along the heading, a
+    least-squares line over the last ``window_m`` (0.6 m) once at least ``min_span_m`` (0.4 m)
+    was walked.
+
+    The estimator's slope (``state/robot`` ground_slope_deg, a normalised-LMS gradient over
+    consecutive footholds) moves slowly with short crouched steps, whose sideways spacing dilutes
+    its along-heading update: on an 8.3 deg slope it read 1.6 deg 0.1 m in, 3.8 deg 0.5 m in and
+    5.7 deg 1.6 m in, so a crouched robot walked up under an arch on the flat data (047_slope,
+    docs/worlds.md). This track reads the slope within about a step of the window."""
+
+    def __init__(self, window_m: float = 0.6, min_span_m: float = 0.4, max_samples: int = 400) -> None:
+        self.window_m, self.min_span_m = window_m, min_span_m
+        self._samples: deque[tuple[float, float]] = deque(maxlen=max_samples)
+        self._s = 0.0
+        self._last_xy: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._samples.clear()
+        self._last_xy = None
+
+    def add(self, xy_m: np.ndarray, yaw_rad: float, z_m: float, walking_height_m: float) -> None:
+        xy = np.asarray(xy_m, dtype=np.float64)
+        if not (math.isfinite(z_m) and math.isfinite(walking_height_m) and np.all(np.isfinite(xy))):
+            return
+        if self._last_xy is not None:
+            self._s += float((xy - self._last_xy) @ np.array([math.cos(yaw_rad), math.sin(yaw_rad)]))
+        self._last_xy = xy
+        self._samples.append((self._s, z_m - walking_height_m))
+        while self._samples and abs(self._s - self._samples[0][0]) > self.window_m:
+            self._samples.popleft()
+
+    def slope_deg(self) -> float | None:
+        """The walked slope (+ uphill along the heading), or None before ``min_span_m`` was walked."""
+        if len(self._samples) < 3:
+            return None
+        s, z = np.array(self._samples).T
+        if float(s.max() - s.min()) < self.min_span_m:
+            return None
+        ds = s - s.mean()
+        return math.degrees(math.atan(float(ds @ (z - z.mean())) / float(ds @ ds)))
+
+
 class PlaceHold:
     """Holding the place where a stopped robot settled.
 
@@ -336,6 +381,7 @@ class Navigator:
         self.outcome = Outcome.IDLE
         self.last_command: np.ndarray | None = None
         self._hold = PlaceHold()
+        self.walked_slope = WalkedSlope()
         self._clear_goal_state()
 
     def _clear_goal_state(self) -> None:
@@ -450,10 +496,13 @@ class Navigator:
         return x0
 
     def _follow_slope(self, inp: NavInputs) -> tuple[NavEvent, ...]:
-        """Plan on the closed-loop data of the measured slope nearest the robot's ground slope."""
+        """Plan on the closed-loop data ``closed_loop_data.choose_slope`` picks for the robot's ground slope."""
         if inp.robot is None or len(self.planner_sets) == 1:
             return ()
         measured = float(inp.robot.ground_slope_deg)
+        walked = self.walked_slope.slope_deg()
+        if walked is not None and abs(walked) > abs(measured):
+            measured = walked  # the steeper of the two (WalkedSlope: the estimator's lags)
         chosen = choose_slope(self.planner_sets, measured, self.active_slope_deg, self.params.slope_hysteresis_deg)
         if chosen == self.active_slope_deg:
             return ()
@@ -735,6 +784,8 @@ class Navigator:
 
     # -- 10 Hz: reactive plan and the command -----------------------------------------------------
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
+        if inp.pose is not None and inp.robot is not None:
+            self.walked_slope.add(inp.pose.xy_m, inp.pose.yaw_rad, inp.pose.z_m, inp.robot.walking_height_m)
         if self.goal is None:
             if self.outcome is Outcome.CANCELLED:
                 return self._stop_in_place(inp, None)

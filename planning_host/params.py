@@ -21,9 +21,10 @@ __all__ = ["PlanningHostParams"]
 class PlanningHostParams:
     data_dir: str = str(DATA_DIR)
     # The slope whose closed-loop data the planner starts with. With ``slope_switching`` it also
-    # loads every other slope's data in ``data_dir`` and plans on the set nearest the robot's
-    # measured ground slope (``state/robot`` ground_slope_deg), switching once the measurement is
-    # ``slope_hysteresis_deg`` nearer the new slope than the current one (closed_loop_data.choose_slope).
+    # loads every other slope's data in ``data_dir`` and plans on the flattest set at least as
+    # steep as the robot's measured ground slope (``state/robot`` ground_slope_deg) less the
+    # estimate's 3 deg error, switching once the measurement is ``slope_hysteresis_deg`` past the
+    # boundary (closed_loop_data.choose_slope).
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0

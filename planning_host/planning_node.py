@@ -96,7 +96,8 @@ class PlanningNode(Node):
         odom, state = self.odom_in.get(), self.state_in.get()
         pose = None if odom is None else Pose(
             np.asarray(odom.position_m[:2], dtype=np.float64), m.yaw_of(odom.orientation_wxyz),
-            np.asarray(odom.lin_vel_world_mps[:2], dtype=np.float64), float(odom.ang_vel_body_radps[2]))
+            np.asarray(odom.lin_vel_world_mps[:2], dtype=np.float64), float(odom.ang_vel_body_radps[2]),
+            float(odom.position_m[2]))
         robot = None if state is None else RobotStatus(float(state.walking_height_m), float(state.ground_slope_deg))
         grid = self._grid if self.map_in.get() is not None else None
         return NavInputs(now_s, pose, robot, grid, self.odom_in.age_s(now_s), self.map_in.age_s(now_s),

@@ -56,7 +56,7 @@ class GateConfig:
     # w of the projection metric ||(dvx, dvy, w dq_z)||: > 1 slows down rather than rising (feasible_set.py)
     height_weight: float = 30.0
     # which slope's set (closed_loop_data.choose_slope): switch once the estimated ground slope is this
-    # much nearer the new slope than the current one (the planning host's slope_hysteresis_deg default)
+    # much past the boundary between two sets (the planning host's slope_hysteresis_deg default)
     slope_hysteresis_deg: float = 2.0
 
     def __post_init__(self) -> None:

@@ -146,7 +146,7 @@ class FeasibleSets:
     def choose(self, measured_slope_deg: float, current_slope_deg: float | None = None,
                hysteresis_deg: float = 0.0) -> float:
         """The slope whose set to use on ground of ``measured_slope_deg``: the planning host's rule
-        (``closed_loop_data.choose_slope``: nearest, ties to the flatter, with hysteresis)."""
+        (``closed_loop_data.choose_slope``: the steeper set past the estimate's error, with hysteresis)."""
         return choose_slope(self.slopes_deg, measured_slope_deg, current_slope_deg, hysteresis_deg)
 
     def polytope(self, slope_deg: float) -> Polytope:

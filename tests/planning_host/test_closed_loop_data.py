@@ -130,18 +130,23 @@ def test_conventional_file_names():
     assert closed_loop_data_path(-10.0).name == "closed_loop_-10.json"
 
 
-def test_choose_slope_picks_the_nearest_with_hysteresis():
-    from closed_loop_data import choose_slope
+def test_choose_slope_picks_the_steeper_data_past_the_estimates_error_with_hysteresis():
+    from closed_loop_data import SLOPE_ESTIMATE_ERROR_DEG, choose_slope
 
     slopes = [-10.0, 0.0, 10.0]
-    assert choose_slope(slopes, 4.0) == 0.0 and choose_slope(slopes, 6.0) == 10.0
-    assert choose_slope(slopes, 5.0) == 0.0 and choose_slope(slopes, -5.0) == 0.0  # ties: the flatter
+    assert SLOPE_ESTIMATE_ERROR_DEG == 3.0
+    # within 3 deg of flat: the flat data; beyond: the 10 deg data on the estimate's side (an 8.3 deg
+    # slope read as 6.6 deg walks on the 10 deg data, not the flat data it is nearer)
+    assert [choose_slope(slopes, m) for m in (0.0, 2.0, 3.0, 3.5, 6.6, 12.0, 15.0)] == [0, 0, 0, 10, 10, 10, 10]
+    assert [choose_slope(slopes, m) for m in (-2.0, -3.5, -8.0, -15.0)] == [0, -10, -10, -10]
+    assert choose_slope([0.0], 7.0) == 0.0 and choose_slope([0.0, 10.0], -7.0) == 0.0  # only what there is
+    assert choose_slope([10.0], 0.0) == 10.0
     current, chosen = 0.0, []
-    for measured in (0.0, 4.5, 5.5, 7.5, 6.0, 4.0, 2.5, -7.0):
+    for measured in (0.0, 2.5, 4.5, 5.5, 7.0, 4.0, 2.0, 0.5, -4.0, -5.5):
         current = choose_slope(slopes, measured, current, hysteresis_deg=2.0)
         chosen.append(current)
-    # 5.5 is nearer +10 but not by 2 deg; 4.0 is nearer 0 but not by 2 deg
-    assert chosen == [0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 0.0, -10.0]
+    # switched only 2 deg past the 3 deg boundary either way: up at 5.5, down at 0.5, to -10 at -5.5
+    assert chosen == [0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0, 0.0, 0.0, -10.0]
     assert choose_slope(slopes, float("nan"), 10.0, 2.0) == 10.0  # no measurement: keep the set
     for bad in (([], 0.0), ([0.0], float("nan")), ([float("inf")], 0.0)):
         with pytest.raises(ValueError):

@@ -1,4 +1,4 @@
-"""The navigator plans on the closed-loop data of the slope nearest the robot's ground slope."""
+"""The navigator plans on the closed-loop data closed_loop_data.choose_slope picks for the robot's ground slope."""
 
 import json
 import shutil
@@ -25,13 +25,13 @@ def two_slopes(tmp_path_factory):
     return folder
 
 
-def test_switches_to_the_nearest_slope_with_hysteresis(two_slopes):
+def test_switches_to_the_steeper_slope_past_the_estimates_error_with_hysteresis(two_slopes):
     nav = Navigator(PlanningHostParams(data_dir=str(two_slopes)))
     assert nav.data_error is None and sorted(nav.planner_sets) == [0.0, 10.0]
     nav.set_goal(np.array([5.0, 0.0]))
     flat_local = nav.local
     infos = []
-    for measured, expected in ((0.0, 0.0), (4.5, 0.0), (7.5, 10.0), (6.0, 10.0), (4.0, 10.0), (2.5, 0.0)):
+    for measured, expected in ((0.0, 0.0), (4.5, 0.0), (7.5, 10.0), (6.0, 10.0), (2.5, 10.0), (0.5, 0.0)):
         out = nav._follow_slope(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95, measured)))
         infos += [e.detail for e in out if e.kind is m.EventKind.INFO]
         assert nav.active_slope_deg == expected, f"at {measured} deg"
@@ -69,3 +69,31 @@ def test_a_live_parameter_change_reaches_the_core(two_slopes):
     from messages.grid import grid_from_classes
     out = node.nav.global_cycle(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.95), grid_from_classes(grid_cls)))
     assert [e.kind for e in out.events] == [m.EventKind.GOAL_REACHED]  # 0.7 m away, within the new 0.8 m
+
+
+def test_the_walked_slope_reads_a_slope_within_a_step_and_drives_the_choice(two_slopes):
+    """Stance-foot height (pelvis z less q_z) against distance walked: an 8.3 deg climb with 4 cm
+    of pelvis bob reads 8.3 +- 1.5 deg once 0.4 m was walked, and the navigator then plans on the
+    10 deg data although the estimator's slope still says 2 deg."""
+    import math
+
+    from planning_host.navigator import WalkedSlope
+
+    track = WalkedSlope()
+    rng = np.random.default_rng(7)
+    tan = math.tan(math.radians(8.3))
+    for k in range(40):  # 0.25 m/s at 10 Hz, heading +x
+        x = 0.025 * k
+        track.add(np.array([x, 0.0]), 0.0, 0.9 + tan * x + 0.02 * math.sin(k * 1.3) + 0.002 * rng.standard_normal(), 0.9)
+        if x < 0.39:
+            assert track.slope_deg() is None  # not walked far enough yet
+    assert track.slope_deg() == pytest.approx(8.3, abs=1.5)
+    flat = WalkedSlope()
+    for k in range(40):  # crouching from 1.0 to 0.65 m on flat ground: q_z takes the change out
+        q_z = 1.0 - 0.35 * min(1.0, k / 20)
+        flat.add(np.array([0.025 * k, 0.0]), 0.0, q_z + 0.01 * math.sin(k * 1.3), q_z)
+    assert abs(flat.slope_deg()) < 2.0
+    nav = Navigator(PlanningHostParams(data_dir=str(two_slopes)))
+    nav.walked_slope = track
+    nav._follow_slope(NavInputs(0.0, Pose(np.zeros(2), 0.0), RobotStatus(0.9, 2.0)))
+    assert nav.active_slope_deg == 10.0
