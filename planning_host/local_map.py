@@ -44,7 +44,7 @@ import numpy as np
 from messages import CellClass
 from messages.grid import GridMapData
 
-__all__ = ["LocalMap", "LocalMapConfig", "extract_local_map", "way_room"]
+__all__ = ["LocalMap", "LocalMapConfig", "extract_local_map", "l4_distance", "way_room"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,12 +213,12 @@ def way_room(obstacles_xy_m: np.ndarray, way_xy_m: np.ndarray, robot_xy_m: np.nd
         return out
     ticks = np.arange(-side_m, side_m + 1e-9, 0.05)
     offsets = np.array([(dx, dy) for dx in ticks for dy in ticks if dx * dx + dy * dy <= side_m * side_m + 1e-12])
-    near = _l4(way[:, None, :], obs[None, :, :])                       # (P, M)
+    near = l4_distance(way[:, None, :], obs[None, :, :])                       # (P, M)
     pinched = near.min(axis=1) < nominal_m + side_m                    # only these can lack room
     if not np.any(pinched):
         return out
     q = way[pinched][:, None, :] + offsets[None, :, :]                  # (P', Q, 2)
-    room = _l4(q[:, :, None, :], obs[None, None, :, :]).min(axis=2).max(axis=1)   # (P',)
+    room = l4_distance(q[:, :, None, :], obs[None, None, :, :]).min(axis=2).max(axis=1)   # (P',)
     tight = room < nominal_m
     if not np.any(tight):
         return out
@@ -227,8 +227,8 @@ def way_room(obstacles_xy_m: np.ndarray, way_xy_m: np.ndarray, robot_xy_m: np.nd
     return rooms.min(axis=0)
 
 
-def _l4(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The l4 norm of a - b over the last axis (the planners' obstacle metric)."""
+def l4_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The l4 norm of a - b over the last axis (the planners' obstacle metric, broadcasting)."""
     return np.sum(np.abs(a - b) ** 4, axis=-1) ** 0.25
 
 

@@ -32,7 +32,7 @@ import numpy as np
 import messages as m
 
 from closed_loop_data import ClosedLoopData
-from planning_host.local_map import LocalMap
+from planning_host.local_map import LocalMap, l4_distance
 from planning_host.ocp import OcpConfig, OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.trajopt import Solution, SolverFailed, SolverOptions, TrajectoryOptimizer
 from planning_host.vslip import NX, VslipModel
@@ -185,7 +185,7 @@ class _Planner:
             if local_map.way_room_m is not None:
                 cap = np.asarray(local_map.way_room_m)[order[: self.ocp.n_obs_max]] - WAY_TOLERANCE_M - extra
                 r_obs = np.minimum(r_obs, np.maximum(cap, WAY_FLOOR * self.ocp.r_robot_m - extra))
-            d4 = np.sum(np.abs(obs - np.asarray(robot_xy_m).reshape(1, 2)) ** 4, axis=1) ** 0.25
+            d4 = l4_distance(obs, np.asarray(robot_xy_m, dtype=np.float64).reshape(1, 2))
             r_obs = np.minimum(r_obs, np.maximum(d4 - extra, INSIDE_FLOOR_M - extra))
         return obs, r_obs
 
