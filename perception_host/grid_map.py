@@ -62,6 +62,19 @@ def classify(admissible_height_m: NDArray, explored: NDArray[np.bool_],
     return classes
 
 
+# A column's lowest overhead surface is an underside seen from below (never solid from the ground
+# up, however little of the space under it was seen) when rays rising against the terrain hit it
+# and the column holds at most UNDERSIDE_LAYER_VOXELS occupied voxels within UNDERSIDE_LAYER_M
+# above it: a slab seen from below shows one layer (two under depth noise), a wall's or a post's
+# face whose foot is hidden shows a stack.
+UNDERSIDE_LAYER_M = 0.35
+UNDERSIDE_LAYER_VOXELS = 2
+# A column not seen from below takes the lowest underside seen from below of its overhang only
+# from those at most this far below its own surface (a slab's top lies a thickness above its
+# underside; a surface far lower is something else, such as a door jamb's face)
+STANDIN_BELOW_M = 0.5
+
+
 def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     """Project the voxel map onto the 2.5D grid (reads the map, changes nothing)."""
     cfg = voxel_map.config
@@ -89,10 +102,20 @@ def build_grid(voxel_map: VoxelMap, stamp_s: float) -> GridMapData:
     rising = overhead & (voxel_map.rising_share_at(occupied) > 0)
     h_rising = np.full(ny * nx, np.inf)
     np.minimum.at(h_rising, iy[rising] * nx + ix[rising], height_rel[rising])
+    # how many occupied voxels a column holds within UNDERSIDE_LAYER_M above its lowest overhead
+    # surface: one or two for an underside seen from below, more for a face (wall, post, box)
+    flat = iy[overhead] * nx + ix[overhead]
+    near_low = height_rel[overhead] < h_column[flat] + UNDERSIDE_LAYER_M
+    layer = np.zeros(ny * nx, dtype=np.int64)
+    np.add.at(layer, flat[near_low], 1)
     bands = _BandCounter(voxel_map, ground_z_m)
     h_surface = h_column.reshape(ny, nx)  # the lowest overhead surface seen, before the rules below
-    h_column, ceiling_unseen = _ceiling_at_free_top(voxel_map, ground_z_m, h_surface, h_rising.reshape(ny, nx))
-    h_column, solid_unseen = _solid_below_unseen(cfg, bands, h_column)
+    h_rising = h_rising.reshape(ny, nx)
+    # the lowest surface a layer hit by rising rays: an underside (``_solid_below_unseen``)
+    from_below = (np.isfinite(h_surface) & (h_rising <= h_surface + cfg.underside_gap_m)
+                  & (layer.reshape(ny, nx) <= UNDERSIDE_LAYER_VOXELS))
+    h_column, ceiling_unseen = _ceiling_at_free_top(voxel_map, ground_z_m, h_surface, h_rising)
+    h_column, solid_unseen = _solid_below_unseen(cfg, bands, h_column, from_below)
     ceiling_unseen = ceiling_unseen | solid_unseen
     h_open = h_column
     h_column = _close_overhang_holes(cfg, h_column)
@@ -205,7 +228,7 @@ _HIGHEST_BIT = np.array([0] + [int(b).bit_length() - 1 for b in range(1, 256)], 
 
 
 def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDArray,
-                         h_rising: NDArray) -> NDArray:
+                         h_rising: NDArray) -> tuple[NDArray, NDArray]:
     """Columns whose lowest overhead surface was not seen from below get a safe ceiling.
 
     A surface is seen from below when free space was observed up to within `underside_gap_m` of
@@ -264,15 +287,30 @@ def _ceiling_at_free_top(voxel_map: VoxelMap, ground_z_m: NDArray, h_column: NDA
     # the lowest underside seen from below of each overhang (not the nearest: a column on the
     # overhang's side outline, partly outside it, sees free space beside the slab up to its top
     # and would pass the slab's top off as an underside)
-    lowest = np.full(count + 1, np.inf)
-    np.minimum.at(lowest, labels[rows[ref], cols[ref]], h_s[ref])
+    # ... among those at most STANDIN_BELOW_M below the column's own surface: a stray low surface
+    # of the same overhang (a door jamb's face seen at 0.92 m beside a 2 m lintel) stands in for
+    # no column whose surface lies far above it
     pick = unseen & walkable
     r, c = rows[pick], cols[pick]
-    nearby = lowest[labels[r, c]]
+    nearby = _lowest_within(labels[rows[ref], cols[ref]], h_s[ref], labels[r, c], h_s[pick] - STANDIN_BELOW_M)
     usable = np.isfinite(nearby) & (nearby <= h_s[pick] + cfg.underside_gap_m)
     out[r[usable], c[usable]] = np.minimum(h_s[pick][usable], nearby[usable])
     ceiling_unseen[r[usable], c[usable]] = False
     return out, ceiling_unseen
+
+
+def _lowest_within(ref_labels: NDArray, ref_heights: NDArray, labels: NDArray, floors: NDArray) -> NDArray:
+    """For each query (label, floor): the lowest reference height of that label at or above the
+    floor (+inf when none)."""
+    out = np.full(labels.shape, np.inf)
+    for label in np.unique(labels):
+        heights = np.sort(ref_heights[ref_labels == label])
+        if heights.size == 0:
+            continue
+        q = labels == label
+        k = np.searchsorted(heights, floors[q], side="left")
+        out[q] = np.where(k < heights.size, heights[np.minimum(k, heights.size - 1)], np.inf)
+    return out
 
 
 def _close_overhang_holes(cfg: PerceptionConfig, h_column: NDArray) -> NDArray:
@@ -307,19 +345,24 @@ def _square_filter(values: NDArray, size: int, filter1d, outside) -> NDArray:
     return filter1d(once, size, axis=1, mode="constant", cval=outside)
 
 
-def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: NDArray) -> NDArray:
+def _solid_below_unseen(cfg: PerceptionConfig, bands: _BandCounter, h_column: NDArray,
+                        from_below: NDArray) -> tuple[NDArray, NDArray]:
     """Columns whose space below their lowest overhead surface was mostly never observed are
     treated as solid from the ground up (h = 0): a surface seen only from above, such as the top of
     a box whose sides were out of view, is not an overhang until the space under it is seen.
     Returns a new (ny, nx) array and the mask of those columns of which at least
     ``solid_seen_fraction`` of that space was seen (rays passed under an overhang's edge: the grid
-    keeps them unexplored rather than solid)."""
+    keeps them unexplored rather than solid), or whose surface is an underside (``from_below``:
+    a layer hit by rays rising against the terrain, never the top of a box seen from above). An
+    arch's slab seen from a few metres, past the post nearer the camera, shows its underside
+    while the space under it stays hidden behind the post: classed solid, it closed half the
+    arch and the robot turned back for a long way round (071_slope, docs/perception.md)."""
     seen, volume = bands.counts(cfg.ground_threshold_m, h_column)
     unseen = np.isfinite(h_column) & (seen < cfg.explored_fraction * volume)
-    # some of the space under it seen (rays passed under the edge of something overhead): unsure;
-    # next to none (the inside of a box seen from above): solid
-    partly = unseen & (seen >= cfg.solid_seen_fraction * volume) & (volume > 0)
-    return np.where(unseen, 0.0, h_column), partly
+    # some of the space under it seen (rays passed under the edge of something overhead), or the
+    # surface seen from below: unsure; next to none (the inside of a box seen from above): solid
+    partly = unseen & (((seen >= cfg.solid_seen_fraction * volume) & (volume > 0)) | from_below)
+    return np.where(unseen & ~partly, 0.0, h_column), partly
 
 
 def _not_edge_spill(voxel_map: VoxelMap, occupied: NDArray[np.int64]) -> NDArray[np.bool_]:

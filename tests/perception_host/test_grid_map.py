@@ -1,6 +1,7 @@
 """2.5D grid from synthetic depth sweeps: obstacles, overhangs, unexplored space, slopes."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -233,3 +234,42 @@ def test_the_papers_half_metre_cells_map_a_box_and_a_slab():
     under = cells_inside(grid, 4.0, 4.5, 0.5, 1.5)  # the slab's near half (its far corner is off the view)
     assert np.all(grid.cell_class[under] == CellClass.HEIGHT_CONSTRAINED)
     assert np.all(np.abs(grid.admissible_height_m[under] - 0.75) <= 0.03), grid.admissible_height_m[under]
+
+
+
+def test_an_arch_seen_past_its_wall_is_not_closed_by_its_slab():
+    # 18 depth frames (float16, 212 x 120, 1.2 s) of the simulated biped walking crouched down a
+    # -6 deg slope, 3.5-4.5 m from an arch (generated world 071_slope: slab underside 1.18 m above
+    # the ground, opening y -0.60..0.50 m, x 7.82..9.05 m, a wall from the opening's left post at
+    # x = 8.44 m). The camera, 0.1 m below the underside, sees it past the wall's end at grazing
+    # rays while the space under it stays hidden. Those columns used to become solid from the
+    # ground up (the top of a box seen from above) and closed half the opening: the robot turned
+    # back for a way round through unexplored space. The underside is now unexplored at worst,
+    # and the wall stays an obstacle.
+    data = np.load(Path(__file__).parent / "fixtures" / "arch_on_slope_frames.npz")
+    profile = ((1.848, 0.0), (5.253, -0.339), (6.774, -0.339), (9.874, -0.697))
+    mapper = Mapper(PerceptionConfig(terrain_profile=profile, centre_xy_m=(4.5, 2.0)))
+    fx, fy, cx, cy = (float(v) for v in data["K"])
+    for i, (depth, pose) in enumerate(zip(data["depth"], data["T"])):
+        mapper.integrate(depth.astype(np.float32), fx, fy, cx, cy, pose, stamp_s=i / 15.0)
+    grid = mapper.grid()
+    under = grid.cell_class[cells_inside(grid, 7.8, 9.1, -0.5, 0.5)]
+    assert not np.any(under == CellClass.OBSTACLE), under
+    wall = grid.cell_class[cells_inside(grid, 8.3, 8.5, 0.6, 1.0)]
+    assert np.all(np.any(wall == CellClass.OBSTACLE, axis=1)), wall
+
+
+
+def test_an_overhangs_stand_in_underside_lies_near_the_columns_own_surface():
+    # the stand-in for a column not seen from below is the lowest underside of its overhang that
+    # lies at most STANDIN_BELOW_M below the column's surface: a 2 m lintel column of an overhang
+    # that also holds a door jamb's face at 0.92 m keeps 2.0 m (that face used to stand in for the
+    # whole lintel and closed the door, 024_rooms), a slab's top 0.1 m above its underside takes it
+    from perception_host.grid_map import STANDIN_BELOW_M, _lowest_within
+
+    ref_labels = np.array([1, 1, 1, 2])
+    ref_heights = np.array([0.92, 2.0, 2.05, 0.80])
+    labels = np.array([1, 1, 2, 2, 3])
+    surfaces = np.array([2.1, 1.0, 0.9, 1.5, 1.0])
+    got = _lowest_within(ref_labels, ref_heights, labels, surfaces - STANDIN_BELOW_M)
+    np.testing.assert_array_equal(got, [2.0, 0.92, 0.80, np.inf, np.inf])
