@@ -11,8 +11,11 @@ middle of the rear edge). From the grid cells that overlap the box it extracts
   at ``h_cap_m`` (1.0 m, the full walking height) when the box holds none.
 
 A cell counts as inside when its square overlaps the box (separating-axis test), not only when
-its centre does: an obstacle whose corner reaches into the box is kept. Walls are obstacle cells
-like any other.
+its centre does: an obstacle whose corner reaches into the box is kept. Obstacle cells whose square
+lies within ``near_m`` (0.85 m) of the robot are kept too, on every side of it: the box points at
+the local goal, and a crouched robot turning toward a goal behind its shoulder swings its knees
+(0.47 m ahead) over cells outside the box (071_slope: a thigh met an arch's post 0.1 m outside the
+box's side). Walls are obstacle cells like any other.
 
 Fine grids (0.1 m) give hundreds of obstacle cells in the box; the planners take a handful. The
 set is reduced without uncovering any obstacle cell:
@@ -58,12 +61,18 @@ class LocalMapConfig:
     # unexplored cells reporting a height count toward h_min only this close to the way ahead
     # (robot radius + 0.1 m): a stray unseen cell beside the way would crouch the whole plan
     suspected_half_width_m: float = 0.45
+    # obstacle cells whose square lies within this of the robot are local obstacles too, wherever
+    # they lie around it (0 = the box only): the crouched biped's knees reach 0.47 m ahead, and a
+    # robot turning toward a local goal behind its shoulder swings them outside the box
+    near_m: float = 0.85
 
     def __post_init__(self) -> None:
         for name in ("width_m", "length_m", "h_cap_m", "suspected_half_width_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be positive, got {v!r}")
+        if not (math.isfinite(self.near_m) and self.near_m >= 0.0):
+            raise ValueError(f"near_m must be >= 0, got {self.near_m!r}")
         if not (math.isfinite(self.obstacle_spacing_m) and self.obstacle_spacing_m >= 0.0):
             raise ValueError(f"obstacle_spacing_m must be >= 0, got {self.obstacle_spacing_m!r}")
         if isinstance(self.max_obstacles, bool) or not isinstance(self.max_obstacles, int) or self.max_obstacles < 1:
@@ -129,6 +138,11 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     h, w = grid.shape
     r0, r1 = max(int(lo_rc[0]), 0), min(int(hi_rc[0]), h - 1)
     c0, c1 = max(int(lo_rc[1]), 0), min(int(hi_rc[1]), w - 1)
+    if config.near_m > 0.0:  # the cells around the robot (see near_m) join the window
+        near_lo = grid.world_to_cell(robot - config.near_m - half)
+        near_hi = grid.world_to_cell(robot + config.near_m + half)
+        r0, r1 = max(min(r0, int(near_lo[0])), 0), min(max(r1, int(near_hi[0])), h - 1)
+        c0, c1 = max(min(c0, int(near_lo[1])), 0), min(max(c1, int(near_hi[1])), w - 1)
     empty = np.zeros((0, 2))
     if r0 > r1 or c0 > c1:
         return LocalMap(empty, half, config.h_cap_m, False, corners, grid.stamp_s)
@@ -146,6 +160,9 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
     on_world_axes = np.all((centers + half >= box_lo) & (centers - half <= box_hi), axis=1)
     inside = on_box_axes & on_world_axes
 
+    # Euclidean distance from the robot to each cell's square
+    near = np.hypot(np.maximum(np.abs(rel[:, 0]) - half, 0.0), np.maximum(np.abs(rel[:, 1]) - half, 0.0)) \
+        <= config.near_m if config.near_m > 0.0 else np.zeros(len(rc), dtype=bool)
     cls = grid.cell_class[rc[:, 0], rc[:, 1]]
     solid = grid.cell_class == CellClass.OBSTACLE
     if more_obstacles is not None:
@@ -153,7 +170,7 @@ def extract_local_map(grid: GridMapData, robot_xy_m: np.ndarray, local_goal_xy_m
             raise ValueError(f"more_obstacles has shape {np.shape(more_obstacles)}, the grid {grid.shape}")
         solid = solid | np.asarray(more_obstacles, dtype=bool)
     exposure = _exposure(solid)[rc[:, 0], rc[:, 1]]
-    obstacle = inside & (exposure > 0)
+    obstacle = (inside | near) & (exposure > 0)
     obs_xy = centers[obstacle]
     if obs_xy.shape[0]:
         seg_len = float(np.hypot(*(goal - robot)))

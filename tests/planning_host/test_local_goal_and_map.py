@@ -45,20 +45,20 @@ def test_short_path_gives_the_goal_itself():
         local_goal(np.zeros((0, 2)), [0.0, 0.0])
 
 
-def _map_with(cells, cls_value, heights=None, shape=(20, 20)):
+def _map_with(cells, cls_value, heights=None, shape=(20, 20), resolution_m=0.5):
     cls = np.full(shape, CellClass.FREE, dtype=np.uint8)
     h = np.full(shape, np.inf, dtype=np.float32)
     for (r, c), hv in zip(cells, heights or [0.0] * len(cells)):
         cls[r, c] = cls_value
         h[r, c] = hv
-    return grid_from_classes(cls, admissible_height_m=h)
+    return grid_from_classes(cls, admissible_height_m=h, resolution_m=resolution_m)
 
 
 def test_local_map_keeps_obstacles_inside_the_oriented_box():
     # robot at (2.25, 2.25) looking +x; box x in [2.25, 5.0], y in [1.65, 2.85]
     inside = [(4, 6), (4, 9)]          # centres (3.25, 2.25), (4.75, 2.25)
     edge = [(5, 7)]                    # centre (3.75, 2.75): square overlaps the box edge
-    outside = [(7, 6), (4, 11), (4, 2)]  # beside, beyond the far end, behind
+    outside = [(7, 6), (4, 11), (4, 1)]  # beside, beyond the far end, behind (all > near_m away)
     grid = _map_with(inside + edge + outside, CellClass.OBSTACLE)
     lm = extract_local_map(grid, [2.25, 2.25], [3.25, 2.25])
     got = {tuple(np.round(p, 2)) for p in lm.obstacles_xy_m}
@@ -69,11 +69,29 @@ def test_local_map_keeps_obstacles_inside_the_oriented_box():
     assert np.linalg.norm(lm.obstacles_xy_m[0] - [3.25, 2.25]) < 1e-9
 
 
+def test_obstacles_around_the_robot_are_local_obstacles_wherever_the_box_points():
+    # 0.1 m cells; robot at (1.05, 1.05) heading -y (toward a post), its local goal due +x: the
+    # box (y 0.45..1.65) misses the post cell 0.65 m ahead of it (centre y 0.35, square from
+    # 0.4), which the crouched robot's knees reach while it turns toward the goal
+    post, far = (3, 10), (3, 19)  # centres (1.05, 0.35) and (1.95, 0.35): 0.65 m and 1.06 m away
+    behind = (10, 2)  # centre (0.25, 1.05), 0.75 m behind the robot
+    grid = _map_with([post, far, behind], CellClass.OBSTACLE, resolution_m=0.1)
+    lm = extract_local_map(grid, [1.05, 1.05], [2.05, 1.05], robot_yaw_rad=-math.pi / 2)
+    got = {tuple(np.round(p, 2)) for p in lm.obstacles_xy_m}
+    assert got == {(1.05, 0.35), (0.25, 1.05)}
+    boxed = extract_local_map(grid, [1.05, 1.05], [2.05, 1.05], robot_yaw_rad=-math.pi / 2,
+                              config=LocalMapConfig(near_m=0.0))
+    assert boxed.obstacles_xy_m.shape[0] == 0  # the box alone holds none of them
+    with pytest.raises(ValueError, match="near_m"):
+        LocalMapConfig(near_m=-0.1)
+
+
 def test_local_map_box_rotates_toward_the_goal():
     grid = _map_with([(4, 6), (6, 4)], CellClass.OBSTACLE)  # (3.25, 2.25) and (2.25, 3.25)
-    ahead_y = extract_local_map(grid, [2.25, 2.25], [2.25, 3.25])
+    box_only = LocalMapConfig(near_m=0.0)  # both cells lie within near_m of the robot
+    ahead_y = extract_local_map(grid, [2.25, 2.25], [2.25, 3.25], config=box_only)
     np.testing.assert_allclose(ahead_y.obstacles_xy_m, [[2.25, 3.25]])
-    diagonal = extract_local_map(grid, [2.25, 2.25], [3.0, 3.0])
+    diagonal = extract_local_map(grid, [2.25, 2.25], [3.0, 3.0], config=box_only)
     assert diagonal.obstacles_xy_m.shape[0] == 2  # both corners reach into the 45 degree box
 
 
