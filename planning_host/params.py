@@ -42,8 +42,11 @@ class PlanningHostParams:
     # hips with its feet at +-0.12 m, so 0.35 m keeps its swinging feet clear with margin.
     r_robot_m: float = 0.35
     # The crouched biped's knees reach up to 0.47 m ahead of its pelvis: the planners keep every
-    # obstacle this far (+ s_obs) from the knee point as well (OcpConfig.knee_*; 0 = off).
-    knee_radius_m: float = 0.08
+    # obstacle this far (+ s_obs) from the knee point as well (OcpConfig.knee_*; 0 = off). The
+    # point is on the centre line, the knees 0.10 m to either side of it (the hips' offset) with
+    # the thighs' 0.035 m radius (0.135 m in all, s_obs on top); 0.08 left a turning robot's
+    # left thigh on a stanchion (obstructed_door_stanchion_a, seeds 0 and 1).
+    knee_radius_m: float = 0.13
     # Crouched near an obstacle, the command's planar speed is held to ``caution_speed_mps``
     # (0 = off): the crouched biped carries on 0.15-0.5 m after its commands slow or turn and its
     # knees reach 0.5 m ahead. Near: the nearest local obstacle's square within

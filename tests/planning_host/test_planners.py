@@ -437,3 +437,17 @@ def test_a_passage_that_a_star_passes_is_feasible_for_the_planners(host_planners
     assert np.allclose(r_obs + R_ROBOT_HOST_M + local_ocp_config().s_obs_m, 0.41 - 0.02, atol=1e-3)
     assert np.allclose(r_nominal, 0.05)
     local_planner.reset()
+
+
+def test_the_knee_radius_covers_both_knees_of_the_biped():
+    # the knee point lies on the centre line; the knees sit a hip's lateral offset to either side,
+    # each a thigh capsule's radius thick (0.08 left a turning robot's thigh on a stanchion)
+    from planning_host.params import PlanningHostParams
+    from robot_host.biped_model import DEFAULT_GEOMETRY, build_biped_spec
+
+    model = build_biped_spec().compile()
+    thigh_radius = float(model.geom("robot/left_thigh").size[0])
+    spread = DEFAULT_GEOMETRY.hip_lateral_m + thigh_radius  # 0.135 m
+    params = PlanningHostParams()
+    assert abs(params.knee_radius_m - spread) <= 0.01
+    assert params.knee_radius_m + params.s_obs_m >= spread
