@@ -3,6 +3,7 @@ the compiled path.
 
     python benchmarks/bench_robot_loop.py [--seconds 30] [--out benchmarks/results/robot_loop.json]
                                           [--implementations python compiled]
+                                          [--switch-intervals 0.005 0.0002] [--rounds 1]
 
 For each implementation in turn (``HCNAV_2KHZ`` in the hosts' environment), starts the three host
 daemons on loopback (robot on the wall clock, flat world, no goal: the robot steps in place,
@@ -13,6 +14,10 @@ the figures are the median over the reports of the window, and the largest max),
 misses (a tick that starts more than one period late) per minute and as a share of the ticks run
 in the window, and the ticks per second.  The implementations run one after the other in one
 invocation, so compare them within one run; the machine is shared, quote medians.
+
+``--switch-intervals S ...`` measures each implementation with each robot host
+``gil_switch_interval_s`` (0 = Python's default, 5 ms), and ``--rounds N`` repeats the whole set
+N times interleaved (variant A, B, A, B, ...), each variant's figures then the median over rounds.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import os
 import random
 import statistics
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -53,11 +59,16 @@ class HealthWatch(Node):
             self.reports.append((time.time(), dict(msg.counters)))
 
 
-def measure(implementation: str, seconds: float, port_base: int) -> dict:
+def measure(implementation: str, seconds: float, port_base: int, switch_interval_s: float | None = None) -> dict:
     env_before = os.environ.get(IMPLEMENTATION_ENV)
     os.environ[IMPLEMENTATION_ENV] = implementation   # inherited by the host processes
+    extra = None
+    if switch_interval_s is not None:
+        params = Path(tempfile.mkdtemp(prefix="hcnav-bench-")) / "robot_host.json"
+        params.write_text(json.dumps({"gil_switch_interval_s": switch_interval_s}))
+        extra = {"robot_host": ["--params", str(params)]}
     try:
-        procs = start_hosts(port_base)
+        procs = start_hosts(port_base, extra_args=extra)
     finally:
         if env_before is None:
             os.environ.pop(IMPLEMENTATION_ENV, None)
@@ -87,6 +98,7 @@ def measure(implementation: str, seconds: float, port_base: int) -> dict:
     misses = c1.get("deadline_misses", 0) - c0.get("deadline_misses", 0)
     return {
         "implementation": implementation,
+        "gil_switch_interval_s": switch_interval_s,
         "seconds": t1 - t0,
         "health_reports": len(window),
         "loop_period_us": {
@@ -108,29 +120,54 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="benchmarks/results/robot_loop.json")
     parser.add_argument("--implementations", nargs="+", default=list(IMPLEMENTATIONS)[::-1],
                         choices=IMPLEMENTATIONS)
+    parser.add_argument("--switch-intervals", nargs="+", type=float, default=None, metavar="S",
+                        help="robot host gil_switch_interval_s values to compare (default: its own)")
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved repetitions of the set")
     args = parser.parse_args(argv)
     if not 2 <= args.seconds <= 3600:
         print(f"--seconds must be in [2, 3600], got {args.seconds!r}", file=sys.stderr)
         return 2
+    if not 1 <= args.rounds <= 20:
+        print(f"--rounds must be in [1, 20], got {args.rounds!r}", file=sys.stderr)
+        return 2
     base = random.Random(1).randrange(30000, 50000)
+    variants = [(impl, si) for impl in args.implementations for si in (args.switch_intervals or [None])]
+    runs: dict[str, list[dict]] = {}
+    k = 0
+    for rnd in range(args.rounds):
+        for impl, si in variants:
+            name = impl if si is None else f"{impl} switch {si:g} s"
+            print(f"round {rnd + 1}/{args.rounds}: {name}", flush=True)
+            runs.setdefault(name, []).append(measure(impl, args.seconds, base + 10 * k, si))
+            k += 1
     results = {}
-    for i, impl in enumerate(args.implementations):
-        results[impl] = measure(impl, args.seconds, base + 10 * i)
-    print(f"{'implementation':15s} {'period p50':>10s} {'p99':>8s} {'max':>8s} (us)  {'misses/min':>10s} "
+    for name, rs in runs.items():
+        good = [r for r in rs if "error" not in r]
+        if not good:
+            results[name] = rs[0]
+            continue
+        med = dict(good[len(good) // 2])
+        for key in ("deadline_misses_per_minute", "deadline_miss_share", "ticks_per_second"):
+            med[key] = statistics.median(r[key] for r in good)
+        med["loop_period_us"] = {q: statistics.median(r["loop_period_us"][q] for r in good)
+                                 for q in ("p50", "p99", "max")}
+        med["rounds"] = good
+        results[name] = med
+    print(f"{'variant':28s} {'period p50':>10s} {'p99':>8s} {'max':>8s} (us)  {'misses/min':>10s} "
           f"{'miss share':>10s} {'ticks/s':>8s}")
     failed = False
-    for impl, r in results.items():
+    for name, r in results.items():
         if "error" in r:
-            print(f"{impl:15s} {r['error']}")
+            print(f"{name:28s} {r['error']}")
             failed = True
             continue
         p = r["loop_period_us"]
-        print(f"{impl:15s} {p['p50']:10.0f} {p['p99']:8.0f} {p['max']:8.0f}       "
+        print(f"{name:28s} {p['p50']:10.0f} {p['p99']:8.0f} {p['max']:8.0f}       "
               f"{r['deadline_misses_per_minute']:10.0f} {100 * r['deadline_miss_share']:9.2f}% "
               f"{r['ticks_per_second']:8.0f}")
     load = os.getloadavg()[0]
     print(f"load average (1 min) {load:.2f} on {os.cpu_count()} CPUs (shared machine: quote medians)")
-    out = {"results": results, "seconds_per_implementation": args.seconds,
+    out = {"results": results, "seconds_per_implementation": args.seconds, "rounds": args.rounds,
            "load_average_1min": load, "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -70,6 +71,11 @@ class RobotHostParams:
     tracking_camera: dict = field(default_factory=dict)
     gate: dict = field(default_factory=dict)
     start_offset: tuple = (0.0, 0.0, 0.0)  # perturbation of the scenario's start: dx m, dy m, dyaw deg
+    # The 2 kHz thread shares the interpreter with the node thread (publishing, cameras): woken
+    # from its sleep it waits for the GIL, which a thread running Python code hands over only
+    # every switch interval (Python's default 5 ms, ten periods). The threaded loop sets the
+    # process's interval to this (0 = leave Python's default).
+    gil_switch_interval_s: float = 0.0002
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
@@ -78,6 +84,9 @@ class RobotHostParams:
             raise ValueError(f"start_offset must be three finite numbers (dx m, dy m, dyaw deg), got {self.start_offset!r}")
         if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0):
             raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor!r}")
+        if not (math.isfinite(self.gil_switch_interval_s)
+                and (self.gil_switch_interval_s == 0.0 or 1e-5 <= self.gil_switch_interval_s <= 0.1)):
+            raise ValueError(f"gil_switch_interval_s must be 0 or in [1e-5, 0.1] s, got {self.gil_switch_interval_s!r}")
         for name in ("state_rate_hz", "odom_rate_hz", "depth_rate_hz", "clock_rate_hz"):
             rate = getattr(self, name)
             if not (math.isfinite(rate) and 0 < rate <= 2000):
@@ -142,6 +151,8 @@ class RobotSimNode(Node):
         if self.threaded:
             if isinstance(ctx.clock, SimClock):
                 ctx.periodic("clock", p.clock_rate_hz, self._publish_clock)
+            if p.gil_switch_interval_s > 0.0:
+                sys.setswitchinterval(p.gil_switch_interval_s)
             self._wall_start, self._sim_start = time.perf_counter(), float(self.data.time)
             self._thread = threading.Thread(target=self._control_thread, name="control-2kHz", daemon=True)
             self._thread.start()
