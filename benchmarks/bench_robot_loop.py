@@ -3,7 +3,8 @@ the compiled path.
 
     python benchmarks/bench_robot_loop.py [--seconds 30] [--out benchmarks/results/robot_loop.json]
                                           [--implementations python compiled]
-                                          [--switch-intervals 0.005 0.0002] [--rounds 1]
+                                          [--switch-intervals 0.005 0.0002] [--priorities 0 50]
+                                          [--rounds 1]
 
 For each implementation in turn (``HCNAV_2KHZ`` in the hosts' environment), starts the three host
 daemons on loopback (robot on the wall clock, flat world, no goal: the robot steps in place,
@@ -16,8 +17,10 @@ in the window, and the ticks per second.  The implementations run one after the 
 invocation, so compare them within one run; the machine is shared, quote medians.
 
 ``--switch-intervals S ...`` measures each implementation with each robot host
-``gil_switch_interval_s`` (0 = Python's default, 5 ms), and ``--rounds N`` repeats the whole set
-N times interleaved (variant A, B, A, B, ...), each variant's figures then the median over rounds.
+``gil_switch_interval_s`` (0 = Python's default, 5 ms), ``--priorities P ...`` with each
+``control_priority`` (the 2 kHz thread's SCHED_FIFO priority, 0 = normal scheduling), and
+``--rounds N`` repeats the whole set N times interleaved (variant A, B, A, B, ...), each variant's
+figures then the median over rounds. Each result records the priority the thread was granted.
 """
 
 from __future__ import annotations
@@ -59,13 +62,16 @@ class HealthWatch(Node):
             self.reports.append((time.time(), dict(msg.counters)))
 
 
-def measure(implementation: str, seconds: float, port_base: int, switch_interval_s: float | None = None) -> dict:
+def measure(implementation: str, seconds: float, port_base: int, switch_interval_s: float | None = None,
+            priority: int | None = None) -> dict:
     env_before = os.environ.get(IMPLEMENTATION_ENV)
     os.environ[IMPLEMENTATION_ENV] = implementation   # inherited by the host processes
     extra = None
-    if switch_interval_s is not None:
+    overrides = {k: v for k, v in (("gil_switch_interval_s", switch_interval_s), ("control_priority", priority))
+                 if v is not None}
+    if overrides:
         params = Path(tempfile.mkdtemp(prefix="hcnav-bench-")) / "robot_host.json"
-        params.write_text(json.dumps({"gil_switch_interval_s": switch_interval_s}))
+        params.write_text(json.dumps(overrides))
         extra = {"robot_host": ["--params", str(params)]}
     try:
         procs = start_hosts(port_base, extra_args=extra)
@@ -99,6 +105,8 @@ def measure(implementation: str, seconds: float, port_base: int, switch_interval
     return {
         "implementation": implementation,
         "gil_switch_interval_s": switch_interval_s,
+        "control_priority_asked": priority,
+        "control_priority_granted": with_loop[-1].get("control_priority"),
         "seconds": t1 - t0,
         "health_reports": len(window),
         "loop_period_us": {
@@ -122,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
                         choices=IMPLEMENTATIONS)
     parser.add_argument("--switch-intervals", nargs="+", type=float, default=None, metavar="S",
                         help="robot host gil_switch_interval_s values to compare (default: its own)")
+    parser.add_argument("--priorities", nargs="+", type=int, default=None, metavar="P",
+                        help="robot host control_priority values to compare (default: its own)")
     parser.add_argument("--rounds", type=int, default=1, help="interleaved repetitions of the set")
     args = parser.parse_args(argv)
     if not 2 <= args.seconds <= 3600:
@@ -131,14 +141,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"--rounds must be in [1, 20], got {args.rounds!r}", file=sys.stderr)
         return 2
     base = random.Random(1).randrange(30000, 50000)
-    variants = [(impl, si) for impl in args.implementations for si in (args.switch_intervals or [None])]
+    if any(not 0 <= p <= 99 for p in args.priorities or []):
+        print(f"--priorities must be in [0, 99], got {args.priorities!r}", file=sys.stderr)
+        return 2
+    variants = [(impl, si, pr) for impl in args.implementations for si in (args.switch_intervals or [None])
+                for pr in (args.priorities or [None])]
     runs: dict[str, list[dict]] = {}
     k = 0
     for rnd in range(args.rounds):
-        for impl, si in variants:
-            name = impl if si is None else f"{impl} switch {si:g} s"
+        for impl, si, pr in variants:
+            name = impl + ("" if si is None else f" switch {si:g} s") + ("" if pr is None else f" prio {pr}")
             print(f"round {rnd + 1}/{args.rounds}: {name}", flush=True)
-            runs.setdefault(name, []).append(measure(impl, args.seconds, base + 10 * k, si))
+            runs.setdefault(name, []).append(measure(impl, args.seconds, base + 10 * k, si, pr))
             k += 1
     results = {}
     for name, rs in runs.items():
@@ -153,16 +167,16 @@ def main(argv: list[str] | None = None) -> int:
                                  for q in ("p50", "p99", "max")}
         med["rounds"] = good
         results[name] = med
-    print(f"{'variant':28s} {'period p50':>10s} {'p99':>8s} {'max':>8s} (us)  {'misses/min':>10s} "
+    print(f"{'variant':36s} {'period p50':>10s} {'p99':>8s} {'max':>8s} (us)  {'misses/min':>10s} "
           f"{'miss share':>10s} {'ticks/s':>8s}")
     failed = False
     for name, r in results.items():
         if "error" in r:
-            print(f"{name:28s} {r['error']}")
+            print(f"{name:36s} {r['error']}")
             failed = True
             continue
         p = r["loop_period_us"]
-        print(f"{name:28s} {p['p50']:10.0f} {p['p99']:8.0f} {p['max']:8.0f}       "
+        print(f"{name:36s} {p['p50']:10.0f} {p['p99']:8.0f} {p['max']:8.0f}       "
               f"{r['deadline_misses_per_minute']:10.0f} {100 * r['deadline_miss_share']:9.2f}% "
               f"{r['ticks_per_second']:8.0f}")
     load = os.getloadavg()[0]

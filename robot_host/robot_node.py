@@ -40,6 +40,7 @@ from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
 from robot_host.sim import ROBOTS, ClosedLoopSim
 from runtime.config import from_dict_strict
+from runtime.realtime import request_realtime
 from runtime.stats import RecentSamples
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -76,6 +77,12 @@ class RobotHostParams:
     # every switch interval (Python's default 5 ms, ten periods). The threaded loop sets the
     # process's interval to this (0 = leave Python's default).
     gil_switch_interval_s: float = 0.0002
+    # The paced 2 kHz thread asks the kernel for SCHED_FIFO at this priority (1-99; 0 = normal
+    # scheduling): woken from its sleep it then runs at once instead of after whatever other
+    # process holds the core (the planner's solves, the perception host). Needs root or
+    # CAP_SYS_NICE (or an rtprio limit); refused, the thread says so once and runs at normal
+    # priority. Never asked for an unpaced loop (real_time_factor 0), which would not sleep.
+    control_priority: int = 50
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
@@ -87,6 +94,9 @@ class RobotHostParams:
         if not (math.isfinite(self.gil_switch_interval_s)
                 and (self.gil_switch_interval_s == 0.0 or 1e-5 <= self.gil_switch_interval_s <= 0.1)):
             raise ValueError(f"gil_switch_interval_s must be 0 or in [1e-5, 0.1] s, got {self.gil_switch_interval_s!r}")
+        if isinstance(self.control_priority, bool) or not isinstance(self.control_priority, int) \
+                or not 0 <= self.control_priority <= 99:
+            raise ValueError(f"control_priority must be an integer in [0, 99] (0 = normal scheduling), got {self.control_priority!r}")
         for name in ("state_rate_hz", "odom_rate_hz", "depth_rate_hz", "clock_rate_hz"):
             rate = getattr(self, name)
             if not (math.isfinite(rate) and 0 < rate <= 2000):
@@ -128,6 +138,7 @@ class RobotSimNode(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.deadline_misses = 0
+        self.realtime_priority = 0  # the SCHED_FIFO priority the control thread was granted
         self.loop_periods_s = RecentSamples(4000)  # wall time between control steps (threaded loop)
         self._events_calls = 0
 
@@ -191,6 +202,8 @@ class RobotSimNode(Node):
         rtf = self.params.real_time_factor
         paced = sim_clock is None or rtf > 0
         scale = 1.0 if sim_clock is None else rtf
+        if paced and self.params.control_priority > 0:
+            self.realtime_priority = request_realtime(self.params.control_priority)
         wall0 = time.perf_counter()
         sim0 = float(self.data.time)
         last = wall0
@@ -246,6 +259,7 @@ class RobotSimNode(Node):
         report_latency(self.ctx, self.commands)
         counters = self.ctx.stats.counters
         counters["deadline_misses"] = self.deadline_misses
+        counters["control_priority"] = self.realtime_priority
         counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
         self._events_calls += 1
         if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms

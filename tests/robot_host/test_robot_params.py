@@ -1,6 +1,9 @@
 """The robot host's parameters that shape its threaded 2 kHz loop."""
 
+import logging
+import os
 import sys
+import threading
 import time
 
 import pytest
@@ -46,3 +49,73 @@ def test_the_threaded_loop_sets_the_processs_switch_interval(interval_s, expecte
     finally:
         node.close()
         sys.setswitchinterval(before)
+
+
+@pytest.mark.parametrize("bad", [-1, 100, 2.5, True])
+def test_a_control_priority_out_of_range_is_refused(bad):
+    with pytest.raises(ValueError, match="control_priority"):
+        RobotHostParams(control_priority=bad)
+
+
+def _may_set_fifo() -> bool:
+    """Whether this process may put a thread under SCHED_FIFO (root, CAP_SYS_NICE, rtprio)."""
+    result = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            result.append(True)
+        except PermissionError:
+            result.append(False)
+    t = threading.Thread(target=probe)   # a thread of its own: the test runner's stays as it is
+    t.start()
+    t.join()
+    return result[0]
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="SCHED_FIFO is Linux's")
+@pytest.mark.parametrize("priority, expected", [(50, 50), (0, 0)])
+def test_the_paced_control_thread_runs_under_sched_fifo_when_asked(priority, expected):
+    if expected and not _may_set_fifo():
+        pytest.skip("this process may not use SCHED_FIFO (needs root or CAP_SYS_NICE)")
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=priority), threaded=True)
+    try:
+        node.setup(_Ctx())
+        time.sleep(0.05)
+        tid = node._thread.native_id
+        assert node.realtime_priority == expected
+        assert os.sched_getscheduler(tid) == (os.SCHED_FIFO if expected else os.SCHED_OTHER)
+        assert os.sched_getparam(tid).sched_priority == expected
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the node thread keeps normal scheduling
+        assert node.data.time > 0.0
+    finally:
+        node.close()
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="SCHED_FIFO is Linux's")
+def test_a_refused_real_time_priority_is_said_and_the_loop_runs_on(monkeypatch, caplog):
+    def refuse(pid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=50), threaded=True)
+    try:
+        with caplog.at_level(logging.WARNING, logger="hcnav.realtime"):
+            node.setup(_Ctx())
+            time.sleep(0.05)
+        assert node.realtime_priority == 0
+        assert node.data.time > 0.0   # the loop runs at normal priority
+        assert any("SCHED_FIFO 50 refused" in r.getMessage() for r in caplog.records)
+    finally:
+        node.close()
+
+
+def test_an_unpaced_loop_never_asks_for_real_time(monkeypatch):
+    asked = []
+    monkeypatch.setattr("robot_host.robot_node.request_realtime", lambda p: asked.append(p) or p)
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, real_time_factor=0.0, control_priority=50), threaded=True)
+    try:
+        node.setup(_Ctx())
+        time.sleep(0.05)
+        assert node.data.time > 0.0 and asked == [] and node.realtime_priority == 0
+    finally:
+        node.close()
