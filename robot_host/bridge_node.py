@@ -8,7 +8,9 @@ and ``CassieController``, its estimator reading the unpacked ``cassie_out_t``.
 The 2 kHz loop is paced by the robot: each tick waits for its sensor packet, runs the estimator
 and controller and answers with a motor packet (``robot_host.udp_bridge``). Commands arrive as a
 latest value through the same command gate as in simulation; ``state/robot`` is published from the
-controller's estimate at 100 Hz and link events (damping, restored) as ``events``.
+controller's estimate at 100 Hz and link events (damping, restored) as ``events``. The loop's
+thread runs under SCHED_FIFO at ``control_priority`` once the link is up (it blocks on the robot's
+packets, so it never holds its core; ``runtime/realtime.py``).
 
 What this path does not provide: odometry and depth frames. On a real robot those come from the
 tracking and depth camera drivers; ``robot_host.udp_sim`` simulates neither, so with this backend
@@ -28,6 +30,7 @@ from robot_host.robot_io import CommandPath, gated_command, report_latency, repo
 from robot_host.sim import build_controller
 from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_target
 from robot_host.udp_sim import make_wire
+from runtime.realtime import request_realtime
 
 # target prefix -> robot
 TARGETS = {"udp": "biped", "cassie-udp": "cassie"}
@@ -37,7 +40,8 @@ class RobotBridgeNode(Node):
     host = "robot_host"
 
     def __init__(self, target: str, gate: dict | None = None, state_rate_hz: float = 100.0,
-                 link: UdpBridgeConfig = UdpBridgeConfig(), local_port: int | None = None) -> None:
+                 link: UdpBridgeConfig = UdpBridgeConfig(), local_port: int | None = None,
+                 control_priority: int = 0) -> None:
         kind = target.partition(":")[0]
         if kind not in TARGETS:
             raise ValueError(f"robot address must look like udp:HOST:PORT or cassie-udp:HOST:PORT, got {target!r}")
@@ -57,6 +61,8 @@ class RobotBridgeNode(Node):
         self._thread: threading.Thread | None = None
         self.backend: UdpBridgeBackend | None = None
         self.error: str | None = None
+        self.control_priority = control_priority
+        self.realtime_priority = 0  # the SCHED_FIFO priority the loop's thread was granted
 
     def setup(self, ctx: Context) -> None:
         self.ctx = ctx
@@ -86,6 +92,8 @@ class RobotBridgeNode(Node):
             self.error = f"no robot at {self.robot_addr}: {exc}"
             self._events.append(LinkEvent("link_lost", 0.0, self.error))
             return
+        if self.control_priority > 0:
+            self.realtime_priority = request_realtime(self.control_priority)
         loop = ControlLoop(backend, self.controller,
                            lambda r: gated_command(self.commands, self.controller, r.stamp_s, self.ctx.clock.now()))
         while not self._stop.is_set():
@@ -99,6 +107,7 @@ class RobotBridgeNode(Node):
 
     def _publish_events(self, now_s: float) -> None:
         report_latency(self.ctx, self.commands)
+        self.ctx.stats.counters["control_priority"] = self.realtime_priority
         if self.backend is not None:
             for name, value in self.backend.counters.as_dict().items():
                 self.ctx.stats.counters[f"udp/{name}"] = value

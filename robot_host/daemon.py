@@ -39,12 +39,12 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 
 def make_node(config: HostConfig, args: argparse.Namespace) -> RobotSimNode | RobotBridgeNode:
     check_backend(args.robot)
+    params = RobotHostParams.from_dict(dict(config.params))
     if args.robot.startswith(UDP_PREFIXES):
-        gate = dict(config.params).get("gate", {})
-        return RobotBridgeNode(args.robot, gate=gate, local_port=args.udp_port)
+        return RobotBridgeNode(args.robot, gate=params.gate, local_port=args.udp_port,
+                               control_priority=params.control_priority)
     if args.udp_port is not None:
         raise ValueError("--udp-port needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT")
-    params = RobotHostParams.from_dict(dict(config.params))
     if args.robot in ROBOTS:
         params = dataclasses.replace(params, robot=args.robot)
     if args.scenario is not None:

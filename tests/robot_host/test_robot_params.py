@@ -119,3 +119,17 @@ def test_an_unpaced_loop_never_asks_for_real_time(monkeypatch):
         assert node.data.time > 0.0 and asked == [] and node.realtime_priority == 0
     finally:
         node.close()
+
+
+def test_the_udp_bridge_takes_its_control_priority_from_the_robot_hosts_params():
+    import argparse
+
+    from robot_host.daemon import make_node
+    from runtime.config import HostConfig
+
+    args = argparse.Namespace(robot="udp:127.0.0.1:25000", scenario=None, rtf=None, udp_port=None)
+    bridge = make_node(HostConfig("robot_host", params={"control_priority": 7}), args)
+    assert bridge.control_priority == 7 and bridge.realtime_priority == 0   # granted once the link is up
+    assert make_node(HostConfig("robot_host", params={}), args).control_priority == RobotHostParams().control_priority
+    with pytest.raises(ValueError, match="control_priority"):
+        make_node(HostConfig("robot_host", params={"control_priority": 120}), args)
