@@ -28,7 +28,8 @@ from hcnav.progress import Progress
 REPO = Path(__file__).resolve().parents[2]
 
 # result.json figures measured on the wall clock: they differ from run to run and machine to machine
-WALL_CLOCK_KEYS = ("planner_solve_time_ms", "solve_times_ms", "wall_time_s", "real_time_factor", "host_counters")
+WALL_CLOCK_KEYS = ("planner_solve_time_ms", "solve_times_ms", "wall_time_s", "real_time_factor",
+                   "real_time_factor_with_startup", "host_counters")
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,10 @@ def _override(text: str) -> tuple[str, object]:
         return key, value
 
 
+def _factor(value) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hcnav run", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -222,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'SUCCESS' if result['success'] else 'FAILURE'}: {sup.outcome}; time to goal "
           f"{result['time_to_goal_s']}; falls {result['falls']}; collisions {len(result['collisions'])}; "
           f"min clearance ground {result['min_ground_clearance_m']}, ceiling {result['min_ceiling_clearance_m']}; "
-          f"real-time factor {result['real_time_factor']:.2f}; {time.monotonic() - started:.0f} s wall", flush=True)
+          f"real-time factor {_factor(result.get('real_time_factor'))}; {time.monotonic() - started:.0f} s wall",
+          flush=True)
     print(f"result: {out / 'result.json'}\nplots: {out / 'speeds_height.png'}, {out / 'topdown.png'}"
           + (f"\nmessages: {out / 'messages.mcap'}" if opts.record else "")
           + (f"\ntrace: {out / 'trace.json'} (chrome://tracing, ui.perfetto.dev), {out / 'waterfall.png'}"

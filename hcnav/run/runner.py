@@ -278,6 +278,30 @@ def _end_fault(applied: dict, procs: dict, relays: dict, hog: subprocess.Popen |
         relays[host].restore()
 
 
+class ClockPace:
+    """The real-time factor the simulation kept while it ran: simulated time advanced over the wall
+    time between the first and the last advance seen (the hosts' start-up, before the robot host's
+    clock moves, and their shutdown are not running time; ``real_time_factor_with_startup`` in
+    ``result.json`` counts them)."""
+
+    def __init__(self) -> None:
+        self.first: tuple[float, float] | None = None  # (wall s, sim s) of the first advance seen
+        self.last: tuple[float, float] | None = None
+
+    def sample(self, wall_s: float, sim_s: float) -> None:
+        if not math.isfinite(sim_s) or sim_s <= 0.0:
+            return
+        if self.first is None:
+            self.first = self.last = (wall_s, sim_s)
+        elif sim_s != self.last[1]:
+            self.last = (wall_s, sim_s)
+
+    def factor(self) -> float | None:
+        if self.first is None or self.last is None or self.last[0] <= self.first[0]:
+            return None
+        return (self.last[1] - self.first[1]) / (self.last[0] - self.first[0])
+
+
 def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     from hcnav.up import HOST_ORDER, stop_hosts
     from runtime.zenoh_runtime import run_node
@@ -335,10 +359,12 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     next_report = time.monotonic() + 10.0
     failed = None
     killed: set[str] = set()
+    pace = ClockPace()
     try:
         while not supervisor.done:
             time.sleep(0.05)
             sim_now = supervisor.ctx.clock.now() if hasattr(supervisor, "ctx") else 0.0
+            pace.sample(time.monotonic(), sim_now)
             while pending and sim_now >= pending[0].at_s:
                 fault = pending.pop(0)
                 print(f"  fault: {fault.action} {fault.host or f'core {fault.core}'} at {sim_now:.2f} s", flush=True)
@@ -391,7 +417,8 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     if failed:
         raise RuntimeError(failed)
     info = {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
-            "real_time_factor": sim_end / wall if wall > 0 else None, "exit_codes": codes,
+            "real_time_factor": pace.factor(), "exit_codes": codes,
+            "real_time_factor_with_startup": sim_end / wall if wall > 0 else None,
             # each host's counters from its newest health report (1 Hz: up to a second old)
             "host_counters": {h: dict(c) for h, c in supervisor.log.health.items()},
             "applied_faults": applied}
