@@ -5,7 +5,8 @@ outputs into messages; the tests and the in-process runtime drive this class as 
 Two cycles, as the paper runs them:
 
 - :meth:`Navigator.global_cycle` (1 Hz): slope choice, A* to the goal (or toward it: a frontier),
-  local goal, local map, local plan;
+  local goal, local map, local plan (in two halves around the local solve, ``global_prepare`` and
+  ``global_commit``, so a host can solve on another thread: ``LocalSolve``);
 - :meth:`Navigator.reactive_cycle` (10 Hz): reactive plan and the walking command.
 
 Every cycle ends in one outcome; ``ON_OUTCOME`` says, in one place, whether the robot stops and
@@ -165,6 +166,29 @@ class GlobalOutput:
     local_plan: Plan | None = None
     local_map: LocalMap | None = None
     events: tuple[NavEvent, ...] = ()
+
+
+@dataclass(frozen=True)
+class LocalSolve:
+    """A global cycle's local solve, prepared on the host's thread (``Navigator.global_prepare``)."""
+    planner: LocalPlanner
+    x_init: np.ndarray
+    goal_xy_m: np.ndarray
+    local_map: LocalMap
+    now_s: float
+    heading_rad: float | None
+    path: PathOutput
+    events: tuple[NavEvent, ...]
+    exploring: bool
+    generation: int  # the navigator's goal generation when prepared
+
+    def solve(self) -> Plan | SolverFailed:
+        """The local plan, or the solver's failure (returned, not raised: the result crosses threads)."""
+        try:
+            return self.planner.plan(self.x_init, self.goal_xy_m, self.local_map, self.now_s,
+                                     heading_rad=self.heading_rad)
+        except SolverFailed as exc:
+            return exc
 
 
 @dataclass(frozen=True)
@@ -385,6 +409,7 @@ class Navigator:
         self._clear_goal_state()
 
     def _clear_goal_state(self) -> None:
+        self._generation = getattr(self, "_generation", 0) + 1  # a local solve under way is dropped
         self.path_xy: np.ndarray | None = None
         self.target_xy: np.ndarray | None = None
         self.exploring = False
@@ -513,6 +538,16 @@ class Navigator:
 
     # -- 1 Hz: global path, local goal, local plan ------------------------------------------------
     def global_cycle(self, inp: NavInputs) -> GlobalOutput:
+        """One global cycle, the local solve included (``global_prepare``, ``LocalSolve.solve``,
+        ``global_commit`` in a row)."""
+        step = self.global_prepare(inp)
+        return step if isinstance(step, GlobalOutput) else self.global_commit(step, step.solve())
+
+    def global_prepare(self, inp: NavInputs) -> GlobalOutput | LocalSolve:
+        """The global cycle up to the local solve: a finished ``GlobalOutput`` when there is
+        nothing to solve (no goal, stale inputs, no path, goal reached), else the ``LocalSolve``
+        to run. The solve touches nothing but the local planner, so a host may run it on another
+        thread while reactive cycles go on, and hand its result to ``global_commit``."""
         if self.goal is None or self.outcome in FINAL:
             return GlobalOutput()
         stale = self._stale(inp)
@@ -559,19 +594,25 @@ class Navigator:
                                  if p.look_before_stepping else None, way_xy_m=self.path_xy,
                                  nominal_radius_m=0.5 * grid.resolution_m + max(
                                      o.r_robot_m + o.s_obs_m for o in (self.local.ocp, self.reactive.ocp)))
-        try:
-            plan = self.local.plan(self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s,
-                                   heading_rad=heading)
-        except SolverFailed as exc:
-            events += self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {exc}")
-            return GlobalOutput(out_path, events=tuple(events))
-        self.solve_times_s["local"].append(plan.solve_time_s)
-        self.local_plan, self.local_map = plan, lmap
-        if exploring:
+        return LocalSolve(self.local, self._x_init(inp, self.params.local_lead_s), goal_local, lmap, inp.now_s,
+                          heading, out_path, tuple(events), exploring, self._generation)
+
+    def global_commit(self, job: LocalSolve, result: Plan | SolverFailed) -> GlobalOutput:
+        """The second half of a global cycle: the local solve's ``result`` (``job.solve()``) taken
+        in. A job whose goal was replaced, cancelled or reached meanwhile is dropped."""
+        if job.generation != self._generation or self.goal is None or self.outcome in FINAL:
+            return GlobalOutput()
+        events = list(job.events)
+        if isinstance(result, SolverFailed):
+            events += self._set_outcome(Outcome.SOLVER_FAILURE, f"local planner: {result}")
+            return GlobalOutput(job.path, events=tuple(events))
+        self.solve_times_s["local"].append(result.solve_time_s)
+        self.local_plan, self.local_map = result, job.local_map
+        if job.exploring:
             events += self._set_outcome(Outcome.EXPLORING, self.explore_detail)
         else:
             events += self._set_outcome(Outcome.PLANNING, "planning again")
-        return GlobalOutput(out_path, plan, lmap, tuple(events))
+        return GlobalOutput(job.path, result, job.local_map, tuple(events))
 
     def _look_first(self, grid: GridMapData, xy: np.ndarray, goal_local: np.ndarray, yaw: float) -> tuple:
         """Look before stepping (``look_before_stepping``): (local goal, heading or None).

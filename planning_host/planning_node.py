@@ -110,7 +110,20 @@ class PlanningNode(Node):
             self.ctx.log.info("planning: %s", e.detail)
 
     def _global_cycle(self, now_s: float) -> None:
-        out: GlobalOutput = self.nav.global_cycle(self._inputs(now_s))
+        """A*, local goal and local map here; the local solve through ``ctx.offload`` (over Zenoh on
+        a worker thread, so the 10 Hz reactive cycle keeps its rate through a 0.5 s solve), its
+        result published when it is in. A cycle that comes while the last solve is still under
+        way is skipped (counted ``global_skipped``)."""
+        if self.ctx.offloading("local_solve"):
+            self.ctx.stats.count("global_skipped")
+            return
+        step = self.nav.global_prepare(self._inputs(now_s))
+        if isinstance(step, GlobalOutput):
+            self._publish_global(step)
+            return
+        self.ctx.offload("local_solve", step.solve, lambda result: self._publish_global(self.nav.global_commit(step, result)))
+
+    def _publish_global(self, out: GlobalOutput) -> None:
         if out.path is not None:
             p = out.path
             self.pub_path.put(m.GlobalPath(status=p.status, waypoints_xy_m=p.waypoints_xy_m,

@@ -161,6 +161,30 @@ class Context:
         """``handler(host, alive)`` on every liveliness change of another host."""
         self._host_handlers.append(handler)
 
+    def offload(self, name: str, work: Callable[[], Any], done: Callable[[Any], None]) -> bool:
+        """Run ``work()`` off the node's thread and then ``done(result)`` on it; False (and nothing
+        runs) while the previous ``work`` of that name is still under way.
+
+        Here, in one call: the in-process runtime stays lockstep and deterministic, and its compute
+        budgets charge the whole task to the host as one thread would (a pessimistic model of a
+        host that runs ``work`` beside its other tasks). The Zenoh runtime runs ``work`` on a worker
+        thread of that name (``ZenohContext.offload``), so a long solve does not hold up the node's
+        other periodic tasks; ``work`` must touch only what nothing else on the node thread
+        changes meanwhile, and an exception it raises is logged and counted
+        (``task_errors/<name>``), ``done`` then not called."""
+        try:
+            result = work()
+        except Exception:
+            self.stats.count(f"task_errors/{name}")
+            self._log_limited(f"offload/{name}", "offloaded work %s failed", name, exc_info=True)
+            return True
+        done(result)
+        return True
+
+    def offloading(self, name: str) -> bool:
+        """Whether offloaded work of that name is under way (never here: it runs in the call)."""
+        return False
+
     def event(self, kind: m.EventKind, severity: m.Severity, detail: str,
               geoms: tuple[str, ...] = (), event_time_s: float | None = None) -> None:
         when = self.clock.now() if event_time_s is None else event_time_s

@@ -15,6 +15,7 @@ import os
 import queue
 import struct
 import threading
+import traceback
 import time
 from collections import deque
 from typing import Any
@@ -73,6 +74,22 @@ class LatencyLog:
         self.samples.setdefault(topic, deque(maxlen=self._size)).append(latency_s)
 
 
+class _Worker:
+    """One daemon thread running submitted callables in order (``ZenohContext.offload``)."""
+
+    def __init__(self, name: str) -> None:
+        self._jobs: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name=f"offload-{name}", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn) -> None:
+        self._jobs.put(fn)
+
+    def _run(self) -> None:
+        while True:
+            self._jobs.get()()
+
+
 class ZenohContext(Context):
     def __init__(self, session: zenoh.Session, host: str, robot: str, clock: Clock,
                  health_rate_hz: float | None = 1.0) -> None:
@@ -86,6 +103,8 @@ class ZenohContext(Context):
         self._zpubs: dict[str, zenoh.Publisher] = {}
         self._zsubs: list[Any] = []
         self.latency = LatencyLog()
+        self._offloading: set[str] = set()  # names of offloaded work under way
+        self._workers: dict[str, _Worker] = {}
         super().__init__(host, robot, clock, health_rate_hz)
 
     # transport hooks
@@ -141,6 +160,45 @@ class ZenohContext(Context):
     def call_soon(self, fn) -> None:
         """Run ``fn()`` on the node's thread between two periodic tasks (from any thread)."""
         self._inbox.put(("call", fn))
+
+    def offload(self, name: str, work, done) -> bool:
+        """``Context.offload`` on a worker thread of that name (started on first use, kept): a
+        CasADi solve releases the GIL, so the node thread's other tasks run while it solves."""
+        with self._lock:
+            if name in self._offloading:
+                return False
+            self._offloading.add(name)
+            worker = self._workers.get(name)
+            if worker is None:
+                worker = self._workers[name] = _Worker(name)
+        worker.submit(lambda: self._offloaded(name, work, done))
+        return True
+
+    def _offloaded(self, name: str, work, done) -> None:  # on the worker thread
+        try:
+            result = work()
+        except Exception:
+            failed, detail = True, traceback.format_exc()
+            self.call_soon(lambda: (self.stats.count(f"task_errors/{name}"),
+                                    self._log_limited(f"offload/{name}", "offloaded work %s failed:\n%s", name,
+                                                      detail)))
+        else:
+            failed = False
+        with self._lock:
+            self._offloading.discard(name)
+        if not failed:
+            self.call_soon(lambda: self._offload_done(name, done, result))
+
+    def _offload_done(self, name: str, done, result) -> None:  # on the node thread
+        try:
+            done(result)
+        except Exception:
+            self.stats.count(f"task_errors/{name}")
+            self._log_limited(f"offload/{name}", "offloaded work %s: its result failed", name, exc_info=True)
+
+    def offloading(self, name: str) -> bool:
+        with self._lock:
+            return name in self._offloading
 
     def declare_params(self, node: Node) -> None:
         """Answer parameter queries (``runtime.params``) on the node's thread."""
