@@ -176,20 +176,20 @@ class ZenohContext(Context):
 
     def _offloaded(self, name: str, work, done) -> None:  # on the worker thread
         try:
-            result = work()
+            result, failure = work(), None
         except Exception:
-            failed, detail = True, traceback.format_exc()
-            self.call_soon(lambda: (self.stats.count(f"task_errors/{name}"),
-                                    self._log_limited(f"offload/{name}", "offloaded work %s failed:\n%s", name,
-                                                      detail)))
-        else:
-            failed = False
+            result, failure = None, traceback.format_exc()
+        self.call_soon(lambda: self._offload_finish(name, done, result, failure))
+
+    def _offload_finish(self, name: str, done, result, failure: str | None) -> None:  # on the node thread
+        # under way until its result is taken in: a cycle between the solve's end and this call
+        # would otherwise prepare the next solve on the state before this result
         with self._lock:
             self._offloading.discard(name)
-        if not failed:
-            self.call_soon(lambda: self._offload_done(name, done, result))
-
-    def _offload_done(self, name: str, done, result) -> None:  # on the node thread
+        if failure is not None:
+            self.stats.count(f"task_errors/{name}")
+            self._log_limited(f"offload/{name}", "offloaded work %s failed:\n%s", name, failure)
+            return
         try:
             done(result)
         except Exception:

@@ -33,6 +33,8 @@ def test_offloaded_work_runs_on_a_worker_and_its_result_comes_back_on_the_node_t
     ctx.process_inbox(0.1)          # the node thread goes on meanwhile
     assert "done" not in seen
     release.set()
+    time.sleep(0.2)                 # the work is over, its result not yet taken in
+    assert ctx.offloading("local_solve"), "under way until the node thread has taken the result in"
     _drain(ctx, lambda: "done" in seen)
     assert seen["work"] == "offload-local_solve"
     assert seen["done"] == (threading.current_thread().name, 42)
