@@ -406,10 +406,11 @@ class Navigator:
         self.last_command: np.ndarray | None = None
         self._hold = PlaceHold()
         self.walked_slope = WalkedSlope()
+        self._generation = 0  # +1 on every goal change: a local solve under way for an older one is dropped
         self._clear_goal_state()
 
     def _clear_goal_state(self) -> None:
-        self._generation = getattr(self, "_generation", 0) + 1  # a local solve under way is dropped
+        self._generation += 1
         self.path_xy: np.ndarray | None = None
         self.target_xy: np.ndarray | None = None
         self.exploring = False

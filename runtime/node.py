@@ -19,6 +19,7 @@ import heapq
 import itertools
 import logging
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -173,13 +174,24 @@ class Context:
         changes meanwhile, and an exception it raises is logged and counted
         (``task_errors/<name>``), ``done`` then not called."""
         try:
-            result = work()
+            result, failure = work(), None
+        except Exception:
+            result, failure = None, traceback.format_exc()
+        self._finish_offload(name, done, result, failure)
+        return True
+
+    def _finish_offload(self, name: str, done: Callable[[Any], None], result: Any, failure: str | None) -> None:
+        """On the node thread: ``done(result)``, or the failure (a traceback) of ``work`` logged and
+        counted; a ``done`` that raises is logged and counted too (``task_errors/<name>``)."""
+        if failure is not None:
+            self.stats.count(f"task_errors/{name}")
+            self._log_limited(f"offload/{name}", "offloaded work %s failed:\n%s", name, failure)
+            return
+        try:
+            done(result)
         except Exception:
             self.stats.count(f"task_errors/{name}")
-            self._log_limited(f"offload/{name}", "offloaded work %s failed", name, exc_info=True)
-            return True
-        done(result)
-        return True
+            self._log_limited(f"offload/{name}", "offloaded work %s: its result failed", name, exc_info=True)
 
     def offloading(self, name: str) -> bool:
         """Whether offloaded work of that name is under way (never here: it runs in the call)."""

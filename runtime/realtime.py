@@ -40,7 +40,3 @@ def request_realtime(priority: int) -> int:
         return 0
     return int(priority)
 
-
-def current_policy() -> tuple[int, int]:
-    """(policy, priority) of the calling thread."""
-    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority

@@ -186,15 +186,7 @@ class ZenohContext(Context):
         # would otherwise prepare the next solve on the state before this result
         with self._lock:
             self._offloading.discard(name)
-        if failure is not None:
-            self.stats.count(f"task_errors/{name}")
-            self._log_limited(f"offload/{name}", "offloaded work %s failed:\n%s", name, failure)
-            return
-        try:
-            done(result)
-        except Exception:
-            self.stats.count(f"task_errors/{name}")
-            self._log_limited(f"offload/{name}", "offloaded work %s: its result failed", name, exc_info=True)
+        self._finish_offload(name, done, result, failure)
 
     def offloading(self, name: str) -> bool:
         with self._lock:

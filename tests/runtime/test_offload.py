@@ -67,3 +67,5 @@ def test_in_process_offload_runs_in_the_call():
     assert got == [threading.current_thread().name] and not ctx.offloading("local_solve")
     assert ctx.offload("local_solve", lambda: 1 / 0, got.append)
     assert ctx.stats.counters["task_errors/local_solve"] == 1 and len(got) == 1
+    assert ctx.offload("local_solve", lambda: 1, lambda r: 1 / 0)   # a result handler that fails
+    assert ctx.stats.counters["task_errors/local_solve"] == 2
