@@ -174,6 +174,8 @@ _FATROP = {"solver": "fatrop", "max_iter": 100}
 _NO_CFEAS = {"use_cfeas": False}
 _SQP_OSQP = {**_SQP, "qpsol": "osqp"}
 _SQP_HPIPM = {**_SQP, "qpsol": "hpipm"}
+_SQP_PIQP = {"solver": "sqp", "qpsol": "piqp", "hessian": "cost"}
+_FATROP_LOOSE = {**_FATROP, "fatrop_options": (("tol", 1e-4),)}
 VARIANTS = {
     "ipopt": (_IPOPT, _IPOPT, False, True, {}),
     # OSQP, HPIPM and qpOASES need convex QPs: the exact Lagrangian Hessian is indefinite (the
@@ -194,7 +196,13 @@ VARIANTS = {
     "sqp_qrqp_qp100": (_IPOPT, {**_SQP, "qp_max_iter": 100}, False, True, {}),
     "sqp_qrqp_compiled": (_IPOPT, {**_SQP, "compiled": True}, False, True, {}),
     "sqp_qrqp_facets": (_IPOPT, _SQP, False, True, {"cfeas_form": "facets"}),
+    # the SQP of planning_host/convex_sqp.py: the cost's Hessian, every QP convex, PIQP
+    "sqp_piqp": (_IPOPT, _SQP_PIQP, False, True, {}),
+    "sqp_piqp_facets": (_IPOPT, _SQP_PIQP, False, True, {"cfeas_form": "facets"}),
     "fatrop": (_FATROP, _FATROP, False, False, {}),
+    # fatrop's own tolerance at 1e-4: on the facet form it otherwise stalls at dual infeasibility
+    # 1.5e-5 after converging (1 of 279 recorded reactive problems failed with it, 6 of 70 without)
+    "fatrop_facets": (_FATROP_LOOSE, _FATROP_LOOSE, False, False, {"cfeas_form": "facets"}),
     "ipopt_no_cfeas": (_IPOPT, _IPOPT, False, False, _NO_CFEAS),
     "fatrop_no_cfeas": (_FATROP, _FATROP, False, False, _NO_CFEAS),
 }

@@ -65,7 +65,7 @@ from planning_host.params import PlanningHostParams
 from planning_host.planners import (LocalPlanner, LocalPlannerConfig, Plan, ReactivePlanner, ReactivePlannerConfig,
                                     SolverFailed, command_from_plan, fallback_plan, initial_condition,
                                     wrap_angle)
-from planning_host.trajopt import SolverOptions
+from planning_host.trajopt import HOST_SOLVERS
 from planning_host.view_cut import limit_to_view
 
 __all__ = ["GlobalOutput", "NavEvent", "NavInputs", "Navigator", "Outcome", "PathOutput", "Pose",
@@ -373,9 +373,7 @@ class Navigator:
             data_by_slope, self.data_error = load_planner_data(params)
         else:
             self.data_error = None if data_by_slope else "no closed-loop data given"
-        options = SolverOptions(solver=params.solver)
-        # the SQP is for the reactive planner: on the local problem (N = 36) it did not converge
-        local_options = SolverOptions(solver="ipopt") if params.solver == "sqp" else options
+        local_options, options = HOST_SOLVERS[params.solver]
         common = {"use_cfeas": params.use_feasible_set, "r_robot_m": params.r_robot_m, "s_h_m": params.s_h_m,
                   "s_obs_m": params.s_obs_m, "knee_radius_m": params.knee_radius_m}
         # One planner pair per measured slope, built up front (building takes seconds; switching
@@ -847,7 +845,9 @@ class Navigator:
             plan = self.reactive.plan(self._x_init(inp, self.params.reactive_lead_s), self.local_plan,
                                       self.local_map, inp.now_s)
             self.solve_times_s["reactive"].append(plan.solve_time_s)
-            status, counters = m.PlanStatus.OK, ()
+            status = m.PlanStatus.OK
+            # an SQP solve that IPOPT had to finish (the SQP failed; the plan is IPOPT's)
+            counters = ("reactive_sqp_retries",) if plan.solver == "sqp+ipopt" else ()
         except SolverFailed as exc:
             counters = ("reactive_failures",)
             if self.last_valid_reactive is None:

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 from closed_loop_data import DATA_DIR
-from planning_host.trajopt import SOLVERS
+from planning_host.trajopt import HOST_SOLVERS
 from runtime.config import from_dict_strict
 
 __all__ = ["PlanningHostParams"]
@@ -28,7 +28,9 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    solver: str = "ipopt"  # ipopt, sqp (SQP warm starts, IPOPT cold starts and retries) or fatrop
+    # ipopt; sqp or sqp_piqp (the reactive planner's warm starts by an SQP, its cold starts and
+    # retries and the local planner by IPOPT; sqp_piqp: convex QPs by PIQP, docs/planners.md); fatrop
+    solver: str = "ipopt"
     use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
     goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
     stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)
@@ -191,8 +193,9 @@ class PlanningHostParams:
         if self.initial_velocity not in ("feedforward", "measured", "zero"):
             raise ValueError(f"planning_host params: initial_velocity must be feedforward, measured or zero, "
                              f"got {self.initial_velocity!r}")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"planning_host params: solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if self.solver not in HOST_SOLVERS:
+            raise ValueError(f"planning_host params: solver must be one of {', '.join(HOST_SOLVERS)}, "
+                             f"got {self.solver!r}")
 
     @staticmethod
     def from_dict(raw: dict) -> "PlanningHostParams":

@@ -44,7 +44,10 @@ Solvers (``SolverOptions.solver``):
   fixed point is still a KKT point of the NLP. HPIPM needs the stagewise layout, on which the SQP
   pins x_0 and f_0 by their bounds (set per solve) instead of an equality row, so that CasADi's
   structure detection sees stage 0 as a stage. A QP solver that raises (OSQP on an indefinite
-  Hessian) counts as a failed SQP solve: IPOPT retries.
+  Hessian) counts as a failed SQP solve: IPOPT retries. ``qpsol = "piqp"`` (with the cost's
+  Hessian) runs :class:`planning_host.convex_sqp.ConvexSqp` instead of CasADi's sqpmethod: the
+  same SQP, its QPs given to PIQP without CasADi's conic layer (the fastest reactive solver
+  measured, docs/planners.md); it stops on ``sqp_step_tol`` and hands its failures to IPOPT too.
 - ``fatrop`` on the stagewise layout.
 - ``ipopt_options``: further IPOPT options, (name, value) pairs (benchmarked: ``mu_strategy``
   ``adaptive``, ``nlp_scaling_method`` ``none``).
@@ -72,10 +75,11 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from closed_loop_data import ClosedLoopData
+from planning_host.convex_sqp import ConvexSqp
 from planning_host.ocp import OcpConfig, OcpProblem
 from planning_host.vslip import NU, NX, VslipModel, casadi_functions
 
-__all__ = ["Guess", "QP_SOLVERS", "SOLVERS", "Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer",
+__all__ = ["Guess", "HOST_SOLVERS", "QP_SOLVERS", "SOLVERS", "Solution", "SolverFailed", "SolverOptions", "TrajectoryOptimizer",
            "cache_dir", "compiled_dependencies"]
 
 _NO_CEILING_M = 10.0
@@ -86,7 +90,7 @@ class SolverFailed(RuntimeError):
 
 
 SOLVERS = ("ipopt", "sqp", "fatrop")
-QP_SOLVERS = ("osqp", "qrqp", "hpipm", "daqp", "qpoases", "proxqp")
+QP_SOLVERS = ("osqp", "qrqp", "hpipm", "daqp", "qpoases", "proxqp", "piqp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,10 +106,13 @@ class SolverOptions:
     qpsol: str = "qrqp"  # the SQP's QP solver
     sqp_max_iter: int = 15  # the SQP's iteration cap (it starts near the solution; IPOPT retries)
     qp_max_iter: int = 1000  # the QP solver's iteration cap (qrqp; 100 failed a quarter of the warm solves)
+    piqp_max_iter: int = 100  # PIQP's iteration cap (it takes 15-20; one that has not converged in 100 will not)
+    sqp_step_tol: float = 1e-4  # the PIQP SQP stops once its step is at most this (and constraints hold)
     convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
     compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
     hessian: str = "exact"  # the SQP's Hessian: "exact" (of the Lagrangian) or "cost" (the cost's, constant, convex)
     ipopt_options: tuple = ()  # extra IPOPT options, (name, value) pairs (e.g. (("mu_strategy", "adaptive"),))
+    fatrop_options: tuple = ()  # extra fatrop options, (name, value) pairs (e.g. (("tol", 1e-4),))
 
     def __post_init__(self) -> None:
         if self.layout not in ("auto", "compact", "stagewise"):
@@ -116,14 +123,22 @@ class SolverOptions:
             raise ValueError("fatrop needs the stagewise layout")
         if self.qpsol not in QP_SOLVERS:
             raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
-        if not (isinstance(self.ipopt_options, tuple)
-                and all(isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str) for o in self.ipopt_options)):
-            raise ValueError(f"ipopt_options must be (name, value) pairs, got {self.ipopt_options!r}")
+        for name in ("ipopt_options", "fatrop_options"):
+            v = getattr(self, name)
+            if not (isinstance(v, tuple) and all(isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str)
+                                                 for o in v)):
+                raise ValueError(f"{name} must be (name, value) pairs, got {v!r}")
         if self.hessian not in ("exact", "cost"):
             raise ValueError(f"hessian must be 'exact' or 'cost', got {self.hessian!r}")
         if self.convexify not in ("none", "regularize", "eigen-clip", "eigen-reflect"):
             raise ValueError(f"convexify must be none, regularize, eigen-clip or eigen-reflect, got {self.convexify!r}")
-        for name in ("max_iter", "sqp_max_iter", "qp_max_iter"):
+        if self.qpsol == "piqp" and self.hessian != "cost":
+            raise ValueError("qpsol 'piqp' needs convex QPs: hessian must be 'cost'")
+        if self.qpsol == "piqp" and self.layout == "stagewise":
+            raise ValueError("qpsol 'piqp' runs on the compact layout")
+        if not self.sqp_step_tol > 0.0:
+            raise ValueError(f"sqp_step_tol must be positive, got {self.sqp_step_tol!r}")
+        for name in ("max_iter", "sqp_max_iter", "qp_max_iter", "piqp_max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -131,6 +146,17 @@ class SolverOptions:
             raise ValueError(f"tol and constr_viol_tol must be positive, got {self.tol!r}, {self.constr_viol_tol!r}")
         if self.max_wall_time_s is not None and not (self.max_wall_time_s > 0.0):
             raise ValueError(f"max_wall_time_s must be positive, got {self.max_wall_time_s!r}")
+
+
+# The planning host's ``solver`` parameter: name -> (the local planner's, the reactive planner's
+# options). The SQPs start from a previous solution, so they serve the reactive planner's warm
+# starts; on the local problem (N = 36, cold) neither the CasADi SQP nor the PIQP one beat IPOPT.
+HOST_SOLVERS = {
+    "ipopt": (SolverOptions(), SolverOptions()),
+    "sqp": (SolverOptions(), SolverOptions(solver="sqp")),
+    "sqp_piqp": (SolverOptions(), SolverOptions(solver="sqp", qpsol="piqp", hessian="cost")),
+    "fatrop": (SolverOptions(solver="fatrop"), SolverOptions(solver="fatrop")),
+}
 
 
 def cache_dir() -> Path:
@@ -367,7 +393,10 @@ class TrajectoryOptimizer:
                 warm = dict(ipopt, warm_start_init_point="yes", mu_init=1e-3, warm_start_bound_push=1e-6,
                             warm_start_mult_bound_push=1e-6, warm_start_slack_bound_push=1e-6)
                 self._solver_warm = self._nlpsol("ipopt", nlp, {"print_time": False, "ipopt": warm})
-            if opt.solver == "sqp":
+            if opt.solver == "sqp" and opt.qpsol == "piqp":
+                self._sqp = ConvexSqp(nlp, self._lbg, self._ubg, max_iter=opt.sqp_max_iter, tol_pr=opt.constr_viol_tol,
+                                      tol_step=opt.sqp_step_tol, qp_max_iter=opt.piqp_max_iter)
+            elif opt.solver == "sqp":
                 sqp_opts = self._sqp_options()
                 if opt.hessian == "cost":
                     # the cost is a convex quadratic: its Hessian (constant) is a convex model of the
@@ -382,7 +411,7 @@ class TrajectoryOptimizer:
         else:
             opts = {"print_time": False, "structure_detection": "auto", "equality": (self._lbg == self._ubg).tolist(),
                     "fatrop": {"print_level": opt.print_level, "max_iter": opt.max_iter,
-                               "tol": min(opt.tol, opt.constr_viol_tol)}}
+                               "tol": min(opt.tol, opt.constr_viol_tol), **dict(opt.fatrop_options)}}
             self._solver = self._nlpsol("fatrop", nlp, opts)
 
     def _sqp_options(self) -> dict:
@@ -491,7 +520,13 @@ class TrajectoryOptimizer:
                 "lbg": self._lbg, "ubg": self._ubg}
         t0 = time.perf_counter()
         out, stats, name, iterations = None, {}, self.options.solver, 0
-        if self._sqp is not None and guess.lam_g is not None:
+        if isinstance(self._sqp, ConvexSqp) and guess.lam_g is not None:
+            res = self._sqp.solve(guess.flat, args["p"], lbx, ubx)
+            out = {"x": res.x, "f": res.f, "lam_x": res.lam_x, "lam_g": res.lam_g}
+            stats, iterations = {"success": res.success, "return_status": res.status}, res.iterations
+            if not (res.success and np.all(np.isfinite(res.x))):
+                out, name = None, "sqp+ipopt"  # retried by IPOPT from the same guess
+        elif self._sqp is not None and guess.lam_g is not None:
             try:
                 out = self._sqp(**args, lam_x0=guess.lam_x, lam_g0=guess.lam_g)
                 stats = self._sqp.stats()

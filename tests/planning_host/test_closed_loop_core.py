@@ -45,10 +45,14 @@ def _arch_world(res: float):
     return grid_from_classes(cls, admissible_height_m=h, origin_xy_m=(-1.0, -4.0), resolution_m=res), X, Y
 
 
-@pytest.mark.parametrize("res", [0.5, 0.1])
-def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, res):
+@pytest.mark.parametrize("res, solver", [(0.5, "ipopt"), (0.1, "ipopt"), (0.5, "sqp_piqp")])
+def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, monkeypatch, res, solver):
     grid, X, Y = _arch_world(res)
-    nav = nav_factory()
+    nav = nav_factory() if solver == "ipopt" else nav_factory(solver=solver)
+    solved_by = []
+    planner = nav.reactive
+    plan = planner.plan
+    monkeypatch.setattr(planner, "plan", lambda *a, **k: solved_by.append((p := plan(*a, **k)).solver) or p)
     goal = np.array([12.0, 0.0])
     out = drive(nav, grid, [0.0, 0.0], goal, duration_s=60.0)
     assert np.hypot(*(out.xy - goal)) < 0.5, f"stopped at {out.xy} after {out.t_s:.1f} s"
@@ -68,3 +72,5 @@ def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, 
     assert under.any() and trail[under, 3].max() <= 0.8 - 0.05 + 1e-6  # below the arch less s_h
     assert all(valid for _, _, valid in out.commands[5:])
     assert len(nav.solve_times_s["reactive"]) <= 1000  # bounded statistics
+    if solver == "sqp_piqp":  # warm starts by the SQP, the rare one it cannot finish by IPOPT
+        assert solved_by.count("sqp") >= 0.95 * len(solved_by), {s: solved_by.count(s) for s in set(solved_by)}

@@ -4,6 +4,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -12,6 +13,7 @@ from scipy.spatial import ConvexHull
 from closed_loop_data import load_closed_loop_data
 from messages import CellClass
 from messages.grid import grid_from_classes
+from planning_host.convex_sqp import ConvexSqp
 from planning_host.local_map import extract_local_map
 from planning_host.ocp import OcpProblem, local_ocp_config, reactive_ocp_config
 from planning_host.planners import (LocalPlanner, Plan, ReactivePlanner, SolverFailed, command_from_plan,
@@ -249,7 +251,8 @@ def test_fatrop_option_solves_the_ablation_problem_like_ipopt(data, model):
     {},                                                             # exact Hessian, qrqp (the default SQP)
     {"qpsol": "qpoases", "hessian": "cost"},                        # the cost's convex Hessian, a dense QP
     {"qpsol": "hpipm", "hessian": "cost", "layout": "stagewise"},   # ... HPIPM on the stage structure
-], ids=["qrqp_exact_hessian", "qpoases_cost_hessian", "hpipm_cost_hessian_stagewise"])
+    {"qpsol": "piqp", "hessian": "cost"},                           # our SQP loop, PIQP (convex_sqp.py)
+], ids=["qrqp_exact_hessian", "qpoases_cost_hessian", "hpipm_cost_hessian_stagewise", "piqp_cost_hessian"])
 def test_sqp_reactive_planner_matches_ipopt_and_keeps_every_constraint(data, model, local_plan, reactive_planner,
                                                                        options):
     """Warm starts go to the SQP, cold ones to IPOPT. With the cost's constant (convex) Hessian every
@@ -303,6 +306,48 @@ def test_solver_options_refuse_unknown_solvers_and_qp_solvers():
         SolverOptions(solver="sqp", hessian="bfgs")
     with pytest.raises(ValueError, match="ipopt_options"):
         SolverOptions(ipopt_options=(("mu_strategy",),))
+    with pytest.raises(ValueError, match="fatrop_options"):
+        SolverOptions(solver="fatrop", fatrop_options=("tol",))
+    with pytest.raises(ValueError, match="needs convex QPs"):
+        SolverOptions(solver="sqp", qpsol="piqp")  # the exact Hessian is indefinite
+    with pytest.raises(ValueError, match="sqp_step_tol"):
+        SolverOptions(solver="sqp", qpsol="piqp", hessian="cost", sqp_step_tol=0.0)
+
+
+def test_the_piqp_sqp_hands_a_solve_it_cannot_finish_to_ipopt(data, model):
+    problem = _push_problem(model)
+    cfg = local_ocp_config(n_obs_max=0)
+    reference = TrajectoryOptimizer(cfg, data).solve(problem)
+    opt = TrajectoryOptimizer(cfg, data, SolverOptions(solver="sqp", qpsol="piqp", hessian="cost", sqp_max_iter=1))
+    previous = opt.solve(problem)  # cold: IPOPT
+    assert previous.solver == "ipopt"
+    again = opt.solve(problem, opt.warm_guess(problem, previous, 0.25))
+    assert again.solver == "sqp+ipopt"  # one SQP iteration from a guess 0.25 s off does not converge
+    np.testing.assert_allclose(again.x, reference.x, atol=1e-3)
+
+
+def test_the_convex_sqp_finds_the_kkt_point_of_a_small_nlp():
+    """min (x0 - 2)^2 + (x1 - 1)^2  s.t.  x0^2 + x1^2 <= 1,  x0 - x1 = 0.2,  x1 >= -0.5: the solution
+    lies on the circle, found from a far start; the multipliers have CasADi's signs."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 0)
+    nlp = {"x": x, "p": p, "f": (x[0] - 2) ** 2 + (x[1] - 1) ** 2, "g": ca.vertcat(ca.sumsqr(x), x[0] - x[1])}
+    sqp = ConvexSqp(nlp, np.array([-np.inf, 0.2]), np.array([1.0, 0.2]), max_iter=30, tol_step=1e-8)
+    res = sqp.solve(np.array([-3.0, 4.0]), np.zeros(0), np.array([-np.inf, -0.5]), np.array([np.inf, np.inf]))
+    assert res.success and res.status == "converged"
+    x0 = (0.2 + math.sqrt(0.04 - 2 * (0.04 - 1))) / 2  # x0^2 + (x0 - 0.2)^2 = 1
+    np.testing.assert_allclose(res.x, [x0, x0 - 0.2], atol=1e-6)
+    ref = ca.nlpsol("ref", "ipopt", nlp, {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}})(
+        x0=[-3.0, 4.0], lbg=[-np.inf, 0.2], ubg=[1.0, 0.2], lbx=[-np.inf, -0.5], ubx=[np.inf, np.inf])
+    np.testing.assert_allclose(res.lam_g, np.array(ref["lam_g"]).ravel(), atol=1e-4)
+    assert res.lam_g[0] > 0.0  # active at its upper bound
+
+
+def test_the_convex_sqp_reports_an_infeasible_linearization():
+    x, p = ca.SX.sym("x", 1), ca.SX.sym("p", 0)
+    nlp = {"x": x, "p": p, "f": x[0] ** 2, "g": x[0] ** 2}  # x^2 = -1 has no solution
+    res = ConvexSqp(nlp, np.array([-1.0]), np.array([-1.0])).solve(np.array([1.0]), np.zeros(0),
+                                                                  np.array([-np.inf]), np.array([np.inf]))
+    assert not res.success and res.status != "converged"
 
 
 @pytest.mark.slow
