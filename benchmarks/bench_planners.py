@@ -199,6 +199,8 @@ VARIANTS = {
     # the SQP of planning_host/convex_sqp.py: the cost's Hessian, every QP convex, PIQP
     "sqp_piqp": (_IPOPT, _SQP_PIQP, False, True, {}),
     "sqp_piqp_facets": (_IPOPT, _SQP_PIQP, False, True, {"cfeas_form": "facets"}),
+    # ... the local planner too, warm-started from its previous plan (its first solve by IPOPT)
+    "sqp_piqp_local_warm": (_SQP_PIQP, _SQP_PIQP, True, True, {}),
     "fatrop": (_FATROP, _FATROP, False, False, {}),
     # fatrop's own tolerance at 1e-4: on the facet form it otherwise stalls at dual infeasibility
     # 1.5e-5 after converging (1 of 279 recorded reactive problems failed with it, 6 of 70 without)

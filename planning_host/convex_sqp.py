@@ -37,6 +37,11 @@ import scipy.sparse as sp
 
 __all__ = ["ConvexSqp", "SqpResult"]
 
+
+def _nz(m: ca.SX) -> ca.SX:
+    """A sparse matrix's structural nonzeros, column-major (its CCS order), as a dense vector."""
+    return ca.vertcat(*m.nonzeros()) if m.nnz() else ca.SX(0, 1)
+
 ARMIJO = 1e-4  # sufficient decrease of the merit, as a share of its slope bound
 MIN_STEP_SHARE = 1e-3  # backtracking gives up below this step share
 QP_EPS = 1e-7  # PIQP's absolute tolerance (residuals and duality gap)
@@ -68,19 +73,43 @@ class ConvexSqp:
         self.eq = np.flatnonzero(self.lbg == self.ubg)
         self.ineq = np.flatnonzero(self.lbg != self.ubg)
         g_e, g_i = g[self.eq.tolist()], g[self.ineq.tolist()]
-        self.n = x.numel()
-        # one call per iteration: the cost, its gradient, the constraints and their Jacobians
-        self._eval = ca.Function("sqp_eval", [x, p], [f, ca.gradient(f, x), g_e, g_i,
-                                                      ca.jacobian(g_e, x), ca.jacobian(g_i, x)])
-        self._merit_fn = ca.Function("sqp_merit", [x, p], [f, g])
-        self._hess_fn = ca.Function("sqp_hess", [x, p], [ca.triu(ca.hessian(f, x)[0])])
-        self._sp = [self._eval.sparsity_out(4), self._eval.sparsity_out(5), self._hess_fn.sparsity_out(0)]
+        self.n, self.n_p = x.numel(), p.numel()
+        je, ji = ca.jacobian(g_e, x), ca.jacobian(g_i, x)
+        hess = ca.triu(ca.hessian(f, x)[0])
+        if ca.depends_on(hess, ca.vertcat(x, p)):
+            raise ValueError("ConvexSqp needs a quadratic cost: its Hessian depends on x or p")
+        # The matrices on their structural patterns (structural zeros kept, so that PIQP's
+        # in-place updates see one pattern); their values land in the matrices' own data arrays.
+        self._je, self._ji, self._hess = (self._matrix(m.sparsity()) for m in (je, ji, hess))
+        self._x, self._p = np.zeros(self.n), np.zeros(self.n_p)
+        self._f, self._gf = np.zeros(1), np.zeros(self.n)
+        self._ge, self._gi = np.zeros(self.eq.size), np.zeros(self.ineq.size)
+        self._xt, self._ft, self._gt = np.zeros(self.n), np.zeros(1), np.zeros(self.lbg.size)
+        # one call per iteration (cost, gradient, constraints, Jacobians), one per merit trial,
+        # evaluated through CasADi's buffers into these arrays (no conversion per call)
+        self._eval = self._buffered(ca.Function("sqp_eval", [x, p], [f, ca.gradient(f, x), g_e, g_i, _nz(je), _nz(ji)]),
+                                    [self._x, self._p], [self._f, self._gf, self._ge, self._gi, self._je.data,
+                                                         self._ji.data])
+        self._merit_eval = self._buffered(ca.Function("sqp_merit", [x, p], [f, g]), [self._xt, self._p],
+                                          [self._ft, self._gt])
+        hess_eval = self._buffered(ca.Function("sqp_hess", [x, p], [_nz(hess)]), [self._x, self._p],
+                                   [self._hess.data])
+        hess_eval[1]()  # constant (checked above)
 
     @staticmethod
-    def _csc(dm: ca.DM, sparsity: ca.Sparsity) -> sp.csc_matrix:
-        """``dm`` on its structural pattern (structural zeros kept: PIQP's updates need the pattern fixed)."""
+    def _matrix(sparsity: ca.Sparsity) -> sp.csc_matrix:
         colind, row = sparsity.get_ccs()
-        return sp.csc_matrix((np.array(dm.nonzeros()), np.array(row), np.array(colind)), shape=sparsity.shape)
+        return sp.csc_matrix((np.zeros(sparsity.nnz()), np.array(row, dtype=np.int32),
+                              np.array(colind, dtype=np.int32)), shape=sparsity.shape)
+
+    @staticmethod
+    def _buffered(fn: ca.Function, args: list[np.ndarray], results: list[np.ndarray]):
+        buf, evaluate = fn.buffer()
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(results):
+            buf.set_res(i, memoryview(r))
+        return buf, evaluate  # the buffer object keeps the memory views alive
 
     def _violation(self, g: np.ndarray) -> float:
         """l1 norm of the constraints' violation (the bounds hold: iterates are clipped to them)."""
@@ -102,36 +131,38 @@ class ConvexSqp:
                 np.array(res.z_bu) - np.array(res.z_bl))
 
     def solve(self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> SqpResult:
-        x = np.clip(np.asarray(x0, dtype=np.float64), lbx, ubx)
-        sp_je, sp_ji, sp_h = self._sp
-        hess = self._csc(self._hess_fn(x, p), sp_h)
         eq, ineq = self.eq, self.ineq
         lbg_e, lbg_i, ubg_i = self.lbg[eq], self.lbg[ineq], self.ubg[ineq]
+        self._p[:] = p
+        x = np.clip(np.asarray(x0, dtype=np.float64), lbx, ubx)
         lam_g, lam_x = np.zeros(self.lbg.size), np.zeros(self.n)
         self._qp_iters, self._qp_status = 0, ""
+        # a fresh QP solver each solve: PIQP carries state from one solve to the next (its
+        # solutions moved by up to 3e-4 when one solver served a sequence), and a solve's result
+        # should depend on its problem and guess alone; the symbolic set-up costs about 0.2 ms
         solver = piqp.SparseSolver()
-        solver.settings.eps_abs, solver.settings.eps_rel = QP_EPS, 0.0
-        solver.settings.max_iter, solver.settings.verbose = self.qp_max_iter, False
+        st = solver.settings
+        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = QP_EPS, 0.0, self.qp_max_iter, False
+        hess, Je, Ji = self._hess, self._je, self._ji
         status, it, f = "max_iter", 0, math.nan
         nu = 1.0
+        g = np.empty(self.lbg.size)
 
         def merit(xt: np.ndarray) -> tuple[float, float, np.ndarray]:
-            ft, gt = self._merit_fn(xt, p)
-            gt = np.array(gt).ravel()
-            return float(ft) + nu * self._violation(gt), float(ft), gt
+            self._xt[:] = xt
+            self._merit_eval[1]()
+            return float(self._ft[0]) + nu * self._violation(self._gt), float(self._ft[0]), self._gt.copy()
 
         for it in range(1, self.max_iter + 1):
-            f, gf, ge, gi, je, ji = self._eval(x, p)
-            f, gf = float(f), np.array(gf).ravel()
-            ge, gi = np.array(ge).ravel(), np.array(gi).ravel()
-            Je, Ji = self._csc(je, sp_je), self._csc(ji, sp_ji)
+            self._x[:] = x
+            self._eval[1]()
+            f, gf, ge, gi = float(self._f[0]), self._gf, self._ge, self._gi
             x_l, x_u = lbx - x, ubx - x  # infinite bounds stay infinite (PIQP takes them)
             qp = self._qp(solver, it == 1, hess, gf, Je, lbg_e - ge, Ji, lbg_i - gi, ubg_i - gi, x_l, x_u)
             if qp is None:
                 status = f"qp {self._qp_status}"
                 break
             d, y_e, y_i, y_x = qp
-            g = np.empty(self.lbg.size)
             g[eq], g[ineq] = ge, gi
             viol = self._violation(g)
             if viol <= self.tol_pr and float(np.abs(d).max()) <= self.tol_step:

@@ -342,6 +342,14 @@ def test_the_convex_sqp_finds_the_kkt_point_of_a_small_nlp():
     assert res.lam_g[0] > 0.0  # active at its upper bound
 
 
+def test_the_convex_sqp_refuses_a_cost_that_is_not_quadratic():
+    x, p = ca.SX.sym("x", 1), ca.SX.sym("p", 1)
+    with pytest.raises(ValueError, match="quadratic cost"):
+        ConvexSqp({"x": x, "p": p, "f": x[0] ** 4, "g": x[0]}, np.array([0.0]), np.array([1.0]))
+    with pytest.raises(ValueError, match="quadratic cost"):
+        ConvexSqp({"x": x, "p": p, "f": p[0] * x[0] ** 2, "g": x[0]}, np.array([0.0]), np.array([1.0]))
+
+
 def test_the_convex_sqp_reports_an_infeasible_linearization():
     x, p = ca.SX.sym("x", 1), ca.SX.sym("p", 0)
     nlp = {"x": x, "p": p, "f": x[0] ** 2, "g": x[0] ** 2}  # x^2 = -1 has no solution
