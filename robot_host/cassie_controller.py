@@ -75,6 +75,8 @@ class CassieControllerConfig:
     velocity_bias_limit_mps: float = 0.25
     lateral_velocity_ki: float = 0.05
     lateral_velocity_bias_limit_mps: float = 0.1
+    # the step planner's CoM velocity: LIP prediction corrected toward the estimator's velocity
+    velocity_observer_time_constant_s: float = 0.05
     accel_limit_mps2: float = 0.5
     brake_accel_limit_mps2: float = 1.5       # vx, vy ramp on a stop (``braking``), as the biped's
     yaw_accel_limit_radps2: float = 0.5
@@ -103,6 +105,9 @@ class CassieControllerConfig:
             raise ValueError(f"CassieControllerConfig.mode must be one of {MODES}, got {self.mode!r}")
         require_finite(self, [f.name for f in fields(self) if f.name != "mode"])
         check_gait_timing(self)
+        if not self.velocity_observer_time_constant_s > 0:
+            raise ValueError("CassieControllerConfig.velocity_observer_time_constant_s must be > 0, "
+                             f"got {self.velocity_observer_time_constant_s!r}")
 
 
 class CassieController(GaitController):
@@ -137,6 +142,7 @@ class CassieController(GaitController):
         self._swing_prev: np.ndarray | None = None
         self._vel_sum = np.zeros(2)
         self._vel_bias = np.zeros(2)
+        self._lip_vel: np.ndarray | None = None
         self.last_state: CassieState | None = None
 
     def set_command(self, command: WalkCommand) -> None:
@@ -185,6 +191,7 @@ class CassieController(GaitController):
                 fs, fw = est.feet_rel_pelvis_m[stance], est.feet_rel_pelvis_m[swing]
                 self._swing_start = (float(fw[0] - fs[0]), float(fw[1] - fs[1]))
                 self._swing_prev = None
+            self._observe_lip_velocity(est, dt)
             self._vel_sum += est.vel_mps[:2]
             self._vel_count += 1
             self._stance_torques(est, stance, tau, dt)
@@ -286,13 +293,28 @@ class CassieController(GaitController):
         self._torso_torques(est, (leg,), tau)
         self._foot_flat(est, leg, tau, 0.3 * cfg.foot_kp, cfg.foot_kd)
 
+    def _observe_lip_velocity(self, est: CassieState, dt: float) -> None:
+        """The CoM velocity the step is planned from: v <- v + lambda^2 c dt (the LIP's acceleration
+        at the CoM c relative to the stance foot, which the stance force F ~ c / z_c makes), then
+        v <- v + (dt / tau)(v_est - v) toward the estimator's velocity. The estimator's velocity
+        jumps by up to 0.9 m/s while a new stance foot lands and the swing leg swings; through
+        the deadbeat gain (0.4 s near touchdown) such a jump moved the planned step by 0.2 m or more."""
+        v_est = est.vel_mps[:2]
+        if self._lip_vel is None:
+            self._lip_vel = v_est.copy()
+        com = est.pelvis_rel_stance_m + est.com_rel_pelvis_m
+        lam2 = GRAVITY_MPS2 / max(float(com[2]), 0.3)
+        self._lip_vel += lam2 * com[:2] * dt
+        self._lip_vel += min(1.0, dt / self.config.velocity_observer_time_constant_s) * (v_est - self._lip_vel)
+
     def _plan_step(self, est: CassieState, swing: int, t_left_s: float) -> tuple[float, float]:
-        """The H-LIP step from the CoM; the inner step of the lateral orbit (w - |v| T) is kept at
-        least ``narrow_step_m``."""
+        """The H-LIP step from the CoM and the observed LIP velocity (``_observe_lip_velocity``);
+        the inner step of the lateral orbit (w - |v| T) is kept at least ``narrow_step_m``."""
         com = est.pelvis_rel_stance_m + est.com_rel_pelvis_m
         self._hlip.set_height(max(float(com[2]), 0.3))
         x, y = float(com[0]), float(com[1])
-        vx, vy = float(est.vel_mps[0]), float(est.vel_mps[1])
+        v = est.vel_mps if self._lip_vel is None else self._lip_vel
+        vx, vy = float(v[0]), float(v[1])
         return self._hlip_steps(x, vx, y, vy, swing == cc.LEFT, t_left_s, self._vel_bias,
                                 self.config.narrow_step_m)
 
