@@ -33,7 +33,7 @@ class RunOptions:
     port_base: int = 7547
     data_dir: str | None = None
     depth_rate_hz: float = 15.0
-    solver: str = "ipopt"
+    solver: str | None = None  # None: the planning host's default (planning_host.params)
     wall_timeout_s: float = 3600.0
     record: bool = True
     faults: tuple[str, ...] = ()
@@ -86,7 +86,7 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     from runtime.faults import parse_faults
 
     plan = parse_faults(list(opts.faults), opts.seed)
-    planning = {"use_feasible_set": opts.use_feasible_set, "solver": opts.solver}
+    planning = {"use_feasible_set": opts.use_feasible_set, **({"solver": opts.solver} if opts.solver else {})}
     if opts.data_dir:
         planning["data_dir"] = str(opts.data_dir)
     planning.update(dict(opts.planning_overrides))
