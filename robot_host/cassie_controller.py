@@ -77,6 +77,7 @@ class CassieControllerConfig:
     lateral_velocity_bias_limit_mps: float = 0.1
     # the step planner's CoM velocity: LIP prediction corrected toward the estimator's velocity
     velocity_observer_time_constant_s: float = 0.05
+    lateral_step_gain: float = 0.8            # of the deadbeat gain, on the lateral orbit
     accel_limit_mps2: float = 0.5
     brake_accel_limit_mps2: float = 1.5       # vx, vy ramp on a stop (``braking``), as the biped's
     yaw_accel_limit_radps2: float = 0.5
@@ -316,7 +317,7 @@ class CassieController(GaitController):
         v = est.vel_mps if self._lip_vel is None else self._lip_vel
         vx, vy = float(v[0]), float(v[1])
         return self._hlip_steps(x, vx, y, vy, swing == cc.LEFT, t_left_s, self._vel_bias,
-                                self.config.narrow_step_m)
+                                self.config.narrow_step_m, self.config.lateral_step_gain)
 
     def _swing_torques(self, est: CassieState, leg: int, t_in_step: float, tau: np.ndarray) -> None:
         cfg = self.config

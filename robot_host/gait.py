@@ -189,11 +189,13 @@ class GaitController:
         self._yaw_target = yaw_rad + clamp(err, cfg.yaw_error_limit_rad)
 
     def _hlip_steps(self, x: float, vx: float, y: float, vy: float, swing_left: bool, t_left_s: float,
-                    bias: tuple[float, float], inner_step_m: float) -> tuple[float, float]:
+                    bias: tuple[float, float], inner_step_m: float,
+                    lateral_gain: float = 1.0) -> tuple[float, float]:
         """The H-LIP step (ux, uy) of the swing leg from the CoM state relative to the stance foot
         (the stepper's height already set): sagittal period-1 at vx* + bias, lateral period-2 at
         vy* + bias with the nominal width widened so the inner step stays ``inner_step_m``; ux
-        within ``max_step_m``, uy to the swing leg's own side by at least ``min_step_width_m``."""
+        within ``max_step_m``, uy to the swing leg's own side by at least ``min_step_width_m``.
+        ``lateral_gain`` scales the lateral feedback u - u*_a (1: deadbeat)."""
         cfg, hlip = self.config, self._hlip
         period = cfg.step_time_s
         u = (self._vx + bias[0]) * period
@@ -203,6 +205,8 @@ class GaitController:
         width = max(cfg.step_width_m, abs(v_lat) * period + inner_step_m)
         ua, ub = nominal_steps(v_lat, period, width, sign)
         uy = hlip.step(y, vy, t_left_s, ua, ub)
+        if lateral_gain != 1.0:
+            uy = ua + lateral_gain * (uy - ua)
         ux = min(max(ux, -cfg.max_step_m), cfg.max_step_m)
         # the swing foot must not cross under the stance foot
         if sign > 0:

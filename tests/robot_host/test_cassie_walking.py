@@ -199,3 +199,50 @@ def test_scripted_twenty_second_sequence(tmp_path):
     assert abs(turning[3] - 0.3) < 0.06
     assert crouched[4] < 0.72 and abs(crouched[1] - 0.3) < 0.15
     assert abs(risen[4] - 0.9) < 0.03
+
+
+def flipping_sideways_schedule(seed: int, seconds: float = 20.0, max_vy_mps: float = 0.3,
+                               heights_m: tuple[float, ...] = (1.0, 0.65, 0.85, 0.7, 0.95)) -> list[dict]:
+    """Sideways commands that change sign every 0.4 to 0.6 s, |vy| from 0.1 to ``max_vy_mps``
+    (seeded), as the planner sends when it corrects Cassie's lateral sway (the corridor run of
+    docs/cassie.md: vy -0.16, +0.24, -0.45 m/s in quick succession); in place for the first
+    second, the height stepping through ``heights_m`` in equal parts of the run."""
+    rng = np.random.default_rng(seed)
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    out, t = [], 0.0
+    while t < seconds:
+        height = heights_m[min(int(t / (seconds / len(heights_m))), len(heights_m) - 1)]
+        vy = sign * rng.uniform(0.1, max_vy_mps) if t >= 1.0 else 0.0
+        out.append({"t_s": t, "vx_mps": 0.0, "vy_mps": float(vy), "q_z_m": height})
+        sign = -sign
+        t += float(rng.uniform(0.4, 0.6))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_lateral_stepping_follows_sideways_commands_that_change_sign_every_half_second(seed, tmp_path):
+    path = tmp_path / "flip.json"
+    path.write_text(json.dumps(flipping_sideways_schedule(seed)))
+    schedule = CommandSchedule.from_json(path)
+    sim = _sim()
+    sim.set_schedule(schedule)
+    rows, separations, steps = [], [], sim.controller.steps_taken
+    while sim.data.time < 20.0 - 1e-9:
+        sim.step(20)
+        assert not sim.monitor.fallen, (sim.data.time, sim.monitor.events)
+        rows.append((sim.data.time, sim.data.qpos[1], _heading_velocity(sim)[1],
+                     schedule.command_at(sim.data.time).vy_mps))
+        if sim.controller.steps_taken != steps:    # a touchdown in the last 10 ms
+            steps = sim.controller.steps_taken
+            left, right = _truth_feet_rel_pelvis(sim)
+            separations.append(abs(float(left[1] - right[1])))
+    a = np.array(rows)
+    # the pelvis sideways against where the commands would have taken it (10 ms rows)
+    drift = a[:, 1] - np.cumsum(a[:, 3]) * 0.01
+    sway = max(np.ptp(drift[i:i + 100]) for i in range(0, len(drift) - 100, 10))   # in 1 s
+    assert sway < 0.5, sway
+    assert np.abs(drift).max() < 1.0, np.abs(drift).max()
+    # the lateral orbit stays bounded: its velocity, and the feet's separation at touchdowns
+    # short of the reach limit (max_step_m 0.6)
+    assert np.abs(a[:, 2]).max() < 1.0, np.abs(a[:, 2]).max()
+    assert len(separations) >= 50 and max(separations) < 0.55, max(separations)
