@@ -1,7 +1,7 @@
 """Cassie walking under its own 2 kHz controller: tracking, estimator error and tick cost.
 
     python benchmarks/bench_cassie_walk.py [--schedule benchmarks/cassie_sequence.json]
-        [--seconds 20] [--acceptance 30] [--json benchmarks/results/cassie_walk.json]
+        [--seconds 20] [--acceptance 30] [--flips 8] [--json benchmarks/results/cassie_walk.json]
 
 Runs the scripted command sequence (default: 2 s stepping in place at 1.0 m, 0.5 m/s forward,
 0.2 m/s lateral, 0.3 rad/s turning, 0.3 m/s while crouching to 0.65 m, then rising to 0.9 m)
@@ -20,6 +20,11 @@ in ``ClosedLoopSim(robot="cassie")`` and reports:
 
 ``--acceptance S`` also walks each of issue 16's fixed commands for S seconds from standing
 (mean velocity and height over the last half) and reports falls and errors.
+
+``--flips N`` also walks 20 s of sideways commands that change sign every 0.4 to 0.6 s
+(``robot_host.cassie_schedules``, seeds 1 to N, |vy| up to 0.3 m/s, the height from 1.0 to
+0.65 m and back), standing in place and at 0.3 m/s forward, and reports falls, the lateral
+sway and drift against the commands, the largest lateral velocity and feet separation.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import numpy as np
 
 from messages import WalkCommand
 from robot_host.cassie_controller import CassieControllerConfig
+from robot_host.cassie_schedules import walk_flipping_sideways
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 
 REPO = Path(__file__).resolve().parents[1]
@@ -142,11 +148,27 @@ def run_acceptance(seconds: float) -> list[dict]:
     return out
 
 
+def run_flips(n_seeds: int, vx_values=(0.0, 0.3)) -> list[dict]:
+    out = []
+    for vx in vx_values:
+        for seed in range(1, n_seeds + 1):
+            w = walk_flipping_sideways(seed, vx_mps=vx)
+            out.append({"seed": seed, "vx_mps": vx, "fell": w.fell, "fall_time_s": w.fall_time_s,
+                        "sway_m": w.sway_m, "max_abs_drift_m": w.max_abs_drift_m,
+                        "max_abs_vy_mps": w.max_abs_vy_mps, "max_separation_m": w.max_separation_m,
+                        "touchdowns": w.touchdowns})
+            print(f"  seed {seed}, vx {vx:+.1f}: {'FELL at %.2f s' % w.fall_time_s if w.fell else 'no fall'}"
+                  f"  sway {w.sway_m:.3f} m  drift {w.max_abs_drift_m:.3f} m  |vy| max {w.max_abs_vy_mps:.3f} m/s"
+                  f"  feet separation max {w.max_separation_m:.3f} m")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--schedule", type=Path, default=DEFAULT_SCHEDULE)
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--acceptance", type=float, default=0.0, help="seconds per fixed command (0: skip)")
+    p.add_argument("--flips", type=int, default=0, help="seeds of the changing sideways commands (0: skip)")
     p.add_argument("--json", type=Path, default=DEFAULT_JSON)
     args = p.parse_args(argv)
     result = run_sequence(CommandSchedule.from_json(args.schedule), args.seconds)
@@ -166,6 +188,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.acceptance > 0:
         print(f"fixed commands, {args.acceptance:.0f} s each from standing at 1.0 m:")
         result["acceptance"] = run_acceptance(args.acceptance)
+    if args.flips > 0:
+        print(f"sideways commands changing sign every 0.4 to 0.6 s, 20 s, seeds 1 to {args.flips}:")
+        result["flips"] = run_flips(args.flips)
     result["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count(),
                          "load_average": os.getloadavg()[0]}
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,7 @@ from robot_host import cassie_constants as cc
 from robot_host.cassie_backend import CassieBackend, standing_qpos
 from robot_host.cassie_controller import CassieControllerConfig
 from robot_host.cassie_kinematics import FOOT_RADIUS_M
+from robot_host.cassie_schedules import truth_feet_rel_pelvis, truth_heading_velocity, walk_flipping_sideways
 from robot_host.sim import ClosedLoopSim, CommandSchedule
 from robot_host.walk import main as walk_main
 
@@ -24,24 +25,6 @@ MM = 1e-3
 def _sim(height_m: float = 1.0, mode: str = "walk") -> ClosedLoopSim:
     return ClosedLoopSim(robot="cassie",
                          cassie_config=CassieControllerConfig(mode=mode, initial_height_m=height_m))
-
-
-def _truth_feet_rel_pelvis(sim: ClosedLoopSim) -> list[np.ndarray]:
-    d = sim.data
-    rot = d.xmat[sim._pelvis_id].reshape(3, 3)
-    out = []
-    for toe, heel in zip(cc.TOE_SITES, cc.HEEL_SITES):
-        p = 0.5 * (d.site(toe).xpos + d.site(heel).xpos)
-        out.append(rot.T @ (p - d.xpos[sim._pelvis_id]))
-    return out
-
-
-def _heading_velocity(sim: ClosedLoopSim) -> np.ndarray:
-    d = sim.data
-    xmat = d.xmat[sim._pelvis_id]
-    yaw = math.atan2(xmat[3], xmat[0])
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array((c * d.qvel[0] + s * d.qvel[1], -s * d.qvel[0] + c * d.qvel[1], d.qvel[2]))
 
 
 @pytest.mark.parametrize("height_m", [1.0, 0.8, 0.65])
@@ -73,7 +56,7 @@ def test_kinematics_from_encoders_match_the_simulated_feet_while_walking():
         reading = sim.backend.read_sensors()
         legs = sim.controller.estimator.kinematics.update(reading.joint_pos_rad, reading.joint_vel_radps)
         # the reading describes the state before the last step: compare after re-evaluating it
-        for leg, truth in zip(legs, _truth_feet_rel_pelvis(sim)):
+        for leg, truth in zip(legs, truth_feet_rel_pelvis(sim)):
             worst = max(worst, float(np.abs(leg.foot_m - truth).max()))
     # sensors lag the state by one 0.5 ms step: feet move at most ~2 m/s relative to the pelvis
     assert worst < 1.5 * MM
@@ -130,7 +113,7 @@ def test_steps_in_place_and_estimates_height_and_velocity_from_its_sensors():
         sim.step(20)
         est = sim.controller.last_state
         z_err.append(est.q_z_m - sim.data.qpos[2])
-        v_err.append(est.vel_mps[:2] - _heading_velocity(sim)[:2])
+        v_err.append(est.vel_mps[:2] - truth_heading_velocity(sim)[:2])
     assert not sim.monitor.fallen and sim.controller.steps_taken >= 8
     z_err, v_err = np.abs(z_err), np.abs(np.array(v_err))
     assert z_err.mean() < 3 * MM and z_err.max() < 3 * 10 * MM
@@ -185,7 +168,7 @@ def test_scripted_twenty_second_sequence(tmp_path):
     while sim.data.time < 20.0 - 1e-9:
         sim.step(20)
         assert not sim.monitor.fallen, sim.monitor.events
-        v = _heading_velocity(sim)
+        v = truth_heading_velocity(sim)
         rows.append((sim.data.time, v[0], v[1], sim.data.qvel[5], sim.data.qpos[2]))
     a = np.array(rows)
 
@@ -201,48 +184,15 @@ def test_scripted_twenty_second_sequence(tmp_path):
     assert abs(risen[4] - 0.9) < 0.03
 
 
-def flipping_sideways_schedule(seed: int, seconds: float = 20.0, max_vy_mps: float = 0.3,
-                               heights_m: tuple[float, ...] = (1.0, 0.65, 0.85, 0.7, 0.95)) -> list[dict]:
-    """Sideways commands that change sign every 0.4 to 0.6 s, |vy| from 0.1 to ``max_vy_mps``
-    (seeded), as the planner sends when it corrects Cassie's lateral sway (the corridor run of
-    docs/cassie.md: vy -0.16, +0.24, -0.45 m/s in quick succession); in place for the first
-    second, the height stepping through ``heights_m`` in equal parts of the run."""
-    rng = np.random.default_rng(seed)
-    sign = 1.0 if rng.random() < 0.5 else -1.0
-    out, t = [], 0.0
-    while t < seconds:
-        height = heights_m[min(int(t / (seconds / len(heights_m))), len(heights_m) - 1)]
-        vy = sign * rng.uniform(0.1, max_vy_mps) if t >= 1.0 else 0.0
-        out.append({"t_s": t, "vx_mps": 0.0, "vy_mps": float(vy), "q_z_m": height})
-        sign = -sign
-        t += float(rng.uniform(0.4, 0.6))
-    return out
-
 
 @pytest.mark.parametrize("seed", [1, 2])
-def test_lateral_stepping_follows_sideways_commands_that_change_sign_every_half_second(seed, tmp_path):
-    path = tmp_path / "flip.json"
-    path.write_text(json.dumps(flipping_sideways_schedule(seed)))
-    schedule = CommandSchedule.from_json(path)
-    sim = _sim()
-    sim.set_schedule(schedule)
-    rows, separations, steps = [], [], sim.controller.steps_taken
-    while sim.data.time < 20.0 - 1e-9:
-        sim.step(20)
-        assert not sim.monitor.fallen, (sim.data.time, sim.monitor.events)
-        rows.append((sim.data.time, sim.data.qpos[1], _heading_velocity(sim)[1],
-                     schedule.command_at(sim.data.time).vy_mps))
-        if sim.controller.steps_taken != steps:    # a touchdown in the last 10 ms
-            steps = sim.controller.steps_taken
-            left, right = _truth_feet_rel_pelvis(sim)
-            separations.append(abs(float(left[1] - right[1])))
-    a = np.array(rows)
-    # the pelvis sideways against where the commands would have taken it (10 ms rows)
-    drift = a[:, 1] - np.cumsum(a[:, 3]) * 0.01
-    sway = max(np.ptp(drift[i:i + 100]) for i in range(0, len(drift) - 100, 10))   # in 1 s
-    assert sway < 0.5, sway
-    assert np.abs(drift).max() < 1.0, np.abs(drift).max()
+def test_lateral_stepping_follows_sideways_commands_that_change_sign_every_half_second(seed):
+    """The planner's lateral corrections (docs/cassie.md): |vy| 0.1 to 0.3 m/s changing sign every
+    0.4 to 0.6 s for 20 s, the height from 1.0 down to 0.65 and back (``cassie_schedules``)."""
+    walk = walk_flipping_sideways(seed)
+    assert not walk.fell, walk
+    assert walk.sway_m < 0.5 and walk.max_abs_drift_m < 1.0, walk
     # the lateral orbit stays bounded: its velocity, and the feet's separation at touchdowns
     # short of the reach limit (max_step_m 0.6)
-    assert np.abs(a[:, 2]).max() < 1.0, np.abs(a[:, 2]).max()
-    assert len(separations) >= 50 and max(separations) < 0.55, max(separations)
+    assert walk.max_abs_vy_mps < 1.0, walk
+    assert walk.touchdowns >= 50 and walk.max_separation_m < 0.55, walk
