@@ -1,6 +1,6 @@
 """The planning_host daemon: A*, local and reactive vSLIP planners, over Zenoh.
 
-    python -m planning_host [--config FILE] [--no-feasible-set] [--solver sqp_piqp|sqp|ipopt|fatrop]
+    python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|sqp_piqp|sqp|fatrop]
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from planning_host.trajopt import HOST_SOLVERS
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-feasible-set", action="store_true", help="drop the X_cfeas constraint (ablation)")
     parser.add_argument("--solver", choices=list(HOST_SOLVERS), default=None,
-                        help="the planners' solvers (default: the config's, else sqp_piqp; docs/planners.md)")
+                        help="the planners' solvers (default: the config's, else ipopt; docs/planners.md)")
     parser.add_argument("--slope-deg", type=float, default=None, help="which closed-loop data set to load")
 
 

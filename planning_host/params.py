@@ -28,9 +28,9 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    # sqp_piqp or sqp (the reactive planner's warm starts by an SQP, its cold starts and retries
-    # and the local planner by IPOPT; sqp_piqp: convex QPs by PIQP, docs/planners.md); ipopt; fatrop
-    solver: str = "sqp_piqp"
+    # ipopt; sqp_piqp or sqp (the reactive planner's warm starts by an SQP, its cold starts and
+    # retries and the local planner by IPOPT; sqp_piqp: convex QPs by PIQP, docs/planners.md); fatrop
+    solver: str = "ipopt"
     use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
     goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
     stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)

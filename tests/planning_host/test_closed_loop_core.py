@@ -45,7 +45,7 @@ def _arch_world(res: float):
     return grid_from_classes(cls, admissible_height_m=h, origin_xy_m=(-1.0, -4.0), resolution_m=res), X, Y
 
 
-@pytest.mark.parametrize("res, solver", [(0.5, "sqp_piqp"), (0.1, "sqp_piqp"), (0.5, "ipopt")])
+@pytest.mark.parametrize("res, solver", [(0.5, "ipopt"), (0.1, "ipopt"), (0.5, "sqp_piqp")])
 def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, monkeypatch, res, solver):
     grid, X, Y = _arch_world(res)
     nav = nav_factory() if solver == PlanningHostParams().solver else nav_factory(solver=solver)
