@@ -3,11 +3,13 @@ with ``--worlds DIR`` every scenario file in a folder (``hcnav worlds``), see ``
 
     hcnav eval [--seeds 3] [--scenarios a,b,...] [--ablation sim_validation,height_constrained]
                [--workers 2] [--out out/eval] [--time-limit S] [--cluster ray://HOST:PORT|auto]
+               [--robot biped|cassie]
     hcnav eval --worlds DIR [--workers 2] [--limit K] [--out out/eval-worlds-<DIR name>] [--cluster ...]
     hcnav eval [--worlds DIR] --report-only [--out DIR]
 
 Each run is ``hcnav run SCENARIO --inproc --seed N`` in its own process (``--workers`` at a time,
 here or on a Ray cluster: ``hcnav/run/batch.py``); seed 0 is the nominal start, others perturb it.
+``--robot`` picks the simulated robot of every run (``robot_host.robots.ROBOTS``, biped by default).
 A scenario is a paper scenario's name or a scenario file. Runs are latency-faithful (the planners
 and the map cost their compute budgets of simulated time, docs/run.md); ``--no-compute-delay`` runs
 plain lockstep. The summary table (Markdown and JSON) gives per
@@ -32,19 +34,23 @@ import numpy as np
 from hcnav.cli import fail
 from hcnav.cluster import ClusterError, check_address
 from hcnav.run.batch import Trial, run_trials
+from robot_host.robots import ROBOTS
 
 PAPER_SCENARIOS = ("sim_validation", "maze_2d", "height_constrained", "multiple_arches", "obstructed_door", "slopes")
 REPO = Path(__file__).resolve().parents[2]
 
 
-def trial_name(scenario: str, seed: int, feasible: bool, compute_delay: bool) -> str:
-    """The run's folder: ``height_constrained-s2``, ``-nofs`` without X_cfeas, ``-nodelay`` in plain lockstep."""
+def trial_name(scenario: str, seed: int, feasible: bool, compute_delay: bool, robot: str = ROBOTS[0]) -> str:
+    """The run's folder: ``height_constrained-s2``, ``-cassie`` with another robot than the default,
+    ``-nofs`` without X_cfeas, ``-nodelay`` in plain lockstep."""
     stem = Path(scenario).stem if scenario.endswith(".toml") else scenario
-    return f"{stem}-s{seed}{'' if feasible else '-nofs'}{'' if compute_delay else '-nodelay'}"
+    return (f"{stem}-s{seed}{'' if robot == ROBOTS[0] else '-' + robot}{'' if feasible else '-nofs'}"
+            f"{'' if compute_delay else '-nodelay'}")
 
 
 def paper_trials(scenarios: list[str], ablation: list[str], seeds: int, data_dir: str | None = None,
-                 compute_delay: bool = True, time_limit_s: float | None = None) -> list[tuple[Trial, dict]]:
+                 compute_delay: bool = True, time_limit_s: float | None = None,
+                 robot: str = ROBOTS[0]) -> list[tuple[Trial, dict]]:
     """Every (scenario, seed) with X_cfeas, then the ablation's without: each trial and what it is."""
     out = []
     for feasible, names in ((True, scenarios), (False, ablation)):
@@ -53,7 +59,8 @@ def paper_trials(scenarios: list[str], ablation: list[str], seeds: int, data_dir
                 args = ["--seed", str(seed)] + ([] if compute_delay else ["--no-compute-delay"])
                 args += ([] if feasible else ["--no-feasible-set"]) + (["--data-dir", data_dir] if data_dir else [])
                 args += ["--time-limit", f"{time_limit_s:g}"] if time_limit_s is not None else []
-                out.append((Trial(trial_name(scenario, seed, feasible, compute_delay), scenario, tuple(args)),
+                args += ["--robot", robot] if robot != ROBOTS[0] else []
+                out.append((Trial(trial_name(scenario, seed, feasible, compute_delay, robot), scenario, tuple(args)),
                             {"scenario": scenario, "seed": seed, "use_feasible_set": feasible}))
     return out
 
@@ -144,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="instead: every scenario file in DIR (e.g. from hcnav worlds), a table per world class")
     parser.add_argument("--limit", type=int, default=None, metavar="K", help="with --worlds: only the first K files")
     parser.add_argument("--seed", type=int, default=0, help="with --worlds: the run seed (0 = nominal start)")
+    parser.add_argument("--robot", choices=ROBOTS, default=ROBOTS[0], help="the simulated robot of every run (default biped)")
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be >= 1")
@@ -156,17 +164,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.worlds is not None:
         from hcnav.run.eval_worlds import eval_worlds_main
 
-        out = Path(args.out) if args.out != parser.get_default("out") else REPO / "out" / f"eval-worlds-{Path(args.worlds).name}"
+        # a world's run folder is its name: another robot gets its own default folder
+        suffix = "" if args.robot == ROBOTS[0] else f"-{args.robot}"
+        out = (Path(args.out) if args.out != parser.get_default("out")
+               else REPO / "out" / f"eval-worlds-{Path(args.worlds).name}{suffix}")
         if args.report_only:
             return report_only(out)
         return eval_worlds_main(Path(args.worlds), out, args.workers, args.limit, args.seed, args.data_dir,
-                                not args.no_compute_delay, cluster=args.cluster)
+                                not args.no_compute_delay, cluster=args.cluster, robot=args.robot)
     out = Path(args.out)
     if args.report_only:
         return report_only(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = paper_trials([s for s in args.scenarios.split(",") if s], [s for s in args.ablation.split(",") if s],
-                        args.seeds, args.data_dir, not args.no_compute_delay, args.time_limit)
+                        args.seeds, args.data_dir, not args.no_compute_delay, args.time_limit, args.robot)
     if not jobs:
         parser.error("nothing to run: no scenarios")
     what = {t.name: w for t, w in jobs}

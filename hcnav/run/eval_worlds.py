@@ -25,6 +25,7 @@ from hcnav.cluster import ClusterError
 from hcnav.run.batch import Trial, run_trials
 from hcnav.run.eval import _fmt, markdown_table
 from hcnav.run.supervisor import Supervisor
+from robot_host.robots import ROBOTS
 
 # A run ends within the supervisor's goal tolerance of the goal: the robot's path is compared with
 # the ground-truth shortest path to that disc, the shortest path to the goal minus the tolerance.
@@ -174,7 +175,7 @@ def worlds_markdown(classes: list[dict], rows: list[dict]) -> str:
 
 def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | None = None, seed: int = 0,
                      data_dir: str | None = None, compute_delay: bool = True, log=print,
-                     cluster: str | None = None, progress=None) -> int:
+                     cluster: str | None = None, progress=None, robot: str = ROBOTS[0]) -> int:
     """``progress``: the stream of the progress bar (default standard error)."""
     if limit is not None and limit < 1:
         log(f"hcnav eval: --limit must be >= 1, got {limit}")
@@ -195,6 +196,7 @@ def eval_worlds_main(folder: Path, out: Path, workers: int = 2, limit: int | Non
         args = ["--seed", str(seed), "--time-limit", f"{job['time_limit_s']:g}"]
         args += ["--data-dir", data_dir] if data_dir else []
         args += [] if compute_delay else ["--no-compute-delay"]
+        args += ["--robot", robot] if robot != ROBOTS[0] else []
         trials.append(Trial(job["world"], job["file"], tuple(args)))
 
     def row(world: str, result: dict | None) -> dict:

@@ -164,3 +164,17 @@ def test_a_local_ray_gives_the_results_of_the_local_pool(tmp_path):
     assert "Ray cluster auto" in ray.stdout and (tmp_path / "ray" / "report.html").exists()
     again = _eval(tmp_path / "ray", "--cluster", "auto")  # resumed: every run reused, Ray not needed for them
     assert again.returncode == 1 and again.stderr.count("(reused)") == 2
+
+
+def test_eval_passes_its_robot_to_every_run():
+    from hcnav.run.eval import paper_trials
+
+    biped = paper_trials(["sim_validation"], ["sim_validation"], 2)
+    cassie = paper_trials(["sim_validation"], ["sim_validation"], 2, robot="cassie")
+    assert len(biped) == len(cassie) == 4
+    assert all("--robot" not in trial.args for trial, _ in biped)  # the default robot: no flag
+    for trial, _ in cassie:
+        i = trial.args.index("--robot")
+        assert trial.args[i + 1] == "cassie"
+    # their own folders: an eval of one robot never reuses the other's finished runs
+    assert {t.name for t, _ in biped}.isdisjoint({t.name for t, _ in cassie})
