@@ -76,7 +76,7 @@ class CassieControllerConfig:
     lateral_velocity_ki: float = 0.05
     lateral_velocity_bias_limit_mps: float = 0.1
     # the step planner's CoM velocity: LIP prediction corrected toward the estimator's velocity
-    velocity_observer_time_constant_s: float = 0.05
+    velocity_observer_time_constant_s: float = 0.06
     lateral_step_gain: float = 0.8            # of the deadbeat gain, on the lateral orbit
     accel_limit_mps2: float = 0.5
     brake_accel_limit_mps2: float = 1.5       # vx, vy ramp on a stop (``braking``), as the biped's
