@@ -113,6 +113,8 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
         print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
               "(docs/ros2.md)", flush=True)
     extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
+    if robot_backend != "sim":  # the planners keep the robot's own body clear (planning_host.params.ROBOT_BODIES)
+        extra["planning_host"] = ["--robot", robot_backend]
     env = None
     if trace_dir is not None:
         from hcnav.run.waterfall import trace_env

@@ -1,6 +1,7 @@
 """The planning_host daemon: A*, local and reactive vSLIP planners, over Zenoh.
 
     python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|sqp_piqp|sqp|fatrop]
+                          [--robot biped|cassie|BACKEND]
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import dataclasses
 
 from runtime.config import HostConfig
 from runtime.daemon import daemon_main
-from planning_host.params import PlanningHostParams
+from planning_host.params import PlanningHostParams, for_robot
 from planning_host.planning_node import PlanningNode
 from planning_host.trajopt import HOST_SOLVERS
 
@@ -20,6 +21,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=list(HOST_SOLVERS), default=None,
                         help="the planners' solvers (default: the config's, else ipopt; docs/planners.md)")
     parser.add_argument("--slope-deg", type=float, default=None, help="which closed-loop data set to load")
+    parser.add_argument("--robot", default=None,
+                        help="plan for this robot's body (biped, cassie or a robot host backend: "
+                             "planning_host.params.ROBOT_BODIES; default: the config's parameters)")
 
 
 def make_node(config: HostConfig, args: argparse.Namespace) -> PlanningNode:
@@ -30,6 +34,8 @@ def make_node(config: HostConfig, args: argparse.Namespace) -> PlanningNode:
         params = dataclasses.replace(params, solver=args.solver)
     if args.slope_deg is not None:
         params = dataclasses.replace(params, slope_deg=args.slope_deg)
+    if args.robot is not None:
+        params = for_robot(params, args.robot)
     return PlanningNode(params)
 
 

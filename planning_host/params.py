@@ -7,6 +7,7 @@ rates. Each field's comment says why it has its value.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -200,3 +201,25 @@ class PlanningHostParams:
     @staticmethod
     def from_dict(raw: dict) -> "PlanningHostParams":
         return from_dict_strict(PlanningHostParams, raw, "planning_host params")
+
+
+# The planning host parameters that describe the robot's body, per simulated robot (the rest of
+# PlanningHostParams is the robot's closed-loop data and the planners' choices). The biped's are
+# the defaults above. Cassie has no knee ahead of it: its legs stay under the hips when it crouches
+# (the front-most part of its collision model is the pelvis, 0.18 m ahead of the pelvis origin,
+# at every height from 0.65 to 1.0 m; its hips reach 0.27 m to the side), so the knee point is
+# off; with the biped's knee point 0.47 m ahead of the crouched pelvis, the planners kept clear a
+# place Cassie's body never is, and height_constrained (seed 0) ended on an arch post.
+ROBOT_BODIES: dict[str, dict] = {
+    "biped": {},
+    "cassie": {"knee_radius_m": 0.0},
+}
+
+
+def for_robot(params: PlanningHostParams, robot: str) -> PlanningHostParams:
+    """``params`` with ``robot``'s body (ROBOT_BODIES; a ``cassie-udp:...`` backend is Cassie)."""
+    name = "cassie" if robot.startswith("cassie") else ("biped" if robot in ("sim", "udp") or robot.startswith("udp:")
+                                                        else robot)
+    if name not in ROBOT_BODIES:
+        raise ValueError(f"planning_host: no body for robot {robot!r} (known: {', '.join(ROBOT_BODIES)})")
+    return dataclasses.replace(params, **ROBOT_BODIES[name])

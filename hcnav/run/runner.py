@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planning_host.params import ROBOT_BODIES
 from runtime.config import default_config_path, load_host_config, loopback_endpoints
 from hcnav.run.supervisor import Supervisor
 
@@ -89,6 +90,7 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     planning = {"use_feasible_set": opts.use_feasible_set, **({"solver": opts.solver} if opts.solver else {})}
     if opts.data_dir:
         planning["data_dir"] = str(opts.data_dir)
+    planning.update(ROBOT_BODIES[opts.robot])  # the robot's body (knee point), then the run's overrides
     planning.update(dict(opts.planning_overrides))
     # The robot's command gate projects onto the same X_cfeas as the planner; the ablation
     # (--no-feasible-set) turns both off, or the gate would quietly repair the planner's commands.

@@ -1,6 +1,8 @@
 """The navigator core as shipped, in an idealised loop (tests/planning_host/core_loop.py): A* ->
 local goal -> local map -> local -> reactive -> command, the robot doing exactly what it is told."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -74,3 +76,29 @@ def test_walks_around_a_box_and_crouches_under_an_arch_to_the_goal(nav_factory, 
     assert len(nav.solve_times_s["reactive"]) <= 1000  # bounded statistics
     if solver == "sqp_piqp":  # warm starts by the SQP, the rare one it cannot finish by IPOPT
         assert solved_by.count("sqp") >= 0.95 * len(solved_by), {s: solved_by.count(s) for s in set(solved_by)}
+
+
+def test_each_robot_plans_for_its_own_body():
+    """Cassie's legs stay under its hips when it crouches: no knee point ahead. ``hcnav run
+    --robot`` and the planning daemon's ``--robot`` (which ``hcnav up --robot`` passes) apply it;
+    a run's own ``--planner`` overrides still win."""
+    from hcnav.run.runner import RunOptions, host_params
+    from planning_host.params import for_robot
+    from robot_host.robot_node import resolve_scenario
+
+    base = PlanningHostParams()
+    assert base.knee_radius_m > 0.0  # the biped's crouched knees
+    assert for_robot(base, "cassie").knee_radius_m == 0.0
+    assert for_robot(base, "cassie-udp:127.0.0.1:25000").knee_radius_m == 0.0
+    assert for_robot(base, "udp:127.0.0.1:9000") == for_robot(base, "biped") == base
+    with pytest.raises(ValueError, match="no body for robot"):
+        for_robot(base, "atlas")
+    scenario_file = "sim_validation"
+    scenario = resolve_scenario(scenario_file)
+    cassie = host_params(RunOptions(scenario=str(scenario_file), out=Path("."), robot="cassie"), scenario)
+    assert cassie["planning_host"]["knee_radius_m"] == 0.0
+    biped = host_params(RunOptions(scenario=str(scenario_file), out=Path(".")), scenario)
+    assert "knee_radius_m" not in biped["planning_host"]
+    chosen = host_params(RunOptions(scenario=str(scenario_file), out=Path("."), robot="cassie",
+                                    planning_overrides=(("knee_radius_m", 0.05),)), scenario)
+    assert chosen["planning_host"]["knee_radius_m"] == 0.05
