@@ -94,7 +94,7 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them."""
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
-    from robot_host.robots import check_backend
+    from robot_host.robots import check_backend, robot_of
 
     try:
         check_backend(robot_backend)
@@ -113,8 +113,9 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
         print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
               "(docs/ros2.md)", flush=True)
     extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
-    if robot_backend != "sim":  # the planners keep the robot's own body clear (planning_host.params.ROBOT_BODIES)
-        extra["planning_host"] = ["--robot", robot_backend]
+    robot = robot_of(robot_backend)
+    if robot is not None:  # the planners keep the robot's own body clear (planning_host.params.ROBOT_BODIES)
+        extra["planning_host"] = ["--robot", robot]
     env = None
     if trace_dir is not None:
         from hcnav.run.waterfall import trace_env

@@ -38,13 +38,14 @@ import scipy.sparse as sp
 __all__ = ["ConvexSqp", "SqpResult"]
 
 
-def _nz(m: ca.SX) -> ca.SX:
-    """A sparse matrix's structural nonzeros, column-major (its CCS order), as a dense vector."""
-    return ca.vertcat(*m.nonzeros()) if m.nnz() else ca.SX(0, 1)
-
 ARMIJO = 1e-4  # sufficient decrease of the merit, as a share of its slope bound
 MIN_STEP_SHARE = 1e-3  # backtracking gives up below this step share
 QP_EPS = 1e-7  # PIQP's absolute tolerance (residuals and duality gap)
+
+
+def _nz(m: ca.SX) -> ca.SX:
+    """A sparse matrix's structural nonzeros, column-major (its CCS order), as a dense vector."""
+    return ca.vertcat(*m.nonzeros()) if m.nnz() else ca.SX(0, 1)
 
 
 @dataclasses.dataclass(frozen=True)

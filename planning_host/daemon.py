@@ -1,7 +1,7 @@
 """The planning_host daemon: A*, local and reactive vSLIP planners, over Zenoh.
 
     python -m planning_host [--config FILE] [--no-feasible-set] [--solver ipopt|sqp_piqp|sqp|fatrop]
-                          [--robot biped|cassie|BACKEND]
+                          [--robot biped|cassie]
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="the planners' solvers (default: the config's, else ipopt; docs/planners.md)")
     parser.add_argument("--slope-deg", type=float, default=None, help="which closed-loop data set to load")
     parser.add_argument("--robot", default=None,
-                        help="plan for this robot's body (biped, cassie or a robot host backend: "
-                             "planning_host.params.ROBOT_BODIES; default: the config's parameters)")
+                        help="plan for this robot's body (biped or cassie: planning_host.params.ROBOT_BODIES; "
+                             "default: the config's parameters)")
 
 
 def make_node(config: HostConfig, args: argparse.Namespace) -> PlanningNode:

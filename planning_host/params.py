@@ -217,9 +217,7 @@ ROBOT_BODIES: dict[str, dict] = {
 
 
 def for_robot(params: PlanningHostParams, robot: str) -> PlanningHostParams:
-    """``params`` with ``robot``'s body (ROBOT_BODIES; a ``cassie-udp:...`` backend is Cassie)."""
-    name = "cassie" if robot.startswith("cassie") else ("biped" if robot in ("sim", "udp") or robot.startswith("udp:")
-                                                        else robot)
-    if name not in ROBOT_BODIES:
+    """``params`` with ``robot``'s body (ROBOT_BODIES)."""
+    if robot not in ROBOT_BODIES:
         raise ValueError(f"planning_host: no body for robot {robot!r} (known: {', '.join(ROBOT_BODIES)})")
-    return dataclasses.replace(params, **ROBOT_BODIES[name])
+    return dataclasses.replace(params, **ROBOT_BODIES[robot])

@@ -27,13 +27,12 @@ from runtime.node import Context, Node
 from robot_host.closed_loop import ControlLoop
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
+from robot_host.robots import UDP_ROBOTS
 from robot_host.sim import build_controller
 from robot_host.udp_bridge import LinkEvent, LinkTimeout, UdpBridgeBackend, UdpBridgeConfig, parse_target
 from robot_host.udp_sim import make_wire
 from runtime.realtime import request_realtime
 
-# target prefix -> robot
-TARGETS = {"udp": "biped", "cassie-udp": "cassie"}
 
 
 class RobotBridgeNode(Node):
@@ -43,9 +42,9 @@ class RobotBridgeNode(Node):
                  link: UdpBridgeConfig = UdpBridgeConfig(), local_port: int | None = None,
                  control_priority: int = 0) -> None:
         kind = target.partition(":")[0]
-        if kind not in TARGETS:
+        if kind not in UDP_ROBOTS:
             raise ValueError(f"robot address must look like udp:HOST:PORT or cassie-udp:HOST:PORT, got {target!r}")
-        self.robot = TARGETS[kind]
+        self.robot = UDP_ROBOTS[kind]
         self.robot_addr = parse_target(target, kind)
         self.wire = make_wire(self.robot)
         self.local_port = self.wire.default_local_port if local_port is None else local_port

@@ -14,6 +14,7 @@ from __future__ import annotations
 ROBOTS = ("biped", "cassie")   # the simulated robots; the first is the default
 BACKENDS = "sim, " + ", ".join(ROBOTS) + ", udp:HOST:PORT or cassie-udp:HOST:PORT"
 UDP_PREFIXES = ("udp:", "cassie-udp:")
+UDP_ROBOTS = {"udp": "biped", "cassie-udp": "cassie"}  # a UDP backend's prefix -> the robot behind it
 
 
 def check_backend(text: str) -> str:
@@ -21,3 +22,10 @@ def check_backend(text: str) -> str:
     if text != "sim" and text not in ROBOTS and not text.startswith(UDP_PREFIXES):
         raise ValueError(f"robot backend {text!r}: use {BACKENDS}")
     return text
+
+
+def robot_of(backend: str) -> str | None:
+    """The robot a backend runs (``biped``, ``cassie``), or None for ``sim`` (the config says)."""
+    if backend in ROBOTS:
+        return backend
+    return UDP_ROBOTS.get(backend.partition(":")[0]) if backend.startswith(UDP_PREFIXES) else None

@@ -85,12 +85,15 @@ def test_each_robot_plans_for_its_own_body():
     from hcnav.run.runner import RunOptions, host_params
     from planning_host.params import for_robot
     from robot_host.robot_node import resolve_scenario
+    from robot_host.robots import robot_of
 
     base = PlanningHostParams()
     assert base.knee_radius_m > 0.0  # the biped's crouched knees
     assert for_robot(base, "cassie").knee_radius_m == 0.0
-    assert for_robot(base, "cassie-udp:127.0.0.1:25000").knee_radius_m == 0.0
-    assert for_robot(base, "udp:127.0.0.1:9000") == for_robot(base, "biped") == base
+    # hcnav up passes the robot behind a backend (robot_of); "sim" leaves it to the config
+    assert for_robot(base, robot_of("cassie-udp:127.0.0.1:25000")).knee_radius_m == 0.0
+    assert for_robot(base, robot_of("udp:127.0.0.1:9000")) == for_robot(base, "biped") == base
+    assert robot_of("sim") is None
     with pytest.raises(ValueError, match="no body for robot"):
         for_robot(base, "atlas")
     scenario_file = "sim_validation"
