@@ -13,7 +13,7 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `no_return_max_fraction` | 0.5 | above this share of blank pixels, no ray without return is trusted |
 | `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
-| `outlier_method` | "statistical" | outlier removal: Open3D's "statistical" or "radius" on the cloud, "image" (isolated pixels, below: ~10 ms less per frame, but about 4 times the spurious obstacle cells under noise) or "none" |
+| `outlier_method` | "statistical" | outlier removal: "statistical" (Open3D's statistical filter, same result computed by `outliers.py` in about 2.7 ms a frame) or Open3D's "radius" on the cloud, "image" (isolated pixels, below: ~2.5 ms less per frame, but about 4 times the spurious obstacle cells under noise) or "none" |
 | `outlier_pixel_neighbors`, `outlier_depth_tol_m` | 2, 0.05 | "image": a return needs this many of its 8 neighbour pixels within tol + 3 k d^2 of its depth |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |

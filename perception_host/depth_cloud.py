@@ -15,8 +15,10 @@ x right, y down, z forward (docs/ARCHITECTURE.md):
 Steps: with `outlier_method = "image"`, isolated pixels dropped (a return with fewer than
 `outlier_pixel_neighbors` of its 8 neighbours at a similar depth); back-projection (Open3D
 `PointCloud.create_from_depth_image`, depth truncated at `max_depth_m`), depths below
-`min_depth_m` dropped, voxel down-sampling (Open3D), with "statistical" (the default) or "radius"
-Open3D's outlier removal on the cloud, transform to the world. Pixels with no return (d = 0) or beyond
+`min_depth_m` dropped, voxel down-sampling (Open3D), with "statistical" (the default; Open3D's
+statistical outlier removal, computed by `outliers.statistical_inliers` with the same result in
+about a third of the time) or "radius" (Open3D's) outlier removal on the cloud, transform to the
+world. Pixels with no return (d = 0) or beyond
 `max_depth_m` become unit ray directions in the world: the space along them up to `max_depth_m` was
 seen empty, unless they may hide a surface closer than the minimum range (next to near returns, or
 most of the image blank; see `_trusted_no_return`). Pixels closer than `min_depth_m` carry no
@@ -33,6 +35,14 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from perception_host.config import PerceptionConfig
+from perception_host.outliers import statistical_inliers
+
+
+SEARCH_CELL_PER_VOXEL = 0.7
+"""Neighbour-search cubes of the statistical filter, in down-sampling voxels (speed only: 0.7
+took 2.6 ms a frame against 3.6 ms at 1.0 and 3.6 ms at 0.5)."""
+DEFAULT_SEARCH_VOXEL_M = 0.05
+"""The voxel that sets the search cubes when down-sampling is off."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,9 +101,10 @@ def depth_to_cloud(depth_m: NDArray, fx: float, fy: float, cx: float, cy: float,
         cloud = cloud.select_by_index(np.flatnonzero(keep))
     if config.downsample_voxel_m > 0 and len(cloud.points) > 0:
         cloud = cloud.voxel_down_sample(config.downsample_voxel_m)
-    cloud = _remove_outliers(cloud, config)
-    cloud.transform(pose)
-    points_world = np.array(cloud.points, dtype=np.float64).reshape(-1, 3)
+    cloud, keep = _remove_outliers(cloud, config)
+    cloud.transform(pose)  # then select: cheaper than Open3D's select_by_index before it
+    points_world = np.asarray(cloud.points, dtype=np.float64).reshape(-1, 3)
+    points_world = points_world.copy() if keep is None else points_world[keep]
 
     if config.carve_no_return:
         v, u = np.nonzero(_trusted_no_return(depth, config))
@@ -147,16 +158,19 @@ def _isolated_pixels(depth: NDArray[np.float32], config: PerceptionConfig) -> ND
     return (depth > 0) & (agree < config.outlier_pixel_neighbors)
 
 
-def _remove_outliers(cloud: o3d.geometry.PointCloud,
-                     config: PerceptionConfig) -> o3d.geometry.PointCloud:
+def _remove_outliers(cloud: o3d.geometry.PointCloud, config: PerceptionConfig
+                     ) -> tuple[o3d.geometry.PointCloud, NDArray[np.int64] | None]:
+    """The cloud and the indices of its points to keep (None: all)."""
     count = len(cloud.points)
     if config.outlier_method in ("none", "image") or count == 0:
-        return cloud
+        return cloud, None
     if config.outlier_method == "statistical":
         if count <= config.outlier_neighbors:
-            return cloud
-        filtered, _ = cloud.remove_statistical_outlier(config.outlier_neighbors,
-                                                       config.outlier_std_ratio)
-        return filtered
+            return cloud, None
+        # Open3D's remove_statistical_outlier, same indices (outliers.py)
+        cell_m = SEARCH_CELL_PER_VOXEL * (config.downsample_voxel_m or DEFAULT_SEARCH_VOXEL_M)
+        keep = statistical_inliers(np.asarray(cloud.points), config.outlier_neighbors,
+                                   config.outlier_std_ratio, cell_m)
+        return cloud, (None if keep.size == count else keep)
     filtered, _ = cloud.remove_radius_outlier(config.outlier_min_points, config.outlier_radius_m)
-    return filtered
+    return filtered, None

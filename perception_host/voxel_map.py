@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -247,15 +248,13 @@ class VoxelMap:
 
         free_lin, free_layer = self._free_samples(origin, dirs, ranges_m,
                                                   cloud.no_return_dirs_world)
-        _or_bits(self._free_bins.reshape(-1), free_lin,
-                 np.left_shift(np.uint8(1), free_layer.astype(np.uint8)))
+        _or_bits(self._free_bins.reshape(-1), free_lin, free_layer)
 
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
-        missed = free_lin
-        counts = flat_misses[missed] + 1
-        flat_misses[missed] = counts  # duplicates count once (buffered fancy indexing)
-        over_cap = missed[counts + flat_hits[missed] > cfg.count_cap]
+        # each voxel crossed counts one miss per frame however many samples fell in it
+        over_cap = _count_misses(flat_misses, flat_hits, self._observed.reshape(-1), free_lin,
+                                 np.float32(cfg.count_cap))
 
         touched = np.zeros(0, dtype=np.int64)
         if hit_lin_in.size:
@@ -291,9 +290,7 @@ class VoxelMap:
             self._up_height_sum_m.reshape(-1)[full] *= 0.5
             self._up_hits.reshape(-1)[full] *= 0.5
             self._xy_sum_m.reshape(-1, 2)[full] *= 0.5
-        flat_obs = self._observed.reshape(-1)
-        flat_obs[free_lin] = True
-        flat_obs[hit_lin_in] = True
+        self._observed.reshape(-1)[hit_lin_in] = True  # the crossed ones in _count_misses
         self.frames += 1
 
     def _free_samples(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
@@ -315,7 +312,6 @@ class VoxelMap:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the
         # camera, k = 0 .. ceil(L_r / s - jitter_r) - 1 (all inside the ray's free length L_r).
-        # Per-ray values are spread to the samples with np.repeat (cheaper than gathering).
         s = cfg.voxel_size_m
         x0, y0 = self._origin_xy_m
         origin_vox = (origin - np.array([x0, y0, cfg.z_min_m])) / s
@@ -325,20 +321,12 @@ class VoxelMap:
         if total == 0:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         first = np.cumsum(steps) - steps
-        t_vox = np.arange(total, dtype=np.float32)
-        t_vox -= np.repeat((first - jitter).astype(np.float32), steps)
-        ny, nx, nz = self.shape
-        coords = []
-        for axis, size in ((0, nx), (1, ny), (2, nz)):
-            c = np.repeat(dirs[:, axis].astype(np.float32), steps)
-            c *= t_vox
-            c += np.float32(origin_vox[axis])
-            coords.append(c)
-        ix, iy, iz = (np.floor(c).astype(np.int64) for c in coords)
-        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny) & (iz >= 0) & (iz < nz)
-        z_frac = coords[2][inside] - iz[inside]
-        layer = np.minimum((z_frac * FREE_BINS_PER_VOXEL).astype(np.int64), FREE_BINS_PER_VOXEL - 1)
-        return (iy[inside] * nx + ix[inside]) * nz + iz[inside], layer
+        lin = np.empty(total, dtype=np.int64)
+        layer = np.empty(total, dtype=np.int64)
+        inside = _march(np.ascontiguousarray(dirs, dtype=np.float32),
+                        (first - jitter).astype(np.float32), steps,
+                        origin_vox.astype(np.float32), self.shape, lin, layer)
+        return lin[:inside], layer[:inside]
 
     # ------------------------------------------------------------------ indexing
 
@@ -382,14 +370,68 @@ class VoxelMap:
         self.recentres += 1
 
 
-def _or_bits(flat: NDArray[np.uint8], index: NDArray[np.int64], bits: NDArray[np.uint8]) -> None:
-    """flat[index[i]] |= bits[i] for all i, duplicates included (np.bitwise_or.at, without its
-    per-element cost): a buffered |= keeps one write per voxel, so the samples whose bit did not
-    land are applied again until none is left (a voxel gains a bit each round)."""
-    while index.size:
-        flat[index] = flat[index] | bits
-        missing = (flat[index] & bits) == 0
-        index, bits = index[missing], bits[missing]
+@numba.njit(cache=True)
+def _march(dirs, start, steps, origin_vox, shape, lin, layer):  # pragma: no cover - compiled
+    """The free-ray samples of `_free_samples`, in ray order: sample m of ray r (m < steps[r]) at
+    t = (first_r + m) - start[r] voxels, start[r] = first_r - jitter_r (float32 as the
+    vectorised form computed it: the same voxels and layers bit for bit); writes the flat index
+    and layer of each sample inside the map to `lin`, `layer` and returns their count."""
+    ny, nx, nz = shape
+    ox = origin_vox[0]
+    oy = origin_vox[1]
+    oz = origin_vox[2]
+    out = 0
+    sample = 0
+    for r in range(dirs.shape[0]):
+        dx = dirs[r, 0]
+        dy = dirs[r, 1]
+        dz = dirs[r, 2]
+        s0 = start[r]
+        for m in range(steps[r]):
+            t = np.float32(sample) - s0
+            sample += 1
+            cx = dx * t + ox
+            cy = dy * t + oy
+            cz = dz * t + oz
+            ix = int(np.floor(cx))
+            iy = int(np.floor(cy))
+            iz = int(np.floor(cz))
+            if ix < 0 or ix >= nx or iy < 0 or iy >= ny or iz < 0 or iz >= nz:
+                continue
+            lin[out] = (iy * nx + ix) * nz + iz
+            b = int((np.float64(cz) - iz) * FREE_BINS_PER_VOXEL)
+            layer[out] = min(b, FREE_BINS_PER_VOXEL - 1)
+            out += 1
+    return out
+
+
+@numba.njit(cache=True)
+def _count_misses(misses, hits, observed, index, cap):  # pragma: no cover - compiled
+    """misses[v] += 1 once for each distinct v of `index` (however often it occurs), observed[v]
+    set; returns the distinct v with misses + hits > cap afterwards. The first occurrence stores
+    -(misses + 1) as a mark (counts are never negative), the second pass restores the sign."""
+    for i in range(index.shape[0]):
+        v = index[i]
+        if misses[v] >= 0:
+            misses[v] = -misses[v] - np.float32(1.0)
+    full = np.empty(index.shape[0], dtype=np.int64)
+    count = 0
+    for i in range(index.shape[0]):
+        v = index[i]
+        if misses[v] < 0:
+            misses[v] = -misses[v]
+            observed[v] = True
+            if misses[v] + hits[v] > cap:
+                full[count] = v
+                count += 1
+    return full[:count]
+
+
+@numba.njit(cache=True)
+def _or_bits(flat, index, layer):  # pragma: no cover - compiled
+    """flat[index[i]] |= 1 << layer[i] for all i, duplicates included."""
+    for i in range(index.shape[0]):
+        flat[index[i]] |= np.uint8(1 << layer[i])
 
 
 def _group(values: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
