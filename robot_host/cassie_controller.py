@@ -159,9 +159,9 @@ class CassieController(GaitController):
         return None if self.last_state is None else float(self.last_state.q_z_m)
 
     def estimated_heading_slope_deg(self) -> float | None:
-        """None: Cassie's estimator assumes flat ground and estimates no slope (docs/cassie.md);
-        the command gate then uses its flat-ground X_cfeas."""
-        return None
+        """The last tick's estimated ground slope along the heading, degrees (+ uphill; None before
+        the first tick)."""
+        return None if self.last_state is None else math.degrees(math.atan(self.last_state.ground_slope[0]))
 
     @property
     def phase(self) -> float:
@@ -238,9 +238,14 @@ class CassieController(GaitController):
         return -moment / float(est.legs[leg].hip_axes[1, 2])
 
     def _foot_flat(self, est: CassieState, leg: int, tau: np.ndarray, kp: float, kd: float) -> None:
-        """Foot motor: level the sole in the world (its heel-to-toe line horizontal)."""
+        """Foot motor: the sole along the estimated ground (its heel-to-toe line d in the plane
+        z = g . (x, y): d_z = g_x d_x + g_y d_y in the heading frame; level on flat ground)."""
         ls = est.legs[leg]
-        sz = float(est.rot[2] @ ls.sole_dir)          # world z of the sole direction
+        d = est.rot @ ls.sole_dir                     # world axes
+        c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+        gx, gy = est.ground_slope
+        # world z of the sole direction above the ground plane's rise along it
+        sz = float(d[2]) - (gx * (c * d[0] + s * d[1]) + gy * (-s * d[0] + c * d[1]))
         gain = float(est.rot[2] @ ls.sole_turn)       # d sz / d q_foot
         if abs(gain) < 0.2:
             return
@@ -324,7 +329,9 @@ class CassieController(GaitController):
         period = cfg.step_time_s
         s, fx, fy, lift = self._swing_curve(est, leg, t_in_step)
         stance_foot = est.feet_rel_pelvis_m[1 - leg]
-        target = self._to_pelvis(est, (stance_foot[0] + fx, stance_foot[1] + fy, stance_foot[2] + lift))
+        gx, gy = est.ground_slope
+        target = self._to_pelvis(est, (stance_foot[0] + fx, stance_foot[1] + fy,
+                                       stance_foot[2] + gx * fx + gy * fy + lift))
         prev = self._swing_prev
         self._swing_prev = target
         vel_target = np.zeros(3) if prev is None else (target - prev) / cfg.control_period_s

@@ -11,7 +11,16 @@ the biped's (``estimator.py``) on Cassie's kinematics (``cassie_kinematics``):
   dp_s the point's velocity from the measured joint rates. In double support (``stance_leg`` BOTH)
   the two feet are averaged.
 - Walking height q_z = -(R p_s)_z + rho (rho: the foot capsule's radius), the pelvis origin above
-  the ground under the stance foot (flat ground: the ground-slope update of the biped is not used).
+  the ground under the stance foot.
+- Ground gradient g (world axes) from the stance sole: a loaded stance foot (shin spring torque
+  at least ``slope_load_n_m``) lies along the ground, so its heel-to-toe direction d (world)
+  rises by the ground's slope along it, d_z / |d_xy| = g . u with u = d_xy / |d_xy|; each such
+  tick takes one normalised-LMS step g += k (d_z / |d_xy| - g . u) u, k = dt /
+  ``slope_time_constant_s``, |g| at most ``max_slope``. Only the slope along the foot is seen (a
+  capsule sole is a line): across the feet g keeps what turns of the heading showed. The biped's
+  foothold-step filter does not serve here: Cassie's switch at a fixed step time often finds the
+  new foot still 2-4 cm in the air on an incline, which reads as a steeper incline, which lifts the
+  next swing target higher still (measured: 0.26 for the slopes scenario's 0.176).
 - Velocity: complementary filter v <- v + (R a - g) dt, v <- v + (dt / tau_v)(v_kin - v) (the
   accelerometer at the IMU, 9 cm from the pelvis origin; the lever arm's terms are left out).
 - The centre of mass relative to the pelvis comes from the model posed by the encoders.
@@ -47,10 +56,17 @@ SHIN_SPRING_NM_PER_RAD = 1500.0
 @dataclass(frozen=True)
 class CassieEstimatorConfig:
     velocity_time_constant_s: float = 0.03
+    slope_time_constant_s: float = 0.1
+    slope_load_n_m: float = 100.0
+    max_slope: float = 0.35
 
     def __post_init__(self) -> None:
-        if not (self.velocity_time_constant_s > 0 and math.isfinite(self.velocity_time_constant_s)):
-            raise ValueError(f"velocity_time_constant_s must be > 0, got {self.velocity_time_constant_s!r}")
+        for name in ("velocity_time_constant_s", "slope_time_constant_s", "slope_load_n_m"):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not 0.0 <= self.max_slope < 1.0:
+            raise ValueError(f"max_slope must be in [0, 1), got {self.max_slope!r}")
 
 
 class CassieState(NamedTuple):
@@ -72,6 +88,7 @@ class CassieState(NamedTuple):
     feet_rel_pelvis_m: tuple[np.ndarray, np.ndarray]   # contact points
     legs: tuple[LegState, LegState]  # pelvis-frame kinematics
     leg_load_n_m: tuple[float, float]   # shin spring torque, positive when loaded
+    ground_slope: tuple[float, float]   # dz/dx, dz/dy of the ground, heading frame
 
 
 def _heading(yaw: float, v: np.ndarray) -> np.ndarray:
@@ -91,6 +108,23 @@ class CassieEstimator:
     def reset(self) -> None:
         self._vel_world: np.ndarray | None = None
         self._last_stamp_s: float | None = None
+        self._slope = (0.0, 0.0)
+
+    def _sole_slope_step(self, sole_world: np.ndarray, dt: float) -> None:
+        """One normalised-LMS step of the ground gradient on a loaded stance sole (module docstring)."""
+        cfg = self.config
+        run = math.hypot(float(sole_world[0]), float(sole_world[1]))
+        if run < 0.5:
+            return
+        ux, uy = float(sole_world[0]) / run, float(sole_world[1]) / run
+        gx, gy = self._slope
+        err = float(sole_world[2]) / run - (gx * ux + gy * uy)
+        k = min(1.0, dt / cfg.slope_time_constant_s)
+        gx, gy = gx + k * err * ux, gy + k * err * uy
+        norm = math.hypot(gx, gy)
+        if norm > cfg.max_slope:
+            gx, gy = gx * cfg.max_slope / norm, gy * cfg.max_slope / norm
+        self._slope = (gx, gy)
 
     def update(self, reading: SensorReading, stance_leg: int) -> CassieState:
         if stance_leg not in (cc.LEFT, cc.RIGHT, BOTH):
@@ -123,6 +157,10 @@ class CassieEstimator:
             self._vel_world = pred + k * (v_kin - pred)
         jp = reading.joint_pos_rad
         loads = tuple(-SHIN_SPRING_NM_PER_RAD * float(jp[i]) for i in self._shin)
+        if stance_leg != BOTH and loads[stance_leg] >= self.config.slope_load_n_m and dt > 0.0:
+            self._sole_slope_step(rot @ legs[stance_leg].sole_dir, dt)
+        gx, gy = self._slope
+        cy, sy = math.cos(yaw), math.sin(yaw)
         feet = tuple(_heading(yaw, rot @ leg.foot_m) for leg in legs)
         v = _heading(yaw, self._vel_world)
         return CassieState(
@@ -131,4 +169,5 @@ class CassieEstimator:
             pelvis_rel_stance_m=_heading(yaw, r_world),
             com_rel_pelvis_m=_heading(yaw, rot @ legs[0].com_m), vel_mps=v,
             q_z_m=float(r_world[2]) + FOOT_RADIUS_M, q_z_rate_mps=float(v[2]),
-            feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads)
+            feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads,
+            ground_slope=(cy * gx + sy * gy, -sy * gx + cy * gy))

@@ -107,7 +107,7 @@ def state_message(controller: WalkingController, fallen: bool, path: CommandPath
     if est is not None:
         yaw, yaw_rate, height = float(est.yaw_rad), float(est.yaw_rate_radps), float(est.q_z_m)
         vel = np.array([float(est.vel_mps[0]), float(est.vel_mps[1])])
-        slope = controller.estimated_heading_slope_deg()   # None: no slope estimate (Cassie), flat
+        slope = controller.estimated_heading_slope_deg()   # None before the first tick: flat
         slope_deg = 0.0 if slope is None else slope
     if fallen:
         mode = m.ControllerMode.FALLEN

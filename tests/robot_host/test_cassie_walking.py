@@ -196,3 +196,37 @@ def test_lateral_stepping_follows_sideways_commands_that_change_sign_every_half_
     # short of the reach limit (max_step_m 0.6)
     assert walk.max_abs_vy_mps < 1.0, walk
     assert walk.touchdowns >= 50 and walk.max_separation_m < 0.55, walk
+
+
+def test_walks_crouched_up_and_down_10_degree_slopes_and_estimates_them():
+    """At 0.72 m (the slopes scenario's arch height) over a 4 m incline, a 2 m plateau and a 4 m
+    decline of 10 degrees: the stance sole's slope estimate (docs/cassie.md) follows the ground,
+    and the swing foot and sole follow the estimate; on flat-ground targets Cassie fell on the
+    incline at x = 2.1 m."""
+    from simworld import worlds
+    rise = 4.0 * math.tan(math.radians(10.0))
+    scenario = worlds.Scenario(
+        name="slopes_only",
+        ground=worlds.Ground("profile", ((1.5, 0.0), (5.5, rise), (7.5, rise), (11.5, 0.0))),
+        map_extent=worlds.MapExtent((-1.5, 15.0), (-2.5, 2.5)))
+    sim = ClosedLoopSim(scenario, robot="cassie")
+    sim.set_command(WalkCommand(0.35, 0.0, 0.72, 0.0))
+    flat, incline, decline = [], [], []
+    for _ in range(int(26.0 / 0.05)):
+        sim.step(100)
+        assert not sim.monitor.fallen, sim.monitor.events
+        x, slope = float(sim.data.qpos[0]), sim.controller.last_state.ground_slope[0]
+        (flat if x < 1.3 else incline if 2.5 < x < 5.0 else decline if x > 8.5 else []).append(slope)
+    tan10 = math.tan(math.radians(10.0))
+    assert flat and incline and decline, (len(flat), len(incline), len(decline))   # got past x = 8.5
+    assert max(abs(s) for s in flat) < 0.02
+    assert abs(np.mean(incline) - tan10) < 0.02 and min(incline) > tan10 - 0.05
+    assert abs(np.mean(decline) + tan10) < 0.03
+
+
+def test_cassie_estimator_config_is_validated():
+    from robot_host.cassie_estimator import CassieEstimatorConfig
+    for bad in ({"slope_time_constant_s": 0.0}, {"slope_load_n_m": -1.0}, {"max_slope": 1.0},
+                {"velocity_time_constant_s": math.nan}):
+        with pytest.raises(ValueError):
+            CassieEstimatorConfig(**bad)
