@@ -201,6 +201,8 @@ VARIANTS = {
     "sqp_piqp_facets": (_IPOPT, _SQP_PIQP, False, True, {"cfeas_form": "facets"}),
     # ... the local planner too, warm-started from its previous plan (its first solve by IPOPT)
     "sqp_piqp_local_warm": (_SQP_PIQP, _SQP_PIQP, True, True, {}),
+    # the step tolerance before it became 1e-3 (SolverOptions.sqp_step_tol)
+    "sqp_piqp_tol_1e-4": (_IPOPT, {**_SQP_PIQP, "sqp_step_tol": 1e-4}, False, True, {}),
     "fatrop": (_FATROP, _FATROP, False, False, {}),
     # fatrop's own tolerance at 1e-4: on the facet form it otherwise stalls at dual infeasibility
     # 1.5e-5 after converging (1 of 279 recorded reactive problems failed with it, 6 of 70 without)

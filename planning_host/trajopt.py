@@ -107,7 +107,11 @@ class SolverOptions:
     sqp_max_iter: int = 15  # the SQP's iteration cap (it starts near the solution; IPOPT retries)
     qp_max_iter: int = 1000  # the QP solver's iteration cap (qrqp; 100 failed a quarter of the warm solves)
     piqp_max_iter: int = 100  # PIQP's iteration cap (it takes 15-20; one that has not converged in 100 will not)
-    sqp_step_tol: float = 1e-4  # the PIQP SQP stops once its step is at most this (and constraints hold)
+    # the PIQP SQP stops once its step is at most this (and the constraints hold). It converges
+    # linearly (rate about 0.4-0.5 near the solution, the constraints' curvature left out), so
+    # the last decades cost an iteration each: at 1e-3 its plans stay within 2.6e-3 of IPOPT's,
+    # as at 1e-4, in 3.6 iterations instead of 4.0 (docs/planners.md, "Fourth round")
+    sqp_step_tol: float = 1e-3
     convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
     compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
     hessian: str = "exact"  # the SQP's Hessian: "exact" (of the Lagrangian) or "cost" (the cost's, constant, convex)
