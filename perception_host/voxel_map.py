@@ -37,6 +37,11 @@ Rays are sampled at one voxel per step with a deterministic per-ray offset that 
 frame (a vectorised stand-in for exact voxel traversal); at most `max_free_rays` rays per frame carve
 free space (evenly chosen among returns and no-returns). Recentring (`recentre_margin_m` > 0) shifts
 the array by whole cells so the camera stays inside the extent; what leaves is forgotten.
+
+A frame's update is compiled (numba): the ray march (`_march`), the layer bits and once-per-frame
+misses (`_carve`) and the hit bookkeeping with the halving at the cap (`_count_hits`) leave the
+arrays numpy's unbuffered ufuncs (np.unique, np.minimum.at, np.bincount) left, bit for bit
+(tests/perception_host/test_voxel_map_compiled.py).
 """
 
 from __future__ import annotations
@@ -77,6 +82,8 @@ class VoxelMap:
         self._misses = np.zeros(self.shape, dtype=np.float32)
         self._observed = np.zeros(self.shape, dtype=bool)
         self._free_bins = np.zeros(self.shape, dtype=np.uint8)
+        # scratch of integrate (not map state): a hit voxel's group in the frame, -1 elsewhere
+        self._group_of = np.full(self._hits.size, -1, dtype=np.int32)
         self._origin_xy_m: tuple[float, float] | None = None
         self.frames = 0
         self.recentres = 0
@@ -246,57 +253,31 @@ class VoxelMap:
         hit_z = points[inside, 2] - terrain_height_m(cfg.terrain_profile, points[inside, 0])
         hit_xy = points[inside, :2] - np.asarray(self._origin_xy_m)
 
-        free_lin, free_layer = self._free_samples(origin, dirs, ranges_m,
-                                                  cloud.no_return_dirs_world)
-        _or_bits(self._free_bins.reshape(-1), free_lin, free_layer)
-
         flat_hits = self._hits.reshape(-1)
         flat_misses = self._misses.reshape(-1)
-        # each voxel crossed counts one miss per frame however many samples fell in it
-        over_cap = _count_misses(flat_misses, flat_hits, self._observed.reshape(-1), free_lin,
-                                 np.float32(cfg.count_cap))
+        flat_observed = self._observed.reshape(-1)
+        # free-space bits, and one miss per frame for each voxel crossed however many samples
+        # fell in it; over_cap: crossed voxels with hits + misses > count_cap afterwards
+        over_cap = self._carve_free(origin, dirs, ranges_m, cloud.no_return_dirs_world)
 
-        touched = np.zeros(0, dtype=np.int64)
+        rising = np.zeros(hit_lin_in.size, dtype=np.bool_)
         if hit_lin_in.size:
-            unique_hits, inverse = _group(hit_lin_in)
-            frame_min_z = np.full(unique_hits.size, np.inf)
-            np.minimum.at(frame_min_z, inverse, hit_z)
-            self._height_sum_m.reshape(-1)[unique_hits] += frame_min_z.astype(np.float32)
             # rising relative to the terrain under the return (a ceiling parallel to a slope)
             x_hit = points[inside, 0]
             slope = (terrain_height_m(cfg.terrain_profile, x_hit + 0.01)
                      - terrain_height_m(cfg.terrain_profile, x_hit - 0.01)) / 0.02
             rising = dirs[inside, 2] - slope * dirs[inside, 0] > RISING_DIR_Z
-            if rising.any():
-                up_voxels, up_inverse = _group(hit_lin_in[rising])
-                up_min_z = np.full(up_voxels.size, np.inf)
-                np.minimum.at(up_min_z, up_inverse, hit_z[rising])
-                self._up_height_sum_m.reshape(-1)[up_voxels] += up_min_z.astype(np.float32)
-                self._up_hits.reshape(-1)[up_voxels] += 1
-            count = np.bincount(inverse)
-            flat_xy = self._xy_sum_m.reshape(-1, 2)
-            for axis in (0, 1):
-                frame_mean = np.bincount(inverse, weights=hit_xy[:, axis]) / count
-                flat_xy[unique_hits, axis] += frame_mean.astype(np.float32)
-            flat_hits[unique_hits] += 1
-            touched = unique_hits
-        full = np.concatenate([over_cap, touched[flat_hits[touched] + flat_misses[touched]
-                                                 > cfg.count_cap]])
-        if full.size:
-            full = np.unique(full)
-            flat_hits[full] *= 0.5
-            flat_misses[full] *= 0.5
-            self._height_sum_m.reshape(-1)[full] *= 0.5
-            self._up_height_sum_m.reshape(-1)[full] *= 0.5
-            self._up_hits.reshape(-1)[full] *= 0.5
-            self._xy_sum_m.reshape(-1, 2)[full] *= 0.5
-        self._observed.reshape(-1)[hit_lin_in] = True  # the crossed ones in _count_misses
+        _count_hits(hit_lin_in, hit_z, np.ascontiguousarray(hit_xy), rising, over_cap,
+                    flat_hits, flat_misses, flat_observed, self._height_sum_m.reshape(-1),
+                    self._up_height_sum_m.reshape(-1), self._up_hits.reshape(-1),
+                    self._xy_sum_m.reshape(-1, 2), self._group_of, np.float32(cfg.count_cap))
         self.frames += 1
 
-    def _free_samples(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
-                      no_return_dirs: NDArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Flat voxel index and height layer (0 .. FREE_BINS_PER_VOXEL - 1) of every free-ray
-        sample of the frame."""
+    def _carve_free(self, origin: NDArray, hit_dirs: NDArray, hit_ranges_m: NDArray,
+                    no_return_dirs: NDArray) -> NDArray[np.int64]:
+        """March the frame's free rays: set the free-space layer bit of every sample, count one
+        miss per frame in each voxel crossed and mark it observed; returns the crossed voxels
+        with hits + misses > count_cap afterwards."""
         cfg = self.config
         stop_m = cfg.free_stop_before_hit_m + 3.0 * cfg.depth_noise_k_per_m * hit_ranges_m ** 2
         lengths = np.concatenate([hit_ranges_m - stop_m,
@@ -304,12 +285,12 @@ class VoxelMap:
         dirs = np.concatenate([hit_dirs, no_return_dirs.reshape(-1, 3)], axis=0)
         if len(dirs) > cfg.max_free_rays:
             pick = np.linspace(0, len(dirs) - 1, cfg.max_free_rays).round().astype(np.int64)
-            pick = np.unique((pick + self.frames * 7) % len(dirs))
+            pick = _rotated_unique(pick, self.frames * 7, len(dirs))
             dirs, lengths = dirs[pick], lengths[pick]
         keep = lengths > 0
         dirs, lengths = dirs[keep], lengths[keep]
         if len(dirs) == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64)
         # March in voxel units: sample k of ray r sits at t = (k + jitter_r) voxels from the
         # camera, k = 0 .. ceil(L_r / s - jitter_r) - 1 (all inside the ray's free length L_r).
         s = cfg.voxel_size_m
@@ -319,14 +300,16 @@ class VoxelMap:
         steps = np.maximum(np.ceil(lengths / s - jitter), 0).astype(np.int64)
         total = int(steps.sum())
         if total == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64)
         first = np.cumsum(steps) - steps
         lin = np.empty(total, dtype=np.int64)
-        layer = np.empty(total, dtype=np.int64)
+        layer = np.empty(total, dtype=np.uint8)
         inside = _march(np.ascontiguousarray(dirs, dtype=np.float32),
                         (first - jitter).astype(np.float32), steps,
                         origin_vox.astype(np.float32), self.shape, lin, layer)
-        return lin[:inside], layer[:inside]
+        return _carve(lin[:inside], layer[:inside], self._free_bins.reshape(-1),
+                      self._misses.reshape(-1), self._hits.reshape(-1),
+                      self._observed.reshape(-1), np.float32(cfg.count_cap))
 
     # ------------------------------------------------------------------ indexing
 
@@ -372,7 +355,7 @@ class VoxelMap:
 
 @numba.njit(cache=True)
 def _march(dirs, start, steps, origin_vox, shape, lin, layer):  # pragma: no cover - compiled
-    """The free-ray samples of `_free_samples`, in ray order: sample m of ray r (m < steps[r]) at
+    """The free-ray samples of `_carve_free`, in ray order: sample m of ray r (m < steps[r]) at
     t = (first_r + m) - start[r] voxels, start[r] = first_r - jitter_r (float32 as the
     vectorised form computed it: the same voxels and layers bit for bit); writes the flat index
     and layer of each sample inside the map to `lin`, `layer` and returns their count."""
@@ -406,45 +389,117 @@ def _march(dirs, start, steps, origin_vox, shape, lin, layer):  # pragma: no cov
 
 
 @numba.njit(cache=True)
-def _count_misses(misses, hits, observed, index, cap):  # pragma: no cover - compiled
-    """misses[v] += 1 once for each distinct v of `index` (however often it occurs), observed[v]
-    set; returns the distinct v with misses + hits > cap afterwards. The first occurrence stores
-    -(misses + 1) as a mark (counts are never negative), the second pass restores the sign."""
-    for i in range(index.shape[0]):
-        v = index[i]
+def _carve(lin, layer, free_bins, misses, hits, observed, cap):  # pragma: no cover - compiled
+    """For the samples (lin[i], layer[i]): free_bins[lin[i]] |= 1 << layer[i]; misses[v] += 1
+    once for each distinct v of `lin` (however often it occurs; the first occurrence stores
+    -(misses + 1) as a mark, counts are never negative, and the pass over the crossed voxels
+    restores the sign), observed[v] set. Returns the crossed v with misses + hits > cap
+    afterwards."""
+    n = lin.shape[0]
+    crossed = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        v = lin[i]
+        free_bins[v] |= np.uint8(1 << layer[i])
         if misses[v] >= 0:
             misses[v] = -misses[v] - np.float32(1.0)
-    full = np.empty(index.shape[0], dtype=np.int64)
-    count = 0
-    for i in range(index.shape[0]):
-        v = index[i]
-        if misses[v] < 0:
-            misses[v] = -misses[v]
-            observed[v] = True
-            if misses[v] + hits[v] > cap:
-                full[count] = v
-                count += 1
-    return full[:count]
+            crossed[count] = v
+            count += 1
+    full = np.empty(count, dtype=np.int64)
+    n_full = 0
+    for i in range(count):
+        v = crossed[i]
+        misses[v] = -misses[v]
+        observed[v] = True
+        if misses[v] + hits[v] > cap:
+            full[n_full] = v
+            n_full += 1
+    return full[:n_full]
 
 
 @numba.njit(cache=True)
-def _or_bits(flat, index, layer):  # pragma: no cover - compiled
-    """flat[index[i]] |= 1 << layer[i] for all i, duplicates included."""
-    for i in range(index.shape[0]):
-        flat[index[i]] |= np.uint8(1 << layer[i])
+def _count_hits(lin, height, xy, rising, over_cap, hits, misses, observed, height_sum,
+                up_height_sum, up_hits, xy_sum, group_of, cap):  # pragma: no cover - compiled
+    """A frame's returns into the map: return i lies in voxel lin[i] at `height[i]` above the
+    terrain and `xy[i]` from the map corner. Per voxel hit in the frame: one hit, the lowest
+    height added to `height_sum` (and the lowest of the rising returns to `up_height_sum`, one
+    to `up_hits`, where any rose), the mean xy added to `xy_sum` (float64 sums in return order,
+    as np.bincount); then the voxels hit or in `over_cap` with hits + misses > cap are halved,
+    each once. `group_of` is all -1 and is left so."""
+    n = lin.shape[0]
+    voxel = np.empty(n, dtype=np.int64)
+    low = np.empty(n)
+    up_low = np.empty(n)
+    sum_x = np.empty(n)
+    sum_y = np.empty(n)
+    count = np.empty(n, dtype=np.int64)
+    groups = 0
+    for i in range(n):
+        v = lin[i]
+        g = group_of[v]
+        if g < 0:
+            g = groups
+            groups += 1
+            group_of[v] = g
+            voxel[g] = v
+            low[g] = np.inf
+            up_low[g] = np.inf
+            sum_x[g] = 0.0
+            sum_y[g] = 0.0
+            count[g] = 0
+        if height[i] < low[g]:
+            low[g] = height[i]
+        if rising[i] and height[i] < up_low[g]:
+            up_low[g] = height[i]
+        sum_x[g] += xy[i, 0]
+        sum_y[g] += xy[i, 1]
+        count[g] += 1
+    for g in range(groups):
+        v = voxel[g]
+        observed[v] = True
+        height_sum[v] += np.float32(low[g])
+        if up_low[g] < np.inf:
+            up_height_sum[v] += np.float32(up_low[g])
+            up_hits[v] += np.float32(1.0)
+        xy_sum[v, 0] += np.float32(sum_x[g] / count[g])
+        xy_sum[v, 1] += np.float32(sum_y[g] / count[g])
+        hits[v] += np.float32(1.0)
+    for g in range(groups):
+        v = voxel[g]
+        if hits[v] + misses[v] > cap:
+            _halve(v, hits, misses, height_sum, up_height_sum, up_hits, xy_sum)
+            group_of[v] = -2  # halved
+    for i in range(over_cap.shape[0]):
+        v = over_cap[i]
+        if group_of[v] != -2:
+            _halve(v, hits, misses, height_sum, up_height_sum, up_hits, xy_sum)
+    for g in range(groups):
+        group_of[voxel[g]] = -1
 
 
-def _group(values: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(sorted unique values, index of each value's group): np.unique(values, return_inverse=True)
-    by one argsort (a few times faster on a frame's few thousand returns)."""
-    order = np.argsort(values, kind="stable")
-    ordered = values[order]
-    new_group = np.empty(ordered.size, dtype=bool)
-    new_group[:1] = True
-    np.not_equal(ordered[1:], ordered[:-1], out=new_group[1:])
-    inverse = np.empty(values.size, dtype=np.int64)
-    inverse[order] = np.cumsum(new_group) - 1
-    return ordered[new_group], inverse
+@numba.njit(cache=True, inline="always")
+def _halve(v, hits, misses, height_sum, up_height_sum, up_hits, xy_sum):  # pragma: no cover
+    half = np.float32(0.5)
+    hits[v] *= half
+    misses[v] *= half
+    height_sum[v] *= half
+    up_height_sum[v] *= half
+    up_hits[v] *= half
+    xy_sum[v, 0] *= half
+    xy_sum[v, 1] *= half
+
+
+def _rotated_unique(pick: NDArray[np.int64], shift: int, n: int) -> NDArray[np.int64]:
+    """np.unique((pick + shift) % n) for a non-decreasing `pick` in [0, n): the shifted values
+    are two sorted runs (those wrapped past n first), so no sort is needed (np.unique took
+    0.3 ms a frame on 4000 rays)."""
+    shifted = pick + shift % n
+    wrap = np.searchsorted(shifted, n)
+    rotated = np.concatenate([shifted[wrap:] - n, shifted[:wrap]])
+    new = np.empty(rotated.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(rotated[1:], rotated[:-1], out=new[1:])
+    return rotated[new]
 
 
 def _shifted(array: NDArray, shift_y: int, shift_x: int) -> NDArray:
