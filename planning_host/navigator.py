@@ -315,6 +315,57 @@ class WalkedSlope:
         return math.degrees(math.atan(float(ds @ (z - z.mean())) / float(ds @ ds)))
 
 
+class SwayFilter:
+    """The pelvis position without the gait's sideways sway, for the planners' initial state.
+
+    A walking biped's pelvis swings from foot to foot once per two steps (the lateral orbit of its
+    stepping); planned from the swaying position, each reactive plan corrects a sway the next
+    steps undo, and its sideways commands feed the sway. Over the samples of the last
+    ``window_s`` (one full sway, two steps) the mean position and the mean velocity are free of
+    the sway, which averages out over its period; the filtered position is the mean position
+    carried to the newest sample's time at the mean velocity, so a steady walk does not lag.
+    (A straight-line fit in time was tried first: its end point swung with 0.9 of the sway.)
+    With fewer than 4 samples, less than half a window of them, or ``window_s`` 0: the raw position."""
+
+    def __init__(self, window_s: float, max_samples: int = 64) -> None:
+        self.window_s = window_s
+        self._samples: deque[tuple[float, float, float, float, float]] = deque(maxlen=max_samples)
+
+    def reset(self) -> None:
+        self._samples.clear()
+
+    def add(self, stamp_s: float, xy_m: np.ndarray, vel_mps: np.ndarray) -> None:
+        if self.window_s <= 0.0 or not (math.isfinite(stamp_s) and np.all(np.isfinite(xy_m))
+                                        and np.all(np.isfinite(vel_mps))):
+            return
+        if self._samples and stamp_s <= self._samples[-1][0]:
+            if stamp_s < self._samples[-1][0]:
+                self._samples.clear()   # time went back (a replay, a reset clock)
+            else:
+                return   # the same odometry sample again
+        self._samples.append((stamp_s, float(xy_m[0]), float(xy_m[1]), float(vel_mps[0]), float(vel_mps[1])))
+        # keep the samples strictly inside one window: equally spaced over one sway period, the
+        # sway's samples sum to zero
+        while self._samples and stamp_s - self._samples[0][0] >= self.window_s - 1e-9:
+            self._samples.popleft()
+
+    def xy(self, raw_xy_m: np.ndarray) -> np.ndarray:
+        raw = np.asarray(raw_xy_m, dtype=np.float64)
+        if self.window_s <= 0.0 or len(self._samples) < 4:
+            return raw
+        t, x, y, vx, vy = np.array(self._samples).T
+        if float(t[-1] - t[0]) < 0.5 * self.window_s:
+            return raw
+        lead = float(t[-1] - t.mean())
+        fit = np.array([x.mean() + vx.mean() * lead, y.mean() + vy.mean() * lead])
+        # the newest sample is the robot's: the filter only moves it by the sway (a jump of more
+        # than a sway, a teleport or a relocalization, starts the window again from it)
+        if float(np.abs(fit - raw).max()) > 0.3:
+            self.reset()
+            return raw
+        return fit
+
+
 class PlaceHold:
     """Holding the place where a stopped robot settled.
 
@@ -404,6 +455,7 @@ class Navigator:
         self.last_command: np.ndarray | None = None
         self._hold = PlaceHold()
         self.walked_slope = WalkedSlope()
+        self.sway = SwayFilter(params.pose_sway_window_s)
         self._generation = 0  # +1 on every goal change: a local solve under way for an older one is dropped
         self._clear_goal_state()
 
@@ -460,6 +512,7 @@ class Navigator:
         """New parameters between cycles; only fields read every cycle take effect (the planners,
         A* and local-map settings are built at construction: those need a restart)."""
         self.params = params
+        self.sway.window_s = params.pose_sway_window_s
 
     def cancel(self, forget_walls: bool = False) -> None:
         """Forget the goal and everything planned for it (the planners stay built); with
@@ -506,7 +559,8 @@ class Navigator:
 
     def _x_init(self, inp: NavInputs, lead_s: float = 0.0) -> np.ndarray:
         pose = inp.pose
-        x0 = initial_condition(pose.xy_m, pose.yaw_rad, self.reactive_plan, inp.now_s, self._height_now(inp))
+        x0 = initial_condition(self.sway.xy(pose.xy_m), pose.yaw_rad, self.reactive_plan, inp.now_s,
+                               self._height_now(inp))
         if self.params.initial_velocity == "measured":
             x0[4:6] = pose.vel_world_mps[:2]
             x0[7] = pose.yaw_rate_radps
@@ -824,6 +878,9 @@ class Navigator:
 
     # -- 10 Hz: reactive plan and the command -----------------------------------------------------
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
+        if inp.pose is not None:
+            self.sway.add(inp.now_s if inp.odom_stamp_s is None else inp.odom_stamp_s, inp.pose.xy_m,
+                          inp.pose.vel_world_mps)
         if inp.pose is not None and inp.robot is not None:
             self.walked_slope.add(inp.pose.xy_m, inp.pose.yaw_rad, inp.pose.z_m, inp.robot.walking_height_m)
         if self.goal is None:

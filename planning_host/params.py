@@ -119,6 +119,11 @@ class PlanningHostParams:
     # ~0.3 m off its plans into an obstacle. "zero" is what every validated scenario run used; the
     # pelvis sways about +-0.3 m/s from foot to foot, which "measured" feeds straight into the plan.
     initial_velocity: str = "zero"
+    # The planners start from the pelvis position with the gait's sideways sway fitted out over
+    # this window (navigator.SwayFilter; 0 = the raw position). Cassie's sway (steps 0.27-0.6 m
+    # apart) fed by the planners' sideways corrections took its hips 0.13 m and more off its plans
+    # onto posts and jambs (docs/cassie.md); ROBOT_BODIES sets two of its steps.
+    pose_sway_window_s: float = 0.0
     # The local map: the paper's 1.2 m x 2.75 m box ahead, plus ``local_map_rear_m`` behind the
     # robot, so the cells it stands on (under an arch the camera no longer sees) stay in h_min.
     local_map_rear_m: float = 0.5
@@ -164,7 +169,7 @@ class PlanningHostParams:
                 raise ValueError(f"planning_host params: {name} must be positive, got {v!r}")
         for name in ("astar_clearance_m", "unexplored_wall_growth_m", "astar_unexplored_step_cost",
                      "look_crouch_admissible_m", "knee_radius_m", "s_obs_m", "caution_speed_mps", "caution_distance_m",
-                     "far_block_m", "detour_jump_m",
+                     "far_block_m", "detour_jump_m", "pose_sway_window_s",
                      "caution_below_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -209,10 +214,12 @@ class PlanningHostParams:
 # (the front-most part of its collision model is the pelvis, 0.18 m ahead of the pelvis origin,
 # at every height from 0.65 to 1.0 m; its hips reach 0.27 m to the side), so the knee point is
 # off; with the biped's knee point 0.47 m ahead of the crouched pelvis, the planners kept clear a
-# place Cassie's body never is, and height_constrained (seed 0) ended on an arch post.
+# place Cassie's body never is, and height_constrained (seed 0) ended on an arch post. Its pelvis
+# sways more than the biped's (steps 0.27-0.6 m apart against 0.2 m), so its plans start from the
+# pelvis position with the sway filtered out over two of its 0.35 s steps (pose_sway_window_s).
 ROBOT_BODIES: dict[str, dict] = {
     "biped": {},
-    "cassie": {"knee_radius_m": 0.0},
+    "cassie": {"knee_radius_m": 0.0, "pose_sway_window_s": 0.7},
 }
 
 
