@@ -201,6 +201,9 @@ VARIANTS = {
     "sqp_piqp_facets": (_IPOPT, _SQP_PIQP, False, True, {"cfeas_form": "facets"}),
     # ... the local planner too, warm-started from its previous plan (its first solve by IPOPT)
     "sqp_piqp_local_warm": (_SQP_PIQP, _SQP_PIQP, True, True, {}),
+    # the local planner warm-started by the SQP, its unsolvable QPs retried elastic (sqp_elastic_rho)
+    "sqp_piqp_local_warm_elastic": ({**_SQP_PIQP, "sqp_elastic_rho": 1000.0},
+                                    {**_SQP_PIQP, "sqp_elastic_rho": 1000.0}, True, True, {}),
     # the step tolerance before it became 1e-3 (SolverOptions.sqp_step_tol)
     "sqp_piqp_tol_1e-4": (_IPOPT, {**_SQP_PIQP, "sqp_step_tol": 1e-4}, False, True, {}),
     "fatrop": (_FATROP, _FATROP, False, False, {}),

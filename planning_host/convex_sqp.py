@@ -65,11 +65,14 @@ class ConvexSqp:
     ``lbg``, ``ubg`` (rows with ``lbg == ubg`` are equalities); variable bounds come per solve."""
 
     def __init__(self, nlp: dict, lbg: np.ndarray, ubg: np.ndarray, *, max_iter: int = 15, tol_pr: float = 1e-6,
-                 tol_step: float = 1e-4, qp_max_iter: int = 100) -> None:
+                 tol_step: float = 1e-4, qp_max_iter: int = 100, elastic_rho: float = 0.0) -> None:
         if max_iter < 1 or qp_max_iter < 1 or not (tol_pr > 0.0 and tol_step > 0.0):
             raise ValueError("max_iter and qp_max_iter must be positive integers, tol_pr and tol_step positive")
+        if not (math.isfinite(elastic_rho) and elastic_rho >= 0.0):
+            raise ValueError(f"elastic_rho must be >= 0 (0: off), got {elastic_rho!r}")
         x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
         self.max_iter, self.tol_pr, self.tol_step, self.qp_max_iter = max_iter, tol_pr, tol_step, qp_max_iter
+        self.elastic_rho = elastic_rho
         self.lbg, self.ubg = np.asarray(lbg, dtype=np.float64), np.asarray(ubg, dtype=np.float64)
         self.eq = np.flatnonzero(self.lbg == self.ubg)
         self.ineq = np.flatnonzero(self.lbg != self.ubg)
@@ -127,9 +130,39 @@ class ConvexSqp:
         self._qp_iters += int(res.info.iter)
         if status != piqp.PIQP_SOLVED:
             self._qp_status = status.name if hasattr(status, "name") else str(status)
+            if self.elastic_rho > 0.0:
+                return self._elastic_qp(hess, gf, Je, b, Ji, h_l, h_u, x_l, x_u)
             return None
         return (np.array(res.x), np.array(res.y), np.array(res.z_u) - np.array(res.z_l),
                 np.array(res.z_bu) - np.array(res.z_bl))
+
+    def _elastic_qp(self, hess, gf, Je, b, Ji, h_l, h_u, x_l, x_u):
+        """The QP with every linearized constraint relaxed by slacks of l1 cost ``elastic_rho``
+        (always feasible): Je d - e+ + e- = b, Ji d - s_u <= h_u, Ji d + s_l >= h_l, slacks >= 0."""
+        n, me, mi = hess.shape[0], Je.shape[0], Ji.shape[0]
+        ns = 2 * me + 2 * mi
+        eye_e, eye_i = sp.identity(me, format="csc"), sp.identity(mi, format="csc")
+        z = sp.csc_matrix
+        H = sp.block_diag((hess, z((ns, ns))), format="csc")
+        c = np.concatenate([gf, np.full(ns, self.elastic_rho)])
+        A = sp.hstack([Je, -eye_e, eye_e, z((me, 2 * mi))], format="csc")
+        G = sp.vstack([sp.hstack([Ji, z((mi, 2 * me)), -eye_i, z((mi, mi))]),
+                       sp.hstack([Ji, z((mi, 2 * me)), z((mi, mi)), eye_i])], format="csc")
+        inf = np.full(mi, np.inf)
+        solver = piqp.SparseSolver()
+        st = solver.settings
+        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = QP_EPS, 0.0, self.qp_max_iter, False
+        solver.setup(H, c, A, b, G, np.concatenate([-inf, h_l]), np.concatenate([h_u, inf]),
+                     np.concatenate([x_l, np.zeros(ns)]), np.concatenate([x_u, np.full(ns, np.inf)]))
+        status = solver.solve()
+        res = solver.result
+        self._qp_iters += int(res.info.iter)
+        if status != piqp.PIQP_SOLVED:
+            self._qp_status = "elastic " + (status.name if hasattr(status, "name") else str(status))
+            return None
+        zu, zl = np.array(res.z_u), np.array(res.z_l)
+        return (np.array(res.x)[:n], np.array(res.y), zu[:mi] - zl[mi:],
+                np.array(res.z_bu)[:n] - np.array(res.z_bl)[:n])
 
     def solve(self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> SqpResult:
         eq, ineq = self.eq, self.ineq

@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -112,6 +113,11 @@ class SolverOptions:
     # the last decades cost an iteration each: at 1e-3 its plans stay within 2.6e-3 of IPOPT's,
     # as at 1e-4, in 3.6 iterations instead of 4.0 (docs/planners.md, "Fourth round")
     sqp_step_tol: float = 1e-3
+    # > 0: a QP of the PIQP SQP that PIQP cannot solve (its cap, or infeasible) is solved again
+    # with every linearized constraint relaxed by slacks at this l1 cost (always feasible; the
+    # step then lowers the linearized l1 merit). On the local planner's warm starts from the
+    # shifted previous plan 19 of 109 first or second QPs were nearly infeasible (docs/planners.md)
+    sqp_elastic_rho: float = 0.0
     convexify: str = "none"  # the SQP's Hessian convexification (sqpmethod convexify_strategy)
     compiled: bool = False  # the NLP's functions as C compiled by gcc (cached, see compiled_dependencies)
     hessian: str = "exact"  # the SQP's Hessian: "exact" (of the Lagrangian) or "cost" (the cost's, constant, convex)
@@ -142,6 +148,8 @@ class SolverOptions:
             raise ValueError("qpsol 'piqp' runs on the compact layout")
         if not self.sqp_step_tol > 0.0:
             raise ValueError(f"sqp_step_tol must be positive, got {self.sqp_step_tol!r}")
+        if not (math.isfinite(self.sqp_elastic_rho) and self.sqp_elastic_rho >= 0.0):
+            raise ValueError(f"sqp_elastic_rho must be >= 0 (0: off), got {self.sqp_elastic_rho!r}")
         for name in ("max_iter", "sqp_max_iter", "qp_max_iter", "piqp_max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -399,7 +407,8 @@ class TrajectoryOptimizer:
                 self._solver_warm = self._nlpsol("ipopt", nlp, {"print_time": False, "ipopt": warm})
             if opt.solver == "sqp" and opt.qpsol == "piqp":
                 self._sqp = ConvexSqp(nlp, self._lbg, self._ubg, max_iter=opt.sqp_max_iter, tol_pr=opt.constr_viol_tol,
-                                      tol_step=opt.sqp_step_tol, qp_max_iter=opt.piqp_max_iter)
+                                      tol_step=opt.sqp_step_tol, qp_max_iter=opt.piqp_max_iter,
+                                      elastic_rho=opt.sqp_elastic_rho)
             elif opt.solver == "sqp":
                 sqp_opts = self._sqp_options()
                 if opt.hessian == "cost":

@@ -504,3 +504,19 @@ def test_the_knee_radius_covers_both_knees_of_the_biped():
     params = PlanningHostParams()
     assert abs(params.knee_radius_m - spread) <= 0.01
     assert params.knee_radius_m + params.s_obs_m >= spread
+
+
+def test_the_convex_sqp_steps_on_from_an_infeasible_linearization_with_an_elastic_qp():
+    """min (x - 2)^2 s.t. x^2 = 1 from x = 0: the linearized constraint 0 d = 1 has no solution.
+    Without the elastic QP the SQP stops there (IPOPT's turn); with it the first step relaxes the
+    constraint, follows the cost, and the next linearizations converge to x = 1."""
+    x, p = ca.SX.sym("x", 1), ca.SX.sym("p", 0)
+    nlp = {"x": x, "p": p, "f": (x[0] - 2) ** 2, "g": x[0] ** 2}
+    args = (np.array([0.0]), np.zeros(0), np.array([-np.inf]), np.array([np.inf]))
+    plain = ConvexSqp(nlp, np.array([1.0]), np.array([1.0]), max_iter=30).solve(*args)
+    assert not plain.success and plain.status.startswith("qp")
+    elastic = ConvexSqp(nlp, np.array([1.0]), np.array([1.0]), max_iter=30, elastic_rho=100.0).solve(*args)
+    assert elastic.success and elastic.status == "converged"
+    np.testing.assert_allclose(elastic.x, [1.0], atol=1e-5)
+    with pytest.raises(ValueError, match="elastic_rho"):
+        ConvexSqp(nlp, np.array([1.0]), np.array([1.0]), elastic_rho=-1.0)
