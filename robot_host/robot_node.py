@@ -83,6 +83,13 @@ class RobotHostParams:
     # CAP_SYS_NICE (or an rtprio limit); refused, the thread says so once and runs at normal
     # priority. Never asked for an unpaced loop (real_time_factor 0), which would not sleep.
     control_priority: int = 50
+    # The node thread (publishing, cameras, commands in) holds the GIL the 2 kHz thread needs. At
+    # normal scheduling another process (a solve, a depth frame) can preempt it while it holds it,
+    # and the 2 kHz thread, woken under SCHED_FIFO, then waits out that process's slice for the
+    # GIL. With a paced loop under SCHED_FIFO the node thread runs under SCHED_FIFO too, at this
+    # priority (0 = normal scheduling; at most control_priority - 1), so only the 2 kHz thread
+    # preempts it; it sleeps between its tasks.
+    node_priority: int = 10
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
@@ -94,9 +101,10 @@ class RobotHostParams:
         if not (math.isfinite(self.gil_switch_interval_s)
                 and (self.gil_switch_interval_s == 0.0 or 1e-5 <= self.gil_switch_interval_s <= 0.1)):
             raise ValueError(f"gil_switch_interval_s must be 0 or in [1e-5, 0.1] s, got {self.gil_switch_interval_s!r}")
-        if isinstance(self.control_priority, bool) or not isinstance(self.control_priority, int) \
-                or not 0 <= self.control_priority <= 99:
-            raise ValueError(f"control_priority must be an integer in [0, 99] (0 = normal scheduling), got {self.control_priority!r}")
+        for name in ("control_priority", "node_priority"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 99:
+                raise ValueError(f"{name} must be an integer in [0, 99] (0 = normal scheduling), got {v!r}")
         for name in ("state_rate_hz", "odom_rate_hz", "depth_rate_hz", "clock_rate_hz"):
             rate = getattr(self, name)
             if not (math.isfinite(rate) and 0 < rate <= 2000):
@@ -139,6 +147,7 @@ class RobotSimNode(Node):
         self._thread: threading.Thread | None = None
         self.deadline_misses = 0
         self.realtime_priority = 0  # the SCHED_FIFO priority the control thread was granted
+        self.node_priority_granted = 0  # the SCHED_FIFO priority the node thread was granted
         self.loop_periods_s = RecentSamples(4000)  # wall time between control steps (threaded loop)
         self._events_calls = 0
 
@@ -164,6 +173,11 @@ class RobotSimNode(Node):
                 ctx.periodic("clock", p.clock_rate_hz, self._publish_clock)
             if p.gil_switch_interval_s > 0.0:
                 sys.setswitchinterval(p.gil_switch_interval_s)
+            paced = not isinstance(ctx.clock, SimClock) or p.real_time_factor > 0
+            # setup runs on the node thread; it stays below the 2 kHz thread
+            node_priority = min(p.node_priority, p.control_priority - 1)
+            if paced and node_priority > 0:
+                self.node_priority_granted = request_realtime(node_priority)
             self._wall_start, self._sim_start = time.perf_counter(), float(self.data.time)
             self._thread = threading.Thread(target=self._control_thread, name="control-2kHz", daemon=True)
             self._thread.start()
@@ -260,6 +274,7 @@ class RobotSimNode(Node):
         counters = self.ctx.stats.counters
         counters["deadline_misses"] = self.deadline_misses
         counters["control_priority"] = self.realtime_priority
+        counters["node_priority"] = self.node_priority_granted
         counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
         self._events_calls += 1
         if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms

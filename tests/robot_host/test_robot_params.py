@@ -42,7 +42,7 @@ def test_the_threaded_loop_sets_the_processs_switch_interval(interval_s, expecte
     node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, gil_switch_interval_s=interval_s), threaded=True)
     try:
         sys.setswitchinterval(0.005)
-        node.setup(_Ctx())
+        _setup_on_own_thread(node, _Ctx())
         time.sleep(0.05)  # the loop runs (paced at real time) meanwhile
         assert sys.getswitchinterval() == pytest.approx(0.005 if expected_s is None else expected_s)
         assert node.data.time > 0.0
@@ -55,6 +55,34 @@ def test_the_threaded_loop_sets_the_processs_switch_interval(interval_s, expecte
 def test_a_control_priority_out_of_range_is_refused(bad):
     with pytest.raises(ValueError, match="control_priority"):
         RobotHostParams(control_priority=bad)
+    with pytest.raises(ValueError, match="node_priority"):
+        RobotHostParams(node_priority=bad)
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="SCHED_FIFO is Linux's")
+def test_the_node_thread_stays_below_the_control_thread():
+    if not _may_set_fifo():
+        pytest.skip("this process may not use SCHED_FIFO (needs root or CAP_SYS_NICE)")
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=7, node_priority=10), threaded=True)
+    try:
+        assert _setup_on_own_thread(node, _Ctx()) == (os.SCHED_FIFO, 6)
+    finally:
+        node.close()
+
+
+def _setup_on_own_thread(node, ctx) -> tuple[int, int]:
+    """``node.setup(ctx)`` on a thread of its own, as the runtime's node thread (setup may put
+    its caller under SCHED_FIFO; the test runner's thread stays as it is): that thread's
+    (scheduling policy, priority) after it."""
+    out = []
+
+    def run():
+        node.setup(ctx)
+        out.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+    t = threading.Thread(target=run)
+    t.start()
+    t.join()
+    return out[0]
 
 
 def _may_set_fifo() -> bool:
@@ -80,13 +108,16 @@ def test_the_paced_control_thread_runs_under_sched_fifo_when_asked(priority, exp
         pytest.skip("this process may not use SCHED_FIFO (needs root or CAP_SYS_NICE)")
     node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=priority), threaded=True)
     try:
-        node.setup(_Ctx())
+        node_sched = _setup_on_own_thread(node, _Ctx())
         time.sleep(0.05)
         tid = node._thread.native_id
         assert node.realtime_priority == expected
         assert os.sched_getscheduler(tid) == (os.SCHED_FIFO if expected else os.SCHED_OTHER)
         assert os.sched_getparam(tid).sched_priority == expected
-        assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the node thread keeps normal scheduling
+        # the node thread below it (node_priority 10), or normal with a normal control thread
+        assert node_sched == ((os.SCHED_FIFO, 10) if expected else (os.SCHED_OTHER, 0))
+        assert node.node_priority_granted == (10 if expected else 0)
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the test runner's thread is untouched
         assert node.data.time > 0.0
     finally:
         node.close()
@@ -100,7 +131,7 @@ def test_a_refused_real_time_priority_is_said_and_the_loop_runs_on(monkeypatch, 
     node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=50), threaded=True)
     try:
         with caplog.at_level(logging.WARNING, logger="hcnav.realtime"):
-            node.setup(_Ctx())
+            _setup_on_own_thread(node, _Ctx())
             time.sleep(0.05)
         assert node.realtime_priority == 0
         assert node.data.time > 0.0   # the loop runs at normal priority
@@ -114,7 +145,7 @@ def test_an_unpaced_loop_never_asks_for_real_time(monkeypatch):
     monkeypatch.setattr("robot_host.robot_node.request_realtime", lambda p: asked.append(p) or p)
     node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, real_time_factor=0.0, control_priority=50), threaded=True)
     try:
-        node.setup(_Ctx())
+        _setup_on_own_thread(node, _Ctx())
         time.sleep(0.05)
         assert node.data.time > 0.0 and asked == [] and node.realtime_priority == 0
     finally:
