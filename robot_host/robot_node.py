@@ -88,8 +88,10 @@ class RobotHostParams:
     # and the 2 kHz thread, woken under SCHED_FIFO, then waits out that process's slice for the
     # GIL. With a paced loop under SCHED_FIFO the node thread runs under SCHED_FIFO too, at this
     # priority (0 = normal scheduling; at most control_priority - 1), so only the 2 kHz thread
-    # preempts it; it sleeps between its tasks.
-    node_priority: int = 10
+    # preempts it; it sleeps between its tasks. Off by default: over Zenoh at --rtf 1.0 it cut the
+    # misses to at most 0.05 % of ticks, but the planner's solves ran 2-3 times slower and the
+    # commands came at 9.3-9.9 Hz in 11 of 15 acceptance runs (docs/compiled_2khz.md).
+    node_priority: int = 0
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:

@@ -106,7 +106,8 @@ def _may_set_fifo() -> bool:
 def test_the_paced_control_thread_runs_under_sched_fifo_when_asked(priority, expected):
     if expected and not _may_set_fifo():
         pytest.skip("this process may not use SCHED_FIFO (needs root or CAP_SYS_NICE)")
-    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=priority), threaded=True)
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, control_priority=priority, node_priority=10),
+                        threaded=True)
     try:
         node_sched = _setup_on_own_thread(node, _Ctx())
         time.sleep(0.05)
@@ -114,7 +115,7 @@ def test_the_paced_control_thread_runs_under_sched_fifo_when_asked(priority, exp
         assert node.realtime_priority == expected
         assert os.sched_getscheduler(tid) == (os.SCHED_FIFO if expected else os.SCHED_OTHER)
         assert os.sched_getparam(tid).sched_priority == expected
-        # the node thread below it (node_priority 10), or normal with a normal control thread
+        # the node thread below it (node_priority 10 asked), or normal with a normal control thread
         assert node_sched == ((os.SCHED_FIFO, 10) if expected else (os.SCHED_OTHER, 0))
         assert node.node_priority_granted == (10 if expected else 0)
         assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the test runner's thread is untouched
