@@ -136,6 +136,13 @@ class ConvexSqp:
         return (np.array(res.x), np.array(res.y), np.array(res.z_u) - np.array(res.z_l),
                 np.array(res.z_bu) - np.array(res.z_bl))
 
+    def _new_solver(self) -> piqp.SparseSolver:
+        """A PIQP solver with the SQP's tolerance and iteration cap."""
+        solver = piqp.SparseSolver()
+        st = solver.settings
+        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = QP_EPS, 0.0, self.qp_max_iter, False
+        return solver
+
     def _elastic_qp(self, hess, gf, Je, b, Ji, h_l, h_u, x_l, x_u):
         """The QP with every linearized constraint relaxed by slacks of l1 cost ``elastic_rho``
         (always feasible): Je d - e+ + e- = b, Ji d - s_u <= h_u, Ji d + s_l >= h_l, slacks >= 0."""
@@ -149,9 +156,7 @@ class ConvexSqp:
         G = sp.vstack([sp.hstack([Ji, z((mi, 2 * me)), -eye_i, z((mi, mi))]),
                        sp.hstack([Ji, z((mi, 2 * me)), z((mi, mi)), eye_i])], format="csc")
         inf = np.full(mi, np.inf)
-        solver = piqp.SparseSolver()
-        st = solver.settings
-        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = QP_EPS, 0.0, self.qp_max_iter, False
+        solver = self._new_solver()
         solver.setup(H, c, A, b, G, np.concatenate([-inf, h_l]), np.concatenate([h_u, inf]),
                      np.concatenate([x_l, np.zeros(ns)]), np.concatenate([x_u, np.full(ns, np.inf)]))
         status = solver.solve()
@@ -174,12 +179,10 @@ class ConvexSqp:
         # a fresh QP solver each solve: PIQP carries state from one solve to the next (its
         # solutions moved by up to 3e-4 when one solver served a sequence), and a solve's result
         # should depend on its problem and guess alone; the symbolic set-up costs about 0.2 ms
-        solver = piqp.SparseSolver()
-        st = solver.settings
-        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = QP_EPS, 0.0, self.qp_max_iter, False
+        solver = self._new_solver()
         # the first QP's Ruiz scaling serves the solve's later QPs (the same sparsity, nearby
         # values): 5 % less per PIQP iteration, the same iterations
-        st.preconditioner_reuse_on_update = True
+        solver.settings.preconditioner_reuse_on_update = True
         hess, Je, Ji = self._hess, self._je, self._ji
         status, it, f = "max_iter", 0, math.nan
         nu = 1.0

@@ -43,7 +43,7 @@ from messages import WalkCommand
 from robot_host import cassie_constants as cc
 from robot_host import cassie_model as cm
 from robot_host.backend import SensorReading
-from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState
+from robot_host.cassie_estimator import BOTH, CassieEstimator, CassieState, heading_axes
 from robot_host.controller import TouchdownRecord, check_command
 from robot_host.controller_config import check_gait_timing
 from robot_host.gait import GaitController, clamp as _clamp, smooth
@@ -241,11 +241,10 @@ class CassieController(GaitController):
         """Foot motor: the sole along the estimated ground (its heel-to-toe line d in the plane
         z = g . (x, y): d_z = g_x d_x + g_y d_y in the heading frame; level on flat ground)."""
         ls = est.legs[leg]
-        d = est.rot @ ls.sole_dir                     # world axes
-        c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+        d = heading_axes(est.yaw_rad, est.rot @ ls.sole_dir)
         gx, gy = est.ground_slope
         # world z of the sole direction above the ground plane's rise along it
-        sz = float(d[2]) - (gx * (c * d[0] + s * d[1]) + gy * (-s * d[0] + c * d[1]))
+        sz = float(d[2]) - (gx * d[0] + gy * d[1])
         gain = float(est.rot[2] @ ls.sole_turn)       # d sz / d q_foot
         if abs(gain) < 0.2:
             return

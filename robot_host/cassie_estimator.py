@@ -91,7 +91,8 @@ class CassieState(NamedTuple):
     ground_slope: tuple[float, float]   # dz/dx, dz/dy of the ground, heading frame
 
 
-def _heading(yaw: float, v: np.ndarray) -> np.ndarray:
+def heading_axes(yaw: float, v: np.ndarray) -> np.ndarray:
+    """A world-axes vector in the heading frame's axes (the world turned by ``yaw``)."""
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array((c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]))
 
@@ -159,15 +160,13 @@ class CassieEstimator:
         loads = tuple(-SHIN_SPRING_NM_PER_RAD * float(jp[i]) for i in self._shin)
         if stance_leg != BOTH and loads[stance_leg] >= self.config.slope_load_n_m and dt > 0.0:
             self._sole_slope_step(rot @ legs[stance_leg].sole_dir, dt)
-        gx, gy = self._slope
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        feet = tuple(_heading(yaw, rot @ leg.foot_m) for leg in legs)
-        v = _heading(yaw, self._vel_world)
+        feet = tuple(heading_axes(yaw, rot @ leg.foot_m) for leg in legs)
+        v = heading_axes(yaw, self._vel_world)
         return CassieState(
             stamp_s=reading.stamp_s, rot=rot, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
             gyro_radps=gyro, yaw_rate_radps=float(rot[2] @ gyro), stance_leg=stance_leg,
-            pelvis_rel_stance_m=_heading(yaw, r_world),
-            com_rel_pelvis_m=_heading(yaw, rot @ legs[0].com_m), vel_mps=v,
+            pelvis_rel_stance_m=heading_axes(yaw, r_world),
+            com_rel_pelvis_m=heading_axes(yaw, rot @ legs[0].com_m), vel_mps=v,
             q_z_m=float(r_world[2]) + FOOT_RADIUS_M, q_z_rate_mps=float(v[2]),
             feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads,
-            ground_slope=(cy * gx + sy * gy, -sy * gx + cy * gy))
+            ground_slope=tuple(float(g) for g in heading_axes(yaw, np.array((*self._slope, 0.0)))[:2]))
