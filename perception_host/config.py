@@ -14,8 +14,11 @@ Defaults follow the paper (§VI-A/B) and docs/design.md §6:
 | `no_return_near_m`, `no_return_guard_px` | 0.6, 3 | blank pixels this close to a near return are not trusted |
 | `downsample_voxel_m` | 0.05 | Open3D voxel down-sampling of each frame's cloud (0 = off) |
 | `outlier_method` | "statistical" | outlier removal: "statistical" (Open3D's statistical filter, same result computed by `outliers.py` in about 2.7 ms a frame) or Open3D's "radius" on the cloud, "image" (isolated pixels, below: ~2.5 ms less per frame, but about 4 times the spurious obstacle cells under noise) or "none" |
+| `outlier_neighbors`, `outlier_std_ratio` | 6, 2.5 | "statistical": k nearest points (the point itself among them) and ratio r; a point is kept while its mean distance to them is below mu + r sigma of that distance over the cloud (`outliers.py`); a cloud of at most k points is kept whole |
+| `outlier_radius_m`, `outlier_min_points` | 0.15, 4 | "radius": a point is kept when at least this many other points lie within this radius of it |
 | `outlier_pixel_neighbors`, `outlier_depth_tol_m` | 2, 0.05 | "image": a return needs this many of its 8 neighbour pixels within tol + 3 k d^2 of its depth |
 | `max_free_rays` | 4000 | rays per frame that carve free space (subsampled evenly) |
+| `hit_push_m` | 0.0005 | a return counts in the voxel this much further along its ray, so a point on a face lies in the voxel behind the face (the obstacle's side of a boundary) |
 | `min_hit_frames`, `occupied_ratio` | 2, 0.1 | occupancy rule (below) |
 | `ground_threshold_m` | 0.15 | a voxel whose surface lies below terrain + this is ground |
 | `underside_gap_m` | 0.05 | an overhead surface is an underside when free space was seen this close below it |

@@ -47,9 +47,11 @@ DEFAULT_FEASIBLE_SET = str(DATA_DIR)
 class GateConfig:
     # the command box (``messages.limits``: the envelope hcnav walks in)
     vx_range_mps: tuple[float, float] = limits.BOX_VX_MPS.as_tuple()
-    vy_range_mps: tuple[float, float] = limits.BOX_VY_MPS.as_tuple()
-    q_z_range_m: tuple[float, float] = limits.BOX_Q_Z_M.as_tuple()
-    yaw_rate_max_radps: float = limits.BOX_YAW_RATE_RADPS.hi
+    vy_range_mps: tuple[float, float] = limits.BOX_VY_MPS.as_tuple()  # the box's (lo, hi) of vy, m/s (+ left)
+    q_z_range_m: tuple[float, float] = limits.BOX_Q_Z_M.as_tuple()  # the box's (lo, hi) of the walking height q_z, m
+    yaw_rate_max_radps: float = limits.BOX_YAW_RATE_RADPS.hi  # yaw rates clipped into +-this, rad/s (20 deg/s)
+    # with no valid command for this long (s) the target becomes stepping in place at the current
+    # walking height (reported once); until the first command the robot steps in place
     watchdog_s: float = 0.3
     # a closed_loop_<slope>.json file, a folder of them (one set per slope), or "none" (box only)
     feasible_set: str = DEFAULT_FEASIBLE_SET

@@ -61,15 +61,21 @@ def resolve_scenario(name_or_path: str | None) -> worlds.Scenario:
 
 @dataclass(frozen=True)
 class RobotHostParams:
+    # the world and the start pose: a scenario file (TOML) or the name of one in scenarios/
+    # (e.g. "height_constrained"); None = flat ground (worlds.flat_scenario)
     scenario: str | None = None
     robot: str = ROBOTS[0]  # the simulated robot: "biped" or "cassie" (robots.ROBOTS)
     real_time_factor: float = 1.0  # on the sim clock: 0 = as fast as possible
-    state_rate_hz: float = 100.0
-    odom_rate_hz: float = 30.0
-    depth_rate_hz: float = 30.0
+    state_rate_hz: float = 100.0  # state/robot (estimator and controller state), Hz; (0, 2000]
+    odom_rate_hz: float = 30.0  # state/odom: one tracking camera sample each, Hz; (0, 2000]
+    depth_rate_hz: float = 30.0  # sensors/depth: one depth frame rendered each, Hz; (0, 2000]
+    # clock (the simulation time), Hz; (0, 2000]. Published only by the threaded loop (the daemon)
+    # on the sim clock, which this host then owns and advances
     clock_rate_hz: float = 200.0
+    # the depth camera (sensors/depth) on the model's robot/depth_camera site; keys not given: defaults
     depth_camera: dict = field(default_factory=dict)
-    tracking_camera: dict = field(default_factory=dict)
+    tracking_camera: dict = field(default_factory=dict)  # the tracking camera (state/odom); keys not given: defaults
+    # the command gate in front of the controller; keys not given: defaults
     gate: dict = field(default_factory=dict)
     start_offset: tuple = (0.0, 0.0, 0.0)  # perturbation of the scenario's start: dx m, dy m, dyaw deg
     # The 2 kHz thread shares the interpreter with the node thread (publishing, cameras): woken

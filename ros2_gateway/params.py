@@ -25,7 +25,9 @@ def _default_ros2_zenoh() -> dict:
 class GatewayParams:
     domain_id: int = 0  # ROS_DOMAIN_ID of the ROS 2 side
     namespace: str = "/"  # ROS 2 namespace of the node and of its relative topic names
-    node_name: str = "hcnav_gateway"
+    node_name: str = "hcnav_gateway"  # the ROS 2 node's name (letters, digits and _), as ros2 node list shows it
+    # tf frame ids of the ROS 2 messages (mapping.Frames): world, base (the pelvis), heading, camera;
+    # goals must come in the world frame
     frames: Frames = Frames()
     forward: tuple[str, ...] = SOURCES  # the hcnav topics published to ROS 2
     accept_goals: bool = True  # forward geometry_msgs/PoseStamped on goal_pose to nav/goal

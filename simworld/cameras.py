@@ -67,17 +67,20 @@ def _check(name: str, value: float, lo: float | None = None, hi: float | None = 
 class DepthCameraConfig:
     """D435-like depth camera at reduced resolution (defaults: docs/design.md §3)."""
 
-    width_px: int = 212
-    height_px: int = 120
-    hfov_deg: float = 87.0
-    vfov_deg: float = 58.0
-    min_range_m: float = 0.3
-    max_range_m: float = 6.0
-    noise: bool = False
-    noise_k_per_m: float = 0.0025
-    dropout_prob: float = 0.0
+    width_px: int = 212  # image width, px (about a sixth of the D435's 1280)
+    height_px: int = 120  # image height, px (a sixth of the D435's 720)
+    hfov_deg: float = 87.0  # horizontal field of view, deg (D435 depth); sets f_x with width_px
+    vfov_deg: float = 58.0  # vertical field of view, deg; sets f_y with height_px
+    min_range_m: float = 0.3  # a pixel whose depth z (optical axis) is below this is 0 (no return), m
+    max_range_m: float = 6.0  # a pixel whose depth z is above this is 0 (no return); also the ray cutoff, m
+    noise: bool = False  # add depth noise N(0, (noise_k_per_m z^2)^2) (false: exact depths)
+    noise_k_per_m: float = 0.0025  # k of the D435 stereo noise model, std = k z^2, 1/m (used only with noise)
+    dropout_prob: float = 0.0  # probability that a valid pixel is dropped (set to 0, no return); 0 = none
+    # nominal frame rate, Hz; the camera does not read it: the robot host renders at its depth_rate_hz
     rate_hz: float = 30.0
-    seed: int = 0
+    seed: int = 0  # seed of the noise and dropout random generator
+    # ray casting: "mujoco" (mj_multiRay) or "open3d" (an Embree copy of the world's geoms, built on
+    # the first frame; needs a static world of boxes and planes: the same depths, faster on many geoms)
     backend: str = "mujoco"
 
     def __post_init__(self):
@@ -280,16 +283,20 @@ def kinematic_sweep_poses(route, height_m: float, tilt_rad: float, spacing_m: fl
 class TrackingCameraConfig:
     """T265-like odometry of a body (default the pelvis) or a site; all noise off by default."""
 
-    frame_name: str = "robot/pelvis"
-    frame_kind: str = "body"
+    frame_name: str = "robot/pelvis"  # the body or site tracked: its pose and twist are measured
+    frame_kind: str = "body"  # what frame_name names: "body" or "site" (robot/tracking_camera is a site)
+    # nominal sample rate, Hz (period_s = 1 / rate_hz); the camera does not read it: the robot host
+    # samples at its odom_rate_hz
     rate_hz: float = 30.0
-    pos_noise_m: float = 0.0
-    rot_noise_rad: float = 0.0
-    lin_vel_noise_mps: float = 0.0
-    ang_vel_noise_radps: float = 0.0
+    pos_noise_m: float = 0.0  # white noise std on each position axis, m (0 = none)
+    rot_noise_rad: float = 0.0  # white noise std of the orientation error (rotation vector, per axis), rad
+    lin_vel_noise_mps: float = 0.0  # white noise std on each axis of the world linear velocity, m/s
+    ang_vel_noise_radps: float = 0.0  # white noise std on each axis of the body angular velocity, rad/s
+    # position random walk: each axis drifts by N(0, sigma^2 dt) between samples, m/sqrt(s) (0 = none)
     pos_drift_m_per_sqrt_s: float = 0.0
+    # yaw random walk, rad/sqrt(s) (0 = none; roll and pitch do not drift, gravity observes them)
     yaw_drift_rad_per_sqrt_s: float = 0.0
-    seed: int = 0
+    seed: int = 0  # seed of the noise and drift random generator: same seed and calls, same samples
 
     def __post_init__(self):
         if self.frame_kind not in ("body", "site"):
