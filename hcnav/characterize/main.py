@@ -39,9 +39,11 @@ from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
 from hcnav.cli import fail
 from hcnav.cluster import ClusterError, check_address, raising, worker_pool
+from robot_host.robots import ROBOTS
 
 TOOL_VERSION = "hcnav-characterize 1"
 REPO = Path(__file__).resolve().parents[2]
+CASSIE_DATA_DIR = REPO / "closed_loop_data" / "cassie"  # Cassie's measured sets (--robot cassie)
 
 
 @dataclass(frozen=True)
@@ -103,11 +105,11 @@ def _worker_init(folder: str) -> None:
 
 
 def _ray_task(args: tuple) -> tuple:
-    slope, plan, k, height, trial_s = args
+    slope, plan, k, height, trial_s, robot = args
     tested = []
 
     def feasible(vx: float, vy: float, qz: float) -> bool:
-        res = _CACHE.run(TrialSpec(slope, vx, vy, qz, duration_s=trial_s))
+        res = _CACHE.run(TrialSpec(slope, vx, vy, qz, duration_s=trial_s, robot=robot))
         tested.append((vx, vy, qz, not res.fell))
         return not res.fell
 
@@ -116,13 +118,14 @@ def _ray_task(args: tuple) -> tuple:
 
 
 def _yaw_task(args: tuple) -> tuple:
-    slope, sign, nominal, tol_degps, trial_s = args
+    slope, sign, nominal, tol_degps, trial_s, robot = args
     lo, hi = 0.0, 60.0
     tested = []
 
     def ok(rate_degps: float) -> bool:
         res = _CACHE.run(TrialSpec(slope, nominal[0], nominal[1], nominal[2],
-                                   yaw_rate_radps=sign * math.radians(rate_degps), duration_s=trial_s))
+                                   yaw_rate_radps=sign * math.radians(rate_degps), duration_s=trial_s,
+                                   robot=robot))
         tested.append((sign * rate_degps, not res.fell))
         return not res.fell
 
@@ -159,10 +162,11 @@ def _progress(total: int, label: str):
     return tqdm(total=total, desc=label, unit="task", file=sys.stderr, dynamic_ncols=True)
 
 
-def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, robot_mass_kg: float) -> dict:
+def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, robot_mass_kg: float,
+                       robot: str = "biped") -> dict:
     started = time.monotonic()
     plan = SweepPlan(heights_m=s.heights_m, n_rays=s.n_rays, tol=s.tol)
-    tasks = [(slope, plan, k, h, s.trial_s) for h in s.heights_m for k in range(s.n_rays)]
+    tasks = [(slope, plan, k, h, s.trial_s, robot) for h in s.heights_m for k in range(s.n_rays)]
     borders, tested = {}, []
     bar = _progress(len(tasks), f"slope {slope:+.0f} feasible set")
     for k, h, r, t in _raising(pool.imap_unordered(_ray_task, tasks)):
@@ -172,8 +176,9 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     bar.close()
     nominal = (0.3, 0.0, 0.9)
     yaw = {}
-    for sign, rate, t in _raising(pool.imap_unordered(_yaw_task, [(slope, +1, nominal, s.yaw_tol_degps, s.trial_s),
-                                                         (slope, -1, nominal, s.yaw_tol_degps, s.trial_s)])):
+    for sign, rate, t in _raising(pool.imap_unordered(_yaw_task, [
+            (slope, +1, nominal, s.yaw_tol_degps, s.trial_s, robot),
+            (slope, -1, nominal, s.yaw_tol_degps, s.trial_s, robot)])):
         yaw[sign] = rate
     tested_unique = {(round(a, 6), round(b, 6), round(c, 6)): f for a, b, c, f in tested}
     tested_list = [(*k, f) for k, f in sorted(tested_unique.items())]
@@ -183,7 +188,7 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
                                vertex_heights=(min(s.heights_m), 0.85, max(s.heights_m)))
         verify_cmds = sample_inside(subset.vertices, s.n_verify, seed + round_)
         specs = [TrialSpec(slope, float(c[0]), float(c[1]), float(c[2]), duration_s=s.verify_s, collect=True,
-                           settle_s=s.settle_s)
+                           settle_s=s.settle_s, robot=robot)
                  for c in verify_cmds]
         bar = _progress(len(specs), f"slope {slope:+.0f} verification {round_ + 1}")
         verified = []
@@ -203,8 +208,8 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     n_tested = len(tested_list) + len(specs)
     n_feasible = sum(f for *_, f in tested_list) + sum(not r.fell for r in verified)
     record = {
-        "slope_deg": slope, "settings": asdict(s), "tool_version": TOOL_VERSION, "seed": seed,
-        "closed_loop_fingerprint": closed_loop_fingerprint(),
+        "slope_deg": slope, "robot": robot, "settings": asdict(s), "tool_version": TOOL_VERSION, "seed": seed,
+        "closed_loop_fingerprint": closed_loop_fingerprint(robot),
         "tested": [list(t) for t in tested_list],
         "borders": [[k, h, r] for (k, h), r in sorted(borders.items(), key=lambda kv: (kv[0][1], kv[0][0]))],
         "yaw_rate_range_degps": [-yaw[-1], yaw[1]],
@@ -285,9 +290,9 @@ def _write_closed_loop(record: dict, path: Path) -> None:
                               date_utc=_run_date().strftime("%Y-%m-%dT%H:%M:%SZ"),
                               commands_tested=record["commands_tested"],
                               commands_feasible=record["commands_feasible"],
-                              note=("quick run: coarse grid, short trials; not for planning"
-                                    if record["settings"]["trial_s"] < 30 else
-                                    "measured by hcnav characterize on the simulated biped")
+                              note=(f"quick run on the simulated {record['robot']}: coarse grid, short trials; "
+                                    "not for planning" if record["settings"]["trial_s"] < 30 else
+                                    f"measured by hcnav characterize on the simulated {record['robot']}")
                               + f"; closed-loop fingerprint {record['closed_loop_fingerprint']}"))
     save_closed_loop_data(data, path)
 
@@ -302,6 +307,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="output folder (default closed_loop_data/data, or out/characterize-quick with --quick)")
     parser.add_argument("--cache", default=None, help="trial cache folder (default .cache/characterize)")
     parser.add_argument("--rays", type=int, default=None, help="rays per height (default 8; quick 4)")
+    parser.add_argument("--robot", choices=ROBOTS, default=ROBOTS[0],
+                        help=f"simulated robot (default {ROBOTS[0]}); Cassie's data go to "
+                             f"{CASSIE_DATA_DIR.relative_to(REPO)} by default")
     parser.add_argument("--cluster", default=None, metavar="ADDRESS",
                         help="run the trials on a Ray cluster: ray://HOST:PORT (a running cluster's client "
                              "address) or auto (a local Ray started by this command); default: local processes")
@@ -319,27 +327,38 @@ def main(argv: list[str] | None = None) -> int:
     settings = Settings.quick() if args.quick else Settings.full()
     if args.rays is not None:
         settings = dataclasses.replace(settings, n_rays=args.rays)
-    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else DATA_DIR)
+    default_out = DATA_DIR if args.robot == "biped" else CASSIE_DATA_DIR
+    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else default_out)
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(args.cache) if args.cache else REPO / ".cache" / "characterize"
-    from robot_host.biped_model import DEFAULT_GEOMETRY
-
-    mass = DEFAULT_GEOMETRY.total_mass_kg
+    mass = robot_mass_kg(args.robot)
     started = time.monotonic()
     try:
         with trial_pool(args.workers, cache, args.cluster) as pool:
-            _characterize(slopes, settings, pool, args.seed, out, mass)
+            _characterize(slopes, settings, pool, args.seed, out, mass, args.robot)
     except ClusterError as exc:
         return fail("characterize", exc, 2)
     print(f"wrote {out} in {time.monotonic() - started:.0f} s")
     return 0
 
 
-def _characterize(slopes: list[float], settings: Settings, pool, seed: int, out: Path, mass: float) -> None:
+def robot_mass_kg(robot: str) -> float:
+    """The simulated robot's total mass (the vSLIP fit's m)."""
+    if robot == "cassie":
+        from robot_host.cassie_model import total_mass_kg
+
+        return total_mass_kg()
+    from robot_host.biped_model import DEFAULT_GEOMETRY
+
+    return DEFAULT_GEOMETRY.total_mass_kg
+
+
+def _characterize(slopes: list[float], settings: Settings, pool, seed: int, out: Path, mass: float,
+                  robot: str = "biped") -> None:
     for slope in slopes:
-        rec = characterize_slope(slope, settings, pool, seed, out, mass)
+        rec = characterize_slope(slope, settings, pool, seed, out, mass, robot)
         sub = rec["X_cfeas"]
-        print(f"slope {slope:+.0f} deg: {rec['commands_feasible']}/{rec['commands_tested']} commands feasible; "
+        print(f"{robot}, slope {slope:+.0f} deg: {rec['commands_feasible']}/{rec['commands_tested']} commands feasible; "
               f"X_cfeas {len(sub['vertices'])} vertices, shrink {sub['shrink']:.2f}, "
               f"{100 * sub['volume_fraction']:.0f}% of the feasible volume; verification "
               f"{'passed' if rec['verification_all_passed'] else 'FAILED'}; yaw rate "

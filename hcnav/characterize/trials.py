@@ -12,6 +12,10 @@ walking height, and, when ``collect`` is set, fit samples from ground truth:
 
 The reduced-order "CoM" point is the pelvis origin, whose height is the walking height q_z that
 the commands, the feasible set and the ceiling constraint speak of.
+
+``TrialSpec.robot`` picks the simulated robot (``robot_host.robots.ROBOTS``: the knee biped or
+Cassie). A foot's contact point is, on the biped, the sphere foot's centre less its radius; on
+Cassie the middle of the foot capsule (between its toe and heel ends) less the capsule's radius.
 """
 
 from __future__ import annotations
@@ -26,20 +30,27 @@ from pathlib import Path
 import numpy as np
 
 TRIAL_CODE_VERSION = 1  # bump when the trial procedure changes: cached outcomes become stale
-# The closed loop itself: a cached outcome is valid only for the code that produced it.
+# The closed loop itself, per robot: a cached outcome is valid only for the code that produced it.
 CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
     "biped_model.py", "biped_constants.py", "backend.py", "estimator.py", "hlip.py", "controller.py",
     "controller_config.py", "leg_kinematics.py", "closed_loop.py", "sim.py", "monitors.py",
     "compiled/kernels.py")) + ("simworld/worlds.py", "simworld/scenario.py")
+CASSIE_CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
+    "cassie_model.py", "cassie_constants.py", "cassie_backend.py", "cassie_kinematics.py", "cassie_estimator.py",
+    "cassie_controller.py", "gait.py", "hlip.py", "closed_loop.py", "sim.py", "monitors.py")) + (
+    "simworld/worlds.py", "simworld/scenario.py")
+ROBOT_SOURCES = {"biped": CLOSED_LOOP_SOURCES, "cassie": CASSIE_CLOSED_LOOP_SOURCES}
 
 
-@lru_cache(maxsize=1)
-def closed_loop_fingerprint() -> str:
-    """Hash of the sources that define the simulated closed loop (each named by its file name, so a
-    file moved between packages keeps the fingerprint)."""
+@lru_cache(maxsize=4)
+def closed_loop_fingerprint(robot: str = "biped") -> str:
+    """Hash of the sources that define ``robot``'s simulated closed loop (each named by its file
+    name, so a file moved between packages keeps the fingerprint)."""
+    if robot not in ROBOT_SOURCES:
+        raise ValueError(f"no closed loop for robot {robot!r} (known: {', '.join(ROBOT_SOURCES)})")
     root = Path(__file__).resolve().parents[2]
     digest = hashlib.sha1()
-    for rel in CLOSED_LOOP_SOURCES:
+    for rel in ROBOT_SOURCES[robot]:
         path = root / rel
         digest.update(path.name.encode())
         digest.update(path.read_bytes() if path.exists() else b"<missing>")
@@ -58,9 +69,13 @@ class TrialSpec:
     settle_s: float = 4.0
     sample_every_s: float = 0.005
     max_stance_samples: int = 1500
+    robot: str = "biped"  # robot_host.robots.ROBOTS
 
     def key(self) -> str:
-        text = json.dumps({**asdict(self), "v": TRIAL_CODE_VERSION, "loop": closed_loop_fingerprint()},
+        fields = asdict(self)
+        if self.robot == "biped":  # the biped's keys from before the field existed stay valid
+            del fields["robot"]
+        text = json.dumps({**fields, "v": TRIAL_CODE_VERSION, "loop": closed_loop_fingerprint(self.robot)},
                           sort_keys=True)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -87,6 +102,35 @@ class TrialResult:
         return TrialResult(**{**raw, "spec": TrialSpec(**raw["spec"])})
 
 
+def _contact_points(sim):
+    """(pelvis body id, ``contact(leg)`` -> the leg's foot contact point, world frame)."""
+    model, data = sim.model, sim.data
+    if sim.robot == "biped":
+        from robot_host import biped_constants as bc
+
+        feet = [model.site(name).id for name in bc.FOOT_SITES]
+        radius = sim.geometry.foot_radius_m
+
+        def contact(leg: int) -> np.ndarray:
+            p = data.site_xpos[feet[leg]].copy()
+            p[2] -= radius
+            return p
+
+        return model.body(bc.PELVIS_BODY).id, contact
+    from robot_host import cassie_constants as cc
+
+    toes = [model.site(n).id for n in cc.TOE_SITES]
+    heels = [model.site(n).id for n in cc.HEEL_SITES]
+    radii = [float(model.geom(n).size[0]) for n in cc.FOOT_GEOMS]
+
+    def contact(leg: int) -> np.ndarray:
+        p = 0.5 * (data.site_xpos[toes[leg]] + data.site_xpos[heels[leg]])
+        p[2] -= radii[leg]
+        return p
+
+    return model.body(cc.PELVIS_BODY).id, contact
+
+
 def slope_scenario(slope_deg: float):
     """An unbounded plane tilted about y by ``slope_deg`` (+: uphill toward +x), start at x = 0."""
     from simworld import worlds
@@ -106,16 +150,13 @@ def slope_scenario(slope_deg: float):
 
 
 def run_trial(spec: TrialSpec) -> TrialResult:
-    from robot_host import biped_constants as bc
     from messages import WalkCommand
     from robot_host.sim import ClosedLoopSim
 
-    sim = ClosedLoopSim(slope_scenario(spec.slope_deg))
+    sim = ClosedLoopSim(slope_scenario(spec.slope_deg), robot=spec.robot)
     sim.set_command(WalkCommand(spec.vx_mps, spec.vy_mps, spec.q_z_m, spec.yaw_rate_radps))
     model, data = sim.model, sim.data
-    pelvis = model.body(bc.PELVIS_BODY).id
-    feet = [model.site(name).id for name in bc.FOOT_SITES]
-    foot_r = sim.geometry.foot_radius_m
+    pelvis, contact = _contact_points(sim)
     dt = model.opt.timestep
     every = max(1, int(round(spec.sample_every_s / dt)))
     n_total = int(round(spec.duration_s / dt))
@@ -150,8 +191,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         if not spec.collect:
             continue
         leg = sim.controller.stance_leg
-        foot = data.site_xpos[feet[leg]].copy()
-        foot[2] -= foot_r
+        foot = contact(leg)
         if len(stance) < spec.max_stance_samples:
             stance.append([float(data.time), *map(float, p), *map(float, foot), leg])
         if sim.controller.steps_taken > seen:

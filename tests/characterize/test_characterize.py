@@ -154,3 +154,33 @@ def test_a_bad_cluster_address_is_refused():
     proc = subprocess.run([sys.executable, "-m", "hcnav.characterize.main", "--quick", "--cluster", "10.0.0.1:1"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "ray://HOST:PORT or auto" in proc.stderr
+
+
+def test_a_cassie_trial_measures_its_feet_on_the_ground_and_keys_apart_from_the_biped():
+    from hcnav.characterize.trials import TrialSpec, closed_loop_fingerprint, run_trial
+
+    spec = TrialSpec(0.0, 0.4, 0.0, 0.85, duration_s=4.0, collect=True, settle_s=1.5, robot="cassie")
+    res = run_trial(spec)
+    assert not res.fell
+    assert abs(res.mean_vx_mps - 0.4) < 0.15 and abs(res.mean_height_m - 0.85) < 0.03
+    stance = np.array(res.stance)
+    # the stance foot's contact point (the capsule's middle less its radius) is on the flat ground
+    assert np.median(np.abs(stance[:, 6])) < 0.01, np.percentile(stance[:, 6], [1, 50, 99])
+    td = np.array(res.touchdowns)
+    assert len(td) >= 5
+    # the new stance foot below the pelvis by about the walking height: Cassie switches support at
+    # a fixed step time, with the new foot 1-4 cm above the ground (docs/cassie.md)
+    assert np.all((td[:, 5] + td[:, 2] > 0.0) & (td[:, 5] + td[:, 2] < 0.05)), td[:, [2, 5]]
+    assert set(td[:, 6]) == {0.0, 1.0}  # both legs
+    assert closed_loop_fingerprint("cassie") != closed_loop_fingerprint("biped")
+    assert spec.key() != TrialSpec(0.0, 0.4, 0.0, 0.85, duration_s=4.0, collect=True, settle_s=1.5).key()
+
+
+def test_quick_pipeline_on_cassie(tmp_path):
+    proc = _quick(tmp_path / "out", tmp_path / "cache", "--robot", "cassie")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    record = json.loads((tmp_path / "out" / "characterization_+00.json").read_text())
+    assert record["robot"] == "cassie"
+    data = load_closed_loop_data(tmp_path / "out" / "closed_loop_+00.json", expected_slope_deg=0.0)
+    assert "simulated cassie" in data.provenance.note
+    assert abs(data.m_kg - 33.3) < 0.5
