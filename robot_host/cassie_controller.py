@@ -93,6 +93,16 @@ class CassieControllerConfig:
     torso_pitch_rad: float = 0.0
     yaw_kp: float = 100.0
     yaw_kd: float = 8.0
+    # The stance hip yaw servos the pelvis heading only once its foot bears load (shin spring
+    # torque, N m): Cassie switches support at a fixed step time, often with the new stance foot
+    # still in the air, and the heading servo's torque then spun the unloaded foot (it landed
+    # turned by up to 15 deg, one side more than the other, and the robot stepping in place at
+    # 0.7-0.8 m drifted sideways and turned by up to 100 deg). Below ``yaw_load_min_n_m`` the
+    # hip yaw holds its angle at the switch (the swing's gains), blended linearly to the heading
+    # servo at ``yaw_load_full_n_m`` (the stance load is 60-80 N m over the first 0.15 of a step
+    # and 120-250 N m after).
+    yaw_load_min_n_m: float = 30.0
+    yaw_load_full_n_m: float = 120.0
     swing_kp: float = 2000.0
     swing_kd: float = 40.0
     swing_yaw_kp: float = 150.0
@@ -144,6 +154,7 @@ class CassieController(GaitController):
         self._vel_sum = np.zeros(2)
         self._vel_bias = np.zeros(2)
         self._lip_vel: np.ndarray | None = None
+        self._yaw_hold_rad: float | None = None   # the stance hip yaw angle at the support switch
         self.last_state: CassieState | None = None
 
     def set_command(self, command: WalkCommand) -> None:
@@ -188,6 +199,7 @@ class CassieController(GaitController):
             stance, swing = self.stance_leg, 1 - self.stance_leg
             if switched:
                 self._record_touchdown(est)
+                self._yaw_hold_rad = float(reading.joint_pos_rad[5 * stance + cc.HIP_YAW])
             if self._swing_start is None or switched:
                 fs, fw = est.feet_rel_pelvis_m[stance], est.feet_rel_pelvis_m[swing]
                 self._swing_start = (float(fw[0] - fs[0]), float(fw[1] - fs[1]))
@@ -236,6 +248,22 @@ class CassieController(GaitController):
         err = math.remainder(est.yaw_rad - self._yaw_target, 2 * math.pi)
         moment = -(cfg.yaw_kp * err + cfg.yaw_kd * (est.yaw_rate_radps - self._yaw_rate))
         return -moment / float(est.legs[leg].hip_axes[1, 2])
+
+    def _stance_yaw_torque(self, est: CassieState, leg: int) -> float:
+        """The heading servo's hip yaw torque, weighted by the stance foot's load; the rest holds
+        the hip yaw at its angle at the switch (``yaw_load_min_n_m``)."""
+        cfg = self.config
+        servo = self._yaw_torque(est, leg)
+        if self._yaw_hold_rad is None:
+            return servo
+        span = cfg.yaw_load_full_n_m - cfg.yaw_load_min_n_m
+        w = min(1.0, max(0.0, (est.leg_load_n_m[leg] - cfg.yaw_load_min_n_m) / span))
+        if w >= 1.0:
+            return servo
+        j = 5 * leg + cc.HIP_YAW
+        hold = (cfg.swing_yaw_kp * (self._yaw_hold_rad - float(self._reading_pos[j]))
+                - cfg.swing_yaw_kd * float(self._reading_vel[j]))
+        return w * servo + (1.0 - w) * hold
 
     def _foot_flat(self, est: CassieState, leg: int, tau: np.ndarray, kp: float, kd: float) -> None:
         """Foot motor: the sole along the estimated ground (its heel-to-toe line d in the plane
@@ -294,7 +322,7 @@ class CassieController(GaitController):
         force = np.array((fz * com[0] / zc, fz * com[1] / zc, fz))
         o = 5 * leg
         tau[o:o + 5] = -est.legs[leg].jac_motor.T @ self._to_pelvis(est, force)
-        tau[o + cc.HIP_YAW] += self._yaw_torque(est, leg)
+        tau[o + cc.HIP_YAW] += self._stance_yaw_torque(est, leg)
         self._torso_torques(est, (leg,), tau)
         self._foot_flat(est, leg, tau, 0.3 * cfg.foot_kp, cfg.foot_kd)
 
@@ -338,8 +366,12 @@ class CassieController(GaitController):
         force = cfg.swing_kp * (target - ls.foot_m) + cfg.swing_kd * (vel_target - ls.foot_vel_mps)
         o = 5 * leg
         tau[o:o + 4] += ls.jac_motor[:, :4].T @ force + ls.gravity_motor_nm[:4]
-        # the swing hip turns the foot ahead of the pelvis by yaw_rate T / 2 about the pelvis' z
-        yaw_joint = 0.5 * self._yaw_rate * period * smooth(s) / float(ls.hip_axes[1, 2])
+        # the swing hip turns the foot to the heading target, ahead by yaw_rate T / 2 (the pelvis'
+        # own yaw wobbles by 3-6 deg with the steps: a foot swung along the pelvis landed that far
+        # off the heading, and the stance that followed turned the robot by as much)
+        off = math.remainder(self._yaw_target - est.yaw_rad, 2 * math.pi)
+        off = max(-cfg.yaw_error_limit_rad, min(cfg.yaw_error_limit_rad, off))
+        yaw_joint = (off + 0.5 * self._yaw_rate * period * smooth(s)) / float(ls.hip_axes[1, 2])
         jp, jv = self._reading_pos, self._reading_vel
         tau[o + cc.HIP_YAW] = (cfg.swing_yaw_kp * (yaw_joint - jp[o + cc.HIP_YAW])
                                - cfg.swing_yaw_kd * jv[o + cc.HIP_YAW] + ls.gravity_motor_nm[1])
