@@ -37,11 +37,13 @@ from scipy.spatial import ConvexHull, QhullError
 
 __all__ = ["SCHEMA", "VERSION", "ClosedLoopData", "ClosedLoopDataError", "Provenance",
            "choose_slope", "closed_loop_data_path", "load_closed_loop_data", "parse_closed_loop_data",
-           "save_closed_loop_data"]
+           "robot_data_dir", "save_closed_loop_data"]
 
 SCHEMA = "hcnav.closed_loop_data"
 VERSION = 1
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parent / "data"  # the knee biped's sets (the default robot)
+CASSIE_DATA_DIR = Path(__file__).resolve().parent / "cassie"  # Cassie's (hcnav characterize --robot cassie)
+ROBOT_DATA_DIRS = {"biped": DATA_DIR, "cassie": CASSIE_DATA_DIR}
 A_ZERO_ENTRIES = ((0, 1), (1, 1), (2, 0))  # eq. 6 sparsity: q_LL, q_LA ignore vy; q_1 ignores vx
 _TOP_KEYS = {"schema", "version", "slope_deg", "X_cfeas", "yaw_rate_range_radps", "foot_placement",
              "vslip", "provenance"}
@@ -253,6 +255,13 @@ def save_closed_loop_data(data: ClosedLoopData, path: str | Path) -> None:
     # one line per innermost numeric list, so vertex tables stay readable
     text = re.sub(r"\[\s*([-+0-9.eE,\s]+?)\s*\]", lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]", text)
     Path(path).write_text(text + "\n", encoding="utf-8")
+
+
+def robot_data_dir(robot: str) -> Path:
+    """The folder of ``robot``'s measured sets (``ROBOT_DATA_DIRS``): each robot plans on its own."""
+    if robot not in ROBOT_DATA_DIRS:
+        raise ValueError(f"no closed-loop data for robot {robot!r} (known: {', '.join(ROBOT_DATA_DIRS)})")
+    return ROBOT_DATA_DIRS[robot]
 
 
 def closed_loop_data_path(slope_deg: float, data_dir: Path = DATA_DIR) -> Path:

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from closed_loop_data import DATA_DIR
+from closed_loop_data import DATA_DIR, robot_data_dir
 from planning_host.trajopt import HOST_SOLVERS
 from runtime.config import from_dict_strict
 
@@ -224,7 +224,9 @@ ROBOT_BODIES: dict[str, dict] = {
 
 
 def for_robot(params: PlanningHostParams, robot: str) -> PlanningHostParams:
-    """``params`` with ``robot``'s body (ROBOT_BODIES)."""
+    """``params`` with ``robot``'s body (ROBOT_BODIES) and, unless ``data_dir`` was set to
+    another folder, ``robot``'s own closed-loop data (closed_loop_data.robot_data_dir)."""
     if robot not in ROBOT_BODIES:
         raise ValueError(f"planning_host: no body for robot {robot!r} (known: {', '.join(ROBOT_BODIES)})")
-    return dataclasses.replace(params, **ROBOT_BODIES[robot])
+    own = {"data_dir": str(robot_data_dir(robot))} if params.data_dir == str(DATA_DIR) else {}
+    return dataclasses.replace(params, **ROBOT_BODIES[robot], **own)

@@ -25,6 +25,7 @@ from collections import deque
 import messages as m
 from runtime.node import Context, Node
 from robot_host.closed_loop import ControlLoop
+from closed_loop_data import robot_data_dir
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
 from robot_host.robots import UDP_ROBOTS
@@ -53,7 +54,9 @@ class RobotBridgeNode(Node):
         self.link_config = link
         self.controller = build_controller(self.robot)
         h0 = self.controller.command.qz_m
-        self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate or {}), h0), h0)
+        # the robot's own X_cfeas unless the gate section names a set
+        gate = {"feasible_set": str(robot_data_dir(self.robot)), **(gate or {})}
+        self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate), h0), h0)
         self.state_rate_hz = state_rate_hz
         self._events: deque[LinkEvent] = deque(maxlen=1000)
         self._stop = threading.Event()

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 import messages as m
+from closed_loop_data import robot_data_dir
 from runtime.clock import ManualClock, SimClock
 from runtime.node import Context, Node
 from robot_host import biped_constants as bc
@@ -143,7 +144,9 @@ class RobotSimNode(Node):
         self.sim = ClosedLoopSim(self.scenario, robot=params.robot)
         self.model, self.data = self.sim.model, self.sim.data
         h0 = self.sim.controller.command.qz_m
-        self.commands = CommandPath(CommandGate(GateConfig.from_dict(params.gate), h0), h0)
+        # the gate projects onto the simulated robot's own X_cfeas unless the gate section names a set
+        gate = {"feasible_set": str(robot_data_dir(params.robot)), **params.gate}
+        self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate), h0), h0)
         self.gate = self.commands.gate
         self.sim.set_command_source(self._command_for)
         self.depth_cam = DepthCamera(self.model, DepthCameraConfig(**params.depth_camera))

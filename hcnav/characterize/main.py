@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from closed_loop_data import DATA_DIR
+from closed_loop_data import CASSIE_DATA_DIR, DATA_DIR
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
@@ -43,7 +43,6 @@ from robot_host.robots import ROBOTS
 
 TOOL_VERSION = "hcnav-characterize 1"
 REPO = Path(__file__).resolve().parents[2]
-CASSIE_DATA_DIR = REPO / "closed_loop_data" / "cassie"  # Cassie's measured sets (--robot cassie)
 
 
 @dataclass(frozen=True)

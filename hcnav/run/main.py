@@ -60,14 +60,15 @@ def _true_height_fn(scenario):
 
 
 def build_result(opts: RunOptions, scenario, sup: Supervisor, run_info: dict) -> dict:
-    from closed_loop_data import DATA_DIR, closed_loop_data_path, load_closed_loop_data
+    from closed_loop_data import closed_loop_data_path, load_closed_loop_data, robot_data_dir
 
     log = sup.log
     odom = np.array(log.odom, dtype=float) if log.odom else np.zeros((0, 7))
     heights = np.interp(odom[:, 0], [r[0] for r in log.state], [r[1] for r in log.state]) if log.state and len(odom) else np.zeros(len(odom))
     cmds = np.array(log.commands, dtype=float) if log.commands else np.zeros((0, 6))
     try:
-        data = load_closed_loop_data(closed_loop_data_path(0.0, Path(opts.data_dir) if opts.data_dir else DATA_DIR))
+        data = load_closed_loop_data(closed_loop_data_path(
+            0.0, Path(opts.data_dir) if opts.data_dir else robot_data_dir(opts.robot)))
     except ValueError:
         data = None
     falls = [e for _, e in log.events if e.kind.value == "fall"]

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from closed_loop_data import robot_data_dir
 from planning_host.params import ROBOT_BODIES
 from runtime.config import default_config_path, load_host_config, loopback_endpoints
 from hcnav.run.supervisor import Supervisor
@@ -87,17 +88,18 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     from runtime.faults import parse_faults
 
     plan = parse_faults(list(opts.faults), opts.seed)
+    # each robot plans on its own measured sets (closed_loop_data.robot_data_dir) unless told
+    data_dir = str(opts.data_dir) if opts.data_dir else str(robot_data_dir(opts.robot))
     planning = {"use_feasible_set": opts.use_feasible_set, **({"solver": opts.solver} if opts.solver else {})}
-    if opts.data_dir:
-        planning["data_dir"] = str(opts.data_dir)
     planning.update(ROBOT_BODIES[opts.robot])  # the robot's body (knee point), then the run's overrides
+    planning["data_dir"] = data_dir
     planning.update(dict(opts.planning_overrides))
     # The robot's command gate projects onto the same X_cfeas as the planner; the ablation
     # (--no-feasible-set) turns both off, or the gate would quietly repair the planner's commands.
     if not opts.use_feasible_set:
         gate = {"feasible_set": "none"}
     else:
-        gate = {"feasible_set": str(opts.data_dir)} if opts.data_dir else {}
+        gate = {"feasible_set": data_dir}
     return {
         "robot_host": {"scenario": opts.scenario, "robot": opts.robot, "depth_rate_hz": opts.depth_rate_hz, "gate": gate,
                        "start_offset": list(start_offset(opts.seed)),

@@ -105,3 +105,33 @@ def test_each_robot_plans_for_its_own_body():
     chosen = host_params(RunOptions(scenario=str(scenario_file), out=Path("."), robot="cassie",
                                     planning_overrides=(("knee_radius_m", 0.05),)), scenario)
     assert chosen["planning_host"]["knee_radius_m"] == 0.05
+
+
+def test_each_robot_plans_and_gates_on_its_own_closed_loop_data():
+    import dataclasses
+
+    from closed_loop_data import CASSIE_DATA_DIR, DATA_DIR, measured_slopes, robot_data_dir
+    from hcnav.run.runner import RunOptions, host_params
+    from planning_host.params import for_robot
+    from robot_host.robot_node import resolve_scenario
+
+    base = PlanningHostParams()
+    assert for_robot(base, "cassie").data_dir == str(CASSIE_DATA_DIR)
+    assert for_robot(base, "biped").data_dir == str(DATA_DIR) == base.data_dir
+    mine = dataclasses.replace(base, data_dir="/data/mine")
+    assert for_robot(mine, "cassie").data_dir == "/data/mine"  # a folder the config names is kept
+    scenario = resolve_scenario("sim_validation")
+    # Cassie's sets: flat ground only so far (closed_loop_data/cassie/README.md)
+    for robot, folder, slopes in (("biped", DATA_DIR, [-10.0, 0.0, 10.0]), ("cassie", CASSIE_DATA_DIR, [0.0])):
+        params = host_params(RunOptions(scenario="sim_validation", out=Path("."), robot=robot), scenario)
+        assert params["planning_host"]["data_dir"] == str(folder) == params["robot_host"]["gate"]["feasible_set"]
+        assert robot_data_dir(robot) == folder
+        assert measured_slopes(folder) == slopes
+    told = host_params(RunOptions(scenario="sim_validation", out=Path("."), robot="cassie", data_dir="/data/mine"),
+                       scenario)
+    assert told["planning_host"]["data_dir"] == "/data/mine" == told["robot_host"]["gate"]["feasible_set"]
+    ablation = host_params(RunOptions(scenario="sim_validation", out=Path("."), robot="cassie",
+                                      use_feasible_set=False), scenario)
+    assert ablation["robot_host"]["gate"]["feasible_set"] == "none"
+    with pytest.raises(ValueError, match="no closed-loop data for robot"):
+        robot_data_dir("atlas")
