@@ -369,8 +369,7 @@ class CassieController(GaitController):
         # the swing hip turns the foot to the heading target, ahead by yaw_rate T / 2 (the pelvis'
         # own yaw wobbles by 3-6 deg with the steps: a foot swung along the pelvis landed that far
         # off the heading, and the stance that followed turned the robot by as much)
-        off = math.remainder(self._yaw_target - est.yaw_rad, 2 * math.pi)
-        off = max(-cfg.yaw_error_limit_rad, min(cfg.yaw_error_limit_rad, off))
+        off = _clamp(math.remainder(self._yaw_target - est.yaw_rad, 2 * math.pi), cfg.yaw_error_limit_rad)
         yaw_joint = (off + 0.5 * self._yaw_rate * period * smooth(s)) / float(ls.hip_axes[1, 2])
         jp, jv = self._reading_pos, self._reading_vel
         tau[o + cc.HIP_YAW] = (cfg.swing_yaw_kp * (yaw_joint - jp[o + cc.HIP_YAW])

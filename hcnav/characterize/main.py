@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from closed_loop_data import CASSIE_DATA_DIR, DATA_DIR
+from closed_loop_data import CASSIE_DATA_DIR, robot_data_dir
 from hcnav.characterize.feasible_set import SweepPlan, bisect_ray, convex_subset, sample_inside
 from hcnav.characterize.fit import fit_foot_placement, fit_vslip, rollout
 from hcnav.characterize.trials import TrialResult, TrialSpec, closed_loop_fingerprint, run_trial
@@ -326,8 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = Settings.quick() if args.quick else Settings.full()
     if args.rays is not None:
         settings = dataclasses.replace(settings, n_rays=args.rays)
-    default_out = DATA_DIR if args.robot == "biped" else CASSIE_DATA_DIR
-    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick else default_out)
+    out = Path(args.out) if args.out else (REPO / "out" / "characterize-quick" if args.quick
+                                            else robot_data_dir(args.robot))
     out.mkdir(parents=True, exist_ok=True)
     cache = Path(args.cache) if args.cache else REPO / ".cache" / "characterize"
     mass = robot_mass_kg(args.robot)
