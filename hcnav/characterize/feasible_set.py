@@ -8,7 +8,9 @@ rays spread over the test box [-vx_box, vx_box] x [-vy_box, vy_box]) and the bor
 border points; the set's volume integrates those areas over height.
 
 X_cfeas is the convex hull of the border points of chosen heights shrunk by a common factor s:
-the largest s (in steps) for which every tested command inside the hull was feasible.
+the largest s (in steps) for which every tested command inside the hull was feasible. A height at
+which stepping in place falls has no region; the hull runs from the lowest to the highest height
+that has one.
 """
 
 from __future__ import annotations
@@ -119,9 +121,11 @@ def convex_subset(plan: SweepPlan, borders: dict, tested: list[tuple[float, floa
     usable = [h for h in plan.heights_m if borders[(0, h)] >= 0 and polygon_area(pts[h]) > 1e-6]
     if len(usable) < 2:
         raise ValueError("fewer than two heights with a feasible region: no convex subset")
-    heights = tuple(h for h in (vertex_heights or usable) if h in usable)
-    if len(heights) < 2:
-        heights = (min(usable), max(usable))
+    # The hull spans every height that has a region: the requested vertex heights that have one,
+    # and the lowest and highest that do (on an incline the crouched heights may have none, and
+    # the hull then starts at the lowest height the robot steps in place at).
+    heights = tuple(sorted({h for h in (vertex_heights or usable) if h in usable}
+                           | {min(usable), max(usable)}))
     base = np.vstack([np.column_stack([pts[h], np.full(len(pts[h]), h)]) for h in heights])
     cmds = np.array([t[:3] for t in tested]) if tested else np.zeros((0, 3))
     bad = cmds[[not t[3] for t in tested]] if tested else cmds

@@ -184,3 +184,27 @@ def test_quick_pipeline_on_cassie(tmp_path):
     data = load_closed_loop_data(tmp_path / "out" / "closed_loop_+00.json", expected_slope_deg=0.0)
     assert "simulated cassie" in data.provenance.note
     assert abs(data.m_kg - 33.3) < 0.5
+
+
+def test_convex_subset_starts_at_the_lowest_height_the_robot_steps_in_place_at():
+    """Crouched heights where stepping in place falls (as on an incline) have no region: X_cfeas
+    spans the heights that have one, from the lowest of them, and holds no tested fall."""
+    plan = SweepPlan(heights_m=(0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0), n_rays=8, tol=1 / 16)
+    tested, borders = [], {}
+
+    def feasible(vx, vy, qz):
+        ok = qz >= 0.8 - 1e-9 and _ellipse(vx, vy, qz)
+        tested.append((vx, vy, qz, ok))
+        return ok
+
+    for h in plan.heights_m:
+        for k in range(plan.n_rays):
+            borders[(k, h)] = bisect_ray(feasible, plan, k, h)
+    assert [borders[(0, h)] < 0 for h in plan.heights_m] == [True, True, True] + [False] * 5
+    sub = convex_subset(plan, borders, tested, vertex_heights=(0.65, 0.85, 1.0))
+    assert sub.heights_used == (0.8, 0.85, 1.0)
+    assert sub.vertices[:, 2].min() == pytest.approx(0.8)
+    assert sub.vertices[:, 2].max() == pytest.approx(1.0)
+    pts = np.array([t[:3] for t in tested])
+    ok = np.array([t[3] for t in tested])
+    assert ok[inside_hull(sub.vertices, pts)].all()
