@@ -2,6 +2,7 @@
 
     python benchmarks/record_planner_problems.py height_constrained            # seed 0, whole run
     python benchmarks/record_planner_problems.py obstructed_door --seed 1 --max-sim-s 20
+    python benchmarks/record_planner_problems.py height_constrained --robot cassie   # run_height_constrained_s0_cassie.json
 
 Runs the scenario as ``hcnav run SCENARIO --inproc`` does (the same host nodes and parameters,
 lockstep on the simulated clock, so the recording is reproducible: the same scenario, seed and
@@ -73,7 +74,7 @@ def load(path: Path) -> dict:
     return {"scenario": doc["scenario"], "seed": doc["seed"], "planners": planners, "problems": problems}
 
 
-def record(scenario_name: str, seed: int, max_sim_s: float | None, out: Path) -> Path:
+def record(scenario_name: str, seed: int, max_sim_s: float | None, out: Path, robot: str = "biped") -> Path:
     from hcnav.run.runner import RunOptions, run_inproc
     from hcnav.run.supervisor import Supervisor
     from planning_host import planners as pl
@@ -101,11 +102,12 @@ def record(scenario_name: str, seed: int, max_sim_s: float | None, out: Path) ->
     pl._Planner._solve = recording_solve
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            opts = RunOptions(scenario=scenario_name, out=Path(tmp), inproc=True, seed=seed, record=False)
+            opts = RunOptions(scenario=scenario_name, out=Path(tmp), inproc=True, seed=seed, record=False,
+                              robot=robot)
             run_inproc(opts, scenario, sup)
     finally:
         pl._Planner._solve = original
-    doc = {"format": FORMAT, "scenario": scenario.name, "seed": seed, "outcome": sup.outcome,
+    doc = {"format": FORMAT, "scenario": scenario.name, "seed": seed, "robot": robot, "outcome": sup.outcome,
            "planners": planners, "problems": problems}
     out.write_text(json.dumps(doc, separators=(",", ":")) + "\n")
     n_local = sum(1 for q in problems if planners[q["planner"]]["kind"] == "local")
@@ -119,13 +121,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-sim-s", type=float, default=None, help="stop the run after S simulated seconds")
-    ap.add_argument("--out", default=None, help="default benchmarks/problems/run_<scenario>_s<seed>.json")
+    ap.add_argument("--robot", default="biped", choices=("biped", "cassie"),
+                    help="the simulated robot (its planning body and closed-loop data, as hcnav run --robot)")
+    ap.add_argument("--out", default=None,
+                    help="default benchmarks/problems/run_<scenario>_s<seed>[_<robot>].json (no suffix for the biped)")
     args = ap.parse_args(argv)
     if args.max_sim_s is not None and not args.max_sim_s > 0:
         print("--max-sim-s must be positive", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else PROBLEMS / f"run_{args.scenario}_s{args.seed}.json"
-    record(args.scenario, args.seed, args.max_sim_s, out)
+    suffix = "" if args.robot == "biped" else f"_{args.robot}"
+    out = Path(args.out) if args.out else PROBLEMS / f"run_{args.scenario}_s{args.seed}{suffix}.json"
+    record(args.scenario, args.seed, args.max_sim_s, out, args.robot)
     return 0
 
 
