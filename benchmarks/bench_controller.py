@@ -1,6 +1,7 @@
 """Benchmark of one 2 kHz tick of the robot host, Python reference against the compiled path.
 
     python benchmarks/bench_controller.py [--seconds 10] [--json benchmarks/results/controller.json]
+    python benchmarks/bench_controller.py --robot cassie     # benchmarks/results/controller_cassie.json
 
 Two simulated robots walk on flat ground at c = [0.5, 0, 0.9, 0] (after a 1 s warm-up), one with
 the Python reference (``implementation="python"``), one with the compiled path (the default), in
@@ -14,6 +15,12 @@ thread CPU time of the whole tick (it excludes time the OS gave to other process
 Python path the estimator is timed inside the controller tick; on the compiled path estimator and
 controller are one call.  A third pass replays the recorded walk (``tests/robot_host/data``)
 through both controllers and reports the largest torque difference.
+
+With ``--robot cassie`` the robots are Cassie (``CassieController`` behind a gate on Cassie's own
+X_cfeas): there "compiled" is Cassie's leg kinematics in numba (``robot_host/compiled/
+cassie_kernels.py``) and the estimator and controller stay Python on both paths, so the estimator
+is timed on both; the replay pass walks 2 s with the reference and replays those readings through
+both controllers.
 
 Target (issue 14): estimator + gate + controller + physics step, p99 <= 60 us on one core.
 """
@@ -32,6 +39,7 @@ import mujoco
 import numpy as np
 
 import messages as m
+from closed_loop_data import robot_data_dir
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.compiled import default_implementation, recording
 from robot_host.controller import WalkingController
@@ -56,15 +64,19 @@ def _stats_us(samples_ns) -> dict[str, float]:
 class TimedRobot:
     """One simulated robot with its command path, timed stage by stage."""
 
-    def __init__(self, implementation: str) -> None:
+    def __init__(self, implementation: str, robot: str = "biped") -> None:
         self.implementation = implementation
+        self.robot = robot
         with default_implementation(implementation):   # controller and motor drivers
-            self.sim = ClosedLoopSim()
+            self.sim = ClosedLoopSim(robot=robot)
         h0 = self.sim.controller.command.qz_m
-        self.path = CommandPath(CommandGate(GateConfig(), h0), h0)
+        gate = GateConfig() if robot == "biped" else GateConfig(feasible_set=str(robot_data_dir(robot)))
+        self.path = CommandPath(CommandGate(gate, h0), h0)
         self.samples = {k: [] for k in STAGES + ("tick", "tick_cpu", "arrival", "receive")}
         self._est_ns = 0
-        if implementation == "python":   # time the estimator inside the controller tick
+        # time the estimator inside the controller tick (Cassie's is Python on both paths)
+        self._estimator_apart = implementation == "python" or robot != "biped"
+        if self._estimator_apart:
             est = self.sim.controller.estimator
             update, clock = est.update, time.perf_counter_ns
 
@@ -92,7 +104,7 @@ class TimedRobot:
         sim, path, ctl, backend = self.sim, self.path, self.sim.controller, self.sim.backend
         clock, cpu = time.perf_counter_ns, time.thread_time_ns
         s = self.samples
-        python = self.implementation == "python"
+        python = self._estimator_apart
         for _ in range(n):
             arrival = self.ticks % 200 == 0
             if arrival:
@@ -136,7 +148,7 @@ class TimedRobot:
     def result(self) -> dict:
         s = self.samples
         stages = {k: _stats_us(v) for k, v in s.items() if k not in ("tick", "tick_cpu", "arrival", "receive") and v}
-        if self.implementation != "python":
+        if not self._estimator_apart:
             stages["estimator+controller"] = stages.pop("controller")
         arrival = np.asarray(s["arrival"])
         tick, cpu = np.asarray(s["tick"]), np.asarray(s["tick_cpu"])
@@ -152,6 +164,16 @@ class TimedRobot:
                 "fell": self.sim.monitor.fallen}
 
 
+def cassie_replay_difference(seconds: float = 2.0) -> dict:
+    """Cassie walks ``seconds`` with the MuJoCo kinematics; both controllers answer its readings."""
+    from robot_host.cassie_controller import CassieController
+
+    readings, commands = recording.record_cassie_walk(seconds, ((0.0, COMMAND),))
+    worst = recording.replay_controllers(readings, commands, (CassieController(implementation="python"),
+                                                              CassieController(implementation="compiled")))
+    return {"ticks": len(readings), "max_abs_torque_difference_nm": worst}
+
+
 def replay_difference() -> dict:
     rec = recording.load(RECORDING)
     ref = recording.replay(rec, WalkingController(implementation="python"))
@@ -159,9 +181,9 @@ def replay_difference() -> dict:
     return {"ticks": len(rec), "max_abs_torque_difference_nm": float(np.max(np.abs(ref - fast)))}
 
 
-def run(seconds: float) -> dict:
+def run(seconds: float, robot: str = "biped") -> dict:
     t0 = time.perf_counter()
-    robots = {impl: TimedRobot(impl) for impl in ("python", "compiled")}
+    robots = {impl: TimedRobot(impl, robot) for impl in ("python", "compiled")}
     startup_s = time.perf_counter() - t0
     for r in robots.values():
         r.sim.set_command(m.WalkCommand(*COMMAND))
@@ -176,13 +198,15 @@ def run(seconds: float) -> dict:
     res = {impl: r.result() for impl, r in robots.items()}
     speedup = {k: res["python"]["tick"][k] / res["compiled"]["tick"][k] for k in ("p50_us", "p99_us")}
     return {
+        "robot": robot, "compiled_part": "estimator, controller and motor drivers" if robot == "biped" else
+        "leg kinematics (robot_host/compiled/cassie_kernels.py)",
         "command": list(COMMAND), "seconds_per_implementation": seconds, "block_ticks": BLOCK_TICKS,
         "python": res["python"], "compiled": res["compiled"], "tick_speedup": speedup,
         "target_p99_us": TARGET_P99_US,
         "target_met_wall": res["compiled"]["tick"]["p99_us"] <= TARGET_P99_US,
         "target_met_thread_cpu": res["compiled"]["tick_thread_cpu"]["p99_us"] <= TARGET_P99_US,
         "startup_both_robots_s": startup_s,
-        "replay": replay_difference(),
+        "replay": replay_difference() if robot == "biped" else cassie_replay_difference(),
         "machine": {"python": platform.python_version(), "mujoco": mujoco.__version__,
                     "numba": _numba_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
                     "load_average_1min": os.getloadavg()[0]},
@@ -203,8 +227,9 @@ def _print(result: dict) -> None:
     print(f"{'stage (wall, us)':24s} {'python p50':>10s} {'p99':>8s}   {'compiled p50':>12s} {'p99':>8s}")
     for name in STAGES:
         a = py["stages"].get(name)
-        b = fast["stages"].get(name if name != "controller" else "estimator+controller")
-        label = name if name != "controller" else "controller (compiled: +estimator)"
+        merged = "estimator+controller" in fast["stages"]   # the biped's compiled path: one call
+        b = fast["stages"].get("estimator+controller" if merged and name == "controller" else name)
+        label = "controller (compiled: +estimator)" if merged and name == "controller" else name
         fa = f"{a['p50_us']:10.1f} {a['p99_us']:8.1f}" if a else f"{'-':>10s} {'-':>8s}"
         fb = f"{b['p50_us']:12.1f} {b['p99_us']:8.1f}" if b else f"{'(in controller)':>12s} {'':>8s}"
         print(f"{label:24s} {fa}   {fb}")
@@ -235,15 +260,19 @@ def _print(result: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per implementation")
-    p.add_argument("--json", type=Path, default=DEFAULT_JSON)
+    p.add_argument("--robot", choices=("biped", "cassie"), default="biped",
+                   help="the simulated robot (default biped)")
+    p.add_argument("--json", type=Path, default=None,
+                   help=f"output (default {DEFAULT_JSON.relative_to(REPO)}, controller_cassie.json for Cassie)")
     args = p.parse_args(argv)
     if not 0 < args.seconds <= 600:
         print(f"--seconds must be in (0, 600], got {args.seconds!r}", file=sys.stderr)
         return 2
-    result = run(args.seconds)
+    result = run(args.seconds, args.robot)
     _print(result)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=2) + "\n")
+    out = args.json or (DEFAULT_JSON if args.robot == "biped" else DEFAULT_JSON.with_name("controller_cassie.json"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
 

@@ -27,15 +27,19 @@ from robot_host import cassie_constants as cc
 from robot_host import cassie_model as cm
 from robot_host.backend import SensorReading, _sensor_slice
 from robot_host.cassie_kinematics import FOOT_RADIUS_M
+from robot_host.compiled import load_kernels
 
 STALL_TO_PEAK_TORQUE_RATIO = 2.0
 MIN_STANDING_HEIGHT_M, MAX_STANDING_HEIGHT_M = 0.6, 1.03
 
 
 class CassieBackend:
-    """Backend on a MuJoCo model/data pair containing Cassie (and any world)."""
+    """Backend on a MuJoCo model/data pair containing Cassie (and any world).
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    ``implementation`` (``robot_host.compiled``): the simulated motor drivers' arithmetic compiled
+    (the biped's ``kernels.motor_drivers`` on Cassie's motors, the default) or in Python."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, implementation: str | None = None) -> None:
         self.model, self.data = model, data
         self.n_motors = cc.NU
         act = [model.actuator(n).id for n in cc.ACTUATOR_NAMES]
@@ -52,6 +56,10 @@ class CassieBackend:
         self._pos_idx = adr(cc.SENSOR_MOTOR_POS + cc.SENSOR_JOINT_POS)
         self._vel_idx = adr(cc.SENSOR_MOTOR_VEL + cc.SENSOR_JOINT_VEL)
         self._scale = np.concatenate([1.0 / self.gear, np.ones(6)])
+        self._kernels = load_kernels(implementation)
+        if self._kernels is not None:   # the drivers' constants as the kernel takes them
+            self._stall = STALL_TO_PEAK_TORQUE_RATIO * self.peak_nm
+            self._inv_no_load = 1.0 / self.no_load_radps
         self._quat = _sensor_slice(model, cc.SENSOR_IMU_QUAT)
         self._gyro = _sensor_slice(model, cc.SENSOR_IMU_GYRO)
         self._accel = _sensor_slice(model, cc.SENSOR_IMU_ACCEL)
@@ -77,6 +85,9 @@ class CassieBackend:
         if tau.shape != (cc.NU,) or not np.all(np.isfinite(tau)):
             raise ValueError(f"torques must be {cc.NU} finite values, got {tau_nm!r}")
         w = self.data.qvel[self._qvel_idx] * self.gear          # motor speed
+        if self._kernels is not None:
+            self._kernels.motor_drivers(tau, w, self.peak_nm, self._stall, self._inv_no_load, self.data.ctrl[:cc.NU])
+            return
         line = STALL_TO_PEAK_TORQUE_RATIO * self.peak_nm * (1.0 - np.abs(w) / self.no_load_radps)
         lim = np.where(tau * w > 0.0, np.clip(line, 0.0, self.peak_nm), self.peak_nm)
         self.data.ctrl[:cc.NU] = np.clip(tau, -lim, lim)

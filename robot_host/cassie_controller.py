@@ -30,6 +30,10 @@ following the knee); the foot motors keep the soles level.
 | u | H-LIP step, new stance foot minus old (x forward, y left) | m |
 | T | ``step_time_s`` | s |
 | J_m | stiff-spring foot Jacobian over hip roll, yaw, pitch, knee | m/rad |
+
+This module is the reference; with the compiled estimator (the default, ``implementation``) the
+walking torques (the LIP observer, stance and swing legs) run as ``cassie_kernels.walk_torques``, the
+same arithmetic in numba (``robot_host/compiled/cassie_kernels.py``, docs/compiled_2khz.md).
 """
 
 from __future__ import annotations
@@ -130,9 +134,12 @@ class CassieController(GaitController):
 
     n_motors = cc.NU
 
-    def __init__(self, config: CassieControllerConfig = CassieControllerConfig()) -> None:
+    def __init__(self, config: CassieControllerConfig = CassieControllerConfig(),
+                 implementation: str | None = None) -> None:
         self.config = config
-        self.estimator = CassieEstimator()
+        # ``implementation``: the estimator's leg kinematics, "compiled" (default) or "python"
+        # (robot_host/cassie_kinematics.py); None reads $HCNAV_2KHZ
+        self.estimator = CassieEstimator(implementation=implementation)
         self.touchdowns: list[TouchdownRecord] = []
         self.command = WalkCommand(0.0, 0.0, config.initial_height_m, 0.0)
         self._init_command_targets()
@@ -141,6 +148,12 @@ class CassieController(GaitController):
         self._inv_gear = 1.0 / gears
         self._limit_joint = np.array([mp.torque_limit_nm * mp.gear for _ in cc.LEG_SIDES for mp in cm.MOTORS])
         self._hlip = HlipStepper(config.step_time_s)
+        # the compiled walking torques (cassie_kernels.walk_torques) with the compiled estimator
+        self._ck = self.estimator._kernel if config.mode == "walk" else None
+        if self._ck is not None:
+            self._cs = np.zeros(self._ck.CS_SIZE)
+            self._cp = self._ck.controller_params(config, self._mass_kg, GRAVITY_MPS2)
+            self._tau_joint = np.zeros(cc.NU)
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -156,6 +169,8 @@ class CassieController(GaitController):
         self._lip_vel: np.ndarray | None = None
         self._yaw_hold_rad: float | None = None   # the stance hip yaw angle at the support switch
         self.last_state: CassieState | None = None
+        if self._ck is not None:
+            self._cs[:] = 0.0
 
     def set_command(self, command: WalkCommand) -> None:
         self.command = check_command(command)
@@ -204,15 +219,40 @@ class CassieController(GaitController):
                 fs, fw = est.feet_rel_pelvis_m[stance], est.feet_rel_pelvis_m[swing]
                 self._swing_start = (float(fw[0] - fs[0]), float(fw[1] - fs[1]))
                 self._swing_prev = None
-            self._observe_lip_velocity(est, dt)
             self._vel_sum += est.vel_mps[:2]
             self._vel_count += 1
-            self._stance_torques(est, stance, tau, dt)
-            self._swing_torques(est, swing, t - self._step_start_s, tau)
+            if self._ck is not None:
+                tau = self._walk_torques_compiled(reading, stance, switched, t - self._step_start_s, dt)
+            else:
+                self._observe_lip_velocity(est, dt)
+                self._stance_torques(est, stance, tau, dt)
+                self._swing_torques(est, swing, t - self._step_start_s, tau)
         tau = np.clip(tau, -self._limit_joint, self._limit_joint)
         return tau * self._inv_gear
 
     # -- internals -------------------------------------------------------------------------------
+    def _walk_torques_compiled(self, reading: SensorReading, stance: int, switched: bool,
+                               t_in_step: float, dt: float) -> np.ndarray:
+        """``_observe_lip_velocity``, ``_stance_torques`` and ``_swing_torques`` in one numba call
+        (``robot_host/compiled/cassie_kernels.py``), on this tick's targets and step state."""
+        ck, cs = self._ck, self._cs
+        if self._yaw_hold_rad is not None:
+            cs[ck.CS_YAW_HOLD], cs[ck.CS_HAS_HOLD] = self._yaw_hold_rad, 1.0
+        if self._swing_prev is None:   # a new step (``tick`` set the swing's start): no previous target
+            cs[ck.CS_HAS_PREV] = 0.0
+            self._swing_prev = cs[ck.CS_SWING_PREV:ck.CS_SWING_PREV + 3]   # the kernel's, from now on
+        cs[ck.CS_SWING_START], cs[ck.CS_SWING_START + 1] = self._swing_start
+        cs[ck.CS_VEL_BIAS], cs[ck.CS_VEL_BIAS + 1] = self._vel_bias
+        cs[ck.CS_VX], cs[ck.CS_VY], cs[ck.CS_Z_TARGET] = self._vx, self._vy, self._z_target
+        cs[ck.CS_Z_RATE], cs[ck.CS_YAW_RATE], cs[ck.CS_YAW_TARGET] = self._z_rate, self._yaw_rate, self._yaw_target
+        e, out = self.estimator.last_arrays
+        tau = self._tau_joint
+        ck.walk_torques(e, out, np.asarray(reading.gyro_radps, dtype=float), np.asarray(reading.joint_pos_rad, dtype=float),
+                        np.asarray(reading.joint_vel_radps, dtype=float), stance, float(t_in_step), float(dt),
+                        cs, self._cp, tau)
+        self._step_u = (float(cs[ck.CS_STEP_U]), float(cs[ck.CS_STEP_U + 1]))
+        return tau.copy()
+
     def _to_pelvis(self, est: CassieState, v_heading) -> np.ndarray:
         c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
         vw = np.array((c * v_heading[0] - s * v_heading[1], s * v_heading[0] + c * v_heading[1],

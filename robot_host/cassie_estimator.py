@@ -34,6 +34,9 @@ the biped's (``estimator.py``) on Cassie's kinematics (``cassie_kinematics``):
 | v | pelvis velocity, world axes | m/s |
 | q_z | walking height | m |
 | tau_v | ``velocity_time_constant_s`` | s |
+
+With ``implementation`` "compiled" (the default) the update is one numba call
+(``robot_host/compiled/cassie_kernels.py`` ``estimate``); this module's arithmetic is its reference.
 """
 
 from __future__ import annotations
@@ -100,16 +103,34 @@ def heading_axes(yaw: float, v: np.ndarray) -> np.ndarray:
 class CassieEstimator:
     """Call ``update(reading, stance_leg)`` once per tick."""
 
-    def __init__(self, config: CassieEstimatorConfig = CassieEstimatorConfig()) -> None:
+    def __init__(self, config: CassieEstimatorConfig = CassieEstimatorConfig(),
+                 implementation: str | None = None) -> None:
         self.config = config
-        self.kinematics = CassieKinematics()
+        # the leg kinematics: compiled (the default) or MuJoCo's (the reference), cassie_kinematics.py
+        self.kinematics = CassieKinematics(implementation)
         self._shin = [cc.NU + 3 * side for side in (cc.LEFT, cc.RIGHT)]
+        self._kernel = None
+        if self.kinematics.implementation == "compiled":
+            # the whole update in one numba call (robot_host/compiled/cassie_kernels.py ``estimate``)
+            self._kernel = ck = self.kinematics._kernel
+            self._ep = np.zeros(ck.EP_SIZE)
+            self._ep[ck.EP_TAU_V] = config.velocity_time_constant_s
+            self._ep[ck.EP_TAU_S] = config.slope_time_constant_s
+            self._ep[ck.EP_SLOPE_LOAD] = config.slope_load_n_m
+            self._ep[ck.EP_MAX_SLOPE] = config.max_slope
+            self._ep[ck.EP_FOOT_RADIUS] = FOOT_RADIUS_M
+            self._ep[ck.EP_SHIN_K] = SHIN_SPRING_NM_PER_RAD
+            self._ep[ck.EP_GRAVITY] = GRAVITY_MPS2
+            self._es = np.zeros(ck.ES_SIZE)
         self.reset()
 
     def reset(self) -> None:
         self._vel_world: np.ndarray | None = None
         self._last_stamp_s: float | None = None
         self._slope = (0.0, 0.0)
+        if self._kernel is not None:
+            self._es[:] = 0.0
+            self._es[self._kernel.ES_LAST_STAMP] = math.nan
 
     def _sole_slope_step(self, sole_world: np.ndarray, dt: float) -> None:
         """One normalised-LMS step of the ground gradient on a loaded stance sole (module docstring)."""
@@ -134,6 +155,8 @@ class CassieEstimator:
         n = math.sqrt(float(q @ q))
         if not (n > 0.5 and math.isfinite(n)):
             raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
+        if self._kernel is not None:
+            return self._update_compiled(reading, stance_leg, q / n)
         rot = np.array(quat_to_rot(*(q / n).tolist())).reshape(3, 3)
         roll = math.atan2(rot[2, 1], rot[2, 2])
         pitch = -math.asin(min(1.0, max(-1.0, rot[2, 0])))
@@ -170,3 +193,23 @@ class CassieEstimator:
             q_z_m=float(r_world[2]) + FOOT_RADIUS_M, q_z_rate_mps=float(v[2]),
             feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads,
             ground_slope=tuple(float(g) for g in heading_axes(yaw, np.array((*self._slope, 0.0)))[:2]))
+
+    def _update_compiled(self, reading: SensorReading, stance_leg: int, quat: np.ndarray) -> CassieState:
+        ck, kin = self._kernel, self.kinematics
+        gyro = np.asarray(reading.gyro_radps, dtype=float)
+        out, com, e = np.empty((2, ck.O_SIZE)), np.empty(3), np.empty(ck.E_SIZE)
+        ck.estimate(float(reading.stamp_s), np.asarray(quat, dtype=float), gyro,
+                    np.asarray(reading.accel_mps2, dtype=float), np.asarray(reading.joint_pos_rad, dtype=float),
+                    np.asarray(reading.joint_vel_radps, dtype=float), stance_leg, self._es, self._ep,
+                    kin._qpos, kin._qadr_flat, kin._reading_chain, *kin._tree, *kin._scratch, out, com, e)
+        legs = kin.leg_states(out, com)
+        self.last_arrays = (e, out)   # the compiled controller reads them (cassie_kernels.walk_torques)
+        return CassieState(
+            stamp_s=reading.stamp_s, rot=e[ck.E_ROT:ck.E_ROT + 9].reshape(3, 3), roll_rad=float(e[ck.E_ROLL]),
+            pitch_rad=float(e[ck.E_PITCH]), yaw_rad=float(e[ck.E_YAW]), gyro_radps=gyro,
+            yaw_rate_radps=float(e[ck.E_YAW_RATE]), stance_leg=stance_leg,
+            pelvis_rel_stance_m=e[ck.E_PELVIS:ck.E_PELVIS + 3], com_rel_pelvis_m=e[ck.E_COM:ck.E_COM + 3],
+            vel_mps=e[ck.E_VEL:ck.E_VEL + 3], q_z_m=float(e[ck.E_QZ]), q_z_rate_mps=float(e[ck.E_QZ_RATE]),
+            feet_rel_pelvis_m=(e[ck.E_FEET:ck.E_FEET + 3], e[ck.E_FEET + 3:ck.E_FEET + 6]), legs=legs,
+            leg_load_n_m=(float(e[ck.E_LOADS]), float(e[ck.E_LOADS + 1])),
+            ground_slope=(float(e[ck.E_SLOPE]), float(e[ck.E_SLOPE + 1])))

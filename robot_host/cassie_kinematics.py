@@ -20,6 +20,10 @@ same way (G_m = T' G, T the motor-to-joint velocity map).
 | J | d p / d q over (hip roll, hip yaw, hip pitch, knee, shin, tarsus, foot) | m/rad |
 | J_m | 3 x 5 stiff-spring Jacobian over the motors (hip roll, hip yaw, hip pitch, knee, foot) | m/rad |
 | s | unit heel-to-toe vector of the sole, pelvis frame | - |
+
+This MuJoCo path is the reference; ``robot_host/compiled/cassie_kernels.py`` computes the same
+quantities from the model's arrays in one numba call and runs by default (``implementation``
+"compiled" or "python", default from $HCNAV_2KHZ, as for the biped's 2 kHz path, docs/compiled_2khz.md).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 
 from robot_host import cassie_constants as cc
 from robot_host import cassie_model as cm
+from robot_host.compiled import CompiledPathUnavailable, resolve_implementation
 
 FOOT_RADIUS_M = 0.02           # the foot capsule's radius: the contact point is this above the ground
 N_ENCODERS = 6                 # shin, tarsus, foot per leg
@@ -65,9 +70,12 @@ def reading_leg_angles(joint_pos: np.ndarray, side: int) -> tuple[float, ...]:
 
 
 class CassieKinematics:
-    """Leg kinematics of the Cassie model posed from encoder readings; call ``update`` per tick."""
+    """Leg kinematics of the Cassie model posed from encoder readings; call ``update`` per tick.
 
-    def __init__(self) -> None:
+    ``implementation``: "compiled" (``robot_host.compiled.cassie_kernels``, the default) or
+    "python" (MuJoCo's functions on the posed copy); None reads $HCNAV_2KHZ."""
+
+    def __init__(self, implementation: str | None = None) -> None:
         spec = cm.build_cassie_spec()
         self.model = m = spec.compile()
         self.data = mujoco.MjData(m)
@@ -86,12 +94,42 @@ class CassieKinematics:
         self._pelvis = m.body(cc.PELVIS_BODY).id
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
+        self.implementation = resolve_implementation(implementation)
+        self._kernel = None
+        if self.implementation == "compiled":
+            self._setup_kernel()
+
+    def _setup_kernel(self) -> None:
+        try:
+            from robot_host.compiled import cassie_kernels as ck
+        except ImportError as exc:
+            raise CompiledPathUnavailable(
+                f"Cassie's compiled kinematics need robot_host.compiled.cassie_kernels, which failed to load "
+                f"({exc}); install numba or run the Python reference with HCNAV_2KHZ=python") from exc
+        m = self.model
+        chain = [[m.joint(f"{cc.PREFIX}{side}_{k}").id for k in (*CHAIN_KINDS, "foot")] for side in cc.LEG_SIDES]
+        t = ck.tree_arrays(m, chain, self._toe, self._heel, self._foot_jnt, self._hip_jnt)
+        self._kernel = ck
+        self._tree = (t.parent, t.body_pos, t.body_quat, t.body_ipos, t.body_mass, t.jnt_adr, t.jnt_num,
+                      t.jnt_type, t.jnt_qadr, t.jnt_pos, t.jnt_axis, t.qpos0, t.carried, t.chain_jnt,
+                      t.site_body, t.site_pos, t.foot_jnt, t.hip_jnt)
+        self._qpos = np.array(self.data.qpos, dtype=np.float64)
+        self._qadr_flat = np.array(self._qadr, dtype=np.int64)          # (2, 7)
+        self._scratch = (np.zeros((m.nbody, 3)), np.zeros((m.nbody, 4)), np.zeros((m.nbody, 9)),
+                         np.zeros((m.nbody, 3)), np.zeros((m.njnt, 3)), np.zeros((m.njnt, 3)))
+        self._no_gravity = np.array((math.nan, 0.0, 0.0))
+        # joint_pos / joint_vel (16) -> the chain's (roll, yaw, pitch, knee, shin, tarsus, foot joint)
+        self._reading_chain = np.array([[5 * s, 5 * s + 1, 5 * s + 2, 5 * s + 3, ENCODER_OFFSET + 3 * s,
+                                         ENCODER_OFFSET + 3 * s + 1, ENCODER_OFFSET + 3 * s + 2]
+                                        for s in (cc.LEFT, cc.RIGHT)], dtype=np.int64)
 
     def update(self, joint_pos: np.ndarray, joint_vel: np.ndarray,
                gravity_pelvis_mps2: np.ndarray | None = None) -> tuple[LegState, LegState]:
         """Both legs' kinematics for a reading's joint angles and rates (16 each, see
         ``reading_leg_angles``); ``gravity_pelvis_mps2`` (pelvis frame, e.g. R' [0, 0, -9.81])
         for the gravity torques, None for zero gravity torques."""
+        if self._kernel is not None:
+            return self._update_compiled(joint_pos, joint_vel, gravity_pelvis_mps2)
         m, d = self.model, self.data
         for side in (cc.LEFT, cc.RIGHT):
             roll, yaw, pitch, knee, _, shin, tarsus, foot = reading_leg_angles(joint_pos, side)
@@ -130,3 +168,29 @@ class CassieKinematics:
             axes = np.array([d.xaxis[j] for j in self._hip_jnt[side]])
             out.append(LegState(p.copy(), foot_vel, jm, jr, sole, turn, g_m, axes, com))
         return out[0], out[1]
+
+    def _update_compiled(self, joint_pos, joint_vel, gravity_pelvis_mps2) -> tuple[LegState, LegState]:
+        jp = np.asarray(joint_pos, dtype=np.float64)
+        jv = np.asarray(joint_vel, dtype=np.float64)
+        qpos = self._qpos
+        qpos[self._qadr_flat] = jp[self._reading_chain]
+        vel7 = jv[self._reading_chain]
+        grav = self._no_gravity if gravity_pelvis_mps2 is None else np.asarray(gravity_pelvis_mps2, dtype=np.float64)
+        out = np.empty((2, self._kernel.O_SIZE))
+        com = np.empty(3)
+        self._kernel.legs(qpos, vel7, grav, *self._tree, *self._scratch, out, com)
+        return self.leg_states(out, com)
+
+    def leg_states(self, out: np.ndarray, com: np.ndarray) -> tuple[LegState, LegState]:
+        """The two ``LegState`` of a compiled kernel's output rows (views of ``out``: pass fresh
+        arrays per tick)."""
+        ck = self._kernel
+        states = []
+        for leg in (0, 1):
+            o = out[leg]
+            states.append(LegState(
+                o[ck.O_FOOT:ck.O_FOOT + 3], o[ck.O_FOOT_VEL:ck.O_FOOT_VEL + 3],
+                o[ck.O_JAC:ck.O_JAC + 15].reshape(3, 5), o[ck.O_JAC_ROT:ck.O_JAC_ROT + 15].reshape(3, 5),
+                o[ck.O_SOLE:ck.O_SOLE + 3], o[ck.O_TURN:ck.O_TURN + 3], o[ck.O_GRAVITY:ck.O_GRAVITY + 5],
+                o[ck.O_HIP_AXES:ck.O_HIP_AXES + 9].reshape(3, 3), com))
+        return states[0], states[1]

@@ -1,8 +1,9 @@
 """The compiled 2 kHz path and the choice between it and the Python reference.
 
-``kernels.py`` (numba) holds the estimator + controller tick and the simulated motor drivers; the
-Python modules they mirror (``estimator.py``, ``controller.py``, ``backend.py``) stay the
-reference they are tested against.  Every class with both paths takes ``implementation``:
+``kernels.py`` (numba) holds the biped's estimator + controller tick and the simulated motor
+drivers, ``cassie_kernels.py`` Cassie's leg kinematics, estimator and walking torques; the Python
+modules they mirror (``estimator.py``, ``controller.py``, ``backend.py``, ``cassie_kinematics.py``,
+``cassie_estimator.py``, ``cassie_controller.py``) stay the reference they are tested against.  Every class with both paths takes ``implementation``:
 
 | value | meaning |
 |---|---|

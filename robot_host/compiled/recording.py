@@ -179,3 +179,41 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def record_cassie_walk(seconds: float = 2.0, schedule=((0.0, (0.5, 0.0, 0.9, 0.0)),)):
+    """Cassie walks ``seconds`` on flat ground with the MuJoCo reference path in the loop
+    (``HCNAV_2KHZ=python``); every tick's reading and command, in order (kept in memory: Cassie's
+    readings have their own layout, 16 joints, so they are not written in this module's format)."""
+    from robot_host.sim import ClosedLoopSim, CommandSchedule
+    from simworld import worlds
+
+    with default_implementation("python"):
+        sim = ClosedLoopSim(worlds.flat_scenario("cassie_recording"), robot="cassie")
+    sim.set_schedule(CommandSchedule(tuple((t, WalkCommand(*c)) for t, c in schedule)))
+    readings, commands, tick = [], [], sim.controller.tick
+
+    def recording_tick(reading):
+        readings.append(reading)
+        commands.append(sim.controller.command)
+        return tick(reading)
+
+    sim.controller.tick = recording_tick
+    sim.run(seconds)
+    if sim.monitor.fallen:
+        raise RecordingError(f"Cassie fell at {sim.monitor.fall_time_s} s while recording")
+    return readings, commands
+
+
+def replay_controllers(readings, commands, controllers) -> float:
+    """Feed the same readings and commands to fresh ``controllers``; the largest torque difference
+    of any of them to the first, over every tick (N m)."""
+    worst = 0.0
+    for reading, command in zip(readings, commands):
+        for c in controllers:
+            if c.command != command:
+                c.set_command(command)
+        taus = [c.tick(reading) for c in controllers]
+        for tau in taus[1:]:
+            worst = max(worst, float(np.max(np.abs(tau - taus[0]))))
+    return worst
