@@ -137,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="scenarios also run without X_cfeas ('' for none)")
     parser.add_argument("--workers", type=int, default=2, help="runs at a time (on a cluster: its actors)")
     parser.add_argument("--out", default=str(REPO / "out" / "eval"))
-    parser.add_argument("--data-dir", default=None)
+    parser.add_argument("--data-dir", default=None,
+                        help="closed-loop data folder of every run (default: the robot's own, as hcnav run)")
     parser.add_argument("--no-compute-delay", action="store_true",
                         help="plain lockstep: computing costs no simulated time (default: the compute budgets)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",

@@ -153,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rtf", type=float, default=1.0, help="real-time factor over Zenoh (0 = as fast as possible)")
     parser.add_argument("--out", default=None, help="output folder (default out/run-<scenario>-<seed>)")
     parser.add_argument("--port-base", type=int, default=7547, help="loopback ports for the three hosts")
-    parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default closed_loop_data/data)")
+    parser.add_argument("--data-dir", default=None, help="closed-loop data folder (default: the robot's own, closed_loop_data/data for the "
+                        "biped, closed_loop_data/cassie for Cassie)")
     parser.add_argument("--no-record", action="store_true", help="do not write messages.mcap")
     parser.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE",
                         help="override a planning_host parameter (e.g. r_robot_m=0.4, initial_velocity=measured)")
