@@ -146,13 +146,22 @@ def foothold(state: np.ndarray, fit: FootPlacementFit) -> np.ndarray:
 
 
 def rollout(x0: np.ndarray, foot0: np.ndarray, vslip: VslipFit, feet: FootPlacementFit,
-            duration_s: float, step_s: float = 0.4, dt_s: float = 0.001, t_in_step0_s: float = 0.0) -> np.ndarray:
+            duration_s: float, step_s: float = 0.4, dt_s: float = 0.001, t_in_step0_s: float = 0.0,
+            ground_slope: float = 0.0) -> np.ndarray:
     """vSLIP with u = 0 from x0 (8 states), footholds from the heuristics at step ends.
 
-    Returns rows [t, q_x, q_y, q_z]. (RK4 on the stance dynamics, yaw held.)
+    Returns rows [t, q_x, q_y, q_z]. (RK4 on the stance dynamics, yaw held.) ``foot0`` is the first
+    foothold [x, y] on flat ground at z = 0, or [x, y, z] on the ground; the ground rises by
+    ``ground_slope`` (dz/dx, world x) from it, each later foothold lies on it, and the foot-placement
+    heuristics take the height above the ground under the pelvis as their q_z.
     """
     x = np.array(x0, dtype=float)
-    f = np.array([foot0[0], foot0[1], 0.0])
+    foot0 = np.asarray(foot0, dtype=float)
+    f = np.array([foot0[0], foot0[1], foot0[2] if foot0.shape[0] > 2 else 0.0])
+    x_ref, z_ref = float(f[0]), float(f[2])
+
+    def ground(x_m: float) -> float:
+        return z_ref + ground_slope * (x_m - x_ref)
 
     def deriv(state: np.ndarray) -> np.ndarray:
         q = state[:3]
@@ -174,6 +183,9 @@ def rollout(x0: np.ndarray, foot0: np.ndarray, vslip: VslipFit, feet: FootPlacem
         t_step += dt_s
         if t_step >= step_s - 1e-12:
             t_step -= step_s
-            f[:2] = foothold(x, feet)
+            above = x.copy()
+            above[2] = x[2] - ground(float(x[0]))
+            f[:2] = foothold(above, feet)
+            f[2] = ground(float(f[0]))
         out.append((t, *x[:3]))
     return np.array(out)

@@ -203,7 +203,7 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     stance = [np.array(r.stance) for r in verified if not r.fell and r.stance]
     feet = fit_foot_placement(touchdowns)
     vslip = fit_vslip(np.vstack(stance), robot_mass_kg, l0_min_m=float(subset.vertices[:, 2].max()))
-    errors = _validate_rollouts(verified, vslip, feet)
+    errors = _validate_rollouts(verified, vslip, feet, slope_deg=slope)
     n_tested = len(tested_list) + len(specs)
     n_feasible = sum(f for *_, f in tested_list) + sum(not r.fell for r in verified)
     record = {
@@ -242,9 +242,12 @@ def characterize_slope(slope: float, s: Settings, pool, seed: int, out: Path, ro
     return record
 
 
-def _validate_rollouts(verified: list[TrialResult], vslip, feet, horizon_s: float = 2.0) -> dict:
-    """RMS and final error of 2 s vSLIP rollouts against the simulated pelvis."""
-    rms, final = [], []
+def _validate_rollouts(verified: list[TrialResult], vslip, feet, horizon_s: float = 2.0,
+                       slope_deg: float = 0.0) -> dict:
+    """RMS and final error of 2 s vSLIP rollouts against the simulated pelvis (on the trial's
+    incline: footholds on the ground, the heuristics on the height above it); a rollout that
+    diverges (non-finite) is counted apart, not averaged."""
+    rms, final, diverged = [], [], 0
     for res in verified:
         if res.fell or len(res.stance) < 400:
             continue
@@ -257,14 +260,18 @@ def _validate_rollouts(verified: list[TrialResult], vslip, feet, horizon_s: floa
         dt = st[i + 1, 0] - st[i, 0]
         vel = (st[i + 1, 1:4] - st[i, 1:4]) / dt
         x0 = np.array([*st[i, 1:4], 0.0, *vel, 0.0])
-        pred = rollout(x0, st[i, 4:7], vslip, feet, horizon_s, dt_s=dt)
+        pred = rollout(x0, st[i, 4:7], vslip, feet, horizon_s, dt_s=dt,
+                       ground_slope=math.tan(math.radians(slope_deg)))
         n = min(len(pred), len(st) - i)
         err = np.linalg.norm(pred[:n, 1:4] - st[i:i + n, 1:4], axis=1)
+        if not np.all(np.isfinite(err)):
+            diverged += 1
+            continue
         rms.append(float(np.sqrt(np.mean(err ** 2))))
         final.append(float(err[-1]))
     if not rms:
-        return {"trials": 0}
-    return {"trials": len(rms), "rms_m_median": float(np.median(rms)), "rms_m_max": float(np.max(rms)),
+        return {"trials": 0, "diverged": diverged}
+    return {"trials": len(rms), "diverged": diverged, "rms_m_median": float(np.median(rms)), "rms_m_max": float(np.max(rms)),
             "final_m_median": float(np.median(final)), "final_m_max": float(np.max(final))}
 
 

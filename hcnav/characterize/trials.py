@@ -37,7 +37,8 @@ CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
     "compiled/kernels.py")) + ("simworld/worlds.py", "simworld/scenario.py")
 CASSIE_CLOSED_LOOP_SOURCES = tuple(f"robot_host/{name}" for name in (
     "cassie_model.py", "cassie_constants.py", "cassie_backend.py", "cassie_kinematics.py", "cassie_estimator.py",
-    "cassie_controller.py", "gait.py", "hlip.py", "closed_loop.py", "sim.py", "monitors.py")) + (
+    "cassie_controller.py", "gait.py", "hlip.py", "closed_loop.py", "sim.py", "monitors.py",
+    "compiled/cassie_kernels.py", "compiled/kernels.py")) + (
     "simworld/worlds.py", "simworld/scenario.py")
 ROBOT_SOURCES = {"biped": CLOSED_LOOP_SOURCES, "cassie": CASSIE_CLOSED_LOOP_SOURCES}
 

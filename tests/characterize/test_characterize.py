@@ -208,3 +208,37 @@ def test_convex_subset_starts_at_the_lowest_height_the_robot_steps_in_place_at()
     pts = np.array([t[:3] for t in tested])
     ok = np.array([t[3] for t in tested])
     assert ok[inside_hull(sub.vertices, pts)].all()
+
+
+def _stepper_in_place():
+    """A vSLIP spring and a foot-placement law that puts each foothold under the pelvis."""
+    from hcnav.characterize.fit import FootPlacementFit, VslipFit
+
+    spring = VslipFit(m_kg=33.0, l0_m=1.0, K_coeffs=(6000.0, 0.0, 0.0, 0.0), rms_force_n=0.0, samples=0)
+    under = FootPlacementFit(A=np.zeros((3, 3)), b=np.zeros(3), r2=(1.0, 1.0, 1.0), half_width_m=0.0, samples=0)
+    return spring, under
+
+
+def test_rollout_on_an_incline_puts_its_footholds_on_the_ground():
+    from hcnav.characterize.fit import rollout
+
+    spring, under = _stepper_in_place()
+    x0 = np.array([0.0, 0.0, 0.95, 0.0, 0.0, 0.0, 0.0, 0.0])
+    flat2 = rollout(x0, np.array([0.0, 0.0]), spring, under, 1.5)
+    flat3 = rollout(x0, np.array([0.0, 0.0, 0.0]), spring, under, 1.5)
+    assert np.array_equal(flat2, flat3)
+    # the same robot on a 0.2 incline, its foot 0.3 m up the ground: the same motion, 0.3 m higher
+    z0 = 0.3
+    up = rollout(x0 + np.array([0, 0, z0, 0, 0, 0, 0, 0]), np.array([0.0, 0.0, z0]), spring, under, 1.5,
+                 ground_slope=0.2)
+    assert np.allclose(up[:, 1:3], flat2[:, 1:3], atol=1e-9)
+    assert np.allclose(up[:, 3] - z0, flat2[:, 3], atol=1e-9)
+    # walking down a 10 deg decline it steps down with the ground: after 2 s its height above the
+    # ground is the flat run's (within 0.1 m; footholds left at the first one's height, 0.3 m more)
+    slope = math.tan(math.radians(-10.0))
+    x_walk = np.array([0.0, 0.0, 0.95, 0.0, 0.4, 0.0, 0.0, 0.0])
+    down = rollout(x_walk, np.array([0.0, 0.0, 0.0]), spring, under, 2.0, ground_slope=slope)
+    level = rollout(x_walk, np.array([0.0, 0.0, 0.0]), spring, under, 2.0)
+    assert np.all(np.isfinite(down))
+    assert down[-1, 1] > 1.0   # it walked 1 m and more down the decline
+    assert abs((down[-1, 3] - slope * down[-1, 1]) - level[-1, 3]) < 0.1
