@@ -154,6 +154,10 @@ class CassieController(GaitController):
             self._cs = np.zeros(self._ck.CS_SIZE)
             self._cp = self._ck.controller_params(config, self._mass_kg, GRAVITY_MPS2)
             self._tau_joint = np.zeros(cc.NU)
+            # numba compiles (or loads) walk_torques at its first call: make it now, on scratch state
+            e, out = self.estimator.last_arrays
+            self._ck.walk_torques(e, out, np.zeros(3), np.zeros(cc.NU + 6), np.zeros(cc.NU + 6), 0, 0.0, 0.0,
+                                  np.zeros(self._ck.CS_SIZE), self._cp, np.zeros(cc.NU))
         self.reset()
 
     # -- public API ------------------------------------------------------------------------------
@@ -247,9 +251,10 @@ class CassieController(GaitController):
         cs[ck.CS_Z_RATE], cs[ck.CS_YAW_RATE], cs[ck.CS_YAW_TARGET] = self._z_rate, self._yaw_rate, self._yaw_target
         e, out = self.estimator.last_arrays
         tau = self._tau_joint
-        ck.walk_torques(e, out, np.asarray(reading.gyro_radps, dtype=float), np.asarray(reading.joint_pos_rad, dtype=float),
-                        np.asarray(reading.joint_vel_radps, dtype=float), stance, float(t_in_step), float(dt),
-                        cs, self._cp, tau)
+        ck.walk_torques(e, out, np.ascontiguousarray(reading.gyro_radps, dtype=float),
+                        np.ascontiguousarray(reading.joint_pos_rad, dtype=float),
+                        np.ascontiguousarray(reading.joint_vel_radps, dtype=float), int(stance), float(t_in_step),
+                        float(dt), cs, self._cp, tau)
         self._step_u = (float(cs[ck.CS_STEP_U]), float(cs[ck.CS_STEP_U + 1]))
         return tau.copy()
 

@@ -122,7 +122,16 @@ class CassieEstimator:
             self._ep[ck.EP_SHIN_K] = SHIN_SPRING_NM_PER_RAD
             self._ep[ck.EP_GRAVITY] = GRAVITY_MPS2
             self._es = np.zeros(ck.ES_SIZE)
+            self._warm_up()
         self.reset()
+
+    def _warm_up(self) -> None:
+        """One compiled update on a standing reading, so numba compiles (or loads) ``estimate`` now
+        and not in the first control tick; the state it leaves is reset."""
+        z = np.zeros(cc.NU + 6)
+        self._update_compiled(SensorReading(0.0, np.array((1.0, 0.0, 0.0, 0.0)), np.zeros(3),
+                                            np.array((0.0, 0.0, GRAVITY_MPS2)), z, z, np.zeros(cc.NU)),
+                              BOTH, np.array((1.0, 0.0, 0.0, 0.0)))
 
     def reset(self) -> None:
         self._vel_world: np.ndarray | None = None
@@ -196,11 +205,13 @@ class CassieEstimator:
 
     def _update_compiled(self, reading: SensorReading, stance_leg: int, quat: np.ndarray) -> CassieState:
         ck, kin = self._kernel, self.kinematics
-        gyro = np.asarray(reading.gyro_radps, dtype=float)
+        # contiguous float64 inputs: one compiled signature whatever the reading's arrays are views of
+        gyro = np.ascontiguousarray(reading.gyro_radps, dtype=float)
         out, com, e = np.empty((2, ck.O_SIZE)), np.empty(3), np.empty(ck.E_SIZE)
-        ck.estimate(float(reading.stamp_s), np.asarray(quat, dtype=float), gyro,
-                    np.asarray(reading.accel_mps2, dtype=float), np.asarray(reading.joint_pos_rad, dtype=float),
-                    np.asarray(reading.joint_vel_radps, dtype=float), stance_leg, self._es, self._ep,
+        ck.estimate(float(reading.stamp_s), np.ascontiguousarray(quat, dtype=float), gyro,
+                    np.ascontiguousarray(reading.accel_mps2, dtype=float),
+                    np.ascontiguousarray(reading.joint_pos_rad, dtype=float),
+                    np.ascontiguousarray(reading.joint_vel_radps, dtype=float), int(stance_leg), self._es, self._ep,
                     kin._qpos, kin._qadr_flat, kin._reading_chain, *kin._tree, *kin._scratch, out, com, e)
         legs = kin.leg_states(out, com)
         self.last_arrays = (e, out)   # the compiled controller reads them (cassie_kernels.walk_torques)

@@ -122,6 +122,9 @@ class CassieKinematics:
         self._reading_chain = np.array([[5 * s, 5 * s + 1, 5 * s + 2, 5 * s + 3, ENCODER_OFFSET + 3 * s,
                                          ENCODER_OFFSET + 3 * s + 1, ENCODER_OFFSET + 3 * s + 2]
                                         for s in (cc.LEFT, cc.RIGHT)], dtype=np.int64)
+        # numba compiles (or loads from its cache) a kernel at its first call: make that call here,
+        # not in the first control tick (a bridge's link timed out into damping during it)
+        self._update_compiled(np.zeros(N_READING_JOINTS), np.zeros(N_READING_JOINTS), np.array((0.0, 0.0, -9.81)))
 
     def update(self, joint_pos: np.ndarray, joint_vel: np.ndarray,
                gravity_pelvis_mps2: np.ndarray | None = None) -> tuple[LegState, LegState]:
@@ -170,12 +173,13 @@ class CassieKinematics:
         return out[0], out[1]
 
     def _update_compiled(self, joint_pos, joint_vel, gravity_pelvis_mps2) -> tuple[LegState, LegState]:
-        jp = np.asarray(joint_pos, dtype=np.float64)
-        jv = np.asarray(joint_vel, dtype=np.float64)
+        jp = np.ascontiguousarray(joint_pos, dtype=np.float64)
+        jv = np.ascontiguousarray(joint_vel, dtype=np.float64)
         qpos = self._qpos
         qpos[self._qadr_flat] = jp[self._reading_chain]
         vel7 = jv[self._reading_chain]
-        grav = self._no_gravity if gravity_pelvis_mps2 is None else np.asarray(gravity_pelvis_mps2, dtype=np.float64)
+        grav = (self._no_gravity if gravity_pelvis_mps2 is None
+                else np.ascontiguousarray(gravity_pelvis_mps2, dtype=np.float64))
         out = np.empty((2, self._kernel.O_SIZE))
         com = np.empty(3)
         self._kernel.legs(qpos, vel7, grav, *self._tree, *self._scratch, out, com)
