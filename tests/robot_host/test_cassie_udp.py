@@ -174,3 +174,29 @@ def test_realtime_cassie_sim_damps_by_itself_when_the_controller_stops(tmp_path,
     stats = json.loads(stats_file.read_text())
     c = stats["counters"]
     assert c["motor_timeouts"] >= 1 and c["accepted"] >= 50 and c["hellos"] == 0, c
+
+
+@pytest.mark.slow
+def test_realtime_cassie_walks_over_udp(tmp_path, port_base):
+    """The realtime simulator (physics every 0.5 ms of wall clock, 2 % of the sensor packets lost)
+    and the compiled controller in another process: 1 s in place, then 3 s at 0.4 m/s. Timing
+    depends on the machine being otherwise idle, so it is kept out of the default suite
+    (``pytest -m slow tests/robot_host/test_cassie_udp.py``)."""
+    truth_file, stats_file = tmp_path / "truth.npz", tmp_path / "stats.json"
+    controller = build_controller("cassie")           # compiles its kernels before the link is up
+    with cassie_udp_sim(port_base, "--realtime", "--drop-sensor", "0.02", "--duration", "4.5",
+                        "--truth-log", str(truth_file), "--stats-json", str(stats_file)) as (proc, port):
+        with UdpBridgeBackend(("127.0.0.1", port), port_base, LOOPBACK, wire=CassieWire()) as bridge:
+            bridge.connect(timeout_s=10.0)
+            result = run_controller(bridge, controller, WALK.command_at, 4.0)
+            counters = bridge.counters
+            assert not bridge.damping and counters.link_losses == 0
+    stats = json.loads(stats_file.read_text())
+    pelvis = np.load(truth_file)["pelvis_m"][:8000]    # the 4 s the controller ran
+    summary = {"bridge": counters.as_dict(), "sim": stats["counters"], "steps": result.steps_taken,
+               "x_m": float(pelvis[-1, 0] - pelvis[0, 0]), "z_min_m": float(pelvis[:, 2].min())}
+    print(json.dumps(summary))
+    assert counters.accepted >= 7000, summary                  # the controller kept up with the robot
+    assert pelvis[:, 2].min() > 0.9, summary                   # no fall, at its height
+    assert abs(pelvis[1999, 0] - pelvis[0, 0]) < 0.15, summary  # in place for the first second
+    assert pelvis[-1, 0] - pelvis[1999, 0] > 0.8, summary      # then about 0.4 m/s forward
