@@ -17,10 +17,10 @@ controller are one call.  A third pass replays the recorded walk (``tests/robot_
 through both controllers and reports the largest torque difference.
 
 With ``--robot cassie`` the robots are Cassie (``CassieController`` behind a gate on Cassie's own
-X_cfeas): there "compiled" is Cassie's leg kinematics in numba (``robot_host/compiled/
-cassie_kernels.py``) and the estimator and controller stay Python on both paths, so the estimator
-is timed on both; the replay pass walks 2 s with the reference and replays those readings through
-both controllers.
+X_cfeas): there "compiled" is ``robot_host/compiled/cassie_kernels.py`` (leg kinematics, estimator,
+walking torques) and the biped's motor-driver kernel; estimator and controller are separate calls
+on both paths, so the estimator is timed on both; the replay pass walks 2 s with the reference and
+replays those readings through both controllers.
 
 Target (issue 14): estimator + gate + controller + physics step, p99 <= 60 us on one core.
 """
@@ -199,7 +199,7 @@ def run(seconds: float, robot: str = "biped") -> dict:
     speedup = {k: res["python"]["tick"][k] / res["compiled"]["tick"][k] for k in ("p50_us", "p99_us")}
     return {
         "robot": robot, "compiled_part": "estimator, controller and motor drivers" if robot == "biped" else
-        "leg kinematics (robot_host/compiled/cassie_kernels.py)",
+        "leg kinematics, estimator and walking torques (robot_host/compiled/cassie_kernels.py), motor drivers",
         "command": list(COMMAND), "seconds_per_implementation": seconds, "block_ticks": BLOCK_TICKS,
         "python": res["python"], "compiled": res["compiled"], "tick_speedup": speedup,
         "target_p99_us": TARGET_P99_US,

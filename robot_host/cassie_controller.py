@@ -226,7 +226,7 @@ class CassieController(GaitController):
             self._vel_sum += est.vel_mps[:2]
             self._vel_count += 1
             if self._ck is not None:
-                tau = self._walk_torques_compiled(reading, stance, switched, t - self._step_start_s, dt)
+                tau = self._walk_torques_compiled(reading, stance, t - self._step_start_s, dt)
             else:
                 self._observe_lip_velocity(est, dt)
                 self._stance_torques(est, stance, tau, dt)
@@ -235,8 +235,8 @@ class CassieController(GaitController):
         return tau * self._inv_gear
 
     # -- internals -------------------------------------------------------------------------------
-    def _walk_torques_compiled(self, reading: SensorReading, stance: int, switched: bool,
-                               t_in_step: float, dt: float) -> np.ndarray:
+    def _walk_torques_compiled(self, reading: SensorReading, stance: int, t_in_step: float,
+                               dt: float) -> np.ndarray:
         """``_observe_lip_velocity``, ``_stance_torques`` and ``_swing_torques`` in one numba call
         (``robot_host/compiled/cassie_kernels.py``), on this tick's targets and step state."""
         ck, cs = self._ck, self._cs
@@ -256,7 +256,7 @@ class CassieController(GaitController):
                         np.ascontiguousarray(reading.joint_vel_radps, dtype=float), int(stance), float(t_in_step),
                         float(dt), cs, self._cp, tau)
         self._step_u = (float(cs[ck.CS_STEP_U]), float(cs[ck.CS_STEP_U + 1]))
-        return tau.copy()
+        return tau   # the kernel's buffer: ``tick`` clips it into a new array
 
     def _to_pelvis(self, est: CassieState, v_heading) -> np.ndarray:
         c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)

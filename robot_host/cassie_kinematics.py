@@ -28,6 +28,7 @@ quantities from the model's arrays in one numba call and runs by default (``impl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -110,9 +111,8 @@ class CassieKinematics:
         chain = [[m.joint(f"{cc.PREFIX}{side}_{k}").id for k in (*CHAIN_KINDS, "foot")] for side in cc.LEG_SIDES]
         t = ck.tree_arrays(m, chain, self._toe, self._heel, self._foot_jnt, self._hip_jnt)
         self._kernel = ck
-        self._tree = (t.parent, t.body_pos, t.body_quat, t.body_ipos, t.body_mass, t.jnt_adr, t.jnt_num,
-                      t.jnt_type, t.jnt_qadr, t.jnt_pos, t.jnt_axis, t.qpos0, t.carried, t.chain_jnt,
-                      t.site_body, t.site_pos, t.foot_jnt, t.hip_jnt)
+        # the kernels' tree arguments, in TreeArrays' field order (their signatures follow it)
+        self._tree = tuple(getattr(t, f.name) for f in dataclasses.fields(t))
         self._qpos = np.array(self.data.qpos, dtype=np.float64)
         self._qadr_flat = np.array(self._qadr, dtype=np.int64)          # (2, 7)
         self._scratch = (np.zeros((m.nbody, 3)), np.zeros((m.nbody, 4)), np.zeros((m.nbody, 9)),
