@@ -78,15 +78,18 @@ class TimedRobot:
         self._estimator_apart = implementation == "python" or robot != "biped"
         if self._estimator_apart:
             est = self.sim.controller.estimator
-            update, clock = est.update, time.perf_counter_ns
+            # Cassie's compiled controller calls the estimator's kernel step (``run_kernel``), the
+            # Python one its ``update``
+            name = "run_kernel" if robot != "biped" and implementation == "compiled" else "update"
+            update, clock = getattr(est, name), time.perf_counter_ns
 
-            def timed_update(reading, stance_leg):
+            def timed_update(*args):
                 t0 = clock()
-                out = update(reading, stance_leg)
+                out = update(*args)
                 self._est_ns += clock() - t0
                 return out
 
-            est.update = timed_update
+            setattr(est, name, timed_update)
         self._msg = m.WalkCommand(*COMMAND)
         self.ticks = 0
         self._seq = 0

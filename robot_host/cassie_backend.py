@@ -53,28 +53,28 @@ class CassieBackend:
         self.qvel_motor_idx = self._qvel_idx   # qvel index of each motor's joint
         adr = lambda names: np.concatenate([np.arange(_sensor_slice(model, n).start,
                                                       _sensor_slice(model, n).stop) for n in names])
-        self._pos_idx = adr(cc.SENSOR_MOTOR_POS + cc.SENSOR_JOINT_POS)
-        self._vel_idx = adr(cc.SENSOR_MOTOR_VEL + cc.SENSOR_JOINT_VEL)
-        self._scale = np.concatenate([1.0 / self.gear, np.ones(6)])
+        # joint positions then rates, one gather per tick (motors at the joint side: / gear)
+        self._joint_idx = np.concatenate([adr(cc.SENSOR_MOTOR_POS + cc.SENSOR_JOINT_POS),
+                                          adr(cc.SENSOR_MOTOR_VEL + cc.SENSOR_JOINT_VEL)])
+        self._joint_scale = np.tile(np.concatenate([1.0 / self.gear, np.ones(6)]), 2)
+        self._n_joint = cc.NU + 6
         self._kernels = load_kernels(implementation)
         if self._kernels is not None:   # the drivers' constants as the kernel takes them
             self._stall = STALL_TO_PEAK_TORQUE_RATIO * self.peak_nm
             self._inv_no_load = 1.0 / self.no_load_radps
-        self._quat = _sensor_slice(model, cc.SENSOR_IMU_QUAT)
-        self._gyro = _sensor_slice(model, cc.SENSOR_IMU_GYRO)
-        self._accel = _sensor_slice(model, cc.SENSOR_IMU_ACCEL)
+        # the IMU's orientation, rates and acceleration, one gather per tick
+        self._imu_idx = adr((cc.SENSOR_IMU_QUAT, cc.SENSOR_IMU_GYRO, cc.SENSOR_IMU_ACCEL))
         self._mag = _sensor_slice(model, cc.SENSOR_IMU_MAG)
         self._sensor_stamp_s = float(data.time)
 
     def read_sensors(self) -> SensorReading:
         sd = self.data.sensordata
+        imu = sd[self._imu_idx]
+        joints = sd[self._joint_idx] * self._joint_scale
+        n = self._n_joint
         return SensorReading(
-            stamp_s=self._sensor_stamp_s,
-            imu_quat_wxyz=sd[self._quat].copy(), gyro_radps=sd[self._gyro].copy(),
-            accel_mps2=sd[self._accel].copy(),
-            joint_pos_rad=sd[self._pos_idx] * self._scale,
-            joint_vel_radps=sd[self._vel_idx] * self._scale,
-            motor_torque_nm=self.data.ctrl[:cc.NU].copy())
+            stamp_s=self._sensor_stamp_s, imu_quat_wxyz=imu[0:4], gyro_radps=imu[4:7], accel_mps2=imu[7:10],
+            joint_pos_rad=joints[:n], joint_vel_radps=joints[n:], motor_torque_nm=self.data.ctrl[:cc.NU].copy())
 
     def read_magnetometer(self) -> np.ndarray:
         """The IMU's magnetic field, pelvis axes (MuJoCo's field, in its units)."""
@@ -82,7 +82,8 @@ class CassieBackend:
 
     def write_torques(self, tau_nm: np.ndarray) -> None:
         tau = np.asarray(tau_nm, dtype=float)
-        if tau.shape != (cc.NU,) or not np.all(np.isfinite(tau)):
+        # tau . tau is NaN or inf when any torque is (one cheap reduction at 2 kHz)
+        if tau.shape != (cc.NU,) or not math.isfinite(float(tau @ tau)):
             raise ValueError(f"torques must be {cc.NU} finite values, got {tau_nm!r}")
         w = self.data.qvel[self._qvel_idx] * self.gear          # motor speed
         if self._kernels is not None:

@@ -172,7 +172,8 @@ class CassieController(GaitController):
         self._vel_bias = np.zeros(2)
         self._lip_vel: np.ndarray | None = None
         self._yaw_hold_rad: float | None = None   # the stance hip yaw angle at the support switch
-        self.last_state: CassieState | None = None
+        self._last_state: CassieState | None = None
+        self._last_arrays: tuple | None = None   # the compiled tick's estimate, built into a state when asked
         if self._ck is not None:
             self._cs[:] = 0.0
 
@@ -184,14 +185,33 @@ class CassieController(GaitController):
         """Rate-limited internal targets (vx, vy, q_z, yaw_rate)."""
         return self._python_targets()
 
+    @property
+    def last_state(self) -> CassieState | None:
+        """The estimate of the last tick (None before the first); safe to read from another thread
+        (the compiled path's arrays are fresh each tick)."""
+        arrays = self._last_arrays
+        if arrays is not None:
+            state = self._last_state
+            if state is None or state.stamp_s != arrays[0]:
+                state = self._last_state = self.estimator.state_of(arrays)
+            return state
+        return self._last_state
+
     def estimated_height_m(self) -> float | None:
-        """The last tick's estimated walking height q_z (None before the first tick)."""
-        return None if self.last_state is None else float(self.last_state.q_z_m)
+        """The last tick's estimated walking height q_z (None before the first tick), read without
+        building ``last_state`` on the compiled path (the 2 kHz command path's watchdog)."""
+        arrays = self._last_arrays
+        if arrays is not None:
+            return float(arrays[3][self._ck.E_QZ])
+        return None if self._last_state is None else float(self._last_state.q_z_m)
 
     def estimated_heading_slope_deg(self) -> float | None:
         """The last tick's estimated ground slope along the heading, degrees (+ uphill; None before
-        the first tick)."""
-        return None if self.last_state is None else math.degrees(math.atan(self.last_state.ground_slope[0]))
+        the first tick), read without building ``last_state`` on the compiled path."""
+        arrays = self._last_arrays
+        if arrays is not None:
+            return math.degrees(math.atan(float(arrays[3][self._ck.E_SLOPE])))
+        return None if self._last_state is None else math.degrees(math.atan(self._last_state.ground_slope[0]))
 
     @property
     def phase(self) -> float:
@@ -203,11 +223,13 @@ class CassieController(GaitController):
         t = reading.stamp_s
         standing = cfg.mode == "stand"
         dt, switched = self._advance_clock(t, walking=not standing)
+        if self._ck is not None:
+            return self._tick_compiled(reading, dt, switched)
         self._reading_pos, self._reading_vel = reading.joint_pos_rad, reading.joint_vel_radps
         self._foot_rate = (float(reading.joint_vel_radps[cc.NU + 2]),
                            float(reading.joint_vel_radps[cc.NU + 5]))
         est = self.estimator.update(reading, BOTH if standing else self.stance_leg)
-        self.last_state = est
+        self._last_state = est
         if self._yaw_target is None:
             self._yaw_target = est.yaw_rad
         self._follow_gated_command(dt, est.yaw_rad)
@@ -225,30 +247,58 @@ class CassieController(GaitController):
                 self._swing_prev = None
             self._vel_sum += est.vel_mps[:2]
             self._vel_count += 1
-            if self._ck is not None:
-                tau = self._walk_torques_compiled(reading, stance, t - self._step_start_s, dt)
-            else:
-                self._observe_lip_velocity(est, dt)
-                self._stance_torques(est, stance, tau, dt)
-                self._swing_torques(est, swing, t - self._step_start_s, tau)
+            self._observe_lip_velocity(est, dt)
+            self._stance_torques(est, stance, tau, dt)
+            self._swing_torques(est, swing, t - self._step_start_s, tau)
         tau = np.clip(tau, -self._limit_joint, self._limit_joint)
         return tau * self._inv_gear
 
     # -- internals -------------------------------------------------------------------------------
+    def _tick_compiled(self, reading: SensorReading, dt: float, switched: bool) -> np.ndarray:
+        """``tick``'s walking path on the compiled estimator and walking torques: the same steps,
+        reading the estimate's arrays (``CassieEstimator.run_kernel``) instead of a ``CassieState``,
+        which ``last_state`` builds only when asked."""
+        ck = self._ck
+        arrays = self.estimator.run_kernel(reading, self.stance_leg)
+        self._last_arrays = arrays
+        e = arrays[3]
+        yaw = float(e[ck.E_YAW])
+        if self._yaw_target is None:
+            self._yaw_target = yaw
+        self._follow_gated_command(dt, yaw)
+        stance = self.stance_leg
+        if switched:
+            self._record_touchdown(self.last_state)
+            self._yaw_hold_rad = float(reading.joint_pos_rad[5 * stance + cc.HIP_YAW])
+        if self._swing_start is None or switched:
+            fs, fw = ck.E_FEET + 3 * stance, ck.E_FEET + 3 * (1 - stance)
+            self._swing_start = (float(e[fw] - e[fs]), float(e[fw + 1] - e[fs + 1]))
+            self._swing_prev = None
+        vel_sum = self._vel_sum
+        vel_sum[0] += e[ck.E_VEL]
+        vel_sum[1] += e[ck.E_VEL + 1]
+        self._vel_count += 1
+        tau = self._walk_torques_compiled(reading, stance, reading.stamp_s - self._step_start_s, dt)
+        lim = self._limit_joint
+        return np.minimum(np.maximum(tau, -lim), lim) * self._inv_gear
+
     def _walk_torques_compiled(self, reading: SensorReading, stance: int, t_in_step: float,
                                dt: float) -> np.ndarray:
         """``_observe_lip_velocity``, ``_stance_torques`` and ``_swing_torques`` in one numba call
         (``robot_host/compiled/cassie_kernels.py``), on this tick's targets and step state."""
         ck, cs = self._ck, self._cs
-        if self._yaw_hold_rad is not None:
-            cs[ck.CS_YAW_HOLD], cs[ck.CS_HAS_HOLD] = self._yaw_hold_rad, 1.0
-        if self._swing_prev is None:   # a new step (``tick`` set the swing's start): no previous target
+        if self._swing_prev is None:
+            # a new step (``tick`` set the swing's start, the touchdown record the velocity bias, the
+            # switch the yaw hold; all three change only here): no previous swing target
             cs[ck.CS_HAS_PREV] = 0.0
             self._swing_prev = cs[ck.CS_SWING_PREV:ck.CS_SWING_PREV + 3]   # the kernel's, from now on
-        cs[ck.CS_SWING_START], cs[ck.CS_SWING_START + 1] = self._swing_start
-        cs[ck.CS_VEL_BIAS], cs[ck.CS_VEL_BIAS + 1] = self._vel_bias
-        cs[ck.CS_VX], cs[ck.CS_VY], cs[ck.CS_Z_TARGET] = self._vx, self._vy, self._z_target
-        cs[ck.CS_Z_RATE], cs[ck.CS_YAW_RATE], cs[ck.CS_YAW_TARGET] = self._z_rate, self._yaw_rate, self._yaw_target
+            if self._yaw_hold_rad is not None:
+                cs[ck.CS_YAW_HOLD], cs[ck.CS_HAS_HOLD] = self._yaw_hold_rad, 1.0
+            cs[ck.CS_SWING_START], cs[ck.CS_SWING_START + 1] = self._swing_start
+            cs[ck.CS_VEL_BIAS], cs[ck.CS_VEL_BIAS + 1] = self._vel_bias
+        # this tick's targets: CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET in a row
+        cs[ck.CS_VX:ck.CS_YAW_TARGET + 1] = (self._vx, self._vy, self._z_target, self._z_rate, self._yaw_rate,
+                                            self._yaw_target)
         e, out = self.estimator.last_arrays
         tau = self._tau_joint
         ck.walk_torques(e, out, np.ascontiguousarray(reading.gyro_radps, dtype=float),

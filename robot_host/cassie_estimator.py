@@ -204,7 +204,20 @@ class CassieEstimator:
             ground_slope=tuple(float(g) for g in heading_axes(yaw, np.array((*self._slope, 0.0)))[:2]))
 
     def _update_compiled(self, reading: SensorReading, stance_leg: int, quat: np.ndarray) -> CassieState:
+        return self.state_of(self.run_kernel(reading, stance_leg, quat))
+
+    def run_kernel(self, reading: SensorReading, stance_leg: int, quat: np.ndarray | None = None) -> tuple:
+        """The compiled update without building a ``CassieState``: the tick's arrays (stamp, stance
+        leg, gyro, estimate ``e``, legs ``out``, CoM), fresh per tick (``state_of`` builds the state
+        from them when someone asks; the 2 kHz path reads ``e`` and ``out`` directly). ``quat``:
+        the IMU orientation already normalised (None: normalise it here, checking it)."""
         ck, kin = self._kernel, self.kinematics
+        if quat is None:
+            q = reading.imu_quat_wxyz
+            n = math.sqrt(float(q @ q))
+            if not (n > 0.5 and math.isfinite(n)):
+                raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
+            quat = q / n
         # contiguous float64 inputs: one compiled signature whatever the reading's arrays are views of
         gyro = np.ascontiguousarray(reading.gyro_radps, dtype=float)
         out, com, e = np.empty((2, ck.O_SIZE)), np.empty(3), np.empty(ck.E_SIZE)
@@ -213,14 +226,20 @@ class CassieEstimator:
                     np.ascontiguousarray(reading.joint_pos_rad, dtype=float),
                     np.ascontiguousarray(reading.joint_vel_radps, dtype=float), int(stance_leg), self._es, self._ep,
                     kin._qpos, kin._qadr_flat, kin._reading_chain, *kin._tree, *kin._scratch, out, com, e)
-        legs = kin.leg_states(out, com)
         self.last_arrays = (e, out)   # the compiled controller reads them (cassie_kernels.walk_torques)
+        return (float(reading.stamp_s), stance_leg, gyro, e, out, com)
+
+    def state_of(self, arrays: tuple) -> CassieState:
+        """The ``CassieState`` of one compiled tick's arrays (``run_kernel``)."""
+        stamp, stance_leg, gyro, e, out, com = arrays
+        ck = self._kernel
         return CassieState(
-            stamp_s=reading.stamp_s, rot=e[ck.E_ROT:ck.E_ROT + 9].reshape(3, 3), roll_rad=float(e[ck.E_ROLL]),
+            stamp_s=stamp, rot=e[ck.E_ROT:ck.E_ROT + 9].reshape(3, 3), roll_rad=float(e[ck.E_ROLL]),
             pitch_rad=float(e[ck.E_PITCH]), yaw_rad=float(e[ck.E_YAW]), gyro_radps=gyro,
             yaw_rate_radps=float(e[ck.E_YAW_RATE]), stance_leg=stance_leg,
             pelvis_rel_stance_m=e[ck.E_PELVIS:ck.E_PELVIS + 3], com_rel_pelvis_m=e[ck.E_COM:ck.E_COM + 3],
             vel_mps=e[ck.E_VEL:ck.E_VEL + 3], q_z_m=float(e[ck.E_QZ]), q_z_rate_mps=float(e[ck.E_QZ_RATE]),
-            feet_rel_pelvis_m=(e[ck.E_FEET:ck.E_FEET + 3], e[ck.E_FEET + 3:ck.E_FEET + 6]), legs=legs,
+            feet_rel_pelvis_m=(e[ck.E_FEET:ck.E_FEET + 3], e[ck.E_FEET + 3:ck.E_FEET + 6]),
+            legs=self.kinematics.leg_states(out, com),
             leg_load_n_m=(float(e[ck.E_LOADS]), float(e[ck.E_LOADS + 1])),
             ground_slope=(float(e[ck.E_SLOPE]), float(e[ck.E_SLOPE + 1])))

@@ -392,6 +392,8 @@ def estimate(stamp, quat, gyro, accel, jp, jv, stance, es, ep, qpos, qadr, chain
 (CS_Z_INT, CS_LIP_VEL, CS_HAS_LIP, CS_SWING_PREV, CS_HAS_PREV, CS_YAW_HOLD, CS_HAS_HOLD, CS_STEP_U,
  CS_SWING_START, CS_VEL_BIAS, CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET,
  CS_SIZE) = (0, 1, 3, 4, 7, 8, 9, 10, 12, 14, 16, 17, 18, 19, 20, 21, 22)
+# the six targets lie in a row: the controller writes them with one slice assignment per tick
+assert (CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET) == tuple(range(CS_VX, CS_VX + 6))
 # controller constants (``CassieControllerConfig`` and the robot's mass)
 CONTROLLER_PARAMS = (
     "mass_kg", "gravity", "control_period_s", "step_time_s", "step_width_m", "min_step_width_m",

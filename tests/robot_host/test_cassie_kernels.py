@@ -81,6 +81,40 @@ def test_controller_torques_equal_on_a_walk(walk_readings):
     assert worst <= 1e-9, f"largest torque difference {worst:.3g} N m"
 
 
+def test_compiled_controllers_state_and_touchdowns_equal_the_reference(walk_readings):
+    """The compiled controller builds ``last_state`` only when asked (from the tick's arrays): the
+    state, the watchdog's height and slope readouts and the touchdown records are the reference's,
+    and a state kept from one tick is not changed by the next."""
+    readings, commands = walk_readings
+    ref, fast = CassieController(implementation="python"), CassieController(implementation="compiled")
+    assert fast.last_state is None and fast.estimated_height_m() is None
+    worst, kept = 0.0, None
+    for i, (reading, command) in enumerate(zip(readings, commands)):
+        for c in (ref, fast):
+            if c.command != command:
+                c.set_command(command)
+            c.tick(reading)
+        if i % 97 == 0:   # asked now and then, as the robot node's state publisher does
+            a, b = ref.last_state, fast.last_state
+            assert b is fast.last_state, "one tick's state is built once"
+            for name in ("q_z_m", "yaw_rad", "vel_mps", "pelvis_rel_stance_m", "ground_slope", "rot"):
+                worst = max(worst, float(np.max(np.abs(np.asarray(getattr(a, name), dtype=float)
+                                                       - np.asarray(getattr(b, name), dtype=float)))))
+            worst = max(worst, abs(ref.estimated_height_m() - fast.estimated_height_m()),
+                        abs(ref.estimated_heading_slope_deg() - fast.estimated_heading_slope_deg()))
+            if kept is None:
+                kept = (b, b.q_z_m, b.vel_mps.copy())
+    assert worst <= 1e-9, worst
+    assert kept[0].q_z_m == kept[1] and np.array_equal(kept[0].vel_mps, kept[2])
+    assert len(ref.touchdowns) >= 4 and len(ref.touchdowns) == len(fast.touchdowns)
+    for a, b in zip(ref.touchdowns, fast.touchdowns):
+        assert a.stamp_s == b.stamp_s and a.stance_leg == b.stance_leg
+        assert abs(a.q_z_m - b.q_z_m) <= 1e-9 and abs(a.vx_mps - b.vx_mps) <= 1e-9
+        assert np.allclose(a.foot_rel_pelvis_m, b.foot_rel_pelvis_m, atol=1e-9, rtol=0.0)
+    fast.reset()
+    assert fast.last_state is None and fast.estimated_heading_slope_deg() is None
+
+
 def test_compiled_estimator_equals_the_reference_on_a_walk(walk_readings):
     from robot_host.cassie_estimator import BOTH, CassieEstimator
 
