@@ -82,6 +82,15 @@ class CassieControllerConfig:
     # the step planner's CoM velocity: LIP prediction corrected toward the estimator's velocity
     velocity_observer_time_constant_s: float = 0.06
     lateral_step_gain: float = 0.8            # of the deadbeat gain, on the lateral orbit
+    # Walking while turning, Cassie's velocity trails its heading: at vx 0.35 m/s and 0.25 rad/s
+    # its heading-frame vy settled at -0.15 m/s (outward; +0.14 turning the other way, none
+    # turning in place), a direction 1.7 s x the yaw rate behind the heading, which the velocity
+    # bias (lateral_velocity_ki) took 10 s and more to work off. Planned turns therefore carried
+    # the robot outward off its plans (maze_2d: a hip capsule on a box 0.13 m off the plan). The
+    # lateral orbit's velocity leads by lateral_turn_lead_s x the yaw rate target x the mean vx
+    # of the last two steps (measured: with the vx target, a turn commanded from standing pushed
+    # the robot sideways before it walked) (docs/cassie.md, "Turning").
+    lateral_turn_lead_s: float = 1.4
     accel_limit_mps2: float = 0.5
     brake_accel_limit_mps2: float = 1.5       # vx, vy ramp on a stop (``braking``), as the biped's
     yaw_accel_limit_radps2: float = 0.5
@@ -172,6 +181,8 @@ class CassieController(GaitController):
         self._vel_bias = np.zeros(2)
         self._lip_vel: np.ndarray | None = None
         self._yaw_hold_rad: float | None = None   # the stance hip yaw angle at the support switch
+        self._turn_gain = 0.0   # the lateral orbit's lead in a turn per rad/s (lateral_turn_lead_s), s m/s
+        self._prev_step_vx = 0.0   # the mean vx of the step before the last
         self._last_state: CassieState | None = None
         self._last_arrays: tuple | None = None   # the compiled tick's estimate, built into a state when asked
         if self._ck is not None:
@@ -296,6 +307,7 @@ class CassieController(GaitController):
                 cs[ck.CS_YAW_HOLD], cs[ck.CS_HAS_HOLD] = self._yaw_hold_rad, 1.0
             cs[ck.CS_SWING_START], cs[ck.CS_SWING_START + 1] = self._swing_start
             cs[ck.CS_VEL_BIAS], cs[ck.CS_VEL_BIAS + 1] = self._vel_bias
+            cs[ck.CS_TURN_GAIN] = self._turn_gain
         # this tick's targets: CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET in a row
         cs[ck.CS_VX:ck.CS_YAW_TARGET + 1] = (self._vx, self._vy, self._z_target, self._z_rate, self._yaw_rate,
                                             self._yaw_target)
@@ -443,8 +455,10 @@ class CassieController(GaitController):
         x, y = float(com[0]), float(com[1])
         v = est.vel_mps if self._lip_vel is None else self._lip_vel
         vx, vy = float(v[0]), float(v[1])
-        return self._hlip_steps(x, vx, y, vy, swing == cc.LEFT, t_left_s, self._vel_bias,
-                                self.config.narrow_step_m, self.config.lateral_step_gain)
+        cfg = self.config
+        bias = (self._vel_bias[0], self._vel_bias[1] + self._turn_gain * self._yaw_rate)
+        return self._hlip_steps(x, vx, y, vy, swing == cc.LEFT, t_left_s, bias,
+                                cfg.narrow_step_m, cfg.lateral_step_gain)
 
     def _swing_torques(self, est: CassieState, leg: int, t_in_step: float, tau: np.ndarray) -> None:
         cfg = self.config
@@ -478,6 +492,13 @@ class CassieController(GaitController):
         n = max(self._vel_count, 1)
         cfg = self.config
         mean = self._vel_sum / n
+        # the lead's gain for the coming step: lateral_turn_lead_s x the mean forward velocity of
+        # the last two steps (one left, one right stance: turning in place crouched, the step means
+        # alternated 0 / 0.1 m/s, and a lead alternating with them rocked the lateral orbit up to
+        # its 0.6 m steps); the yaw rate is the tick's target (``_plan_step``)
+        step_vx = float(mean[0])
+        self._turn_gain = cfg.lateral_turn_lead_s * 0.5 * (step_vx + self._prev_step_vx)
+        self._prev_step_vx = step_vx
         self._update_velocity_bias(mean, ((cfg.velocity_ki, cfg.velocity_bias_limit_mps),
                                           (cfg.lateral_velocity_ki, cfg.lateral_velocity_bias_limit_mps)))
         length = float(np.linalg.norm(foot))

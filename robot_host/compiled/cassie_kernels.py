@@ -391,7 +391,7 @@ def estimate(stamp, quat, gyro, accel, jp, jv, stance, es, ep, qpos, qadr, chain
 # controller state (kernel-owned: CS_Z_INT .. CS_STEP_U; written by the Python side every tick or at a switch: the rest)
 (CS_Z_INT, CS_LIP_VEL, CS_HAS_LIP, CS_SWING_PREV, CS_HAS_PREV, CS_YAW_HOLD, CS_HAS_HOLD, CS_STEP_U,
  CS_SWING_START, CS_VEL_BIAS, CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET,
- CS_SIZE) = (0, 1, 3, 4, 7, 8, 9, 10, 12, 14, 16, 17, 18, 19, 20, 21, 22)
+ CS_TURN_GAIN, CS_SIZE) = (0, 1, 3, 4, 7, 8, 9, 10, 12, 14, 16, 17, 18, 19, 20, 21, 22, 23)
 # the six targets lie in a row: the controller writes them with one slice assignment per tick
 assert (CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET) == tuple(range(CS_VX, CS_VX + 6))
 # controller constants (``CassieControllerConfig`` and the robot's mass)
@@ -553,7 +553,7 @@ def walk_torques(e, out, gyro, jp, jv, stance, t_in_step, dt, cs, cp, tau):
         u = (cs[CS_VX] + cs[CS_VEL_BIAS]) * period
         ux = _hlip(lam, period, cx, vx, t_left, u, u)
         sign = 1.0 if leg == 0 else -1.0
-        v_lat = cs[CS_VY] + cs[CS_VEL_BIAS + 1]
+        v_lat = cs[CS_VY] + (cs[CS_VEL_BIAS + 1] + cs[CS_TURN_GAIN] * cs[CS_YAW_RATE])
         width = max(cp[CP_WIDTH], abs(v_lat) * period + cp[CP_NARROW])
         ua, ub = v_lat * period + sign * width, v_lat * period - sign * width
         uy = _hlip(lam, period, cy, vy, t_left, ua, ub)

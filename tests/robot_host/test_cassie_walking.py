@@ -130,6 +130,32 @@ def test_walks_forward_at_half_a_metre_per_second():
     assert abs(summary.mean_height_m - 1.0) < 0.02
 
 
+def _turning_lateral_velocity(lead_s: float, yaw_rate_radps: float) -> float:
+    """Mean heading-frame vy (MuJoCo's truth) over the last 2.1 s of 4 s turning at vx 0.35 m/s."""
+    sim = ClosedLoopSim(robot="cassie", cassie_config=CassieControllerConfig(initial_height_m=0.95,
+                                                                             lateral_turn_lead_s=lead_s))
+    sim.set_schedule(CommandSchedule(((0.0, WalkCommand(0.0, 0.0, 0.95, 0.0)),
+                                      (1.0, WalkCommand(0.35, 0.0, 0.87, 0.0)),
+                                      (3.0, WalkCommand(0.35, 0.0, 0.87, yaw_rate_radps)))))
+    sim.step(round(4.9 / 0.0005))
+    vy = []
+    for _ in range(210):    # 2.1 s = 6 steps, one sample each 10 ms
+        sim.step(20)
+        vy.append(truth_heading_velocity(sim)[1])
+    assert not sim.summary().fell
+    return float(np.mean(vy))
+
+
+@pytest.mark.parametrize("yaw_rate_radps", [0.25, -0.25])
+def test_cassie_turning_keeps_its_lateral_velocity(yaw_rate_radps):
+    """Walking at 0.35 m/s while turning, the lateral orbit's lead keeps the heading-frame vy near 0;
+    without it the robot drifts outward of the turn (docs/cassie.md, "Turning")."""
+    led = _turning_lateral_velocity(CassieControllerConfig().lateral_turn_lead_s, yaw_rate_radps)
+    trailing = _turning_lateral_velocity(0.0, yaw_rate_radps)
+    assert abs(led) < 0.04, led
+    assert -trailing * math.copysign(1.0, yaw_rate_radps) > 0.08, trailing   # outward without the lead
+
+
 def test_cassie_controller_config_is_validated():
     with pytest.raises(ValueError, match="mode"):
         CassieControllerConfig(mode="run")
