@@ -164,7 +164,7 @@ class CassieController(GaitController):
             self._cp = self._ck.controller_params(config, self._mass_kg, GRAVITY_MPS2)
             self._tau_joint = np.zeros(cc.NU)
             # numba compiles (or loads) walk_torques at its first call: make it now, on scratch state
-            e, out = self.estimator.last_arrays
+            e, out = self.estimator.warm_up_arrays[3:5]
             self._ck.walk_torques(e, out, np.zeros(3), np.zeros(cc.NU + 6), np.zeros(cc.NU + 6), 0, 0.0, 0.0,
                                   np.zeros(self._ck.CS_SIZE), self._cp, np.zeros(cc.NU))
         self.reset()
@@ -261,8 +261,7 @@ class CassieController(GaitController):
             self._observe_lip_velocity(est, dt)
             self._stance_torques(est, stance, tau, dt)
             self._swing_torques(est, swing, t - self._step_start_s, tau)
-        tau = np.clip(tau, -self._limit_joint, self._limit_joint)
-        return tau * self._inv_gear
+        return self._motor_torques(tau)
 
     # -- internals -------------------------------------------------------------------------------
     def _tick_compiled(self, reading: SensorReading, dt: float, switched: bool) -> np.ndarray:
@@ -289,14 +288,19 @@ class CassieController(GaitController):
         vel_sum[0] += e[ck.E_VEL]
         vel_sum[1] += e[ck.E_VEL + 1]
         self._vel_count += 1
-        tau = self._walk_torques_compiled(reading, stance, reading.stamp_s - self._step_start_s, dt)
-        lim = self._limit_joint
-        return np.minimum(np.maximum(tau, -lim), lim) * self._inv_gear
+        tau = self._walk_torques_compiled(arrays, reading, stance, reading.stamp_s - self._step_start_s, dt)
+        return self._motor_torques(tau)
 
-    def _walk_torques_compiled(self, reading: SensorReading, stance: int, t_in_step: float,
+    def _motor_torques(self, tau_joint: np.ndarray) -> np.ndarray:
+        """Joint-side torques within the motors' limits, as motor torques (before the gear)."""
+        lim = self._limit_joint
+        return np.minimum(np.maximum(tau_joint, -lim), lim) * self._inv_gear
+
+    def _walk_torques_compiled(self, arrays: tuple, reading: SensorReading, stance: int, t_in_step: float,
                                dt: float) -> np.ndarray:
         """``_observe_lip_velocity``, ``_stance_torques`` and ``_swing_torques`` in one numba call
-        (``robot_host/compiled/cassie_kernels.py``), on this tick's targets and step state."""
+        (``robot_host/compiled/cassie_kernels.py``), on this tick's estimate ``arrays``
+        (``CassieEstimator.run_kernel``), targets and step state."""
         ck, cs = self._ck, self._cs
         if self._swing_prev is None:
             # a new step (``tick`` set the swing's start, the touchdown record the velocity bias, the
@@ -311,7 +315,7 @@ class CassieController(GaitController):
         # this tick's targets: CS_VX, CS_VY, CS_Z_TARGET, CS_Z_RATE, CS_YAW_RATE, CS_YAW_TARGET in a row
         cs[ck.CS_VX:ck.CS_YAW_TARGET + 1] = (self._vx, self._vy, self._z_target, self._z_rate, self._yaw_rate,
                                             self._yaw_target)
-        e, out = self.estimator.last_arrays
+        e, out = arrays[3], arrays[4]
         tau = self._tau_joint
         ck.walk_torques(e, out, np.ascontiguousarray(reading.gyro_radps, dtype=float),
                         np.ascontiguousarray(reading.joint_pos_rad, dtype=float),

@@ -94,6 +94,15 @@ class CassieState(NamedTuple):
     ground_slope: tuple[float, float]   # dz/dx, dz/dy of the ground, heading frame
 
 
+def _unit_quat(reading: SensorReading) -> np.ndarray:
+    """The reading's IMU orientation normalised; ValueError unless it is close to a unit quaternion."""
+    q = reading.imu_quat_wxyz
+    n = math.sqrt(float(q @ q))
+    if not (n > 0.5 and math.isfinite(n)):
+        raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
+    return q / n
+
+
 def heading_axes(yaw: float, v: np.ndarray) -> np.ndarray:
     """A world-axes vector in the heading frame's axes (the world turned by ``yaw``)."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -127,11 +136,12 @@ class CassieEstimator:
 
     def _warm_up(self) -> None:
         """One compiled update on a standing reading, so numba compiles (or loads) ``estimate`` now
-        and not in the first control tick; the state it leaves is reset."""
+        and not in the first control tick; the state it leaves is reset. Its arrays stay in
+        ``warm_up_arrays``, for the controller to compile its own kernel on."""
         z = np.zeros(cc.NU + 6)
-        self._update_compiled(SensorReading(0.0, np.array((1.0, 0.0, 0.0, 0.0)), np.zeros(3),
-                                            np.array((0.0, 0.0, GRAVITY_MPS2)), z, z, np.zeros(cc.NU)),
-                              BOTH, np.array((1.0, 0.0, 0.0, 0.0)))
+        self.warm_up_arrays = self.run_kernel(SensorReading(0.0, np.array((1.0, 0.0, 0.0, 0.0)), np.zeros(3),
+                                                            np.array((0.0, 0.0, GRAVITY_MPS2)), z, z,
+                                                            np.zeros(cc.NU)), BOTH)
 
     def reset(self) -> None:
         self._vel_world: np.ndarray | None = None
@@ -160,13 +170,9 @@ class CassieEstimator:
     def update(self, reading: SensorReading, stance_leg: int) -> CassieState:
         if stance_leg not in (cc.LEFT, cc.RIGHT, BOTH):
             raise ValueError(f"stance_leg must be 0 (left), 1 (right) or 2 (both), got {stance_leg!r}")
-        q = reading.imu_quat_wxyz
-        n = math.sqrt(float(q @ q))
-        if not (n > 0.5 and math.isfinite(n)):
-            raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
         if self._kernel is not None:
-            return self._update_compiled(reading, stance_leg, q / n)
-        rot = np.array(quat_to_rot(*(q / n).tolist())).reshape(3, 3)
+            return self.state_of(self.run_kernel(reading, stance_leg))
+        rot = np.array(quat_to_rot(*_unit_quat(reading).tolist())).reshape(3, 3)
         roll = math.atan2(rot[2, 1], rot[2, 2])
         pitch = -math.asin(min(1.0, max(-1.0, rot[2, 0])))
         yaw = math.atan2(rot[1, 0], rot[0, 0])
@@ -203,21 +209,12 @@ class CassieEstimator:
             feet_rel_pelvis_m=feet, legs=legs, leg_load_n_m=loads,
             ground_slope=tuple(float(g) for g in heading_axes(yaw, np.array((*self._slope, 0.0)))[:2]))
 
-    def _update_compiled(self, reading: SensorReading, stance_leg: int, quat: np.ndarray) -> CassieState:
-        return self.state_of(self.run_kernel(reading, stance_leg, quat))
-
-    def run_kernel(self, reading: SensorReading, stance_leg: int, quat: np.ndarray | None = None) -> tuple:
+    def run_kernel(self, reading: SensorReading, stance_leg: int) -> tuple:
         """The compiled update without building a ``CassieState``: the tick's arrays (stamp, stance
         leg, gyro, estimate ``e``, legs ``out``, CoM), fresh per tick (``state_of`` builds the state
-        from them when someone asks; the 2 kHz path reads ``e`` and ``out`` directly). ``quat``:
-        the IMU orientation already normalised (None: normalise it here, checking it)."""
+        from them when someone asks; the 2 kHz path reads ``e`` and ``out`` directly)."""
         ck, kin = self._kernel, self.kinematics
-        if quat is None:
-            q = reading.imu_quat_wxyz
-            n = math.sqrt(float(q @ q))
-            if not (n > 0.5 and math.isfinite(n)):
-                raise ValueError(f"IMU orientation {q!r} is not a unit quaternion")
-            quat = q / n
+        quat = _unit_quat(reading)
         # contiguous float64 inputs: one compiled signature whatever the reading's arrays are views of
         gyro = np.ascontiguousarray(reading.gyro_radps, dtype=float)
         out, com, e = np.empty((2, ck.O_SIZE)), np.empty(3), np.empty(ck.E_SIZE)
@@ -226,7 +223,6 @@ class CassieEstimator:
                     np.ascontiguousarray(reading.joint_pos_rad, dtype=float),
                     np.ascontiguousarray(reading.joint_vel_radps, dtype=float), int(stance_leg), self._es, self._ep,
                     kin._qpos, kin._qadr_flat, kin._reading_chain, *kin._tree, *kin._scratch, out, com, e)
-        self.last_arrays = (e, out)   # the compiled controller reads them (cassie_kernels.walk_torques)
         return (float(reading.stamp_s), stance_leg, gyro, e, out, com)
 
     def state_of(self, arrays: tuple) -> CassieState:
