@@ -107,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="sim",
                    help="robot backend: sim (default), biped or cassie (that robot simulated), "
                         "udp:HOST:PORT or cassie-udp:HOST:PORT (robot_host/robots.py)")
+    p.add_argument("--cameras", default=None, metavar="HOST:PORT",
+                   help="with udp: or cassie-udp:, the UDP simulator's camera link (its --cameras port; docs/cassie.md)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
     p.add_argument("--ros2", action="store_true",
@@ -181,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         return demo_main(args.port_base, args.out, args.rtf, args.trace)
     if args.verb == "up":
         from hcnav.up import up_main
-        return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2, trace_dir=args.trace)
+        return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2, trace_dir=args.trace,
+                       cameras=args.cameras)
     if args.verb in ("ps", "down", "logs"):
         from hcnav import ops as procs
         try:

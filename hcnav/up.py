@@ -89,15 +89,22 @@ class _LogTail:
 
 
 def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False,
-            ros2: bool = False, trace_dir: str | None = None) -> int:
+            ros2: bool = False, trace_dir: str | None = None, cameras: str | None = None) -> int:
     """``trace_dir``: every host traces its message hops (``runtime.trace``, wall clock) and writes
-    them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them."""
+    them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them.
+    ``cameras``: with a UDP backend, the UDP simulator's camera link (``robot_host.sim_cameras``)."""
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
     from robot_host.robots import check_backend, robot_of
 
+    from robot_host.robots import UDP_PREFIXES, parse_address
+
     try:
         check_backend(robot_backend)
+        if cameras is not None:
+            parse_address(cameras)
+            if not robot_backend.startswith(UDP_PREFIXES):
+                raise ValueError("--cameras needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT (a simulated robot has its own)")
     except ValueError as exc:
         return fail("up", exc, 2)
     try:
@@ -112,7 +119,8 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     if ros2:
         print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
               "(docs/ros2.md)", flush=True)
-    extra = {"robot_host": ["--robot", robot_backend], "ros2_gateway": ros2_gateway_args(port_base)}
+    extra = {"robot_host": ["--robot", robot_backend, *(["--cameras", cameras] if cameras else [])],
+             "ros2_gateway": ros2_gateway_args(port_base)}
     robot = robot_of(robot_backend)
     if robot is not None:  # the planners keep the robot's own body clear (planning_host.params.ROBOT_BODIES)
         extra["planning_host"] = ["--robot", robot]

@@ -6,6 +6,7 @@ the robot.
                                         [--world FILE] [--lockstep | --realtime (default)]
                                         [--duration S] [--motor-timeout-ms 20] [--drop-sensor P]
                                         [--seed N] [--stats-json FILE] [--truth-log FILE.npz]
+                                        [--start-offset DX,DY,DYAW] [--cameras PORT [--camera-params JSON]]
 
 The same simulator as ``robot_host.udp_sim`` (``UdpRobotSim``: modes, counters, motor timeout,
 statistics, truth log) with Cassie's model, backend and packets: it listens on ``--port`` (25000,

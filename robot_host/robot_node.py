@@ -19,7 +19,6 @@ Two ways to run the same loop:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import threading
@@ -27,17 +26,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 import messages as m
 from closed_loop_data import robot_data_dir
 from runtime.clock import ManualClock, SimClock
 from runtime.node import Context, Node
-from robot_host import biped_constants as bc
 from simworld import worlds
-from simworld.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
+from simworld.cameras import DepthCameraConfig, TrackingCameraConfig
 from robot_host.command_gate import CommandGate, GateConfig
+from robot_host.sim_cameras import SimCameras, monitor_event
 from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
 from robot_host.sim import ROBOTS, ClosedLoopSim
 from runtime.config import from_dict_strict
@@ -136,11 +134,7 @@ class RobotSimNode(Node):
         self.threaded = threaded
         self.clock_source = True  # on the sim clock this node is the clock
         self.scenario = resolve_scenario(params.scenario)
-        if any(params.start_offset):
-            dx, dy, dyaw = (float(v) for v in params.start_offset)
-            st = self.scenario.start
-            self.scenario = dataclasses.replace(self.scenario, start=dataclasses.replace(
-                st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
+        self.scenario = worlds.with_start_offset(self.scenario, params.start_offset)
         self.sim = ClosedLoopSim(self.scenario, robot=params.robot)
         self.model, self.data = self.sim.model, self.sim.data
         h0 = self.sim.controller.command.qz_m
@@ -149,9 +143,8 @@ class RobotSimNode(Node):
         self.commands = CommandPath(CommandGate(GateConfig.from_dict(gate), h0), h0)
         self.gate = self.commands.gate
         self.sim.set_command_source(self._command_for)
-        self.depth_cam = DepthCamera(self.model, DepthCameraConfig(**params.depth_camera))
-        self.tracker = TrackingCamera(self.model, TrackingCameraConfig(**params.tracking_camera))
-        self._render_data = mujoco.MjData(self.model)
+        self.cameras = SimCameras(self.model, DepthCameraConfig(**params.depth_camera),
+                                  TrackingCameraConfig(**params.tracking_camera))
         self._lock = threading.Lock()
         self._events_seen = 0
         self._stop = threading.Event()
@@ -251,30 +244,15 @@ class RobotSimNode(Node):
                 sim_clock.advance(float(self.data.time), (float(self.data.time) - self._sim_start) / wall if wall > 0 else 0.0)
 
     # -- outputs (node thread) --------------------------------------------------------------------
-    def _snapshot(self) -> mujoco.MjData:
-        with self._lock:
-            self._render_data.qpos[:] = self.data.qpos
-            self._render_data.qvel[:] = self.data.qvel
-            self._render_data.time = self.data.time
-        mujoco.mj_kinematics(self.model, self._render_data)
-        mujoco.mj_comPos(self.model, self._render_data)  # cdof, needed by mj_comVel
-        mujoco.mj_comVel(self.model, self._render_data)  # cvel: the odometry's velocities
-        return self._render_data
-
     def _publish_state(self, now_s: float) -> None:
         self.pub_state.put(state_message(self.sim.controller, self.sim.monitor.fallen, self.commands,
                                          self.scenario.start.yaw_rad))
 
     def _publish_odom(self, now_s: float) -> None:
-        data = self._snapshot()
-        self.pub_odom.put(self.tracker.measure(data, float(data.time)))
+        self.pub_odom.put(self.cameras.odometry(self.cameras.snapshot(self.data, self._lock)))
 
     def _publish_depth(self, now_s: float) -> None:
-        data = self._snapshot()
-        true_pose = pose_from_site(self.model, data, bc.DEPTH_CAMERA_SITE)
-        # rays from where the camera is; the frame reports the pose in the (drifting) odometry frame
-        self.pub_depth.put(self.depth_cam.render(data, true_pose,
-                                                 T_world_camera_reported=self.tracker.to_odom_frame(true_pose)))
+        self.pub_depth.put(self.cameras.depth(self.cameras.snapshot(self.data, self._lock)))
 
     def _publish_clock(self, now_s: float) -> None:
         clock = self.ctx.clock
@@ -296,8 +274,6 @@ class RobotSimNode(Node):
             counters["loop_ticks"] = self.loop_periods_s.count
         events = self.sim.monitor.events
         while self._events_seen < len(events):
-            ev = events[self._events_seen]
+            self.ctx.publisher("events").put(monitor_event(events[self._events_seen]))
             self._events_seen += 1
-            kind = m.EventKind.FALL if ev.kind == "fall" else m.EventKind.COLLISION
-            self.ctx.event(kind, m.Severity.ERROR, f"{ev.kind}: {ev.reason}", tuple(ev.geoms), ev.stamp_s)
         report_watchdog(self.ctx, self.commands)

@@ -29,3 +29,11 @@ def robot_of(backend: str) -> str | None:
     if backend in ROBOTS:
         return backend
     return UDP_ROBOTS.get(backend.partition(":")[0]) if backend.startswith(UDP_PREFIXES) else None
+
+
+def parse_address(text: str, what: str = "camera link") -> tuple[str, int]:
+    """``HOST:PORT`` -> (host, port), or ValueError naming ``what``."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"{what} address must look like HOST:PORT, got {text!r}")
+    return host, int(port)

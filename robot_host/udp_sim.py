@@ -4,6 +4,7 @@
                                  [--lockstep | --realtime (default)] [--duration S]
                                  [--motor-timeout-ms 20] [--drop-sensor P] [--seed N]
                                  [--stats-json FILE] [--truth-log FILE.npz]
+                                 [--start-offset DX,DY,DYAW] [--cameras PORT [--camera-params JSON]]
 
 ``UdpRobotSim`` serves any robot of ``robots.ROBOTS`` with its own packets (``UdpSimConfig.robot``,
 ``udp_wire``); ``python -m robot_host.cassie_udp_sim`` is the same simulator for Cassie.
@@ -29,6 +30,11 @@ Motor safety (Cassie's damping mode): if no valid motor packet arrives for ``mot
 (``STATUS_MOTOR_TIMEOUT``); a damping-mode motor packet commands the same.  The next valid motor
 packet ends the timeout.  Malformed, duplicated, out-of-order and foreign motor packets are
 rejected and counted (``SimCounters``); the total goes out as ``motor_rejects``.
+
+``--cameras PORT`` also serves the robot's simulated depth and tracking cameras, with the
+simulation clock and the ground-truth falls and collisions, on a TCP port beside the UDP link
+(``robot_host.sim_cameras``: on a real robot the camera drivers run on its computer, not behind its
+UDP interface); the robot host's bridge forwards them to the bus (``--cameras HOST:PORT``).
 
 ``--truth-log`` records what a motion-capture system would: after every physics step k the
 pelvis position and both foot centres in the world (arrays ``step``, ``pelvis_m`` (n, 3),
@@ -159,6 +165,7 @@ class UdpRobotSim:
         self.backend, self.monitor = world.backend, world.monitor
         self.period_s = float(self.model.opt.timestep)
         self.counters = SimCounters()
+        self.lock = threading.Lock()   # held while a physics step changes data (camera_link reads it)
         self.on_step: Callable[[int, mujoco.MjData], None] | None = None
         self.rtt_s: list[float] = []
         self._kd = np.array(tuple(config.damping_kd_nm_s_per_rad or self.wire.default_kd) * 2)
@@ -372,8 +379,9 @@ class UdpRobotSim:
 
     def _physics_step(self) -> None:
         tau = self.damping_torques_nm() if self.damping else self._tau
-        self.backend.write_torques(tau)
-        self.backend.step()
+        with self.lock:
+            self.backend.write_torques(tau)
+            self.backend.step()
         c = self.counters
         c.steps += 1
         if c.steps % self.config.monitor_every_steps == 0:
@@ -417,6 +425,13 @@ class TruthLog:
                  feet_m=rows[:, 3:].reshape(-1, 2, 3))
 
 
+def _floats(text: str, flag: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"{flag} wants numbers separated by commas, got {text!r}") from None
+
+
 def build_parser(prog: str = "python -m robot_host.udp_sim", description: str | None = None,
                  port: int | None = None, peer: str = "127.0.0.1") -> argparse.ArgumentParser:
     """The simulator's command line (``port`` None: --port is required; ``peer`` the default
@@ -429,7 +444,16 @@ def build_parser(prog: str = "python -m robot_host.udp_sim", description: str | 
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on")
     p.add_argument("--peer", default=peer,
                    help=f"the controller's HOST or HOST:PORT (default {peer}); datagrams from anywhere else are dropped")
-    p.add_argument("--world", type=Path, default=None, help="scenario TOML (default: flat)")
+    p.add_argument("--world", default=None, help="scenario: a TOML file or a shipped name (default: flat)")
+    p.add_argument("--start-offset", default="0,0,0", metavar="DX,DY,DYAW",
+                   help="move the scenario's start pose by DX, DY m and DYAW deg (default 0,0,0)")
+    p.add_argument("--cameras", type=int, default=None, metavar="PORT",
+                   help="also serve the simulated depth and tracking cameras (and the ground-truth "
+                        "falls and collisions) on this TCP port of --bind (0: any free port; "
+                        "robot_host.sim_cameras); the robot host's bridge reads them with --cameras HOST:PORT")
+    p.add_argument("--camera-params", default="{}", metavar="JSON",
+                   help="with --cameras: a JSON object of camera link settings (sim_cameras.CameraLinkConfig: "
+                        "odom_rate_hz, depth_rate_hz, clock_rate_hz, depth_camera, tracking_camera)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep")
     mode.add_argument("--realtime", dest="mode", action="store_const", const="realtime")
@@ -447,8 +471,11 @@ def build_parser(prog: str = "python -m robot_host.udp_sim", description: str | 
 def main(argv: list[str] | None = None, robot: str = "biped", parser: argparse.ArgumentParser | None = None) -> int:
     prog = "udp_sim" if robot == "biped" else f"{robot}_udp_sim"
     args = (parser or build_parser()).parse_args(argv)
+    cameras = None
     try:
-        scenario = worlds.load_scenario(args.world) if args.world else None
+        from robot_host.robot_node import resolve_scenario
+
+        scenario = worlds.with_start_offset(resolve_scenario(args.world), _floats(args.start_offset, "--start-offset"))
         peer_host, _, peer_port = args.peer.partition(":")
         if peer_port and not peer_port.isdigit():
             raise ValueError(f"--peer wants HOST or HOST:PORT, got {args.peer!r}")
@@ -457,6 +484,14 @@ def main(argv: list[str] | None = None, robot: str = "biped", parser: argparse.A
                               peer_port=int(peer_port) if peer_port else None, robot=robot,
                               drop_sensor=args.drop_sensor, seed=args.seed)
         sim = UdpRobotSim(config, scenario)
+        if args.cameras is not None:
+            from robot_host.sim_cameras import CameraLinkConfig, CameraLinkServer
+
+            camera_params = json.loads(args.camera_params)
+            if not isinstance(camera_params, dict):
+                raise ValueError(f"--camera-params must be a JSON object, got {args.camera_params!r}")
+            cameras = CameraLinkServer(sim.model, sim.data, sim.lock, sim.monitor, CameraLinkConfig.from_dict(
+                {**camera_params, "bind_host": args.bind, "port": args.cameras}))
     except (ValueError, OSError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
@@ -464,14 +499,21 @@ def main(argv: list[str] | None = None, robot: str = "biped", parser: argparse.A
     truth = TruthLog(sim) if args.truth_log is not None else None
     host, port = sim.address
     print(f"{prog}: serving {sim.scenario.name} on {host}:{port} ({config.mode})", flush=True)
+    if cameras is not None:
+        cameras.start()
+        print(f"{prog}: cameras on tcp {cameras.address[0]}:{cameras.address[1]}", flush=True)
     try:
         sim.serve(args.duration)
     except KeyboardInterrupt:
         pass
     finally:
         sim.close()
+        if cameras is not None:
+            cameras.close()
     stats = {"counters": asdict(sim.counters), "rtt": sim.rtt_percentiles_ms(),
              "sim_time_s": float(sim.data.time), "fell": sim.monitor.fallen}
+    if cameras is not None:
+        stats["cameras"] = dict(cameras.counters)
     print(f"{prog}: {json.dumps(stats)}", flush=True)
     if truth is not None:
         truth.save(args.truth_log)

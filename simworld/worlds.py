@@ -23,6 +23,7 @@ face is the profile), obstacles ``world/<kind>/<name>[/<part>]``; all in geom gr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,6 +97,19 @@ def flat_scenario(name: str = "flat") -> Scenario:
     return Scenario(name=name, description="empty flat ground", goal_xy_m=(10.0, 0.0),
                     route_m=((0.0, 0.0), (10.0, 0.0)),
                     map_extent=MapExtent((-5.0, 15.0), (-10.0, 10.0)))
+
+
+def with_start_offset(scenario: Scenario, offset) -> Scenario:
+    """``scenario`` with its start pose moved by ``offset`` = (dx m, dy m, dyaw deg); ValueError if
+    the offset is not three finite numbers."""
+    if len(offset) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in offset):
+        raise ValueError(f"start offset must be three finite numbers (dx m, dy m, dyaw deg), got {offset!r}")
+    dx, dy, dyaw = (float(v) for v in offset)
+    if not (dx or dy or dyaw):
+        return scenario
+    st = scenario.start
+    return dataclasses.replace(scenario, start=dataclasses.replace(
+        st, x_m=st.x_m + dx, y_m=st.y_m + dy, yaw_rad=st.yaw_rad + math.radians(dyaw)))
 
 
 # ---------------------------------------------------------------------------------------- terrain

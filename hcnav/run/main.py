@@ -167,6 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compute-budget", action="append", default=[], metavar="HOST/NAME=S",
                         help="--inproc: set one compute budget, e.g. planning_host/global=0.05 or "
                              "perception_host/sensors/depth=0.01 (see docs/run.md)")
+    parser.add_argument("--over-udp", choices=("lockstep", "realtime"), default=None,
+                        help="the robot in its UDP simulator (robot_host.udp_sim / cassie_udp_sim, with its simulated "
+                             "cameras), the robot host bridging to it over the robot's UDP packets: lockstep (as fast "
+                             "as the link answers; --rtf does not apply) or realtime (docs/run.md)")
     parser.add_argument("--trace", action="store_true",
                         help="write trace.json (Chrome/Perfetto) and waterfall.png: every message's hops")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
@@ -180,7 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         scenario = resolve_scenario(args.scenario)
     except ValueError as exc:
         return fail("run", exc, 2)
-    tag = f"{scenario.name}-s{args.seed}" + ("" if args.robot == ROBOTS[0] else f"-{args.robot}") + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
+    if args.over_udp and args.inproc:
+        return fail("run", "--over-udp runs the hosts over Zenoh: it contradicts --inproc", 2)
+    tag = f"{scenario.name}-s{args.seed}" + ("" if args.robot == ROBOTS[0] else f"-{args.robot}") + ("-udp" if args.over_udp else "") + ("-nofs" if args.no_feasible_set else "") + ("-inproc" if args.inproc else "") + (
         "-nodelay" if args.inproc and args.no_compute_delay else "")
     out = Path(args.out) if args.out else REPO / "out" / f"run-{tag}"
     opts = RunOptions(scenario=args.scenario, out=out, inproc=args.inproc, seed=args.seed,
@@ -189,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                       planning_overrides=tuple(_override(kv) for kv in args.planner),
                       compute_delay="off" if args.no_compute_delay else (
                           "measured" if args.measured_compute_delay else "budget"),
-                      compute_budgets=tuple(args.compute_budget), trace=args.trace, robot=args.robot)
+                      compute_budgets=tuple(args.compute_budget), trace=args.trace, robot=args.robot,
+                      udp=args.over_udp or "")
     if args.no_compute_delay and (args.measured_compute_delay or args.compute_budget):
         return fail("run", "--no-compute-delay contradicts --measured-compute-delay / --compute-budget", 2)
     from hcnav.run.runner import compute_delay
@@ -210,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail("run", f"--time-limit must be a positive number of seconds, got {args.time_limit!r}", 2)
     sup = Supervisor(scenario.goal_xy_m, time_limit_s)
     mode = "in one process" if args.inproc else "as three processes over Zenoh"
+    if args.over_udp:
+        mode += f", the robot behind its UDP link ({args.over_udp})"
     if args.inproc:
         mode += {"off": " (no compute delay)", "measured": " (measured compute delay)",
                  "budget": " (compute budgets)"}[opts.compute_delay]

@@ -44,6 +44,11 @@ class RunOptions:
     compute_budgets: tuple[str, ...] = ()  # HOST/TASK=S or HOST/TOPIC=S over the table
     trace: bool = False  # write trace.json and waterfall.png (runtime.trace)
     robot: str = "biped"  # the simulated robot (robot_host.sim.ROBOTS)
+    # Over Zenoh: "" simulates the robot in the robot host; "lockstep" or "realtime" runs the robot's
+    # UDP simulator (robot_host.udp_sim / cassie_udp_sim) in its own process with the scenario's
+    # world and its simulated cameras (robot_host.sim_cameras), the robot host bridging to it over
+    # the robot's UDP packets as to the robot (docs/run.md, "Over the robot's UDP link")
+    udp: str = ""
 
 
 # Compute budgets of the latency-faithful in-process runs (runtime.inproc.ComputeDelay), seconds per
@@ -245,14 +250,56 @@ def _die_with_parent() -> None:
 
 
 def launch_host(host: str, out: Path, params: dict, port_base: int, env: dict | None = None,
-                private_port: int | None = None) -> subprocess.Popen:
-    """Start ``host`` as its own process from a config file under ``out/config``, its output
-    appended to ``out/logs/<host>.log``; it is stopped when this process dies."""
+                private_port: int | None = None, extra_args: tuple[str, ...] = ()) -> subprocess.Popen:
+    """Start ``host`` as its own process from a config file under ``out/config`` (and
+    ``extra_args`` on its command line), its output appended to ``out/logs/<host>.log``; it is
+    stopped when this process dies."""
     cfg = _write_config(host, out, params, port_base, private_port)
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg)], env=env,
+    return subprocess.Popen([sys.executable, "-m", host, "--config", str(cfg), *extra_args], env=env,
                             stdout=open(out / "logs" / f"{host}.log", "a"), stderr=subprocess.STDOUT,
                             preexec_fn=_die_with_parent)
+
+
+UDP_MODES = ("lockstep", "realtime")
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (the kernel's choice)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def launch_udp_sim(opts: RunOptions, params: dict) -> tuple[subprocess.Popen, tuple[str, ...]]:
+    """Start the robot's UDP simulator for the run (``opts.udp``: its mode) with the scenario's world,
+    the run's start offset and the robot host's camera settings, its output in
+    ``out/logs/udp_sim.log`` and its counters in ``out/udp_sim.json``; returns it and the robot host's
+    arguments that bridge to it."""
+    from hcnav.run.partition import free_loopback_port
+
+    if opts.udp not in UDP_MODES:
+        raise ValueError(f"udp mode must be one of {UDP_MODES}, got {opts.udp!r}")
+    robot = params["robot_host"]
+    sim_port, bridge_port, camera_port = free_udp_port(), free_udp_port(), free_loopback_port()
+    module, prefix = ("robot_host.cassie_udp_sim", "cassie-udp") if opts.robot == "cassie" else ("robot_host.udp_sim", "udp")
+    cameras = {"depth_rate_hz": robot["depth_rate_hz"], "odom_rate_hz": robot.get("odom_rate_hz", 30.0),
+               "depth_camera": robot["depth_camera"], "tracking_camera": robot["tracking_camera"]}
+    cmd = [sys.executable, "-m", module, f"--{opts.udp}", "--port", str(sim_port),
+           "--peer", f"127.0.0.1:{bridge_port}", "--world", str(opts.scenario),
+           "--start-offset", ",".join(repr(float(v)) for v in robot["start_offset"]),
+           "--cameras", str(camera_port), "--camera-params", json.dumps(cameras),
+           "--seed", str(opts.seed), "--stats-json", str(opts.out / "udp_sim.json")]
+    (opts.out / "logs").mkdir(parents=True, exist_ok=True)
+    proc = subprocess.Popen(cmd, stdout=open(opts.out / "logs" / "udp_sim.log", "a"), stderr=subprocess.STDOUT,
+                            preexec_fn=_die_with_parent)
+    # lockstep: the simulator waits for each answer, and a round trip on a loaded machine may take
+    # longer than the bridge's 10 ms link timeout without the robot having moved at all
+    timeout = ("--link-timeout-ms", "1000") if opts.udp == "lockstep" else ()
+    return proc, ("--robot", f"{prefix}:127.0.0.1:{sim_port}", "--udp-port", str(bridge_port),
+                  "--cameras", f"127.0.0.1:{camera_port}", *timeout)
 
 
 def operator_config(port_base: int):
@@ -339,8 +386,13 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
         except OSError as exc:
             raise RuntimeError(f"partition:{host}: cannot relay its port {public}: {exc}") from None
 
+    bridge_args: tuple[str, ...] = ()
+    if opts.udp:
+        procs["udp_sim"], bridge_args = launch_udp_sim(opts, params)
+
     def launch(host: str) -> subprocess.Popen:
-        return launch_host(host, opts.out, params[host], opts.port_base, env, private.get(host))
+        return launch_host(host, opts.out, params[host], opts.port_base, env, private.get(host),
+                           bridge_args if host == "robot_host" else ())
 
     for host in HOST_ORDER:
         procs[host] = launch(host)
@@ -420,12 +472,14 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
     wall = time.monotonic() - started
     if failed:
         raise RuntimeError(failed)
-    info = {"mode": "zenoh", "sim_time_s": sim_end, "wall_time_s": wall,
+    info = {"mode": "zenoh" if not opts.udp else f"zenoh+udp-{opts.udp}", "sim_time_s": sim_end, "wall_time_s": wall,
             "real_time_factor": pace.factor(), "exit_codes": codes,
             "real_time_factor_with_startup": sim_end / wall if wall > 0 else None,
             # each host's counters from its newest health report (1 Hz: up to a second old)
             "host_counters": {h: dict(c) for h, c in supervisor.log.health.items()},
             "applied_faults": applied}
+    if opts.udp and (opts.out / "udp_sim.json").exists():
+        info["udp_sim"] = json.loads((opts.out / "udp_sim.json").read_text())
     if opts.trace:
         from hcnav.run.waterfall import write_trace_from_dir
 

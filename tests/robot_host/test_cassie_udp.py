@@ -200,3 +200,33 @@ def test_realtime_cassie_walks_over_udp(tmp_path, port_base):
     assert pelvis[:, 2].min() > 0.9, summary                   # no fall, at its height
     assert abs(pelvis[1999, 0] - pelvis[0, 0]) < 0.15, summary  # in place for the first second
     assert pelvis[-1, 0] - pelvis[1999, 0] > 0.8, summary      # then about 0.4 m/s forward
+
+
+def test_cassie_walks_a_scenario_over_its_udp_link(tmp_path, port_base):
+    # hcnav run --over-udp lockstep: Cassie in cassie_udp_sim with the corridor's world and its
+    # simulated cameras, the robot host bridging to it over cassie_out_t / cassie_user_in_t, the
+    # perception and planning hosts on what the bridge publishes; cut 6 s after the goal is sent
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "hcnav.run.main", "scenarios/test/corridor.toml", "--robot", "cassie",
+                           "--over-udp", "lockstep", "--time-limit", "6", "--no-record", "--port-base", str(port_base),
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert (out / "result.json").exists(), proc.stdout[-2000:] + proc.stderr[-3000:]
+    result = json.loads((out / "result.json").read_text())
+    summary = {k: result.get(k) for k in ("outcome", "falls", "collisions", "final_xy_m", "sim_time_s", "mode")}
+    assert result["mode"] == "zenoh+udp-lockstep", summary
+    assert result["outcome"] == "timeout" and proc.returncode == 1, summary   # the goal is 7 m away
+    assert result["falls"] == 0 and result["collisions"] == [], summary
+    x, y = result["final_xy_m"]
+    assert x > 1.0 and abs(y) < 1.0, summary   # forward along the corridor, from the origin
+    sim = result["udp_sim"]
+    # every physics step answered by one motor packet of the bridge; no link loss
+    assert sim["counters"]["steps"] == sim["counters"]["accepted"] > 12000, sim
+    assert sim["cameras"]["clients"] == 1 and not sim["fell"], sim
+    counters = result["host_counters"]["robot_host"]
+    assert counters["udp/link_losses"] == 0 and counters["cameras/rejected"] == 0, counters
+    rates = result["message_rates_hz"]   # on the simulator's clock, forwarded by the bridge
+    assert rates["sensors/depth"] == pytest.approx(15.0, rel=0.05) and rates["state/odom"] == pytest.approx(30.0, rel=0.05)
+    assert result["robot_loop"]["ticks"] > 12000

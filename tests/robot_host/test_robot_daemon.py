@@ -14,7 +14,7 @@ import messages as m
 from runtime.config import loopback_config, loopback_endpoints
 from runtime.node import Node
 from runtime.zenoh_runtime import run_node
-from tests.robot_host.udp_helpers import watch_states
+from tests.robot_host.udp_helpers import watch_states, watch_topics
 
 pytestmark = pytest.mark.serial
 
@@ -97,3 +97,37 @@ def test_daemon_with_the_cassie_udp_backend_reports_state_from_the_cassie_simula
     assert 0.95 < states[10].walking_height_m < 1.05, states[10]
     assert all(s.mode in (m.ControllerMode.STOPPING, m.ControllerMode.WALKING, m.ControllerMode.DAMPING)
                for s in states)
+
+
+def test_daemon_publishes_the_cameras_of_the_udp_simulators_camera_link(port_base):
+    # Cassie's simulator with its simulated cameras on a TCP port of its choosing (read from its
+    # output); the daemon on the wall clock forwards them to the bus
+    sim_port, ctl_port = port_base + 3, port_base + 2
+    sim = subprocess.Popen([sys.executable, "-m", "robot_host.cassie_udp_sim", "--port", str(sim_port), "--lockstep",
+                            "--peer", f"127.0.0.1:{ctl_port}", "--world", "scenarios/test/corridor.toml",
+                            "--start-offset", "0.5,0.2,0", "--cameras", "0"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = [sim.stdout.readline(), sim.stdout.readline()]
+    assert "cameras on tcp" in lines[1], lines
+    camera_addr = lines[1].split()[-1]
+    robot = _start_robot(port_base, "--robot", f"cassie-udp:127.0.0.1:{sim_port}", "--udp-port", str(ctl_port),
+                         "--cameras", camera_addr)
+    seen, robot_out = watch_topics(port_base, 8.0, robot, sim, ("state/odom", "sensors/depth", "health"))
+    assert robot.returncode == 0, robot_out
+    odom, depth = seen["state/odom"], seen["sensors/depth"]
+    assert len(odom) > 30 and len(depth) > 30, (len(odom), len(depth), robot_out)
+    for head, msg, received in odom + depth:   # on the wall clock: stamped when published
+        assert head.source == "robot_host" and abs(head.stamp_s - received) < 1.0
+    # the tracking camera measures the pelvis at the moved start (Cassie stepping in place)
+    np.testing.assert_allclose(odom[-1][1].position_m[:2], (0.5, 0.2), atol=0.15)
+    assert depth[-1][1].depth_m.shape == (120, 212)
+    health = [msg for _, msg, _ in seen["health"] if msg.host == "robot_host"]
+    assert health and health[-1].counters["cameras/connects"] == 1, health[-1:]
+    assert health[-1].counters["cameras/rejected"] == 0
+
+
+def test_daemon_refuses_cameras_for_a_simulated_robot(port_base):
+    robot = _start_robot(port_base, "--robot", "cassie", "--cameras", "127.0.0.1:9")
+    out = robot.communicate(timeout=60)[0]
+    assert robot.returncode == 2, out
+    assert "--cameras needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT" in out

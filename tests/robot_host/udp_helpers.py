@@ -35,16 +35,19 @@ def sim_process(module: str, *args: str):
         proc.stdout.close()
 
 
-def watch_states(port_base: int, seconds: float, robot: subprocess.Popen, sim: subprocess.Popen) -> tuple[list, str]:
-    """``state/robot`` messages seen for ``seconds`` by a planning-host node, then SIGTERM to the
-    robot daemon and the simulator; returns (states, the daemon's output)."""
-    states = []
+def watch_topics(port_base: int, seconds: float, robot: subprocess.Popen, sim: subprocess.Popen,
+                 topics: tuple[str, ...]) -> tuple[dict[str, list], str]:
+    """The messages of ``topics`` seen for ``seconds`` by a planning-host node, each as (header,
+    message, wall time received), then SIGTERM to the robot daemon and the simulator; returns
+    ({topic: messages}, the daemon's output)."""
+    seen: dict[str, list] = {t: [] for t in topics}
 
     class Watcher(Node):
         host = "planning_host"
 
         def setup(self, ctx):
-            ctx.subscribe("state/robot", lambda msg, h: states.append(msg))
+            for topic in topics:
+                ctx.subscribe(topic, lambda msg, h, t=topic: seen[t].append((h, msg, time.time())))
 
     stop = threading.Event()
     thread = threading.Thread(target=run_node, args=(Watcher(), loopback_config("planning_host", port_base), stop))
@@ -58,4 +61,11 @@ def watch_states(port_base: int, seconds: float, robot: subprocess.Popen, sim: s
         robot_out = robot.communicate(timeout=30)[0]  # a loaded machine closes the Zenoh session slowly
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=10)
-    return states, robot_out
+    return seen, robot_out
+
+
+def watch_states(port_base: int, seconds: float, robot: subprocess.Popen, sim: subprocess.Popen) -> tuple[list, str]:
+    """``state/robot`` messages seen for ``seconds`` (``watch_topics``); returns (states, the
+    daemon's output)."""
+    seen, robot_out = watch_topics(port_base, seconds, robot, sim, ("state/robot",))
+    return [msg for _, msg, _ in seen["state/robot"]], robot_out
