@@ -109,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
                         "udp:HOST:PORT or cassie-udp:HOST:PORT (robot_host/robots.py)")
     p.add_argument("--cameras", default=None, metavar="HOST:PORT",
                    help="with udp: or cassie-udp:, the UDP simulator's camera link (its --cameras port; docs/cassie.md)")
+    p.add_argument("--link-timeout-ms", type=float, default=None, metavar="MS",
+                   help="with udp: or cassie-udp:, the robot's silence after which the bridge damps the motors "
+                        "(default 10 ms; more for a lockstep simulator)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="do not show the hosts' logs on this terminal")
     p.add_argument("--ros2", action="store_true",
@@ -184,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.verb == "up":
         from hcnav.up import up_main
         return up_main(args.port_base, args.robot, args.duration, args.quiet, ros2=args.ros2, trace_dir=args.trace,
-                       cameras=args.cameras)
+                       cameras=args.cameras, link_timeout_ms=args.link_timeout_ms)
     if args.verb in ("ps", "down", "logs"):
         from hcnav import ops as procs
         try:

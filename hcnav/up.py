@@ -89,10 +89,12 @@ class _LogTail:
 
 
 def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet: bool = False,
-            ros2: bool = False, trace_dir: str | None = None, cameras: str | None = None) -> int:
+            ros2: bool = False, trace_dir: str | None = None, cameras: str | None = None,
+            link_timeout_ms: float | None = None) -> int:
     """``trace_dir``: every host traces its message hops (``runtime.trace``, wall clock) and writes
     them there when it stops; then ``trace.json`` and ``waterfall.png`` are made from them.
-    ``cameras``: with a UDP backend, the UDP simulator's camera link (``robot_host.sim_cameras``)."""
+    ``cameras``: with a UDP backend, the UDP simulator's camera link (``robot_host.sim_cameras``);
+    ``link_timeout_ms``: with a UDP backend, the bridge's link timeout."""
     from hcnav.ops import OpsError, UpState, claim, describe, run_dir
 
     from robot_host.robots import check_backend, robot_of
@@ -105,6 +107,8 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
             parse_address(cameras)
             if not robot_backend.startswith(UDP_PREFIXES):
                 raise ValueError("--cameras needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT (a simulated robot has its own)")
+        if link_timeout_ms is not None and not robot_backend.startswith(UDP_PREFIXES):
+            raise ValueError("--link-timeout-ms needs --robot udp:HOST:PORT or cassie-udp:HOST:PORT")
     except ValueError as exc:
         return fail("up", exc, 2)
     try:
@@ -119,7 +123,8 @@ def up_main(port_base: int, robot_backend: str, duration_s: float | None, quiet:
     if ros2:
         print(f"ROS 2 gateway: an rmw_zenoh router connects to tcp/127.0.0.1:{port_base + ROS2_PORT_OFFSET} "
               "(docs/ros2.md)", flush=True)
-    extra = {"robot_host": ["--robot", robot_backend, *(["--cameras", cameras] if cameras else [])],
+    extra = {"robot_host": ["--robot", robot_backend, *(["--cameras", cameras] if cameras else []),
+                            *(["--link-timeout-ms", repr(link_timeout_ms)] if link_timeout_ms is not None else [])],
              "ros2_gateway": ros2_gateway_args(port_base)}
     robot = robot_of(robot_backend)
     if robot is not None:  # the planners keep the robot's own body clear (planning_host.params.ROBOT_BODIES)

@@ -81,10 +81,11 @@ class RobotBridgeNode(Node):
         self.control_ticks = 0
         self.loop_periods_s = RecentSamples(4000)  # wall time between control ticks
         self._events_calls = 0
-        self.camera_address = parse_address(cameras) if cameras else None
+        self.camera_address = parse_address(cameras) if cameras is not None else None
         self.clock_source = self.camera_address is not None   # on the sim clock: advanced from the link
         self.camera_link: CameraLinkClient | None = None
-        self._camera_msgs: deque = deque(maxlen=256)
+        self._camera_msgs: deque = deque(maxlen=256)   # samples (topic, envelope, wall time received)
+        self._camera_events: deque = deque()           # ground truth: never dropped
         self.camera_msgs_dropped = 0
 
     def setup(self, ctx: Context) -> None:
@@ -139,17 +140,23 @@ class RobotBridgeNode(Node):
         """The camera link's thread: advance the sim clock, queue the rest for the node thread."""
         if topic == "clock" and self._sim_clock is not None:
             self._sim_clock.advance(env.body.sim_time_s, env.body.real_time_factor)
+        if topic == "events":
+            self._camera_events.append((topic, env, time.time()))
+            return
         if len(self._camera_msgs) == self._camera_msgs.maxlen:
             self.camera_msgs_dropped += 1
-        self._camera_msgs.append((topic, env))
+        self._camera_msgs.append((topic, env, time.time()))
 
     def _forward_cameras(self, now_s: float) -> None:
+        """Publish what the link brought: on the sim clock with the simulator's stamps, on the wall
+        clock stamped when it arrived (as a driver without hardware timestamps stamps a frame)."""
         on_sim_clock = self._sim_clock is not None
-        while self._camera_msgs:
-            topic, env = self._camera_msgs.popleft()
-            if topic == "clock" and not on_sim_clock:
-                continue   # the wall clock is nobody's to publish
-            self._publishers[topic].put(env.body, stamp_s=env.header.stamp_s if on_sim_clock else None)
+        for queue in (self._camera_events, self._camera_msgs):
+            while queue:
+                topic, env, received_s = queue.popleft()
+                if topic == "clock" and not on_sim_clock:
+                    continue   # the wall clock is nobody's to publish
+                self._publishers[topic].put(env.body, stamp_s=env.header.stamp_s if on_sim_clock else received_s)
 
     def _publish_state(self, now_s: float) -> None:
         if self.controller.last_state is None:

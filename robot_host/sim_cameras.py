@@ -23,16 +23,20 @@ Framing: each frame is a 4-byte big-endian length, then one hcnav message as ``m
 packs it (header and body; the header's stamp is the simulation time the sample was taken). A
 frame over ``MAX_FRAME_BYTES`` or one that does not decode ends the connection (counted
 ``rejected``); the client connects again. One client at a time: a second connection waits until
-the first closes. Streams start when a client connects (nothing is queued before) and a sample
-that comes due while the previous one is still being sent is skipped, not queued: the link never
-falls behind the simulation.
+the first closes. Samples start when a client connects, events from the simulation's start. The
+server's socket is non-blocking with a small send buffer: a sample that comes due while earlier
+frames are still waiting for the socket is skipped and counted, not queued, so a stalled client is
+at most that buffer behind (docs/cameras.md, "Behind a UDP simulator").
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import select
 import socket
 import struct
+import sys
 import threading
 import time
 from collections import deque
@@ -42,14 +46,19 @@ import mujoco
 import numpy as np
 
 import messages as m
+from messages.codec import MAX_MESSAGE_BYTES
 from robot_host import biped_constants as bc
 from robot_host.robots import parse_address
 from runtime.config import from_dict_strict
 from simworld.cameras import DepthCamera, DepthCameraConfig, TrackingCamera, TrackingCameraConfig, pose_from_site
 
-MAX_FRAME_BYTES = 4 << 20
+MAX_FRAME_BYTES = MAX_MESSAGE_BYTES   # the largest message the bus takes
+# The server socket's send buffer: about two depth frames of the default size, so a client that
+# stalls holds up at most that much behind the simulation (the kernel doubles the value).
+SEND_BUFFER_BYTES = 128 * 1024
 _LEN = struct.Struct(">I")
 _SOURCE = "sim_cameras"
+_log = logging.getLogger("hcnav.camera_link")
 TOPIC_OF = {"hcnav.Odometry": "state/odom", "hcnav.DepthFrame": "sensors/depth",
             "hcnav.Clock": "clock", "hcnav.Event": "events"}
 
@@ -84,6 +93,16 @@ class SimCameras:
         true_pose = pose_from_site(self.model, snapshot, bc.DEPTH_CAMERA_SITE)
         # rays from where the camera is; the frame reports the pose in the (drifting) odometry frame
         return self.depth_cam.render(snapshot, true_pose, T_world_camera_reported=self.tracker.to_odom_frame(true_pose))
+
+
+# MuJoCo's time adds its step up and drifts off the decimal grid (0.68999999999998 for 0.69): a
+# time this close to a grid point is on it
+_GRID_EPS_S = 1e-9
+
+
+def _next_on_grid(t_s: float, period_s: float) -> float:
+    """The first point of the grid k * period after the period ``t_s`` falls in."""
+    return (math.floor(t_s / period_s + 1e-6) + 1) * period_s
 
 
 def monitor_event(ev) -> m.Event:
@@ -140,7 +159,8 @@ class CameraLinkServer:
         self._thread: threading.Thread | None = None
         self._seq = 0
         self._events_sent = 0
-        self.counters = {"clients": 0, "frames": 0, "bytes": 0, "skipped": 0, "send_errors": 0}
+        self.counters = {"clients": 0, "frames": 0, "bytes": 0, "skipped": 0, "send_errors": 0, "errors": 0}
+        self.last_error: str | None = None
 
     @property
     def address(self) -> tuple[str, int]:
@@ -166,52 +186,88 @@ class CameraLinkServer:
                 return
             self.counters["clients"] += 1
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+            conn.setblocking(False)
             try:
                 self._stream(conn)
             except OSError:
-                self.counters["send_errors"] += 1
+                self.counters["send_errors"] += 1   # the client went away: wait for the next
+            except Exception as exc:  # a bug must not end the link for good: count it, serve on
+                self._error(exc)
             finally:
                 conn.close()
+
+    def _error(self, exc: Exception) -> None:
+        self.counters["errors"] += 1
+        self.last_error = f"{type(exc).__name__}: {exc}"
+        if self.counters["errors"] <= 5:
+            print(f"camera link: {self.last_error}", file=sys.stderr, flush=True)
 
     def _frame(self, msg, stamp_s: float) -> bytes:
         payload = m.encode(msg, stamp_s=stamp_s, seq=self._seq, source=_SOURCE)
         self._seq += 1
+        self.counters["frames"] += 1
+        self.counters["bytes"] += len(payload) + _LEN.size
         return _LEN.pack(len(payload)) + payload
 
+    def _sample(self, name: str, snap: mujoco.MjData, wall0: float, sim0: float):
+        t = float(snap.time)
+        if name == "clock":
+            wall = time.monotonic() - wall0
+            rtf = (t - sim0) / wall if wall > 0 else 0.0
+            return m.Clock(sim_time_s=t, real_time_factor=min(max(rtf, 0.0), 1e6))
+        return self.cameras.odometry(snap) if name == "odom" else self.cameras.depth(snap)
+
     def _stream(self, conn: socket.socket) -> None:
+        """Stream to ``conn`` (non-blocking) until it fails or ``close()``. ``pending`` holds the
+        frames the socket has not taken yet: while it is not empty no sample is taken (one that
+        comes due is skipped and counted), so at most the socket's small buffer lies between a
+        sample and the client. Events (ground truth) are never skipped."""
         cfg = self.config
         periods = {"clock": 1.0 / cfg.clock_rate_hz, "odom": 1.0 / cfg.odom_rate_hz, "depth": 1.0 / cfg.depth_rate_hz}
         due = dict.fromkeys(periods, -math.inf)
         wall0, sim0 = time.monotonic(), float(self.data.time)
+        pending = bytearray()
+
+        def flush() -> None:
+            if pending:
+                try:
+                    sent = conn.send(pending)
+                except BlockingIOError:
+                    return
+                del pending[:sent]
+
         while not self._stop.is_set():
-            sim_t = float(self.data.time)
-            frames = []
             while self._events_sent < len(self.monitor.events):   # ground truth first: it ends a run
                 ev = self.monitor.events[self._events_sent]
+                try:
+                    pending += self._frame(monitor_event(ev), float(ev.stamp_s))
+                except Exception as exc:  # a malformed event is reported, not fatal
+                    self._error(exc)
                 self._events_sent += 1
-                frames.append(self._frame(monitor_event(ev), float(ev.stamp_s)))
-            ready = [name for name in periods if sim_t >= due[name]]
+            sim_t = float(self.data.time)
+            ready = [name for name in periods if sim_t >= due[name] - _GRID_EPS_S]
+            if ready and pending:   # the link is still sending: these samples are skipped
+                for name in ready:
+                    self.counters["skipped"] += 1
+                    due[name] = _next_on_grid(sim_t, periods[name])
+                ready = []
             if ready:
                 snap = self.cameras.snapshot(self.data, self.lock)
                 t = float(snap.time)
-                for name in ready:
+                for name in ready:   # clock, odometry, then the depth frame (the slow one)
                     if due[name] > -math.inf and t >= due[name] + periods[name]:
                         self.counters["skipped"] += int((t - due[name]) / periods[name])
-                    due[name] = (math.floor(t / periods[name]) + 1) * periods[name]   # on the period's grid
-                    if name == "clock":
-                        wall = time.monotonic() - wall0
-                        rtf = (t - sim0) / wall if wall > 0 else 0.0
-                        msg = m.Clock(sim_time_s=t, real_time_factor=min(max(rtf, 0.0), 1e6))
-                    elif name == "odom":
-                        msg = self.cameras.odometry(snap)
-                    else:
-                        msg = self.cameras.depth(snap)
-                    frames.append(self._frame(msg, t))
-            for buf in frames:
-                conn.sendall(buf)
-                self.counters["frames"] += 1
-                self.counters["bytes"] += len(buf)
-            if not frames:
+                    due[name] = _next_on_grid(t, periods[name])
+                    try:
+                        pending += self._frame(self._sample(name, snap, wall0, sim0), t)
+                    except Exception as exc:  # this sample is lost, the stream goes on
+                        self._error(exc)
+                    flush()
+            flush()
+            if pending:
+                select.select([], [conn], [], 0.002)
+            elif not ready:
                 time.sleep(0.0005)
 
 
@@ -227,9 +283,10 @@ class CameraLinkClient:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sock: socket.socket | None = None
-        self.counters = {"connects": 0, "frames": 0, "rejected": 0, "disconnects": 0}
+        self.counters = {"connects": 0, "connect_failures": 0, "frames": 0, "rejected": 0, "disconnects": 0}
         self.last_error: str | None = None
-        self.errors: deque[str] = deque(maxlen=20)
+        self.errors: deque[str] = deque(maxlen=20)   # for the owner to report (events)
+        self._next_connect_report_s = 0.0
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="camera-link-client", daemon=True)
@@ -249,12 +306,20 @@ class CameraLinkClient:
     def _error(self, text: str) -> None:
         self.last_error = text
         self.errors.append(text)
+        _log.warning("%s", text)
 
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
                 sock = socket.create_connection(self.address, timeout=1.0)
-            except OSError:
+            except OSError as exc:
+                # no simulator there (yet): said at the first failure and every 10 s after, since
+                # on the simulation clock nothing else of the host runs until the link is up
+                self.counters["connect_failures"] += 1
+                if time.monotonic() >= self._next_connect_report_s:
+                    self._next_connect_report_s = time.monotonic() + 10.0
+                    self._error(f"camera link {self.address[0]}:{self.address[1]}: cannot connect ({exc}); "
+                                f"retrying every {self.retry_s:g} s")
                 self._stop.wait(self.retry_s)
                 continue
             sock.settimeout(None)
@@ -299,4 +364,8 @@ class CameraLinkClient:
                 self._error(f"camera link: an unexpected message {env.header.schema!r}; reconnecting")
                 return
             self.counters["frames"] += 1
-            self.on_message(topic, env)
+            try:
+                self.on_message(topic, env)
+            except Exception as exc:  # the owner's bug: counted and said, the link goes on
+                self.counters["rejected"] += 1
+                self._error(f"camera link: handling a {env.header.schema} failed: {type(exc).__name__}: {exc}")

@@ -483,11 +483,16 @@ def main(argv: list[str] | None = None, robot: str = "biped", parser: argparse.A
                               bind_host=args.bind, port=args.port, peer_host=peer_host,
                               peer_port=int(peer_port) if peer_port else None, robot=robot,
                               drop_sensor=args.drop_sensor, seed=args.seed)
+        if args.cameras is None and args.camera_params != "{}":
+            raise ValueError("--camera-params needs --cameras PORT")
         sim = UdpRobotSim(config, scenario)
         if args.cameras is not None:
             from robot_host.sim_cameras import CameraLinkConfig, CameraLinkServer
 
-            camera_params = json.loads(args.camera_params)
+            try:
+                camera_params = json.loads(args.camera_params)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"--camera-params is not valid JSON ({exc})") from None
             if not isinstance(camera_params, dict):
                 raise ValueError(f"--camera-params must be a JSON object, got {args.camera_params!r}")
             cameras = CameraLinkServer(sim.model, sim.data, sim.lock, sim.monitor, CameraLinkConfig.from_dict(

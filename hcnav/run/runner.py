@@ -273,33 +273,61 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def _sim_addresses(log: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> tuple[str, str]:
+    """The UDP and camera link addresses a starting UDP simulator prints ("serving ... on H:P",
+    "cameras on tcp H:P") into ``log``; RuntimeError if it exits or says nothing in time."""
+    deadline = time.monotonic() + timeout_s
+    udp = cameras = None
+    while time.monotonic() < deadline:
+        text = log.read_text() if log.exists() else ""
+        for line in text.splitlines():
+            if ": serving " in line and " on " in line:
+                udp = line.rsplit(" on ", 1)[1].split()[0]
+            elif ": cameras on tcp " in line:
+                cameras = line.rsplit(" ", 1)[1]
+        if udp and cameras:
+            return udp, cameras
+        if proc.poll() is not None:
+            raise RuntimeError(f"the UDP simulator exited with code {proc.returncode}: {text.strip()[-500:]}")
+        time.sleep(0.05)
+    raise RuntimeError(f"the UDP simulator did not report its ports within {timeout_s:.0f} s (see {log})")
+
+
 def launch_udp_sim(opts: RunOptions, params: dict) -> tuple[subprocess.Popen, tuple[str, ...]]:
     """Start the robot's UDP simulator for the run (``opts.udp``: its mode) with the scenario's world,
     the run's start offset and the robot host's camera settings, its output in
     ``out/logs/udp_sim.log`` and its counters in ``out/udp_sim.json``; returns it and the robot host's
-    arguments that bridge to it."""
-    from hcnav.run.partition import free_loopback_port
-
+    arguments that bridge to it. The simulator binds its own ports (any free ones) and says which;
+    the bridge's UDP port, which Cassie's simulator sends to unasked, is chosen here."""
     if opts.udp not in UDP_MODES:
         raise ValueError(f"udp mode must be one of {UDP_MODES}, got {opts.udp!r}")
     robot = params["robot_host"]
-    sim_port, bridge_port, camera_port = free_udp_port(), free_udp_port(), free_loopback_port()
+    bridge_port = free_udp_port()
     module, prefix = ("robot_host.cassie_udp_sim", "cassie-udp") if opts.robot == "cassie" else ("robot_host.udp_sim", "udp")
     cameras = {"depth_rate_hz": robot["depth_rate_hz"], "odom_rate_hz": robot.get("odom_rate_hz", 30.0),
                "depth_camera": robot["depth_camera"], "tracking_camera": robot["tracking_camera"]}
-    cmd = [sys.executable, "-m", module, f"--{opts.udp}", "--port", str(sim_port),
+    stats = opts.out / "udp_sim.json"
+    stats.unlink(missing_ok=True)   # a file of an earlier run in this folder is not this run's
+    cmd = [sys.executable, "-m", module, f"--{opts.udp}", "--port", "0",
            "--peer", f"127.0.0.1:{bridge_port}", "--world", str(opts.scenario),
            "--start-offset", ",".join(repr(float(v)) for v in robot["start_offset"]),
-           "--cameras", str(camera_port), "--camera-params", json.dumps(cameras),
-           "--seed", str(opts.seed), "--stats-json", str(opts.out / "udp_sim.json")]
-    (opts.out / "logs").mkdir(parents=True, exist_ok=True)
-    proc = subprocess.Popen(cmd, stdout=open(opts.out / "logs" / "udp_sim.log", "a"), stderr=subprocess.STDOUT,
-                            preexec_fn=_die_with_parent)
+           "--cameras", "0", "--camera-params", json.dumps(cameras),
+           "--seed", str(opts.seed), "--stats-json", str(stats)]
+    log = opts.out / "logs" / "udp_sim.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.unlink(missing_ok=True)
+    proc = subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+    try:
+        udp, camera_link = _sim_addresses(log, proc)
+    except RuntimeError:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        raise
     # lockstep: the simulator waits for each answer, and a round trip on a loaded machine may take
     # longer than the bridge's 10 ms link timeout without the robot having moved at all
     timeout = ("--link-timeout-ms", "1000") if opts.udp == "lockstep" else ()
-    return proc, ("--robot", f"{prefix}:127.0.0.1:{sim_port}", "--udp-port", str(bridge_port),
-                  "--cameras", f"127.0.0.1:{camera_port}", *timeout)
+    return proc, ("--robot", f"{prefix}:{udp}", "--udp-port", str(bridge_port), "--cameras", camera_link, *timeout)
 
 
 def operator_config(port_base: int):
@@ -479,7 +507,10 @@ def run_zenoh(opts: RunOptions, scenario, supervisor: Supervisor) -> dict:
             "host_counters": {h: dict(c) for h, c in supervisor.log.health.items()},
             "applied_faults": applied}
     if opts.udp and (opts.out / "udp_sim.json").exists():
-        info["udp_sim"] = json.loads((opts.out / "udp_sim.json").read_text())
+        try:
+            info["udp_sim"] = json.loads((opts.out / "udp_sim.json").read_text())
+        except ValueError:
+            info["udp_sim"] = None   # cut off while writing it (killed)
     if opts.trace:
         from hcnav.run.waterfall import write_trace_from_dir
 

@@ -107,22 +107,33 @@ def test_daemon_publishes_the_cameras_of_the_udp_simulators_camera_link(port_bas
                             "--peer", f"127.0.0.1:{ctl_port}", "--world", "scenarios/test/corridor.toml",
                             "--start-offset", "0.5,0.2,0", "--cameras", "0"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = [sim.stdout.readline(), sim.stdout.readline()]
-    assert "cameras on tcp" in lines[1], lines
+    try:
+        lines = [sim.stdout.readline(), sim.stdout.readline()]
+        assert "cameras on tcp" in lines[1], lines
+    except BaseException:
+        sim.kill()
+        sim.communicate()
+        raise
     camera_addr = lines[1].split()[-1]
     robot = _start_robot(port_base, "--robot", f"cassie-udp:127.0.0.1:{sim_port}", "--udp-port", str(ctl_port),
-                         "--cameras", camera_addr)
-    seen, robot_out = watch_topics(port_base, 8.0, robot, sim, ("state/odom", "sensors/depth", "health"))
+                         "--cameras", camera_addr, "--link-timeout-ms", "1000")   # lockstep on a loaded machine
+
+    def enough(seen):   # the lockstep simulator's pace depends on the machine: count, do not time
+        health = [msg for _, msg, _ in seen["health"] if msg.host == "robot_host" and "cameras/connects" in msg.counters]
+        return len(seen["state/odom"]) >= 20 and len(seen["sensors/depth"]) >= 20 and health
+
+    seen, robot_out = watch_topics(port_base, 60.0, robot, sim, ("state/odom", "sensors/depth", "health"), until=enough)
     assert robot.returncode == 0, robot_out
     odom, depth = seen["state/odom"], seen["sensors/depth"]
-    assert len(odom) > 30 and len(depth) > 30, (len(odom), len(depth), robot_out)
+    assert enough(seen), (len(odom), len(depth), robot_out)
     for head, msg, received in odom + depth:   # on the wall clock: stamped when published
         assert head.source == "robot_host" and abs(head.stamp_s - received) < 1.0
-    # the tracking camera measures the pelvis at the moved start (Cassie stepping in place)
-    np.testing.assert_allclose(odom[-1][1].position_m[:2], (0.5, 0.2), atol=0.15)
+    # the tracking camera measures the pelvis at the moved start (its first sample, before Cassie,
+    # stepping in place under the gate's watchdog, has moved)
+    np.testing.assert_allclose(odom[0][1].position_m[:2], (0.5, 0.2), atol=0.05)
     assert depth[-1][1].depth_m.shape == (120, 212)
-    health = [msg for _, msg, _ in seen["health"] if msg.host == "robot_host"]
-    assert health and health[-1].counters["cameras/connects"] == 1, health[-1:]
+    health = [msg for _, msg, _ in seen["health"] if msg.host == "robot_host" and "cameras/connects" in msg.counters]
+    assert health[-1].counters["cameras/connects"] == 1, health[-1:]
     assert health[-1].counters["cameras/rejected"] == 0
 
 

@@ -46,8 +46,9 @@ def test_the_camera_link_streams_the_simulators_cameras_clock_and_falls_on_its_t
             qpos[k] = data.qpos.copy()
             if k % 4 == 0:
                 sim.monitor.check(data)
-            if k % 10 == 0:
-                time.sleep(0.002)   # let the link's thread keep up with the simulation
+            if k % 10 == 0:   # paced by the clock samples that arrived: the link keeps up on a loaded machine too
+                _wait(lambda: any(t == "clock" and env.header.stamp_s >= data.time - 0.0099
+                                  for t, env in received[-4:]), timeout_s=0.2)
         assert sim.monitor.fallen
         assert _wait(lambda: any(t == "events" for t, _ in received))
         time.sleep(0.3)
@@ -62,7 +63,7 @@ def test_the_camera_link_streams_the_simulators_cameras_clock_and_falls_on_its_t
         stamps = np.array([env.header.stamp_s for env in by_topic[topic]])
         assert np.all(np.diff(stamps) > 0), topic
         assert np.all(np.diff(np.floor(stamps * rate + 1e-6)) >= 1), topic   # never two in one period
-        assert len(stamps) >= 0.5 * rate, (topic, len(stamps))   # 1 s of simulation
+        assert len(stamps) >= 0.8 * rate, (topic, len(stamps), server.counters)   # 1 s of simulation
     clock = [env.body.sim_time_s for env in by_topic["clock"]]
     assert clock == [env.header.stamp_s for env in by_topic["clock"]]
     # each sample is the simulator's state at its stamp (no noise configured): the pelvis, the camera
@@ -162,3 +163,67 @@ def test_camera_link_settings_and_addresses_are_checked():
     with pytest.raises(ValueError, match="HOST:PORT"):
         parse_address("localhost:99999")
     assert parse_address("127.0.0.1:7000") == ("127.0.0.1", 7000)
+
+
+class _Monitor:
+    def __init__(self):
+        self.events = []
+
+
+def _stepped_world():
+    sim = ClosedLoopSim(resolve_scenario("scenarios/test/corridor.toml"), robot="biped")
+    return sim.model, sim.data, threading.Lock()
+
+
+def test_a_sample_that_cannot_be_sent_is_counted_and_the_stream_goes_on():
+    from types import SimpleNamespace
+
+    model, data, lock = _stepped_world()
+    monitor = _Monitor()
+    server = CameraLinkServer(model, data, lock, monitor, CameraLinkConfig(depth_rate_hz=5.0))
+    received = []
+    client = CameraLinkClient(server.address, lambda t, e: received.append(t))
+    server.start()
+    client.start()
+    try:
+        assert _wait(lambda: "clock" in received), server.counters
+        # an event the bus cannot carry (more than 64 geometry names): counted, not fatal
+        monitor.events.append(SimpleNamespace(kind="collision", reason="contact", stamp_s=0.0,
+                                              geoms=tuple(f"g{i}" for i in range(100))))
+        assert _wait(lambda: server.counters["errors"] == 1), (server.counters, server.last_error)
+        n = len(received)
+        for k in range(200):
+            with lock:
+                mujoco.mj_step(model, data)
+            if k % 10 == 0:
+                time.sleep(0.002)   # the link's thread samples along the way
+        assert _wait(lambda: len(received) > n + 5), (server.counters, received[-3:])   # the stream went on
+    finally:
+        client.close()
+        server.close()
+    assert "EncodeError" in server.last_error and "events" not in received
+
+
+def test_a_client_that_stops_reading_holds_up_neither_the_simulation_nor_the_link():
+    model, data, lock = _stepped_world()
+    server = CameraLinkServer(model, data, lock, _Monitor(), CameraLinkConfig())
+    server.start()
+    sock = socket.create_connection(server.address)   # connects, never reads
+    try:
+        assert _wait(lambda: server.counters["clients"] == 1)
+        t0 = time.monotonic()
+        for k in range(20000):   # 10 s of simulation with the link's thread taking its samples
+            with lock:
+                mujoco.mj_step(model, data)
+            if k % 20 == 0:
+                time.sleep(0.0005)
+        stepping_s = time.monotonic() - t0
+        frames = server.counters["frames"]
+        # the samples the socket's buffers could take, then skipped: 10 s of 30 Hz depth frames
+        # (300, 100 kB each) did not pile up behind the simulation
+        assert server.counters["skipped"] > 200, server.counters
+        assert server.counters["bytes"] < 3_000_000, server.counters
+    finally:
+        sock.close()
+        server.close()
+    assert frames > 0 and stepping_s < 30.0

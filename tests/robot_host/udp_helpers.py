@@ -36,10 +36,11 @@ def sim_process(module: str, *args: str):
 
 
 def watch_topics(port_base: int, seconds: float, robot: subprocess.Popen, sim: subprocess.Popen,
-                 topics: tuple[str, ...]) -> tuple[dict[str, list], str]:
-    """The messages of ``topics`` seen for ``seconds`` by a planning-host node, each as (header,
-    message, wall time received), then SIGTERM to the robot daemon and the simulator; returns
-    ({topic: messages}, the daemon's output)."""
+                 topics: tuple[str, ...], until=None) -> tuple[dict[str, list], str]:
+    """The messages of ``topics`` seen by a planning-host node, each as (header, message, wall time
+    received), for ``seconds`` (or, with ``until``, until ``until(seen)`` is true, at most
+    ``seconds``), then SIGTERM to the robot daemon and the simulator; returns ({topic: messages},
+    the daemon's output)."""
     seen: dict[str, list] = {t: [] for t in topics}
 
     class Watcher(Node):
@@ -52,15 +53,21 @@ def watch_topics(port_base: int, seconds: float, robot: subprocess.Popen, sim: s
     stop = threading.Event()
     thread = threading.Thread(target=run_node, args=(Watcher(), loopback_config("planning_host", port_base), stop))
     thread.start()
+    deadline = time.monotonic() + seconds
     try:
-        time.sleep(seconds)
+        while time.monotonic() < deadline and not (until is not None and until(seen)):
+            time.sleep(0.1)
     finally:
         stop.set()
         thread.join(5)
         robot.send_signal(signal.SIGTERM)
         robot_out = robot.communicate(timeout=30)[0]  # a loaded machine closes the Zenoh session slowly
         sim.send_signal(signal.SIGTERM)
-        sim.communicate(timeout=10)
+        try:
+            sim.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            sim.kill()
+            sim.communicate()
     return seen, robot_out
 
 
