@@ -72,7 +72,15 @@ class CassieControllerConfig:
     narrow_step_m: float = 0.2
     max_step_m: float = 0.6
     swing_height_m: float = 0.10
-    landing_depth_m: float = 0.01
+    # The swing foot's target at the step's end, below the ground. Crouched, the foot tracked its
+    # target 2-3 cm high, so at the (clock-timed) switch the new stance foot was still 1.4-1.7 cm in
+    # the air for the first fifth of the step while the estimator took the pelvis velocity from it
+    # (off by up to 0.47 m/s; in place at 0.8 m the robot drifted sideways at 0.05 m/s and answered
+    # a +-0.1 m/s sideways command with +0.06 / -0.17). 3 cm lands it within 0.6 cm of the ground
+    # at 0.8 m (drift 0.001 m/s); 5 cm lands it on time down to 0.65 m, but its slower leftward
+    # response when crouched took all five height_constrained runs onto the arch's right post
+    # (docs/cassie.md, "Landing").
+    landing_depth_m: float = 0.03
     swing_land_phase: float = 0.85
     plan_freeze_phase: float = 0.85
     velocity_ki: float = 0.15                 # sagittal, per step

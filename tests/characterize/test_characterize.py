@@ -169,8 +169,9 @@ def test_a_cassie_trial_measures_its_feet_on_the_ground_and_keys_apart_from_the_
     td = np.array(res.touchdowns)
     assert len(td) >= 5
     # the new stance foot below the pelvis by about the walking height: Cassie switches support at
-    # a fixed step time, with the new foot 1-4 cm above the ground (docs/cassie.md)
-    assert np.all((td[:, 5] + td[:, 2] > 0.0) & (td[:, 5] + td[:, 2] < 0.05)), td[:, [2, 5]]
+    # a fixed step time, the swing having aimed 3 cm into the ground, so the new foot is down by
+    # then (within 1 cm; it was 1-4 cm above the ground with a 1 cm aim: docs/cassie.md, "Landing")
+    assert np.all(np.abs(td[:, 5] + td[:, 2]) < 0.01), td[:, [2, 5]]
     assert set(td[:, 6]) == {0.0, 1.0}  # both legs
     assert closed_loop_fingerprint("cassie") != closed_loop_fingerprint("biped")
     assert spec.key() != TrialSpec(0.0, 0.4, 0.0, 0.85, duration_s=4.0, collect=True, settle_s=1.5).key()

@@ -256,3 +256,30 @@ def test_cassie_estimator_config_is_validated():
                 {"velocity_time_constant_s": math.nan}):
         with pytest.raises(ValueError):
             CassieEstimatorConfig(**bad)
+
+
+def _in_place_crouched(config: CassieControllerConfig, height_m: float = 0.8, seconds: float = 6.0):
+    """Stepping in place at ``height_m``: the pelvis' drift (m/s, world) and the new stance foot's
+    lowest point above the ground over the first fifth of its steps (m, MuJoCo's truth)."""
+    sim = ClosedLoopSim(None, robot="cassie", cassie_config=config)
+    m, d = sim.model, sim.data
+    pelvis, toes = m.body("robot/pelvis").id, [m.site(n).id for n in cc.TOE_SITES]
+    sim.set_command(WalkCommand(0.0, 0.0, height_m, 0.0))
+    sim.run(4.0)
+    start, t0, lift = d.xpos[pelvis].copy(), float(d.time), []
+    for k in range(int(seconds / 0.0005)):
+        sim.step(1)
+        if k % 4 == 0 and sim.controller.phase < 0.2:
+            lift.append(float(d.site_xpos[toes[sim.controller.stance_leg]][2]) - FOOT_RADIUS_M)
+    assert not sim.monitor.fallen
+    return (d.xpos[pelvis] - start)[:2] / (float(d.time) - t0), float(np.mean(lift))
+
+
+def test_crouched_cassie_lands_its_steps_on_time_and_stays_in_place():
+    # the step switches on the clock: the swing foot must be down by then, or the estimator takes
+    # the pelvis velocity from a foot in the air and the robot drifts (docs/cassie.md, "Landing")
+    drift, lift = _in_place_crouched(CassieControllerConfig())
+    assert lift < 0.008 and np.all(np.abs(drift) < 0.02), (lift, drift)
+    # the target 1 cm below the ground (before): the foot still 1.4 cm up, a sideways drift
+    drift, lift = _in_place_crouched(CassieControllerConfig(landing_depth_m=0.01))
+    assert lift > 0.01 and abs(drift[1]) > 0.03, (lift, drift)
