@@ -30,15 +30,14 @@ import threading
 import time
 from collections import deque
 
-import numpy as np
-
 import messages as m
 from runtime.clock import SimClock
 from runtime.node import Context, Node
 from robot_host.closed_loop import ControlLoop
 from closed_loop_data import robot_data_dir
 from robot_host.command_gate import CommandGate, GateConfig
-from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
+from robot_host.robot_io import (CommandPath, gated_command, report_latency, report_loop_periods, report_watchdog,
+                                 state_message)
 from robot_host.robots import UDP_ROBOTS, parse_address
 from robot_host.sim import build_controller
 from robot_host.sim_cameras import CameraLinkClient
@@ -169,10 +168,8 @@ class RobotBridgeNode(Node):
         self.ctx.stats.counters["control_priority"] = self.realtime_priority
         self.ctx.stats.counters["control_ticks"] = self.control_ticks
         self._events_calls += 1
-        if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms
-            periods = self.loop_periods_s.values() * 1e6
-            for k, v in (("p50", np.percentile(periods, 50)), ("p99", np.percentile(periods, 99)), ("max", periods.max())):
-                self.ctx.stats.counters[f"loop_period_us_{k}"] = int(v)
+        if self._events_calls % 5 == 0:  # 10 Hz
+            report_loop_periods(self.ctx.stats.counters, self.loop_periods_s)
         if self.camera_link is not None:
             for name, value in self.camera_link.counters.items():
                 self.ctx.stats.counters[f"cameras/{name}"] = value

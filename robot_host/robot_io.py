@@ -159,3 +159,15 @@ def report_watchdog(ctx, path: CommandPath) -> None:
         path.watchdog_tripped = False
         ctx.event(m.EventKind.WATCHDOG, m.Severity.WARNING,
                   f"no valid command for {path.gate.config.watchdog_s} s: stepping in place at current height")
+
+
+def report_loop_periods(counters: dict, periods_s) -> None:
+    """A loop's period percentiles (``RecentSamples`` of wall-clock periods, s) into a host's health
+    counters, in microseconds: ``loop_period_us_p50`` / ``_p99`` / ``_max``. The percentiles cost
+    about 0.3 ms over 4000 samples: callers report at 10 Hz."""
+    if len(periods_s):
+        periods = periods_s.values() * 1e6
+        counters["loop_period_us_p50"] = int(np.percentile(periods, 50))
+        counters["loop_period_us_p99"] = int(np.percentile(periods, 99))
+        counters["loop_period_us_max"] = int(periods.max())
+

@@ -36,7 +36,8 @@ from simworld import worlds
 from simworld.cameras import DepthCameraConfig, TrackingCameraConfig
 from robot_host.command_gate import CommandGate, GateConfig
 from robot_host.sim_cameras import SimCameras, monitor_event
-from robot_host.robot_io import CommandPath, gated_command, report_latency, report_watchdog, state_message
+from robot_host.robot_io import (CommandPath, gated_command, report_latency, report_loop_periods, report_watchdog,
+                                 state_message)
 from robot_host.sim import ROBOTS, ClosedLoopSim
 from runtime.config import from_dict_strict
 from runtime.realtime import request_realtime
@@ -266,11 +267,8 @@ class RobotSimNode(Node):
         counters["node_priority"] = self.node_priority_granted
         counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
         self._events_calls += 1
-        if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz: percentiles cost ~0.3 ms
-            periods = self.loop_periods_s.values() * 1e6
-            counters["loop_period_us_p50"] = int(np.percentile(periods, 50))
-            counters["loop_period_us_p99"] = int(np.percentile(periods, 99))
-            counters["loop_period_us_max"] = int(periods.max())
+        if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz
+            report_loop_periods(counters, self.loop_periods_s)
             counters["loop_ticks"] = self.loop_periods_s.count
         events = self.sim.monitor.events
         while self._events_seen < len(events):
