@@ -11,7 +11,7 @@ dt = T / N, with x_i, u_i of :mod:`planning_host.vslip`::
          x_l <= x_i <= x_u,  u_l <= u_i <= u_u                             state and input bounds
                                    (dq_phi also within the data's yaw-rate range)
          p_i = [R(phi_i)' [dq_x, dq_y], q_z]_i = sum_j lambda_ij p_cfeas_j
-         sum_j lambda_ij = 1 + delta_cfeas_i,  lambda_ij, delta_cfeas_i >= 0      x_i in X_cfeas
+         |sum_j lambda_ij - 1| <= delta_cfeas_i,  lambda_ij, delta_cfeas_i >= 0   x_i in X_cfeas
          ((q_x,i - x_o)/r)^4 + ((q_y,i - y_o)/r)^4 >= 1 - delta_obs_io,  delta_obs >= 0
                                    r = r_obs + r_robot + s_obs, every local obstacle o
          q_z,i <= h_min - s_h   for i in [N/2, N]                           local planner
@@ -51,6 +51,11 @@ Choices fixed here (the paper leaves them open):
   velocities and the knees' reach were those of a robot 0.1-0.2 m higher (a door jamb met by the
   crouched robot's knee). The reactive planner carries this part only (``ceiling_ahead`` False):
   the paper gives it no ceiling at all.
+- The X_cfeas slack scales the set about the origin both ways (the paper's sum = 1 + delta, delta
+  >= 0, only enlarges it): a node below the set's lowest height, as after a change of closed-loop
+  data under a crouched robot (Cassie's -10 deg set begins at 0.80 m, its flat one at 0.65 m), is
+  reachable by the slack, so the plan is made and climbs back into the set instead of the problem
+  being infeasible.
 - Inactive obstacle slots (the problem has a fixed maximum number) are parked
   ``PARK_DISTANCE_M`` from the start, where no 3 s plan can reach.
 """

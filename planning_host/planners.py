@@ -216,7 +216,10 @@ class _Planner:
         return _plan_from(solution, stamp_s, target, h_min_m)
 
 
-CEILING_TOLERANCE_M = 0.01  # LocalPlannerConfig.ceiling_tolerance_m's default, and the reactive planner's
+# LocalPlannerConfig.ceiling_tolerance_m's default, and the reactive planner's: one of the map's
+# 1.25 cm free layers (a slab's underside is measured up to a layer low: 0.838 m under a 0.85 m
+# arch, where Cassie's -10 deg set begins at 0.80 m and s_h is 0.05 m) and float32 rounding
+CEILING_TOLERANCE_M = 0.0135
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,7 +230,7 @@ class LocalPlannerConfig:
     # guess (on the benchmark problems warm starts saved few iterations and had worse tails)
     warm_start: bool = False
     # a ceiling this little below the lowest walking height + s_h is that height: the map measures
-    # admissible heights to about 1 cm and calls a cell height-constrained down to 0.69 m (the
+    # admissible heights in 1.25 cm layers and calls a cell height-constrained down to 0.69 m (the
     # perception host's class_tolerance_m) so that a ceiling at exactly 0.70 m stays passable
     ceiling_tolerance_m: float = CEILING_TOLERANCE_M
 

@@ -312,7 +312,10 @@ class TrajectoryOptimizer:
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc
             elif cfg.use_cfeas:
                 con(gait(x_n) - ca.mtimes(ca.DM(self.p_cfeas.T), lam), 0.0, 0.0)
-                con(ca.sum1(lam) - 1.0 - dc, 0.0, 0.0)
+                # |sum lambda - 1| <= delta_cfeas: the set scaled about the origin, up or down,
+                # so a node outside it on any side (below its lowest height too) has a slack
+                con(ca.sum1(lam) - 1.0 - dc, -np.inf, 0.0)
+                con(ca.sum1(lam) - 1.0 + dc, 0.0, np.inf)
                 c += w.D_cfeas * dc ** 2 + w.d_cfeas * dc + w.lam_reg * ca.sumsqr(lam)
             if n_obs and cfg.knee_radius_m > 0.0:
                 # ahead along the node's heading in the guess (a parameter: the node's own yaw

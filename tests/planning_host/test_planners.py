@@ -212,9 +212,9 @@ def test_a_ceiling_below_the_lowest_walking_height_fails_fast(local_planner):
 
 
 def test_a_ceiling_within_the_maps_tolerance_of_the_lowest_height_is_walked_at_it(local_planner):
-    # the map calls a cell height-constrained down to 1 cm below 0.70 m (its measurement accuracy)
+    # the map measures a slab's underside in 1.25 cm layers: up to a layer low
     x0, goal, lm = _scene()
-    h_min = local_planner.lowest_qz_m + local_planner.ocp.s_h_m - 0.009
+    h_min = local_planner.lowest_qz_m + local_planner.ocp.s_h_m - 0.0125
     low = type(lm)(lm.obstacles_xy_m, lm.r_obs_m, h_min, True, lm.box_corners_xy_m, lm.stamp_s)
     plan = local_planner.plan(x0, goal, low, stamp_s=0.0)
     assert plan.states[-1, 2] <= local_planner.lowest_qz_m + 1e-3  # crouched to it, not refused
@@ -520,3 +520,32 @@ def test_the_convex_sqp_steps_on_from_an_infeasible_linearization_with_an_elasti
     np.testing.assert_allclose(elastic.x, [1.0], atol=1e-5)
     with pytest.raises(ValueError, match="elastic_rho"):
         ConvexSqp(nlp, np.array([1.0]), np.array([1.0]), elastic_rho=-1.0)
+
+
+@pytest.fixture(scope="module")
+def cassie_downhill():
+    """Cassie's -10 deg closed-loop data: X_cfeas begins at 0.80 m (its flat set at 0.65 m)."""
+    return load_closed_loop_data(Path(__file__).parents[2] / "closed_loop_data" / "cassie" / "closed_loop_-10.json")
+
+
+@pytest.mark.parametrize("form", ["vertices", "facets"])
+@pytest.mark.parametrize("make", [local_ocp_config, reactive_ocp_config], ids=["local", "reactive"])
+def test_a_start_below_X_cfeas_is_planned_back_into_it(cassie_downhill, make, form):
+    """A start lower than X_cfeas reaches (the closed-loop data switched under a crouched robot:
+    on a crest Cassie leaves its flat set, which goes down to 0.65 m, for the -10 deg one, which
+    begins at 0.80 m) is planned from, not refused: the slack reaches every side of the set, and
+    the plan rises back into it. (With the slack on the vertices' sum only as 1 + delta, delta >= 0,
+    the scaled set reached higher heights only: such a start was infeasible, and so was every
+    cycle after it, and the robot stood there.)"""
+    data = cassie_downhill
+    model = VslipModel.from_data(data)
+    low = float(data.p_cfeas[:, 2].min()) - 0.12
+    x0 = np.array([0.0, 0.0, low, 0.0, 0.2, 0.0, 0.0, 0.0])
+    config = make(n_obs_max=0, cfeas_form=form)
+    far = 2.4 if config.ceiling_ahead else 0.3
+    problem = OcpProblem(x0, model.next_foothold(x0), np.array([far, 0.0, 0.9, 0.0, 0.2, 0.0, 0.0, 0.0]))
+    sol = TrajectoryOptimizer(config, data).solve(problem)
+    assert sol.delta_cfeas[1] > 1e-3                                 # node 1 is still outside
+    inside = data.contains(model.gait_parameter(sol.x[1:]), tol=1e-5)
+    assert inside[len(inside) // 2:].all()                           # and the plan is back in
+    assert sol.x[1:, 2].min() >= low - 1e-6                          # by rising, not by sinking
