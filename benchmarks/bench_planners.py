@@ -227,7 +227,9 @@ def _violations(plan: Plan, problem: OcpProblem, config, data, model: VslipModel
     table = problem.obstacle_table(config)
     m = problem.obstacles_xy_m.shape[0]
     obs = 0.0
-    for x_o, y_o, r in table[:m]:
+    t = plan.t_s[1:] - plan.t_s[0]
+    for x_o, y_o, r0, g in table[:m]:
+        r = r0 + g * t
         margin = ((xs[1:, 0] - x_o) / r) ** 4 + ((xs[1:, 1] - y_o) / r) ** 4
         obs = max(obs, float(1.0 - margin.min()))
     cfeas = 0.0

@@ -12,8 +12,9 @@ dt = T / N, with x_i, u_i of :mod:`planning_host.vslip`::
                                    (dq_phi also within the data's yaw-rate range)
          p_i = [R(phi_i)' [dq_x, dq_y], q_z]_i = sum_j lambda_ij p_cfeas_j
          |sum_j lambda_ij - 1| <= delta_cfeas_i,  lambda_ij, delta_cfeas_i >= 0   x_i in X_cfeas
-         ((q_x,i - x_o)/r)^4 + ((q_y,i - y_o)/r)^4 >= 1 - delta_obs_io,  delta_obs >= 0
-                                   r = r_obs + r_robot + s_obs, every local obstacle o
+         ((q_x,i - x_o)/r_i)^4 + ((q_y,i - y_o)/r_i)^4 >= 1 - delta_obs_io,  delta_obs >= 0
+                                   r_i = r_obs + r_robot + s_obs + g_o t_i, every local obstacle o
+                                   (g_o = 0 but for a robot already inside the square)
          q_z,i <= h_min - s_h   for i in [N/2, N]                           local planner
          q_z,i <= max(h_min - s_h, q_z,0)  for i in [1, N/2)  once already under the ceiling
          x_0 = x_init,  x_N = x_final + delta_final
@@ -238,7 +239,10 @@ class OcpProblem:
     ``obstacles_xy_m`` (M x 2) with their half sides ``r_obs_m`` (M,); M <= n_obs_max. A half
     side may be negative (a margin given up in a tight passage: ``_Planner._obstacles``) as long
     as the inflated radius r_obs + r_robot + s_obs stays positive (``obstacle_table``).
-    ``ceiling_m`` = h_min - s_h, or None for no ceiling (nothing overhead).
+    ``ceiling_m`` = h_min - s_h, or None for no ceiling (nothing overhead). ``r_growth_mps``
+    (M,), default 0: each obstacle's inflated radius grows by this much per second along the
+    plan, r(t_i) = r + g t_i (a robot that drifted inside an obstacle's square is planned back out
+    at a bounded speed: ``_Planner._obstacles``).
     """
 
     x_init: np.ndarray
@@ -247,6 +251,7 @@ class OcpProblem:
     obstacles_xy_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
     r_obs_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     ceiling_m: float | None = None
+    r_growth_mps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name, shape in (("x_init", (NX,)), ("foothold_init_xy", (2,)), ("x_final", (NX,))):
@@ -260,14 +265,19 @@ class OcpProblem:
             raise ValueError(f"obstacles ({obs.shape}) and r_obs_m ({r.shape}) must match and be finite")
         object.__setattr__(self, "obstacles_xy_m", obs)
         object.__setattr__(self, "r_obs_m", r)
+        g = np.zeros(r.shape[0]) if self.r_growth_mps is None else np.array(self.r_growth_mps, dtype=np.float64).reshape(-1)
+        if g.shape != r.shape or not np.all(np.isfinite(g)) or np.any(g < 0.0):
+            raise ValueError(f"r_growth_mps must be {r.shape[0]} finite non-negative numbers, got {self.r_growth_mps!r}")
+        object.__setattr__(self, "r_growth_mps", g)
         if self.ceiling_m is not None and not math.isfinite(self.ceiling_m):
             raise ValueError(f"ceiling_m must be finite or None, got {self.ceiling_m!r}")
 
     def obstacle_table(self, config: OcpConfig) -> np.ndarray:
-        """(n_obs_max, 3) rows [x, y, r] with r = r_obs + r_robot + s_obs; free slots parked."""
+        """(n_obs_max, 4) rows [x, y, r, g] with r = r_obs + r_robot + s_obs and g the radius's
+        growth (m/s); free slots parked."""
         if self.obstacles_xy_m.shape[0] > config.n_obs_max:
             raise ValueError(f"{self.obstacles_xy_m.shape[0]} obstacles exceed n_obs_max {config.n_obs_max}")
-        table = np.zeros((config.n_obs_max, 3))
+        table = np.zeros((config.n_obs_max, 4))
         r_extra = config.r_robot_m + config.s_obs_m
         table[:, 2] = r_extra + 0.25
         to_goal = self.x_final[:2] - self.x_init[:2]
@@ -277,6 +287,7 @@ class OcpProblem:
         m = self.obstacles_xy_m.shape[0]
         table[:m, :2] = self.obstacles_xy_m
         table[:m, 2] = self.r_obs_m + r_extra
+        table[:m, 3] = self.r_growth_mps
         if m and float(table[:m, 2].min()) <= 0.0:
             raise ValueError(f"an obstacle's inflated radius r_obs + r_robot + s_obs is {table[:m, 2].min():.3f} m; "
                              f"it must be positive")

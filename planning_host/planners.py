@@ -46,6 +46,8 @@ __all__ = ["LocalPlanner", "LocalPlannerConfig", "Plan", "ReactivePlanner", "Rea
 WAY_TOLERANCE_M = 0.02
 WAY_FLOOR = 2.0 ** -0.25
 INSIDE_FLOOR_M = 0.05  # the least inflated radius the robot-inside rule shrinks an obstacle to
+# and the fastest its radius grows back along the plan (its full radius by the plan's end if slower)
+INSIDE_RECOVERY_MPS = 0.1
 
 
 def wrap_angle(angle_rad: float) -> float:
@@ -171,23 +173,31 @@ class _Planner:
         diagonal), so the way stays feasible; elsewhere nothing changes.
 
         When the robot already stands inside an obstacle's inflated square (tracking error), that
-        obstacle's radius shrinks to the robot's present l4 distance (at least ``INSIDE_FLOOR_M``):
-        the plan may not go deeper, but it is not forced to leap out. (Bounded at r_robot + s_obs
-        before, a robot swayed 0.37 m from a tunnel's wall cell was asked for 0.40 m at node 1:
-        the solve took the slack and commanded 1.1 m/s, and the robot swerved into the far wall.)
+        obstacle's radius starts at the robot's present l4 distance (at least ``INSIDE_FLOOR_M``)
+        and grows back along the plan at ``INSIDE_RECOVERY_MPS`` (or slower, to reach the full
+        radius at the plan's end): the plan is not forced to leap out, and it walks back out
+        instead of holding the depth the robot drifted to. (Bounded at r_robot + s_obs before, a
+        robot swayed 0.37 m from a tunnel's wall cell was asked for 0.40 m at node 1: the solve took
+        the slack and commanded 1.1 m/s, and the robot swerved into the far wall. Held at the
+        present depth for the whole plan, each cycle's drift was kept by the next: Cassie in a
+        doorway went from 0.05 to 0.1 m inside the jamb's square in a few cycles, and its hip
+        touched the jamb.) Returns the obstacles, their half sides and the radii's growth (m/s).
         """
         all_obs = local_map.obstacles_xy_m
         order = np.argsort(np.linalg.norm(all_obs - robot_xy_m, axis=1), kind="stable")
         obs = all_obs[order[: self.ocp.n_obs_max]]
         r_obs = np.full(obs.shape[0], local_map.r_obs_m)
+        growth = np.zeros(obs.shape[0])
         if obs.shape[0]:
             extra = self.ocp.r_robot_m + self.ocp.s_obs_m
             if local_map.way_room_m is not None:
                 cap = np.asarray(local_map.way_room_m)[order[: self.ocp.n_obs_max]] - WAY_TOLERANCE_M - extra
                 r_obs = np.minimum(r_obs, np.maximum(cap, WAY_FLOOR * self.ocp.r_robot_m - extra))
             d4 = l4_distance(obs, np.asarray(robot_xy_m, dtype=np.float64).reshape(1, 2))
-            r_obs = np.minimum(r_obs, np.maximum(d4 - extra, INSIDE_FLOOR_M - extra))
-        return obs, r_obs
+            inside = np.minimum(r_obs, np.maximum(d4 - extra, INSIDE_FLOOR_M - extra))
+            growth = np.minimum((r_obs - inside) / self.ocp.horizon_s, INSIDE_RECOVERY_MPS)
+            r_obs = inside
+        return obs, r_obs, growth
 
     def _ceiling(self, local_map: LocalMap, tolerance_m: float) -> float | None:
         """h_min - s_h of a height-constrained local map (None otherwise); a ceiling within
@@ -264,8 +274,8 @@ class LocalPlanner(_Planner):
             heading = math.atan2(to_goal[1], to_goal[0]) if np.hypot(*to_goal) > 0.1 else x0[3]
         phi_t = x0[3] + wrap_angle(heading - x0[3])
         target = np.array([goal[0], goal[1], qz_t, phi_t, 0.0, 0.0, 0.0, 0.0])
-        obs, r_obs = self._obstacles(local_map, x0[:2])
-        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling)
+        obs, r_obs, growth = self._obstacles(local_map, x0[:2])
+        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling, growth)
         return self._solve(problem, stamp_s, target, local_map.h_min_m, warm)
 
 
@@ -294,8 +304,8 @@ class ReactivePlanner(_Planner):
         x0 = np.asarray(x_init, dtype=np.float64)
         target = reactive_target(local_plan, x0[:2], self.config.lookahead_m)
         target[3] = x0[3] + wrap_angle(target[3] - x0[3])
-        obs, r_obs = self._obstacles(local_map, x0[:2])
+        obs, r_obs, growth = self._obstacles(local_map, x0[:2])
         # the local map's ceiling: bounds the plan's height once the robot is under it (OcpConfig)
         ceiling = self._ceiling(local_map, CEILING_TOLERANCE_M) if self.ocp.height_constraint else None
-        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling)
+        problem = OcpProblem(x0, self.model.next_foothold(x0), target, obs, r_obs, ceiling, growth)
         return self._solve(problem, stamp_s, target, local_map.h_min_m, warm)

@@ -261,11 +261,11 @@ class TrajectoryOptimizer:
         hull = ConvexHull(self.p_cfeas).equations if facets else None  # rows [n (3), c], unit n
         rhs, foothold, gait, leg_sq = (self._fn[k] for k in ("rhs", "foothold", "gait", "leg_sq"))
         l0_sq = self.model.l0_m ** 2
-        par = ca.SX.sym("p", NX + 2 + NX + 3 * n_obs + 2 * n)
+        par = ca.SX.sym("p", NX + 2 + NX + 4 * n_obs + 2 * n)
         x_init, f_init, x_final = par[0:8], par[8:10], par[10:18]
-        obs = ca.reshape(par[18:18 + 3 * n_obs], 3, n_obs).T if n_obs else None
-        ceiling = par[18 + 3 * n_obs:18 + 3 * n_obs + n]
-        knee_heading = par[18 + 3 * n_obs + n:18 + 3 * n_obs + 2 * n]
+        obs = ca.reshape(par[18:18 + 4 * n_obs], 4, n_obs).T if n_obs else None  # rows [x, y, r, g]
+        ceiling = par[18 + 4 * n_obs:18 + 4 * n_obs + n]
+        knee_heading = par[18 + 4 * n_obs + n:18 + 4 * n_obs + 2 * n]
         xl, xu = np.array(cfg.x_lower), np.array(cfg.x_upper)
         xl[7] = max(xl[7], self.yaw_rate_range_radps[0])
         xu[7] = min(xu[7], self.yaw_rate_range_radps[1])
@@ -324,11 +324,12 @@ class TrajectoryOptimizer:
                 heading = knee_heading[k - 1]
                 knee_x, knee_y = x_n[0] + ahead * ca.cos(heading), x_n[1] + ahead * ca.sin(heading)
             for j in range(n_obs):
-                rx = (x_n[0] - obs[j, 0]) / obs[j, 2]
-                ry = (x_n[1] - obs[j, 1]) / obs[j, 2]
+                r_j = obs[j, 2] + obs[j, 3] * (k * dt)  # the radius at node k's time
+                rx = (x_n[0] - obs[j, 0]) / r_j
+                ry = (x_n[1] - obs[j, 1]) / r_j
                 con(rx ** 4 + ry ** 4 - 1.0 + d_o[j], 0.0, np.inf)
                 if cfg.knee_radius_m > 0.0:  # the knees' point, same slack
-                    r_k = obs[j, 2] - cfg.r_robot_m + cfg.knee_radius_m
+                    r_k = r_j - cfg.r_robot_m + cfg.knee_radius_m
                     kx, ky = (knee_x - obs[j, 0]) / r_k, (knee_y - obs[j, 1]) / r_k
                     con(kx ** 4 + ky ** 4 - 1.0 + d_o[j], 0.0, np.inf)
                 c += w.D_obs * d_o[j] ** 2 + w.d_obs * d_o[j]

@@ -485,8 +485,8 @@ def test_a_passage_that_a_star_passes_is_feasible_for_the_planners(host_planners
         assert plan.max_slack_obs < 1e-6
         assert np.abs(plan.states[:, 1]).max() < 0.03
         assert plan.states[-1, 0] > x0[0] + 0.2  # it went on toward the tunnel
-    _, r_obs = local_planner._obstacles(tight, x0[:2])
-    _, r_nominal = local_planner._obstacles(uncapped, x0[:2])
+    _, r_obs, _ = local_planner._obstacles(tight, x0[:2])
+    _, r_nominal, _ = local_planner._obstacles(uncapped, x0[:2])
     assert np.allclose(r_obs + R_ROBOT_HOST_M + local_ocp_config().s_obs_m, 0.41 - 0.02, atol=1e-3)
     assert np.allclose(r_nominal, 0.05)
     local_planner.reset()
@@ -549,3 +549,28 @@ def test_a_start_below_X_cfeas_is_planned_back_into_it(cassie_downhill, make, fo
     inside = data.contains(model.gait_parameter(sol.x[1:]), tol=1e-5)
     assert inside[len(inside) // 2:].all()                           # and the plan is back in
     assert sol.x[1:, 2].min() >= low - 1e-6                          # by rising, not by sinking
+
+
+@pytest.mark.parametrize("planner_kind", ["local", "reactive"])
+def test_a_robot_inside_an_obstacles_square_is_planned_back_out(host_planners, planner_kind):
+    """A wall along y = 0.55 (its cells' faces at 0.5), the robot at y = 0.14, 0.04 m inside
+    their inflated squares (0.45 m), walking along it: the plan is not asked to leap out at
+    node 1, but it walks back out along the plan instead of holding the depth the robot drifted
+    to (held, each cycle's drift was kept by the next: Cassie's hip met a door jamb)."""
+    from planning_host.local_map import LocalMap
+
+    local_planner, reactive_planner = host_planners
+    wall = np.array([[x, 0.55] for x in np.arange(-1.0, 3.0, 0.1)])
+    lmap = LocalMap(wall, 0.05, 1.0, False, np.zeros((4, 2)), 0.0, None)
+    x0 = np.array([0.0, 0.14, 0.95, 0.0, 0.3, 0.0, 0.0, 0.0])
+    local_planner.reset()
+    plan = local_planner.plan(x0, np.array([0.5, 0.14]), lmap, stamp_s=1.0, warm=False)
+    if planner_kind == "reactive":
+        plan = reactive_planner.plan(x0, plan, lmap, 1.0, warm=False)
+    _, _, growth = local_planner._obstacles(lmap, x0[:2])
+    assert growth.max() > 0.0 and growth.min() == 0.0        # only the squares it is inside
+    depth = 0.45 - (0.55 - plan.states[:, 1])                # how far inside the wall's squares
+    assert depth[1] > 0.0 and depth[1] < depth[0] + 1e-6     # no leap, no deeper
+    assert depth[-1] < depth[0] - 0.01                       # and walked back out
+    assert np.abs(np.diff(plan.states[:, 1])).max() < 0.02   # at a walk, not a swerve
+    local_planner.reset()
