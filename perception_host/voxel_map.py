@@ -116,9 +116,25 @@ class VoxelMap:
         """Flat indices, ascending, of the occupied voxels and of those hit by rising rays in at
         least `min_hit_frames` frames whatever their hit ratio: an underside lying just above a
         voxel's lower face is also crossed by the many rays grazing under it to the underside
-        further on, whose misses can outvote its hits."""
-        rising = np.flatnonzero(self._up_hits.reshape(-1) >= self.config.min_hit_frames)
-        return np.union1d(self.occupied_indices(), rising)
+        further on, whose misses can outvote its hits. Not a voxel whose returns lie on one of
+        its vertical faces on average (within `edge_spill_band_m`): that is a face seen edge-on
+        in a voxel face's plane, such as a post's end face exactly on a voxel boundary, whose few
+        returns fall into the next column. On a decline rays that descend less steeply than the
+        ground rise against the terrain, so such returns counted as seen from below, and the
+        column past a post's end held a ceiling at 0.99 m the world does not have."""
+        cfg = self.config
+        rising = np.flatnonzero(self._up_hits.reshape(-1) >= cfg.min_hit_frames)
+        occupied = self.occupied_indices()
+        rescued = np.setdiff1d(rising, occupied, assume_unique=True)
+        if rescued.size and cfg.edge_spill_band_m > 0:
+            iy, ix, _ = np.unravel_index(rescued, self.shape)
+            mean = self.surface_xy_at(rescued)
+            s = cfg.voxel_size_m
+            with np.errstate(invalid="ignore"):
+                off = np.stack([mean[:, 0] - ix * s, mean[:, 1] - iy * s], axis=1)
+                on_face = np.any((off <= cfg.edge_spill_band_m) | (off >= s - cfg.edge_spill_band_m), axis=1)
+            rescued = rescued[~on_face]
+        return np.union1d(occupied, rescued)
 
     def rising_share_at(self, flat_indices: NDArray[np.int64]) -> NDArray[np.float32]:
         """Share of the hit frames of these voxels in which rising rays hit them (0 where none)."""

@@ -113,3 +113,39 @@ def test_free_space_is_kept_in_layers_of_an_eighth_of_a_voxel():
     assert np.count_nonzero(bins) == np.count_nonzero(vmap.observed()) - 1
     bins[:] = 0
     assert np.count_nonzero(vmap.free_bins())  # a copy
+
+
+def _rescued_candidate(hit_x_offset_m: float):
+    """A return hit by a ray rising against a 10 deg decline in 3 frames, the same voxel crossed
+    by a no-return ray in 40 more: its hit ratio is below the occupancy rule, and only its
+    rising hits can make it an underside. The return lies ``hit_x_offset_m`` past a voxel face."""
+    cfg = PerceptionConfig(extent_m=10.0, centre_xy_m=(0.0, 0.0), recentre_margin_m=2.0,
+                           terrain_profile=((0.0, 0.7), (4.0, 0.0)))
+    vmap = VoxelMap(cfg)
+    vmap.integrate(cloud([], origin=(0.05, 0.05, 1.5)))
+    s = cfg.voxel_size_m
+    face_x = vmap.origin_xy_m[0] + round((2.0 - vmap.origin_xy_m[0]) / s) * s
+    y = vmap.origin_xy_m[1] + (round((0.05 - vmap.origin_xy_m[1]) / s - 0.5) + 0.5) * s
+    origin = (0.05, y, 1.5)
+    hit = np.array([face_x + hit_x_offset_m, y, 1.45])
+    through = hit + np.array([0.05 - hit_x_offset_m, 0.0, 0.0]) - origin
+    through /= np.linalg.norm(through)
+    for _ in range(3):
+        vmap.integrate(cloud([hit], origin=origin))
+    for _ in range(40):
+        vmap.integrate(cloud([], origin=origin, no_return=[through]))
+    index = np.ravel_multi_index(voxel(vmap, face_x + 0.05, y, 1.45), vmap.shape)
+    assert index not in vmap.occupied_indices()                     # the hit ratio rule refuses it
+    assert vmap.rising_hit_counts().reshape(-1)[index] >= cfg.min_hit_frames
+    return index, vmap
+
+
+def test_a_rarely_hit_return_on_a_voxel_face_is_no_underside():
+    """Returns on a voxel's face plane (a post's vertical edge exactly on a voxel boundary, seen
+    past its end from up a decline, where rays that descend less steeply than the ground rise
+    against the terrain) are no underside: the column past the post's end held a 0.99 m
+    ceiling the world does not have. The same returns inside the voxel still are."""
+    index, vmap = _rescued_candidate(0.0)
+    assert index not in vmap.underside_indices()
+    index, vmap = _rescued_candidate(0.05)
+    assert index in vmap.underside_indices()
