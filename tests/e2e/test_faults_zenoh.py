@@ -36,11 +36,14 @@ pytestmark = pytest.mark.serial
 WORLD = Path(__file__).resolve().parents[2] / "scenarios" / "test" / "corridor.toml"
 COMMAND_ZERO_MAX_S = 0.7
 # walking when the fault comes: well above stepping in place (under 0.08 m/s settled, counted as
-# stopped below 0.15 m/s); the robot walks at 0.24-0.43 m/s at 11 s in the corridor at real time
+# stopped below 0.15 m/s); the robot walks at 0.30-0.46 m/s 11-20 s in the corridor at real time
 WALKING_MPS = 0.2
 WATCHDOG_MAX_S = 0.45
 STOPPED_MAX_S = 2.5
-FAULT_AT_S = 11.0  # the robot starts walking 5-8 s in and walks the corridor in about 17 s
+# the robot starts walking 6-10 s in (the planning host's first global cycle comes 6-9 s after
+# the simulation's start: its processes start later and build a planner pair per slope) and
+# walks the corridor in about 16 s; at 11 s it stood in a run that started late
+FAULT_AT_S = 14.0
 RESTART_AFTER_S = 4.0
 # After a restart a loaded machine's planner can take 35-70 s to walk the last 5 m (it flaps between
 # planning and "odometry older than 0.2 s", docs/faults.md); 20 s on a quiet one.
