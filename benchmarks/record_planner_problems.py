@@ -38,14 +38,16 @@ def _r(a) -> list:
 def problem_json(problem) -> dict:
     return {"x_init": _r(problem.x_init), "foothold_init_xy": _r(problem.foothold_init_xy),
             "x_final": _r(problem.x_final), "obstacles_xy_m": _r(problem.obstacles_xy_m),
-            "r_obs_m": _r(problem.r_obs_m), "ceiling_m": problem.ceiling_m}
+            "r_obs_m": _r(problem.r_obs_m), "ceiling_m": problem.ceiling_m,
+            "r_growth_mps": _r(problem.r_growth_mps)}
 
 
 def problem_from(d: dict):
     from planning_host.ocp import OcpProblem
 
     return OcpProblem(np.array(d["x_init"]), np.array(d["foothold_init_xy"]), np.array(d["x_final"]),
-                      np.array(d["obstacles_xy_m"]).reshape(-1, 2), np.array(d["r_obs_m"]), d["ceiling_m"])
+                      np.array(d["obstacles_xy_m"]).reshape(-1, 2), np.array(d["r_obs_m"]), d["ceiling_m"],
+                      np.array(d["r_growth_mps"]) if "r_growth_mps" in d else None)  # older files: none
 
 
 def config_json(config) -> dict:
