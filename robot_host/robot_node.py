@@ -98,8 +98,22 @@ class RobotHostParams:
     # misses to at most 0.05 % of ticks, but the planner's solves ran 2-3 times slower and the
     # commands came at 9.3-9.9 Hz in 11 of 15 acceptance runs (docs/compiled_2khz.md).
     node_priority: int = 0
+    # On the sim clock the threaded loop holds the simulation at its start until every host named
+    # here is up (its liveliness token seen), at most ``start_wait_s`` (then it starts anyway and
+    # says which were missing). ``hcnav run`` names the perception and planning hosts and the
+    # operator: the planning host builds a planner pair per slope before it is up (3-4 s), and the
+    # robot stood that long on a clock that was already running (docs/run.md).
+    start_after_hosts: tuple = ()
+    # the longest hold for start_after_hosts, s: past it the simulation starts without them
+    start_wait_s: float = 60.0
 
     def __post_init__(self) -> None:
+        hosts = self.start_after_hosts
+        if isinstance(hosts, str) or not all(isinstance(h, str) and h for h in hosts):
+            raise ValueError(f"start_after_hosts must be a list of host names, got {hosts!r}")
+        object.__setattr__(self, "start_after_hosts", tuple(hosts))
+        if not (math.isfinite(self.start_wait_s) and self.start_wait_s > 0):
+            raise ValueError(f"start_wait_s must be positive, got {self.start_wait_s!r}")
         if self.robot not in ROBOTS:
             raise ValueError(f"robot must be one of {ROBOTS}, got {self.robot!r}")
         if len(self.start_offset) != 3 or not all(math.isfinite(v) for v in self.start_offset):
@@ -155,6 +169,9 @@ class RobotSimNode(Node):
         self.node_priority_granted = 0  # the SCHED_FIFO priority the node thread was granted
         self.loop_periods_s = RecentSamples(4000)  # wall time between control steps (threaded loop)
         self._events_calls = 0
+        self._hosts_up: set[str] = set()
+        self._hosts_ready = threading.Event()  # every host of start_after_hosts is up
+        self.start_hold_s = 0.0  # wall time the threaded loop held the simulation at its start
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, ctx: Context) -> None:
@@ -173,6 +190,10 @@ class RobotSimNode(Node):
         ctx.periodic("events", 50.0, self._publish_events)
         if isinstance(ctx.clock, ManualClock):
             self.threaded = False
+        if self.threaded and isinstance(ctx.clock, SimClock) and p.start_after_hosts:
+            ctx.on_hosts(self._on_host)
+        else:
+            self._hosts_ready.set()
         if self.threaded:
             if isinstance(ctx.clock, SimClock):
                 ctx.periodic("clock", p.clock_rate_hz, self._publish_clock)
@@ -188,6 +209,29 @@ class RobotSimNode(Node):
             self._thread.start()
         else:
             ctx.periodic("control", 1.0 / self.model.opt.timestep, lambda now: self._control_step(now))
+
+    def _on_host(self, host: str, alive: bool) -> None:
+        (self._hosts_up.add if alive else self._hosts_up.discard)(host)
+        if self._hosts_up.issuperset(self.params.start_after_hosts):
+            self._hosts_ready.set()
+
+    def _hold_start(self) -> None:
+        """Wait (control thread) until the hosts of ``start_after_hosts`` are up, or
+        ``start_wait_s``, or a stop; the simulation and its clock stay at their start meanwhile."""
+        if self._hosts_ready.is_set():
+            return
+        p, log = self.params, self.ctx.log
+        log.info("robot_host: holding the simulation at its start until %s are up (at most %.0f s)",
+                 ", ".join(p.start_after_hosts), p.start_wait_s)
+        t0 = time.perf_counter()
+        while not (self._stop.is_set() or self._hosts_ready.wait(0.05)):
+            if time.perf_counter() - t0 >= p.start_wait_s:
+                missing = sorted(set(p.start_after_hosts) - self._hosts_up)
+                log.warning("robot_host: %s not up after %.0f s: starting the simulation without them",
+                            ", ".join(missing), p.start_wait_s)
+                break
+        self.start_hold_s = time.perf_counter() - t0
+        log.info("robot_host: simulation started after %.2f s", self.start_hold_s)
 
     def close(self) -> None:
         self._stop.set()
@@ -223,6 +267,8 @@ class RobotSimNode(Node):
         scale = 1.0 if sim_clock is None else rtf
         if paced and self.params.control_priority > 0:
             self.realtime_priority = request_realtime(self.params.control_priority)
+        self._hold_start()
+        self._wall_start = time.perf_counter()
         wall0 = time.perf_counter()
         sim0 = float(self.data.time)
         last = wall0
@@ -266,6 +312,7 @@ class RobotSimNode(Node):
         counters["control_priority"] = self.realtime_priority
         counters["node_priority"] = self.node_priority_granted
         counters["control_ticks"] = int(round(float(self.data.time) / self.model.opt.timestep))  # one mj step each
+        counters["start_hold_ms"] = int(round(1000.0 * self.start_hold_s))
         self._events_calls += 1
         if len(self.loop_periods_s) and self._events_calls % 5 == 0:  # 10 Hz
             report_loop_periods(counters, self.loop_periods_s)

@@ -111,7 +111,10 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
                        "tracking_camera": {"seed": opts.seed, "pos_drift_m_per_sqrt_s": plan.odom_drift,
                                            "yaw_drift_rad_per_sqrt_s": plan.odom_drift},
                        "depth_camera": {"seed": opts.seed},
-                       "real_time_factor": opts.rtf},
+                       "real_time_factor": opts.rtf,
+                       # over Zenoh the simulation starts once the other hosts and the operator are
+                       # up (RobotHostParams.start_after_hosts); in one process it is lockstep anyway
+                       "start_after_hosts": ["perception_host", "planning_host", "operator"]},
         "perception_host": {"mapper": {"terrain_profile": terrain_profile(scenario)}},
         "planning_host": planning,
     }

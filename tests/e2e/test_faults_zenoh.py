@@ -41,9 +41,9 @@ WALKING_MPS = 0.2
 WATCHDOG_MAX_S = 0.45
 STOPPED_MAX_S = 2.5
 # the robot starts walking about 1 s after the planning host's first global cycle, which comes
-# 5-6 s after the simulation's start (its process starts later and builds a planner pair per
-# slope; 6-9 s before the hosts' connect retry was shortened, deploy/README.md), and walks the
-# corridor in about 16 s; at 11 s it stood in a run that started late
+# about 2.3 s after the simulation's start (the simulation waits for the hosts to be up,
+# docs/run.md; 5-9 s in before), and walks the corridor in about 16 s: at 14 s it walks with
+# about 3 m to go, and a start as late as before would still find it walking
 FAULT_AT_S = 14.0
 RESTART_AFTER_S = 4.0
 # After a restart a loaded machine's planner can take 35-70 s to walk the last 5 m (it flaps between

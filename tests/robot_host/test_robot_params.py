@@ -19,6 +19,11 @@ class _Ctx:
 
     def __init__(self):
         self.clock = SimClock()
+        self.log = logging.getLogger("hcnav.robot_host")
+        self.host_handlers = []
+
+    def on_hosts(self, handler):
+        self.host_handlers.append(handler)
 
     def publisher(self, name):
         return type("Pub", (), {"put": lambda self, msg: None})()
@@ -165,3 +170,63 @@ def test_the_udp_bridge_takes_its_control_priority_from_the_robot_hosts_params()
     assert make_node(HostConfig("robot_host", params={}), args).control_priority == RobotHostParams().control_priority
     with pytest.raises(ValueError, match="control_priority"):
         make_node(HostConfig("robot_host", params={"control_priority": 120}), args)
+
+
+def _until(predicate, timeout_s: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_the_simulation_holds_at_its_start_until_the_named_hosts_are_up():
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, real_time_factor=0.0, control_priority=0,
+                                        start_after_hosts=["perception_host", "planning_host"]), threaded=True)
+    ctx = _Ctx()
+    try:
+        node.setup(ctx)
+        [on_host] = ctx.host_handlers
+        time.sleep(0.3)
+        assert node.data.time == 0.0 and ctx.clock.now() == 0.0
+        on_host("planning_host", True)
+        on_host("recorder", True)
+        time.sleep(0.2)
+        assert node.data.time == 0.0                      # one of the two is up: still held
+        on_host("perception_host", True)
+        assert _until(lambda: node.data.time > 0.0 and ctx.clock.now() > 0.0)
+        assert node.start_hold_s >= 0.45
+    finally:
+        node.close()
+
+
+def test_a_host_that_never_comes_up_holds_the_simulation_at_most_start_wait_s(caplog):
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, real_time_factor=0.0, control_priority=0,
+                                        start_after_hosts=["planning_host"], start_wait_s=0.3), threaded=True)
+    try:
+        with caplog.at_level(logging.INFO, logger="hcnav.robot_host"):
+            node.setup(_Ctx())
+            assert _until(lambda: node.data.time > 0.0)
+        assert 0.3 <= node.start_hold_s < 2.0
+        assert any("planning_host not up" in r.getMessage() for r in caplog.records if r.levelno == logging.WARNING)
+    finally:
+        node.close()
+
+
+def test_with_no_hosts_named_the_simulation_starts_at_once():
+    node = RobotSimNode(RobotHostParams(depth_rate_hz=1.0, real_time_factor=0.0, control_priority=0), threaded=True)
+    ctx = _Ctx()
+    try:
+        node.setup(ctx)
+        assert ctx.host_handlers == [] and _until(lambda: node.data.time > 0.0, 2.0)
+        assert node.start_hold_s < 0.05
+    finally:
+        node.close()
+
+
+@pytest.mark.parametrize("bad", [{"start_after_hosts": "planning_host"}, {"start_after_hosts": [""]},
+                                 {"start_after_hosts": [3]}, {"start_wait_s": 0.0}, {"start_wait_s": float("nan")}])
+def test_a_bad_start_hold_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        RobotHostParams(**bad)
