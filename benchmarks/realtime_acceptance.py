@@ -51,9 +51,10 @@ BARS = (
 def run_one(scenario: str, seed: int, rtf: float, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out.with_suffix(".log"), "w") as log:
-        subprocess.run([str(REPO / ".venv" / "bin" / "hcnav") if (REPO / ".venv" / "bin" / "hcnav").exists()
-                        else "hcnav", "run", scenario, "--rtf", str(rtf), "--seed", str(seed), "--out", str(out),
-                        "--no-record"], stdout=log, stderr=subprocess.STDOUT, cwd=REPO, timeout=1800, check=False)
+        # this interpreter and this checkout's code (cwd), whether or not a venv or hcnav is on PATH
+        subprocess.run([sys.executable, "-m", "hcnav.cli", "run", scenario, "--rtf", str(rtf), "--seed", str(seed),
+                        "--out", str(out), "--no-record"], stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
+                        timeout=1800, check=False)
 
 
 def figures(result: dict) -> dict:
