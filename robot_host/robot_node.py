@@ -231,7 +231,8 @@ class RobotSimNode(Node):
                             ", ".join(missing), p.start_wait_s)
                 break
         self.start_hold_s = time.perf_counter() - t0
-        log.info("robot_host: simulation started after %.2f s", self.start_hold_s)
+        if not self._stop.is_set():
+            log.info("robot_host: simulation started after %.2f s", self.start_hold_s)
 
     def close(self) -> None:
         self._stop.set()
