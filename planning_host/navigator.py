@@ -325,15 +325,7 @@ class SwayFilter:
     the sway, which averages out over its period; the filtered position is the mean position
     carried to the newest sample's time at the mean velocity, so a steady walk does not lag.
     (A straight-line fit in time was tried first: its end point swung with 0.9 of the sway.)
-    The heading the same way (``yaw``): Cassie's pelvis yaws 3-6 deg from foot to foot, and
-    planned from the raw heading each reactive plan's first yaw rate undid the wobble of the
-    moment (commands flipping between -10 and +20 deg/s from one cycle to the next on a straight
-    way, the controller's turn lead and heading servo following them).
-    With fewer than 4 samples, less than half a window of them, or ``window_s`` 0: the raw position
-    and heading."""
-
-    # a filtered heading further than this from the newest sample's is a jump (relocalization)
-    YAW_JUMP_RAD = 0.35
+    With fewer than 4 samples, less than half a window of them, or ``window_s`` 0: the raw position."""
 
     def __init__(self, window_s: float, max_samples: int = 64) -> None:
         self.window_s = window_s
@@ -342,22 +334,16 @@ class SwayFilter:
     def reset(self) -> None:
         self._samples.clear()
 
-    def add(self, stamp_s: float, xy_m: np.ndarray, vel_mps: np.ndarray, yaw_rad: float = 0.0,
-            yaw_rate_radps: float = 0.0) -> None:
+    def add(self, stamp_s: float, xy_m: np.ndarray, vel_mps: np.ndarray) -> None:
         if self.window_s <= 0.0 or not (math.isfinite(stamp_s) and np.all(np.isfinite(xy_m))
-                                        and np.all(np.isfinite(vel_mps)) and math.isfinite(yaw_rad)
-                                        and math.isfinite(yaw_rate_radps)):
+                                        and np.all(np.isfinite(vel_mps))):
             return
         if self._samples and stamp_s <= self._samples[-1][0]:
             if stamp_s < self._samples[-1][0]:
                 self._samples.clear()   # time went back (a replay, a reset clock)
             else:
                 return   # the same odometry sample again
-        # the heading unwrapped along the samples, so that a mean across +-pi is the heading's
-        yaw = float(yaw_rad) if not self._samples else self._samples[-1][5] + math.remainder(
-            float(yaw_rad) - self._samples[-1][5], 2.0 * math.pi)
-        self._samples.append((stamp_s, float(xy_m[0]), float(xy_m[1]), float(vel_mps[0]), float(vel_mps[1]),
-                              yaw, float(yaw_rate_radps)))
+        self._samples.append((stamp_s, float(xy_m[0]), float(xy_m[1]), float(vel_mps[0]), float(vel_mps[1])))
         # keep the samples strictly inside one window: equally spaced over one sway period, the
         # sway's samples sum to zero
         while self._samples and stamp_s - self._samples[0][0] >= self.window_s - 1e-9:
@@ -367,7 +353,7 @@ class SwayFilter:
         raw = np.asarray(raw_xy_m, dtype=np.float64)
         if self.window_s <= 0.0 or len(self._samples) < 4:
             return raw
-        t, x, y, vx, vy = np.array(self._samples)[:, :5].T
+        t, x, y, vx, vy = np.array(self._samples).T
         if float(t[-1] - t[0]) < 0.5 * self.window_s:
             return raw
         lead = float(t[-1] - t.mean())
@@ -378,23 +364,6 @@ class SwayFilter:
             self.reset()
             return raw
         return fit
-
-    def yaw(self, raw_yaw_rad: float) -> float:
-        """The heading with the gait's yaw wobble fitted out (the mean over the window carried to
-        the newest sample at the mean yaw rate), on ``raw_yaw_rad``'s branch; the raw heading as
-        for ``xy``, and after a jump of more than ``YAW_JUMP_RAD`` (the window starts again)."""
-        raw = float(raw_yaw_rad)
-        if self.window_s <= 0.0 or len(self._samples) < 4 or not math.isfinite(raw):
-            return raw
-        samples = np.array(self._samples)
-        t, yaw, rate = samples[:, 0], samples[:, 5], samples[:, 6]
-        if float(t[-1] - t[0]) < 0.5 * self.window_s:
-            return raw
-        off = math.remainder(float(yaw.mean() + rate.mean() * (t[-1] - t.mean())) - raw, 2.0 * math.pi)
-        if abs(off) > self.YAW_JUMP_RAD:
-            self.reset()
-            return raw
-        return raw + off
 
 
 class PlaceHold:
@@ -590,7 +559,7 @@ class Navigator:
 
     def _x_init(self, inp: NavInputs, lead_s: float = 0.0) -> np.ndarray:
         pose = inp.pose
-        x0 = initial_condition(self.sway.xy(pose.xy_m), self.sway.yaw(pose.yaw_rad), self.reactive_plan, inp.now_s,
+        x0 = initial_condition(self.sway.xy(pose.xy_m), pose.yaw_rad, self.reactive_plan, inp.now_s,
                                self._height_now(inp))
         if self.params.initial_velocity == "measured":
             x0[4:6] = pose.vel_world_mps[:2]
@@ -911,7 +880,7 @@ class Navigator:
     def reactive_cycle(self, inp: NavInputs) -> ReactiveOutput:
         if inp.pose is not None:
             self.sway.add(inp.now_s if inp.odom_stamp_s is None else inp.odom_stamp_s, inp.pose.xy_m,
-                          inp.pose.vel_world_mps, inp.pose.yaw_rad, inp.pose.yaw_rate_radps)
+                          inp.pose.vel_world_mps)
         if inp.pose is not None and inp.robot is not None:
             self.walked_slope.add(inp.pose.xy_m, inp.pose.yaw_rad, inp.pose.z_m, inp.robot.walking_height_m)
         if self.goal is None:

@@ -69,31 +69,3 @@ def test_cassie_plans_from_the_filtered_position_and_the_biped_from_the_raw_one(
     assert "pose_sway_window_s" not in ROBOT_BODIES["biped"]
     with pytest.raises(ValueError, match="pose_sway_window_s"):
         PlanningHostParams(pose_sway_window_s=-0.1)
-
-
-def test_the_headings_wobble_is_fitted_out_across_pi_and_a_steady_turn_does_not_lag():
-    wobble, period = math.radians(5.0), 0.7
-    for start in (0.0, math.pi - 0.3):                   # the second turns across +-pi
-        f = SwayFilter(0.7)
-        worst_raw, worst_fit = 0.0, 0.0
-        for k in range(60):
-            t = 0.1 * k
-            true = start + 0.2 * t                       # turning left at 0.2 rad/s
-            raw = math.remainder(true + wobble * math.sin(2 * math.pi * t / period), 2 * math.pi)
-            rate = 0.2 + wobble * (2 * math.pi / period) * math.cos(2 * math.pi * t / period)
-            f.add(t, _walk(t), _vel(t), raw, rate)
-            fit = f.yaw(raw)
-            assert abs(fit - raw) <= math.pi                # on the raw heading's branch
-            if t >= 0.7:
-                worst_raw = max(worst_raw, abs(math.remainder(raw - true, 2 * math.pi)))
-                worst_fit = max(worst_fit, abs(math.remainder(fit - true, 2 * math.pi)))
-        assert worst_raw > 0.9 * wobble
-        assert worst_fit < 0.2 * worst_raw
-    steady = SwayFilter(0.7)
-    for k in range(20):
-        steady.add(0.1 * k, _walk(0.1 * k), _vel(0.1 * k), 0.3 * 0.1 * k, 0.3)
-    assert steady.yaw(0.3 * 1.9) == pytest.approx(0.3 * 1.9, abs=1e-12)
-    steady.add(2.0, _walk(2.0), _vel(2.0), 0.6 + 0.5, 0.3)            # turned 0.5 rad at once
-    assert steady.yaw(1.1) == 1.1                                       # a jump: the raw heading
-    assert steady.yaw(1.1) == 1.1                                       # and the window starts again
-    assert SwayFilter(0.0).yaw(0.25) == 0.25
