@@ -10,6 +10,7 @@ import pytest
 
 from robot_host.robot_node import RobotHostParams, RobotSimNode
 from runtime.clock import SimClock
+from tests.waiting import wait_for
 
 
 class _Ctx:
@@ -173,12 +174,7 @@ def test_the_udp_bridge_takes_its_control_priority_from_the_robot_hosts_params()
 
 
 def _until(predicate, timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+    return wait_for(predicate, timeout_s, poll_s=0.01)
 
 
 def test_the_simulation_holds_at_its_start_until_the_named_hosts_are_up():

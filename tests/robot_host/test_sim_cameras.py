@@ -17,13 +17,11 @@ from robot_host.sim import ClosedLoopSim
 from robot_host.robots import parse_address
 from robot_host.sim_cameras import CameraLinkClient, CameraLinkConfig, CameraLinkServer
 from simworld.cameras import pose_from_site
+from tests.waiting import wait_for
 
 
 def _wait(predicate, timeout_s=10.0):
-    deadline = time.monotonic() + timeout_s
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    return predicate()
+    return wait_for(predicate, timeout_s, poll_s=0.01)
 
 
 def test_the_camera_link_streams_the_simulators_cameras_clock_and_falls_on_its_time():

@@ -6,10 +6,11 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import zenoh
+
+from tests.waiting import wait_for  # noqa: F401  (the gateway tests import it from here)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -40,15 +41,6 @@ class Collector:
     def get(self, key: str) -> list:
         with self.lock:
             return list(self.samples.get(key, []))
-
-
-def wait_for(predicate, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
 
 
 def start_gateway(config: Path, *args: str, env: dict | None = None) -> subprocess.Popen:

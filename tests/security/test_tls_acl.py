@@ -23,6 +23,7 @@ from hcnav.operator_tools import alive_hosts
 from runtime.secure import SUBSCRIBERS, secure_loopback_config, tls_section
 from runtime.zenoh_runtime import declare_publisher, open_session, put, run_node
 from messages.samples import sample_messages
+from tests.waiting import wait_for
 
 pytestmark = pytest.mark.serial
 
@@ -85,12 +86,7 @@ def _intruder_zenoh(port_base: int, tls: dict | None, proto: str = "tls") -> dic
 
 
 def _wait(predicate, timeout_s: float = DELIVER_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+    return wait_for(predicate, timeout_s, poll_s=0.02)
 
 
 def _publish(session: zenoh.Session, name: str, source: str, n: int = 5) -> set[int]:
