@@ -204,7 +204,6 @@ class RobotSimNode(Node):
             node_priority = min(p.node_priority, p.control_priority - 1)
             if paced and node_priority > 0:
                 self.node_priority_granted = request_realtime(node_priority)
-            self._wall_start, self._sim_start = time.perf_counter(), float(self.data.time)
             self._thread = threading.Thread(target=self._control_thread, name="control-2kHz", daemon=True)
             self._thread.start()
         else:
@@ -269,9 +268,9 @@ class RobotSimNode(Node):
         if paced and self.params.control_priority > 0:
             self.realtime_priority = request_realtime(self.params.control_priority)
         self._hold_start()
-        self._wall_start = time.perf_counter()
-        wall0 = time.perf_counter()
-        sim0 = float(self.data.time)
+        # the clock's achieved pace counts from here (after the hold); wall0, sim0 re-anchor
+        self._wall_start, self._sim_start = time.perf_counter(), float(self.data.time)
+        wall0, sim0 = self._wall_start, self._sim_start
         last = wall0
         while not self._stop.is_set():
             sim_t = float(self.data.time)
