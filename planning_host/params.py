@@ -29,9 +29,11 @@ class PlanningHostParams:
     slope_deg: float = 0.0
     slope_switching: bool = True
     slope_hysteresis_deg: float = 2.0
-    # ipopt; sqp_piqp or sqp (the reactive planner's warm starts by an SQP, its cold starts and
-    # retries and the local planner by IPOPT; sqp_piqp: convex QPs by PIQP, docs/planners.md); fatrop
-    solver: str = "ipopt"
+    # sqp_piqp (the default) or sqp: the reactive planner's warm starts by an SQP, its cold starts
+    # and retries and the local planner by IPOPT (sqp_piqp: convex QPs by PIQP, 3 times faster
+    # than IPOPT on the reactive problem, which keeps the commands at 10 Hz beside the local solve
+    # on 2 cores); ipopt for both planners; fatrop (docs/planners.md)
+    solver: str = "sqp_piqp"
     use_feasible_set: bool = True  # False: plan without X_cfeas (the paper's ablation)
     goal_tolerance_m: float = 0.5  # the goal counts as reached within this distance
     stale_odom_s: float = 0.2  # odometry older than this stops the robot (stale_input)
@@ -222,11 +224,22 @@ ROBOT_BODIES: dict[str, dict] = {
     "cassie": {"knee_radius_m": 0.0, "pose_sway_window_s": 0.7},
 }
 
+# The solver of a robot whose planners keep another than PlanningHostParams.solver. Cassie keeps
+# IPOPT for both planners: with the PIQP SQP on its reactive warm starts, its paper runs on seeds
+# 0-2 arrived in 13 of 18 (height_constrained 0 of 3, obstructed_door seed 0: a hip or a tarsus on
+# an arch post or a door jamb, the class of its other failures) against 17 of 18 with IPOPT
+# (docs/planners.md, "Sixth round"); the margins Cassie's width and sway leave at the posts are
+# thinner than the two solvers' plans differ (2.6e-3 m or m/s).
+ROBOT_SOLVERS: dict[str, str] = {"cassie": "ipopt"}
+
 
 def for_robot(params: PlanningHostParams, robot: str) -> PlanningHostParams:
-    """``params`` with ``robot``'s body (ROBOT_BODIES) and, unless ``data_dir`` was set to
-    another folder, ``robot``'s own closed-loop data (closed_loop_data.robot_data_dir)."""
+    """``params`` with ``robot``'s body (ROBOT_BODIES), unless ``solver`` was set to another
+    than the default its solver (ROBOT_SOLVERS), and unless ``data_dir`` was set to another
+    folder its own closed-loop data (closed_loop_data.robot_data_dir)."""
     if robot not in ROBOT_BODIES:
         raise ValueError(f"planning_host: no body for robot {robot!r} (known: {', '.join(ROBOT_BODIES)})")
     own = {"data_dir": str(robot_data_dir(robot))} if params.data_dir == str(DATA_DIR) else {}
+    if robot in ROBOT_SOLVERS and params.solver == PlanningHostParams.solver:
+        own["solver"] = ROBOT_SOLVERS[robot]
     return dataclasses.replace(params, **ROBOT_BODIES[robot], **own)

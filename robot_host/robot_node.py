@@ -94,10 +94,12 @@ class RobotHostParams:
     # and the 2 kHz thread, woken under SCHED_FIFO, then waits out that process's slice for the
     # GIL. With a paced loop under SCHED_FIFO the node thread runs under SCHED_FIFO too, at this
     # priority (0 = normal scheduling; at most control_priority - 1), so only the 2 kHz thread
-    # preempts it; it sleeps between its tasks. Off by default: over Zenoh at --rtf 1.0 it cut the
-    # misses to at most 0.05 % of ticks, but the planner's solves ran 2-3 times slower and the
-    # commands came at 9.3-9.9 Hz in 11 of 15 acceptance runs (docs/compiled_2khz.md).
-    node_priority: int = 0
+    # preempts it; it sleeps between its tasks. On by default since the reactive planner solves
+    # with the PIQP SQP (planning_host ``solver``): over Zenoh at --rtf 1.0 the misses fell to at
+    # most 0.05 % of ticks, and with IPOPT the planner's solves, preempted at each of the node
+    # thread's wakeups, ran 2-3 times slower (commands at 9.3-9.9 Hz in 11 of 15 acceptance runs);
+    # with the SQP's 3 times faster solves the commands keep 10 Hz (docs/compiled_2khz.md).
+    node_priority: int = 10
     # On the sim clock the threaded loop holds the simulation at its start until every host named
     # here is up (its liveliness token seen), at most ``start_wait_s`` (then it starts anyway and
     # says which were missing). ``hcnav run`` names the perception and planning hosts and the

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from closed_loop_data import robot_data_dir
-from planning_host.params import ROBOT_BODIES
+from planning_host.params import ROBOT_BODIES, ROBOT_SOLVERS
 from runtime.config import default_config_path, load_host_config, loopback_endpoints
 from hcnav.run.supervisor import Supervisor
 
@@ -95,7 +95,8 @@ def host_params(opts: RunOptions, scenario) -> dict[str, dict]:
     plan = parse_faults(list(opts.faults), opts.seed)
     # each robot plans on its own measured sets (closed_loop_data.robot_data_dir) unless told
     data_dir = str(opts.data_dir) if opts.data_dir else str(robot_data_dir(opts.robot))
-    planning = {"use_feasible_set": opts.use_feasible_set, **({"solver": opts.solver} if opts.solver else {})}
+    solver = opts.solver or ROBOT_SOLVERS.get(opts.robot)  # the run's, else the robot's own, else the default
+    planning = {"use_feasible_set": opts.use_feasible_set, **({"solver": solver} if solver else {})}
     planning.update(ROBOT_BODIES[opts.robot])  # the robot's body (knee point), then the run's overrides
     planning["data_dir"] = data_dir
     planning.update(dict(opts.planning_overrides))

@@ -1,6 +1,7 @@
 """The navigator core as shipped, in an idealised loop (tests/planning_host/core_loop.py): A* ->
 local goal -> local map -> local -> reactive -> command, the robot doing exactly what it is told."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,9 @@ def test_each_robot_plans_for_its_own_body():
     # hcnav up passes the robot behind a backend (robot_of); "sim" leaves it to the config
     assert for_robot(base, robot_of("cassie-udp:127.0.0.1:25000")).knee_radius_m == 0.0
     assert for_robot(base, robot_of("udp:127.0.0.1:9000")) == for_robot(base, "biped") == base
+    # Cassie keeps IPOPT (ROBOT_SOLVERS) unless another solver than the default was chosen
+    assert base.solver == "sqp_piqp" and for_robot(base, "cassie").solver == "ipopt"
+    assert for_robot(dataclasses.replace(base, solver="sqp"), "cassie").solver == "sqp"
     assert robot_of("sim") is None
     with pytest.raises(ValueError, match="no body for robot"):
         for_robot(base, "atlas")
@@ -105,6 +109,10 @@ def test_each_robot_plans_for_its_own_body():
     chosen = host_params(RunOptions(scenario=str(scenario_file), out=Path("."), robot="cassie",
                                     planning_overrides=(("knee_radius_m", 0.05),)), scenario)
     assert chosen["planning_host"]["knee_radius_m"] == 0.05
+    assert cassie["planning_host"]["solver"] == "ipopt" and "solver" not in biped["planning_host"]
+    picked = host_params(RunOptions(scenario=str(scenario_file), out=Path("."), robot="cassie",
+                                    planning_overrides=(("solver", "sqp_piqp"),)), scenario)
+    assert picked["planning_host"]["solver"] == "sqp_piqp"
 
 
 def test_each_robot_plans_and_gates_on_its_own_closed_loop_data():
