@@ -224,7 +224,7 @@ ROBOT_BODIES: dict[str, dict] = {
     "cassie": {"knee_radius_m": 0.0, "pose_sway_window_s": 0.7},
 }
 
-# The solver of a robot whose planners keep another than PlanningHostParams.solver. Cassie keeps
+# The solver of each robot whose planners do not use PlanningHostParams.solver. Cassie keeps
 # IPOPT for both planners: with the PIQP SQP on its reactive warm starts, its paper runs on seeds
 # 0-2 arrived in 13 of 18 (height_constrained 0 of 3, obstructed_door seed 0: a hip or a tarsus on
 # an arch post or a door jamb, the class of its other failures) against 17 of 18 with IPOPT
@@ -234,9 +234,9 @@ ROBOT_SOLVERS: dict[str, str] = {"cassie": "ipopt"}
 
 
 def for_robot(params: PlanningHostParams, robot: str) -> PlanningHostParams:
-    """``params`` with ``robot``'s body (ROBOT_BODIES), unless ``solver`` was set to another
-    than the default its solver (ROBOT_SOLVERS), and unless ``data_dir`` was set to another
-    folder its own closed-loop data (closed_loop_data.robot_data_dir)."""
+    """``params`` with ``robot``'s body (ROBOT_BODIES), its solver (ROBOT_SOLVERS) where
+    ``solver`` is still the default, and its own closed-loop data (closed_loop_data.robot_data_dir)
+    where ``data_dir`` is still the default folder."""
     if robot not in ROBOT_BODIES:
         raise ValueError(f"planning_host: no body for robot {robot!r} (known: {', '.join(ROBOT_BODIES)})")
     own = {"data_dir": str(robot_data_dir(robot))} if params.data_dir == str(DATA_DIR) else {}
