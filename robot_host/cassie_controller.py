@@ -19,7 +19,8 @@ following the knee); the foot motors keep the soles level.
 - Swing leg: the H-LIP step u (``hlip.HlipStepper`` on the CoM height, sagittal period-1,
   lateral period-2) is the landing point of the contact point relative to the stance foot; the
   foot follows the biped's swing curve and is pulled along it in task space,
-  tau = J_m' (K_s (p* - p) + D_s (dp* - dp)) + G_m (gravity of the leg from the posed model).
+  tau = J_m' (K_s (p* - p) + D_s (dp* - J_m dq_m)) + G_m (gravity of the leg from the posed model;
+  dq_m the leg's motor rates: the damping is on the motors' side of the springs).
   The swing hip yaw pre-turns by yaw_rate T / 2.
 - Fixed step time T with instant support transfer; a touchdown record at each transfer.
 
@@ -84,7 +85,9 @@ class CassieControllerConfig:
     swing_land_phase: float = 0.85
     plan_freeze_phase: float = 0.85
     velocity_ki: float = 0.15                 # sagittal, per step
-    velocity_bias_limit_mps: float = 0.25
+    # crouched the H-LIP step needs a large sagittal bias: 0.38 m/s at (0.3 m/s, 0.65 m), 0.23 at
+    # (1.0, 1.0) (at 0.25 the robot walked 0.227 m/s for 0.3 crouched; docs/cassie.md, "Swing damping")
+    velocity_bias_limit_mps: float = 0.4
     lateral_velocity_ki: float = 0.05
     lateral_velocity_bias_limit_mps: float = 0.1
     # the step planner's CoM velocity: LIP prediction corrected toward the estimator's velocity
@@ -125,6 +128,13 @@ class CassieControllerConfig:
     yaw_load_min_n_m: float = 30.0
     yaw_load_full_n_m: float = 120.0
     swing_kp: float = 2000.0
+    # The swing PD's damping acts on the foot velocity the leg motors make through the stiff-spring
+    # Jacobian (J_m times the motor rates), not on the measured one, which includes the shin and
+    # heel springs' rates: damping across the springs (not collocated with the motors) rang the
+    # crouched swing leg at about 19 Hz (at 0.65 m its shin spring swung +-140 N m and the foot
+    # +-7 cm in height; the foot was still moving at 0.8 m/s when the step switched, and the
+    # estimator's lateral velocity was off by +-0.08 m/s with the stance side) (docs/cassie.md,
+    # "Swing damping").
     swing_kd: float = 40.0
     swing_yaw_kp: float = 150.0
     swing_yaw_kd: float = 5.0
@@ -484,8 +494,11 @@ class CassieController(GaitController):
         self._swing_prev = target
         vel_target = np.zeros(3) if prev is None else (target - prev) / cfg.control_period_s
         ls = est.legs[leg]
-        force = cfg.swing_kp * (target - ls.foot_m) + cfg.swing_kd * (vel_target - ls.foot_vel_mps)
         o = 5 * leg
+        # damping on the foot velocity the motors make (stiff springs), not the measured one: see
+        # ``swing_kd``
+        motor_vel = ls.jac_motor @ self._reading_vel[o:o + 5]
+        force = cfg.swing_kp * (target - ls.foot_m) + cfg.swing_kd * (vel_target - motor_vel)
         tau[o:o + 4] += ls.jac_motor[:, :4].T @ force + ls.gravity_motor_nm[:4]
         # the swing hip turns the foot to the heading target, ahead by yaw_rate T / 2 (the pelvis'
         # own yaw wobbles by 3-6 deg with the steps: a foot swung along the pelvis landed that far

@@ -16,11 +16,12 @@ the biped's (``estimator.py``) on Cassie's kinematics (``cassie_kinematics``):
   at least ``slope_load_n_m``) lies along the ground, so its heel-to-toe direction d (world)
   rises by the ground's slope along it, d_z / |d_xy| = g . u with u = d_xy / |d_xy|; each such
   tick takes one normalised-LMS step g += k (d_z / |d_xy| - g . u) u, k = dt /
-  ``slope_time_constant_s``, |g| at most ``max_slope``. Only the slope along the foot is seen (a
-  capsule sole is a line): across the feet g keeps what turns of the heading showed. The biped's
-  foothold-step filter does not serve here: Cassie's switch at a fixed step time often finds the
-  new foot still 2-4 cm in the air on an incline, which reads as a steeper incline, which lifts the
-  next swing target higher still (measured: 0.26 for the slopes scenario's 0.176).
+  ``slope_time_constant_s``, |g| at most ``max_slope``. A capsule sole is a line and shows only
+  the slope along the foot; across the feet, each support switch (both feet down) takes one such
+  step on the rise between them, p_new - p_old in world axes, with the gain
+  ``switch_slope_gain`` (without it g kept across the feet what turns of the heading had shown:
+  a 5 deg phantom cross slope for as long as Cassie stood on the slopes scenario's plateau,
+  docs/cassie.md).
 - Velocity: complementary filter v <- v + (R a - g) dt, v <- v + (dt / tau_v)(v_kin - v) (the
   accelerometer at the IMU, 9 cm from the pelvis origin; the lever arm's terms are left out).
 - The centre of mass relative to the pelvis comes from the model posed by the encoders.
@@ -60,6 +61,8 @@ SHIN_SPRING_NM_PER_RAD = 1500.0
 class CassieEstimatorConfig:
     velocity_time_constant_s: float = 0.03
     slope_time_constant_s: float = 0.1
+    # at a support switch both feet are down: the normalised-LMS gain of their height difference
+    switch_slope_gain: float = 0.3
     slope_load_n_m: float = 100.0
     max_slope: float = 0.35
 
@@ -68,6 +71,8 @@ class CassieEstimatorConfig:
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not 0.0 <= self.switch_slope_gain <= 1.0:
+            raise ValueError(f"switch_slope_gain must be in [0, 1], got {self.switch_slope_gain!r}")
         if not 0.0 <= self.max_slope < 1.0:
             raise ValueError(f"max_slope must be in [0, 1), got {self.max_slope!r}")
 
@@ -130,6 +135,7 @@ class CassieEstimator:
             self._ep[ck.EP_FOOT_RADIUS] = FOOT_RADIUS_M
             self._ep[ck.EP_SHIN_K] = SHIN_SPRING_NM_PER_RAD
             self._ep[ck.EP_GRAVITY] = GRAVITY_MPS2
+            self._ep[ck.EP_K_SWITCH] = config.switch_slope_gain
             self._es = np.zeros(ck.ES_SIZE)
             self._warm_up()
         self.reset()
@@ -147,6 +153,7 @@ class CassieEstimator:
         self._vel_world: np.ndarray | None = None
         self._last_stamp_s: float | None = None
         self._slope = (0.0, 0.0)
+        self._prev_stance: int | None = None
         if self._kernel is not None:
             self._es[:] = 0.0
             self._es[self._kernel.ES_LAST_STAMP] = math.nan
@@ -154,13 +161,18 @@ class CassieEstimator:
     def _sole_slope_step(self, sole_world: np.ndarray, dt: float) -> None:
         """One normalised-LMS step of the ground gradient on a loaded stance sole (module docstring)."""
         cfg = self.config
-        run = math.hypot(float(sole_world[0]), float(sole_world[1]))
-        if run < 0.5:
+        if math.hypot(float(sole_world[0]), float(sole_world[1])) < 0.5:
             return
-        ux, uy = float(sole_world[0]) / run, float(sole_world[1]) / run
+        self._slope_step(sole_world, min(1.0, dt / cfg.slope_time_constant_s))
+
+    def _slope_step(self, rise_world: np.ndarray, k: float) -> None:
+        """g += k (d_z / |d_xy| - g . u) u for a rise d (world) along the ground, u = d_xy / |d_xy|,
+        |g| at most ``max_slope``."""
+        cfg = self.config
+        run = math.hypot(float(rise_world[0]), float(rise_world[1]))
+        ux, uy = float(rise_world[0]) / run, float(rise_world[1]) / run
         gx, gy = self._slope
-        err = float(sole_world[2]) / run - (gx * ux + gy * uy)
-        k = min(1.0, dt / cfg.slope_time_constant_s)
+        err = float(rise_world[2]) / run - (gx * ux + gy * uy)
         gx, gy = gx + k * err * ux, gy + k * err * uy
         norm = math.hypot(gx, gy)
         if norm > cfg.max_slope:
@@ -198,6 +210,11 @@ class CassieEstimator:
         loads = tuple(-SHIN_SPRING_NM_PER_RAD * float(jp[i]) for i in self._shin)
         if stance_leg != BOTH and loads[stance_leg] >= self.config.slope_load_n_m and dt > 0.0:
             self._sole_slope_step(rot @ legs[stance_leg].sole_dir, dt)
+        prev, self._prev_stance = self._prev_stance, stance_leg
+        if stance_leg != BOTH and prev is not None and prev not in (stance_leg, BOTH):
+            rise = rot @ (legs[stance_leg].foot_m - legs[prev].foot_m)
+            if math.hypot(float(rise[0]), float(rise[1])) >= 0.1:
+                self._slope_step(rise, self.config.switch_slope_gain)
         feet = tuple(heading_axes(yaw, rot @ leg.foot_m) for leg in legs)
         v = heading_axes(yaw, self._vel_world)
         return CassieState(

@@ -284,10 +284,12 @@ def legs(qpos, vel7, gravity, parent, body_pos, body_quat, body_ipos, body_mass,
 
 
 # -- the estimator (``robot_host/cassie_estimator.py``'s ``CassieEstimator.update``) ------------------
-# state: velocity (world, 3), has-velocity flag, last stamp (NaN before the first update), ground gradient (2)
-ES_VEL, ES_HAS_VEL, ES_LAST_STAMP, ES_SLOPE, ES_SIZE = 0, 3, 4, 5, 7
-# params: velocity and slope time constants, slope load, max slope, foot radius, shin spring, gravity
-EP_TAU_V, EP_TAU_S, EP_SLOPE_LOAD, EP_MAX_SLOPE, EP_FOOT_RADIUS, EP_SHIN_K, EP_GRAVITY, EP_SIZE = range(8)
+# state: velocity (world, 3), has-velocity flag, last stamp (NaN before the first update), ground gradient (2),
+# the previous update's stance leg + 1 (0: none yet)
+ES_VEL, ES_HAS_VEL, ES_LAST_STAMP, ES_SLOPE, ES_PREV_STANCE, ES_SIZE = 0, 3, 4, 5, 7, 8
+# params: velocity and slope time constants, slope load, max slope, foot radius, shin spring, gravity,
+# the gain of the feet's height difference at a support switch
+EP_TAU_V, EP_TAU_S, EP_SLOPE_LOAD, EP_MAX_SLOPE, EP_FOOT_RADIUS, EP_SHIN_K, EP_GRAVITY, EP_K_SWITCH, EP_SIZE = range(9)
 # the estimate (heading frame unless said)
 (E_ROT, E_ROLL, E_PITCH, E_YAW, E_YAW_RATE, E_PELVIS, E_COM, E_VEL, E_QZ, E_QZ_RATE, E_FEET, E_LOADS,
  E_SLOPE, E_SIZE) = (0, 9, 10, 11, 12, 13, 16, 19, 22, 23, 24, 30, 32, 34)
@@ -297,6 +299,22 @@ BOTH = 2
 @_jit
 def _heading(c, s, v0, v1, v2, out, i):
     out[i], out[i + 1], out[i + 2] = c * v0 + s * v1, -s * v0 + c * v1, v2
+
+
+@_jit
+def _slope_step(es, ep, dx, dy, dz, k):
+    """One normalised-LMS step of the ground gradient ``es[ES_SLOPE:]`` on a rise (dx, dy, dz) along the
+    ground, world axes: g += k (dz / |d_xy| - g . u) u, u = d_xy / |d_xy|, |g| at most the max slope
+    (``CassieEstimator._slope_step``)."""
+    run = math.hypot(dx, dy)
+    ux, uy = dx / run, dy / run
+    gx, gy = es[ES_SLOPE], es[ES_SLOPE + 1]
+    err = dz / run - (gx * ux + gy * uy)
+    gx, gy = gx + k * err * ux, gy + k * err * uy
+    norm = math.hypot(gx, gy)
+    if norm > ep[EP_MAX_SLOPE]:
+        gx, gy = gx * ep[EP_MAX_SLOPE] / norm, gy * ep[EP_MAX_SLOPE] / norm
+    es[ES_SLOPE], es[ES_SLOPE + 1] = gx, gy
 
 
 @_jit
@@ -361,15 +379,16 @@ def estimate(stamp, quat, gyro, accel, jp, jv, stance, es, ep, qpos, qadr, chain
         sw = _rot(r, out[stance, O_SOLE], out[stance, O_SOLE + 1], out[stance, O_SOLE + 2])
         run = math.hypot(sw[0], sw[1])
         if run >= 0.5:
-            ux, uy = sw[0] / run, sw[1] / run
-            gx, gy = es[ES_SLOPE], es[ES_SLOPE + 1]
-            err = sw[2] / run - (gx * ux + gy * uy)
-            k = min(1.0, dt / ep[EP_TAU_S])
-            gx, gy = gx + k * err * ux, gy + k * err * uy
-            norm = math.hypot(gx, gy)
-            if norm > ep[EP_MAX_SLOPE]:
-                gx, gy = gx * ep[EP_MAX_SLOPE] / norm, gy * ep[EP_MAX_SLOPE] / norm
-            es[ES_SLOPE], es[ES_SLOPE + 1] = gx, gy
+            _slope_step(es, ep, sw[0], sw[1], sw[2], min(1.0, dt / ep[EP_TAU_S]))
+    prev = es[ES_PREV_STANCE] - 1.0
+    if stance != BOTH and prev >= 0.0 and prev != stance and prev != BOTH:
+        # a support switch: both feet down, their height difference along the line between them
+        fn = _rot(r, out[stance, O_FOOT], out[stance, O_FOOT + 1], out[stance, O_FOOT + 2])
+        fo = _rot(r, out[1 - stance, O_FOOT], out[1 - stance, O_FOOT + 1], out[1 - stance, O_FOOT + 2])
+        dx, dy, dz = fn[0] - fo[0], fn[1] - fo[1], fn[2] - fo[2]
+        if math.hypot(dx, dy) >= 0.1:
+            _slope_step(es, ep, dx, dy, dz, ep[EP_K_SWITCH])
+    es[ES_PREV_STANCE] = stance + 1.0
     c, s = math.cos(yaw), math.sin(yaw)
     for leg in range(2):
         f = _rot(r, out[leg, O_FOOT], out[leg, O_FOOT + 1], out[leg, O_FOOT + 2])
@@ -584,10 +603,16 @@ def walk_torques(e, out, gyro, jp, jv, stance, t_in_step, dt, cs, cp, tau):
     cs[CS_SWING_PREV], cs[CS_SWING_PREV + 1], cs[CS_SWING_PREV + 2] = tgt[0], tgt[1], tgt[2]
     cs[CS_HAS_PREV] = 1.0
     lw = out[leg]
-    f0 = cp[CP_SKP] * (tgt[0] - lw[O_FOOT]) + cp[CP_SKD] * (vt0 - lw[O_FOOT_VEL])
-    f1 = cp[CP_SKP] * (tgt[1] - lw[O_FOOT + 1]) + cp[CP_SKD] * (vt1 - lw[O_FOOT_VEL + 1])
-    f2 = cp[CP_SKP] * (tgt[2] - lw[O_FOOT + 2]) + cp[CP_SKD] * (vt2 - lw[O_FOOT_VEL + 2])
     o = 5 * leg
+    # the damping's foot velocity: the stiff-spring Jacobian times the leg's motor rates
+    mv0 = mv1 = mv2 = 0.0
+    for m in range(5):
+        mv0 += lw[O_JAC + m] * jv[o + m]
+        mv1 += lw[O_JAC + 5 + m] * jv[o + m]
+        mv2 += lw[O_JAC + 10 + m] * jv[o + m]
+    f0 = cp[CP_SKP] * (tgt[0] - lw[O_FOOT]) + cp[CP_SKD] * (vt0 - mv0)
+    f1 = cp[CP_SKP] * (tgt[1] - lw[O_FOOT + 1]) + cp[CP_SKD] * (vt1 - mv1)
+    f2 = cp[CP_SKP] * (tgt[2] - lw[O_FOOT + 2]) + cp[CP_SKD] * (vt2 - mv2)
     for m in range(4):
         tau[o + m] += (lw[O_JAC + m] * f0 + lw[O_JAC + 5 + m] * f1 + lw[O_JAC + 10 + m] * f2
                        + lw[O_GRAVITY + m])

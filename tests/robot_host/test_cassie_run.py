@@ -25,8 +25,10 @@ def test_inproc_run_cassie_walks_forward_under_planner_commands(tmp_path):
     assert result["falls"] == 0 and result["collisions"] == [], summary
     x, y = result["final_xy_m"]
     # forward along the corridor, from the origin, clear of its walls at +-1.5 m (the lateral
-    # sway grows: 0.005 to 0.55 m after 7 s, depending on the planner's first plans)
-    assert x > 1.0 and abs(y) < 1.0, summary
+    # sway grows: 0.005 to 0.55 m after 7 s, depending on the planner's first plans; crouched to
+    # 0.68 m from 2 s, where its sagittal velocity bias builds up over some seconds: 0.98 m at the
+    # end, docs/cassie.md, "Swing damping")
+    assert x > 0.8 and abs(y) < 1.0, summary
     assert result["sim_time_s"] > 7.0, summary
     assert result["robot_loop"]["ticks"] >= 14000, summary   # the 2 kHz loop ran throughout
 

@@ -275,11 +275,54 @@ def _in_place_crouched(config: CassieControllerConfig, height_m: float = 0.8, se
     return (d.xpos[pelvis] - start)[:2] / (float(d.time) - t0), float(np.mean(lift))
 
 
-def test_crouched_cassie_lands_its_steps_on_time_and_stays_in_place():
+@pytest.mark.parametrize("landing_depth_m", [0.03, 0.01])
+def test_crouched_cassie_lands_its_steps_on_time_and_stays_in_place(landing_depth_m):
     # the step switches on the clock: the swing foot must be down by then, or the estimator takes
-    # the pelvis velocity from a foot in the air and the robot drifts (docs/cassie.md, "Landing")
-    drift, lift = _in_place_crouched(CassieControllerConfig())
+    # the pelvis velocity from a foot in the air and the robot drifts (docs/cassie.md, "Landing");
+    # with the swing damping on the motors' side of the springs the foot is down at 1 cm too (it
+    # was 1.4 cm up with a sideways drift when the damping rang the leg)
+    drift, lift = _in_place_crouched(CassieControllerConfig(landing_depth_m=landing_depth_m))
     assert lift < 0.008 and np.all(np.abs(drift) < 0.02), (lift, drift)
-    # the target 1 cm below the ground (before): the foot still 1.4 cm up, a sideways drift
-    drift, lift = _in_place_crouched(CassieControllerConfig(landing_depth_m=0.01))
-    assert lift > 0.01 and abs(drift[1]) > 0.03, (lift, drift)
+
+
+def test_crouched_swing_leg_does_not_ring_and_the_lateral_velocity_estimate_holds():
+    """Walking at 0.65 m and 0.3 m/s: the swing leg's shin spring stays quiet and the estimator's
+    lateral velocity has no bias that flips with the stance side. With the swing PD damping the
+    measured foot velocity (springs included) the crouched swing leg rang at about 19 Hz (shin
+    spring +-140 N m), the new stance foot still moved at 0.8 m/s at the switch, and the lateral
+    velocity estimate was off by -+0.08 m/s per stance side, RMS 0.17 m/s (docs/cassie.md,
+    "Swing damping")."""
+    sim = ClosedLoopSim(robot="cassie", cassie_config=CassieControllerConfig())
+    sim.set_schedule(CommandSchedule(((0.0, WalkCommand(0.0, 0.0, 1.0, 0.0)),
+                                      (1.0, WalkCommand(0.3, 0.0, 0.65, 0.0)))))
+    sim.step(round(5.0 / 0.0005))
+    controller = sim.controller
+    errors, swing_loads = {cc.LEFT: [], cc.RIGHT: []}, []
+    for _ in range(round(3.5 / 0.0005)):    # ten steps
+        sim.step(1)
+        est = controller.last_state
+        errors[controller.stance_leg].append(float(est.vel_mps[1] - truth_heading_velocity(sim)[1]))
+        if 0.2 < controller.phase < 0.8:
+            swing_loads.append(est.leg_load_n_m[1 - controller.stance_leg])
+    assert not sim.summary().fell
+    assert np.max(np.abs(swing_loads)) < 60.0, np.max(np.abs(swing_loads))
+    for side, err in errors.items():
+        assert abs(np.mean(err)) < 0.03, (side, np.mean(err))
+    assert math.sqrt(np.mean(np.square(errors[cc.LEFT] + errors[cc.RIGHT]))) < 0.06
+
+
+def test_a_cross_slope_left_from_earlier_headings_fades_at_the_support_switches():
+    """A line sole shows the slope along the foot only; the feet's height difference at each support
+    switch measures it across them. Without that, a cross slope learnt walking diagonally up an
+    incline stayed on the flat plateau after it (0.087 on the slopes scenario: docs/cassie.md)."""
+    sim = ClosedLoopSim(robot="cassie", cassie_config=CassieControllerConfig(initial_height_m=0.8))
+    sim.set_command(WalkCommand(0.2, 0.0, 0.8, 0.0))
+    sim.run(1.0)
+    estimator = sim.controller.estimator
+    if estimator._kernel is not None:   # the estimator's state, world axes: left of the walk is +y
+        estimator._es[estimator._kernel.ES_SLOPE + 1] = 0.087
+    else:
+        estimator._slope = (estimator._slope[0], 0.087)
+    sim.run(2.5)
+    assert not sim.summary().fell
+    assert np.all(np.abs(sim.controller.last_state.ground_slope) < 0.02), sim.controller.last_state.ground_slope
