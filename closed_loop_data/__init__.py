@@ -301,9 +301,10 @@ def choose_slope(available_deg, measured_deg: float, current_deg: float | None =
     characterized slopes the steeper one's X_cfeas is the one the robot is known to keep (an 8.3 deg
     slope read as 6.6-7.1 deg stayed on the flat data, where a crouched robot may walk 0.26 m/s
     that on the slope's data is 0.17 m/s at most, and ran away). With ``current_deg`` (the slope
-    in use) it changes only once the estimate is ``hysteresis_deg`` past the boundary (the choice
-    is the same for the estimate plus and minus ``hysteresis_deg``), so an estimate hovering at
-    a boundary does not flip the choice each cycle.
+    in use) it keeps that slope while the estimate plus or minus ``hysteresis_deg`` still picks it,
+    so an estimate hovering at a boundary does not flip the choice each cycle; otherwise it takes
+    the estimate's own choice (requiring both ends to agree on the new slope, as before, skipped a
+    set whose band is narrower than twice the hysteresis: 5 deg data between 0 and 10).
 
     Both the planning host (which data it plans on) and the robot host's command gate (which
     X_cfeas it keeps commands in) use this rule. Raises ``ValueError`` for an empty ``available_deg``
@@ -325,7 +326,7 @@ def choose_slope(available_deg, measured_deg: float, current_deg: float | None =
     chosen = _steep_enough(slopes, measured_deg, estimate_error_deg)
     if current_deg is None or chosen == current_deg:
         return chosen
-    if all(_steep_enough(slopes, measured_deg + d, estimate_error_deg) == chosen
+    if any(_steep_enough(slopes, measured_deg + d, estimate_error_deg) == current_deg
            for d in (-hysteresis_deg, hysteresis_deg)):
-        return chosen
-    return float(current_deg)
+        return float(current_deg)
+    return chosen

@@ -129,8 +129,9 @@ def test_each_robot_plans_and_gates_on_its_own_closed_loop_data():
     mine = dataclasses.replace(base, data_dir="/data/mine")
     assert for_robot(mine, "cassie").data_dir == "/data/mine"  # a folder the config names is kept
     scenario = resolve_scenario("sim_validation")
-    # each robot's flat and +-10 deg sets (closed_loop_data/cassie/README.md)
-    for robot, folder, slopes in (("biped", DATA_DIR, [-10.0, 0.0, 10.0]), ("cassie", CASSIE_DATA_DIR, [-10.0, 0.0, 10.0])):
+    # each robot's flat and +-10 deg sets, Cassie's +-5 deg too (closed_loop_data/cassie/README.md)
+    for robot, folder, slopes in (("biped", DATA_DIR, [-10.0, 0.0, 10.0]),
+                                  ("cassie", CASSIE_DATA_DIR, [-10.0, -5.0, 0.0, 5.0, 10.0])):
         params = host_params(RunOptions(scenario="sim_validation", out=Path("."), robot=robot), scenario)
         assert params["planning_host"]["data_dir"] == str(folder) == params["robot_host"]["gate"]["feasible_set"]
         assert robot_data_dir(robot) == folder

@@ -148,6 +148,12 @@ def test_choose_slope_picks_the_steeper_data_past_the_estimates_error_with_hyste
     # switched only 2 deg past the 3 deg boundary either way: up at 5.5, down at 0.5, to -10 at -5.5
     assert chosen == [0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0, 0.0, 0.0, -10.0]
     assert choose_slope(slopes, float("nan"), 10.0, 2.0) == 10.0  # no measurement: keep the set
+    # a set narrower than the hysteresis band (5 deg: estimates 3 .. 8 deg) is not skipped: an
+    # estimate jumping from 0 to 7.4 deg leaves the flat set (5.4 and 9.4 deg pick 5 and 10, neither 0)
+    five = [-10.0, -5.0, 0.0, 5.0, 10.0]
+    assert choose_slope(five, 7.4, 0.0, hysteresis_deg=2.0) == 5.0
+    assert choose_slope(five, 9.0, 5.0, hysteresis_deg=2.0) == 5.0    # 7.0 still picks the set in use
+    assert choose_slope(five, 10.5, 5.0, hysteresis_deg=2.0) == 10.0
     for bad in (([], 0.0), ([0.0], float("nan")), ([float("inf")], 0.0)):
         with pytest.raises(ValueError):
             choose_slope(*bad)

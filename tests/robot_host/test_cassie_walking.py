@@ -253,7 +253,7 @@ def test_walks_crouched_up_and_down_10_degree_slopes_and_estimates_them():
 def test_cassie_estimator_config_is_validated():
     from robot_host.cassie_estimator import CassieEstimatorConfig
     for bad in ({"slope_time_constant_s": 0.0}, {"slope_load_n_m": -1.0}, {"max_slope": 1.0},
-                {"velocity_time_constant_s": math.nan}):
+                {"velocity_time_constant_s": math.nan}, {"switch_slope_gain": 1.5}, {"switch_slope_gain": -0.1}):
         with pytest.raises(ValueError):
             CassieEstimatorConfig(**bad)
 
